@@ -1,0 +1,37 @@
+//! Pure physics of joints driven by pneumatic artificial muscles (PAMs).
+//!
+//! The equations are those of the wrist exoskeleton paper (`Development of an exoskeleton for
+//! wrist-joint rehabilitation`, Sect. 3) with the conventions of the project's `MODEL.md`:
+//!
+//! | module | element | paper |
+//! |---|---|---|
+//! | [`gas`] | ideal-gas constants, derived flow constants | Eqs. (1)-(2) constants |
+//! | [`orifice`] | mass flow through a restriction (C·A orifice, ISO 6358) | Eqs. (1)-(2) |
+//! | [`valve`] | 5/3 directional valve state, one-way flow control valve | Sect. 2.3, 3.1 |
+//! | [`chamber`] | pressure dynamics of a muscle chamber | Eqs. (5)-(6) |
+//! | [`muscle`] | contraction, volume and force laws | Eqs. (3), (4), (7) |
+//! | [`joint`] | rotational joint dynamics | Eqs. (8), (11) |
+//! | [`model`] | compiled, immutable [`Model`] and the right-hand side | all of the above |
+//!
+//! Everything here is SI: Pa (absolute unless a name says gauge), m, m³, kg, s, K, N, N·m, rad.
+//! Nothing allocates in the right-hand side ([`Model::rhs`]); the model holds no mutable state.
+
+pub mod chamber;
+pub mod error;
+pub mod gas;
+pub mod joint;
+pub mod model;
+pub mod muscle;
+pub mod orifice;
+pub mod valve;
+
+pub use error::ModelError;
+pub use gas::Gas;
+pub use joint::Joint;
+pub use model::{Environment, Model, MuscleSpec, Observation, Polytropic, MAX_DOF, MAX_MUSCLES, MAX_STATE};
+pub use muscle::{ForceLaw, Geometry, SarosiCoefficients};
+pub use orifice::{FlowLaw, Regularisation};
+pub use valve::{FlowControlValve, ValveState};
+
+/// One bar in pascal.
+pub const BAR: f64 = 1.0e5;

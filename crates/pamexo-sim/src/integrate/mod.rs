@@ -1,0 +1,91 @@
+//! Integrators for `dy/dt = f(t, y)` with dense output onto a caller's time grid.
+//!
+//! * [`dopri5`]: Dormand-Prince 5(4) with Hairer's step control and Shampine's continuous
+//!   extension; adaptive and error-controlled (the default).
+//! * [`rk4`]: classical fixed-step Runge-Kutta 4 with cubic Hermite output, for real-time use:
+//!   the same work every step.
+//!
+//! Both integrate one segment `[t0, t1]` of a piecewise-constant problem at a time and land
+//! exactly on `t1`; both write into preallocated workspaces, so a step allocates nothing.
+
+pub mod dopri5;
+pub mod rk4;
+
+/// An ODE system `dy/dt = f(t, y)`.
+pub trait OdeSystem {
+    /// Dimension of the state.
+    fn len(&self) -> usize;
+    /// Whether the state is empty.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Writes f(t, y) into `dy`. Must not allocate.
+    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]);
+}
+
+/// Receives the solution at the times it asks for.
+pub trait Sink {
+    /// The next time at which the sink wants the solution, if any.
+    fn next_time(&self) -> Option<f64>;
+    /// The solution at the time last returned by [`Sink::next_time`].
+    fn emit(&mut self, t: f64, y: &[f64]);
+}
+
+/// Integration method.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    /// Adaptive Dormand-Prince 5(4).
+    Dopri5,
+    /// Fixed-step RK4 with the given step, s.
+    Rk4 {
+        /// Step size, s (> 0).
+        step: f64,
+    },
+}
+
+/// Counters of one run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Stats {
+    /// Accepted steps.
+    pub accepted_steps: usize,
+    /// Rejected steps (error too large or non-finite trial).
+    pub rejected_steps: usize,
+    /// Right-hand-side evaluations.
+    pub rhs_evaluations: usize,
+    /// Schedule segments integrated.
+    pub segments: usize,
+}
+
+/// Tolerances of an adaptive method: per-slot scale `atol_i + rtol · |y_i|`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tolerances {
+    /// Relative tolerance (dimensionless).
+    pub rtol: f64,
+    /// Absolute tolerance per slot, in the slot's unit.
+    pub atol: Vec<f64>,
+}
+
+/// How a segment hands outputs to the sink: outputs at times in `[t0, t1)`, or in `[t0, t1]`
+/// for the last segment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SegmentEnd {
+    /// `t1` belongs to the next segment.
+    Open,
+    /// `t1` is emitted by this segment (the run's end).
+    Closed,
+}
+
+/// Relative slack when deciding that an output time coincides with a segment's end.
+pub(crate) const TIME_SLACK: f64 = 1e-12;
+
+/// True when the sink's next time falls inside the step `[t, t_end)` (or `[t, t_end]`).
+#[inline]
+pub(crate) fn wants(sink: &dyn Sink, t_end: f64, end: SegmentEnd) -> Option<f64> {
+    let tn = sink.next_time()?;
+    let slack = TIME_SLACK * t_end.abs().max(1.0);
+    let inside = match end {
+        SegmentEnd::Open => tn < t_end - slack,
+        SegmentEnd::Closed => tn <= t_end + slack,
+    };
+    inside.then_some(tn)
+}
