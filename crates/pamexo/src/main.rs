@@ -1,1 +1,114 @@
-fn main() {}
+//! `pamexo`: simulate, identify and control joints driven by pneumatic artificial muscles.
+//!
+//! A thin layer over the library crates: argument parsing, file output and exit codes
+//! (0 success, 1 failure of a run, 2 bad input or usage).
+
+mod output;
+mod simulate;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Exit code of bad input (a scenario, a data file, an argument).
+pub const EXIT_BAD_INPUT: u8 = 2;
+/// Exit code of a run that failed (an integrator failure, an I/O error while writing).
+pub const EXIT_FAILURE: u8 = 1;
+
+#[derive(Debug, Parser)]
+#[command(name = "pamexo", version, about = "Simulate, identify and control PAM-driven joints (the wrist exoskeleton of the paper and beyond)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Simulate a scenario file or a built-in preset; write a CSV trace and a JSON summary.
+    Simulate(simulate::Args),
+    /// List the built-in presets.
+    Presets,
+    /// Work with one preset.
+    Preset {
+        #[command(subcommand)]
+        action: PresetAction,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum PresetAction {
+    /// Print the complete, commented scenario file of a preset.
+    Show {
+        /// Preset name (see `pamexo presets`).
+        name: String,
+    },
+}
+
+/// An error with its exit code.
+#[derive(Debug)]
+pub struct Failure {
+    code: u8,
+    message: String,
+}
+
+impl Failure {
+    /// Bad input: exit code 2.
+    pub fn input(message: impl std::fmt::Display) -> Self {
+        Failure {
+            code: EXIT_BAD_INPUT,
+            message: message.to_string(),
+        }
+    }
+
+    /// A failed run: exit code 1.
+    pub fn run(message: impl std::fmt::Display) -> Self {
+        Failure {
+            code: EXIT_FAILURE,
+            message: message.to_string(),
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() {
+                ExitCode::from(EXIT_BAD_INPUT)
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
+    let result = match cli.command {
+        Command::Simulate(args) => simulate::run(&args),
+        Command::Presets => {
+            for name in pamexo_scenario::presets::names() {
+                println!(
+                    "{name:<26} {}",
+                    pamexo_scenario::presets::description(name).unwrap_or("")
+                );
+            }
+            Ok(())
+        }
+        Command::Preset {
+            action: PresetAction::Show { name },
+        } => match pamexo_scenario::presets::text(&name) {
+            Some(text) => {
+                print!("{text}");
+                Ok(())
+            }
+            None => Err(Failure::input(format!(
+                "no preset named {name:?}; presets: {}",
+                pamexo_scenario::presets::names().join(", ")
+            ))),
+        },
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("error: {}", f.message);
+            ExitCode::from(f.code)
+        }
+    }
+}

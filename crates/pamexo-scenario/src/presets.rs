@@ -1,0 +1,145 @@
+//! Built-in presets. `wrist-paper` is a complete, commented scenario file shipped as text
+//! (`presets/wrist-paper.toml`); every variant is that text with a few lines replaced, so what
+//! `pamexo preset show` prints is exactly what runs.
+
+const BASE: &str = include_str!("../presets/wrist-paper.toml");
+const SCHEDULE_MARKER: &str = "# ---- schedule ----\n";
+
+/// A variant of the base preset.
+struct Variant {
+    name: &'static str,
+    description: &'static str,
+    /// (exact line in the base, replacement).
+    edits: &'static [(&'static str, &'static str)],
+    /// Replacement of the schedule block, if any.
+    schedule: Option<&'static str>,
+}
+
+const fn mode1(name: &'static str, description: &'static str, edits: &'static [(&'static str, &'static str)]) -> Variant {
+    Variant { name, description, edits, schedule: None }
+}
+
+const TA: &str = "actuation_time_s = 1.5                    # paper: t_a (Sect. 7.2)";
+
+const VARIANTS: &[Variant] = &[
+    mode1("wrist-paper", "Mode 1, t_a = 1.5 s, both DOFs (Figs. 17-a/b/c and 18), paper-faithful pair model, Eq. (8)", &[]),
+    mode1("wrist-paper-ta1.0", "Mode 1, t_a = 1 s, both DOFs (Figs. 17, 18), Eq. (8)", &[(TA, "actuation_time_s = 1.0                    # paper: t_a (Sect. 7.2)")]),
+    mode1("wrist-paper-ta0.5", "Mode 1, t_a = 0.5 s, both DOFs (Figs. 17, 18), Eq. (8)", &[(TA, "actuation_time_s = 0.5                    # paper: t_a (Sect. 7.2)")]),
+    mode1("wrist-paper-ta0.3", "Mode 1, t_a = 0.3 s, both DOFs (Figs. 17, 18), Eq. (8)", &[(TA, "actuation_time_s = 0.3                    # paper: t_a (Sect. 7.2)")]),
+    mode1(
+        "wrist-paper-eq11",
+        "Mode 1, t_a = 1.5 s, with the human wrist of Eq. (11) on flexion/extension (Fig. 22)",
+        &[
+            ("wrist_damping_n_m_s_per_rad = 0.0         # paper: Eq. (8) has no wrist term (Eq. (11): 0.06)", "wrist_damping_n_m_s_per_rad = 0.06        # paper: B_j of Eq. (11), Sect. 7.2"),
+            ("wrist_stiffness_n_m_per_rad = 0.0         # paper: Eq. (8) has no wrist term (Eq. (11): 3)", "wrist_stiffness_n_m_per_rad = 3.0         # paper: k_j of Eq. (11), Sect. 7.2"),
+        ],
+    ),
+    Variant { name: "wrist-paper-mode2-0.5hz", description: "Mode 2 at 0.5 Hz, both DOFs (Fig. 24)", edits: &[], schedule: Some(MODE2_05) },
+    Variant { name: "wrist-paper-mode2-5hz", description: "Mode 2 at 5 Hz, both DOFs (Fig. 25)", edits: &[], schedule: Some(MODE2_5) },
+    Variant { name: "wrist-paper-mode2-15hz", description: "Mode 2 at 15 Hz, both DOFs (Fig. 26)", edits: &[], schedule: Some(MODE2_15) },
+    Variant {
+        name: "wrist-coupled",
+        description: "Mode 1, t_a = 1.5 s on the coupled four-muscle wrist: both upper muscles exhaust (flexion/extension)",
+        edits: &[
+            ("structure = \"pairs\"               # paper: Eq. (8), one antagonistic pair per DOF (\"PAM-1 / PAM-2\")", "structure = \"coupled\"             # chosen: the four real muscles acting on both DOFs (MODEL.md)"),
+        ],
+        schedule: Some(COUPLED),
+    },
+];
+
+const MODE2_05: &str = "[schedule]
+# Mode 2 (MODEL.md): one muscle of each pair charges while the other exhausts, swapping every
+# half period.
+kind = \"mode2\"
+first = [\"fe_ext\", \"ru_uln\"]
+second = [\"fe_flex\", \"ru_rad\"]
+frequency_hz = 0.5                        # paper: Sect. 7.3
+cycles = 2                                # chosen
+";
+const MODE2_5: &str = "[schedule]
+# Mode 2 (MODEL.md): one muscle of each pair charges while the other exhausts, swapping every
+# half period.
+kind = \"mode2\"
+first = [\"fe_ext\", \"ru_uln\"]
+second = [\"fe_flex\", \"ru_rad\"]
+frequency_hz = 5.0                        # paper: Sect. 7.3
+cycles = 10                               # chosen: 2 s
+";
+const MODE2_15: &str = "[schedule]
+# Mode 2 (MODEL.md): one muscle of each pair charges while the other exhausts, swapping every
+# half period.
+kind = \"mode2\"
+first = [\"fe_ext\", \"ru_uln\"]
+second = [\"fe_flex\", \"ru_rad\"]
+frequency_hz = 15.0                       # paper: Sect. 7.3
+cycles = 30                               # chosen: 2 s
+";
+const COUPLED: &str = "[schedule]
+# Mode 1 on the coupled wrist: both upper muscles exhaust, hold and re-charge; the lower ones
+# stay blocked. Equal ulnar/radial arms keep theta_ru at 0.
+kind = \"mode1\"
+active = [\"upper_ulnar\", \"upper_radial\"]
+actuation_time_s = 1.5                    # paper: t_a (Sect. 7.2)
+hold_time_s = 1.0                         # chosen
+";
+
+/// Names of every preset, the base first.
+pub fn names() -> Vec<&'static str> {
+    VARIANTS.iter().map(|v| v.name).collect()
+}
+
+/// One-line description of a preset.
+pub fn description(name: &str) -> Option<&'static str> {
+    VARIANTS.iter().find(|v| v.name == name).map(|v| v.description)
+}
+
+/// The complete text of preset `name`.
+pub fn text(name: &str) -> Option<String> {
+    let v = VARIANTS.iter().find(|v| v.name == name)?;
+    let mut text = BASE.to_string();
+    text = text.replacen(
+        "name = \"wrist-paper\"",
+        &format!("name = \"{}\"", v.name),
+        1,
+    );
+    text = text.replacen(
+        &format!("description = \"{}\"", VARIANTS[0].description),
+        &format!("description = \"{}\"", v.description),
+        1,
+    );
+    for (old, new) in v.edits {
+        text = text.replacen(old, new, 1);
+    }
+    if let Some(schedule) = v.schedule {
+        let cut = text.find(SCHEDULE_MARKER).map_or(text.len(), |i| i + SCHEDULE_MARKER.len());
+        text.truncate(cut);
+        text.push_str(schedule);
+    }
+    Some(text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_edit_applies_to_the_base_exactly_once() {
+        for v in VARIANTS {
+            for (old, _) in v.edits {
+                assert_eq!(BASE.matches(old).count(), 1, "{}: {old}", v.name);
+            }
+        }
+        assert_eq!(BASE.matches(SCHEDULE_MARKER).count(), 1);
+        assert!(BASE.contains(&format!("description = \"{}\"", VARIANTS[0].description)));
+    }
+
+    #[test]
+    fn every_preset_compiles_and_carries_its_name() {
+        for name in names() {
+            let text = text(name).unwrap();
+            let s = crate::parse(&text, name).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(s.name, name);
+            assert_eq!(s.description, description(name).unwrap());
+        }
+    }
+}

@@ -1,0 +1,485 @@
+//! The raw, deserialised scenario file. Every key's unit is in its name; unknown keys are
+//! rejected. Nothing here is validated: [`crate::compile`] checks ranges and builds the model.
+//! The reference of every key is `docs/scenario.md`.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// A whole scenario file.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSpec {
+    /// `[scenario]`: name and description.
+    pub scenario: MetaSpec,
+    /// `[environment]`: atmosphere, supply, gas.
+    #[serde(default)]
+    pub environment: EnvironmentSpec,
+    /// `[chamber]`: polytropic indices.
+    #[serde(default)]
+    pub chamber: ChamberSpec,
+    /// `[plant]`: structure and DOFs.
+    pub plant: PlantSpec,
+    /// `[joints.<dof>]`: mechanics of each DOF.
+    pub joints: BTreeMap<String, JointSpec>,
+    /// `[muscle]`: the muscle type of every muscle.
+    pub muscle: MuscleSpecToml,
+    /// `[valves]`: flow control valves.
+    pub valves: ValvesSpec,
+    /// `[initial]`: initial pressures and angles.
+    pub initial: InitialSpec,
+    /// `[schedule]`: the valve timeline.
+    pub schedule: ScheduleSpec,
+    /// `[simulation]`: end time and output grid.
+    #[serde(default)]
+    pub simulation: SimulationSpec,
+    /// `[solver]`: integrator.
+    #[serde(default)]
+    pub solver: SolverSpec,
+}
+
+/// `[scenario]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetaSpec {
+    /// Short name.
+    pub name: String,
+    /// One-line description.
+    #[serde(default)]
+    pub description: String,
+}
+
+/// `[environment]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvironmentSpec {
+    /// Atmospheric pressure, bar abs.
+    pub atmosphere_bar_abs: f64,
+    /// Regulated supply pressure, bar abs.
+    pub supply_bar_abs: f64,
+    /// Air temperature, K.
+    pub temperature_k: f64,
+    /// Specific gas constant, J/(kg·K).
+    pub gas_constant_j_per_kg_k: f64,
+    /// Ratio of specific heats.
+    pub gamma: f64,
+}
+
+impl Default for EnvironmentSpec {
+    fn default() -> Self {
+        EnvironmentSpec {
+            atmosphere_bar_abs: 1.0,
+            supply_bar_abs: 6.0,
+            temperature_k: 293.15,
+            gas_constant_j_per_kg_k: 287.0,
+            gamma: 1.4,
+        }
+    }
+}
+
+/// `[chamber]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ChamberSpec {
+    /// Polytropic index while charging (Eq. 5); default gamma.
+    pub charging_index: Option<f64>,
+    /// Polytropic index while discharging (Eq. 6).
+    pub discharging_index: f64,
+    /// Polytropic index while blocked.
+    pub blocked_index: f64,
+}
+
+impl Default for ChamberSpec {
+    fn default() -> Self {
+        ChamberSpec {
+            charging_index: None,
+            discharging_index: 1.0,
+            blocked_index: 1.0,
+        }
+    }
+}
+
+/// Plant structure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Structure {
+    /// One antagonistic pair per DOF (the paper's Eq. 8 model).
+    Pairs,
+    /// Four muscles acting on both DOFs.
+    Coupled,
+}
+
+/// `[plant]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSpec {
+    /// `pairs` or `coupled`.
+    pub structure: Structure,
+    /// DOFs simulated: a subset of `["fe", "ru"]` (pairs), both (coupled).
+    pub dofs: Vec<String>,
+    /// Pairs only: identical muscles in parallel per side.
+    #[serde(default = "one")]
+    pub muscles_per_side: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// `[joints.<dof>]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointSpec {
+    /// I, kg·m².
+    pub inertia_kg_m2: f64,
+    /// B_v, N·m·s/rad.
+    pub bearing_damping_n_m_s_per_rad: f64,
+    /// B_j, N·m·s/rad.
+    #[serde(default)]
+    pub wrist_damping_n_m_s_per_rad: f64,
+    /// k_j, N·m/rad.
+    #[serde(default)]
+    pub wrist_stiffness_n_m_per_rad: f64,
+    /// r, m.
+    pub radius_m: f64,
+}
+
+/// Force law names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ForceLawName {
+    /// Eq. (3).
+    Sarosi,
+    /// Geometric.
+    ChouHannaford,
+    /// Tondu-Lopez.
+    TonduLopez,
+}
+
+/// Pressure unit of force-law coefficients (gauge).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PressureUnit {
+    /// bar gauge.
+    Bar,
+    /// kPa gauge.
+    Kpa,
+    /// Pa gauge.
+    Pa,
+}
+
+impl PressureUnit {
+    /// Pascal per unit.
+    pub fn pascal(self) -> f64 {
+        match self {
+            PressureUnit::Bar => 1e5,
+            PressureUnit::Kpa => 1e3,
+            PressureUnit::Pa => 1.0,
+        }
+    }
+}
+
+/// Contraction unit of force-law coefficients.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ContractionUnit {
+    /// Percent.
+    Percent,
+    /// Fraction.
+    Fraction,
+}
+
+impl ContractionUnit {
+    /// Fraction per unit.
+    pub fn fraction(self) -> f64 {
+        match self {
+            ContractionUnit::Percent => 0.01,
+            ContractionUnit::Fraction => 1.0,
+        }
+    }
+}
+
+/// `[muscle.sarosi]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SarosiSpec {
+    /// Unit of P in the coefficients (gauge).
+    pub pressure_unit: PressureUnit,
+    /// Unit of eps in the coefficients.
+    pub contraction_unit: ContractionUnit,
+    /// a, N per pressure unit.
+    pub a: f64,
+    /// b, N.
+    pub b: f64,
+    /// c, per contraction unit.
+    pub c: f64,
+    /// d, N per (pressure unit · contraction unit).
+    pub d: f64,
+    /// e, N per pressure unit.
+    pub e: f64,
+    /// f, N.
+    pub f: f64,
+}
+
+/// `[muscle.tondu_lopez]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TonduLopezSpec {
+    /// r0, m.
+    pub rest_radius_m: f64,
+    /// alpha0, degrees.
+    pub rest_braid_angle_deg: f64,
+    /// k, dimensionless.
+    pub k: f64,
+}
+
+/// `[muscle]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MuscleSpecToml {
+    /// L0, m.
+    pub rest_length_m: f64,
+    /// B, m.
+    pub thread_length_m: f64,
+    /// n.
+    pub turns: f64,
+    /// V_dead, ml.
+    #[serde(default)]
+    pub dead_volume_ml: f64,
+    /// eps_mount, percent.
+    pub mount_contraction_percent: f64,
+    /// Force law.
+    pub force_law: ForceLawName,
+    /// Sarosi coefficients (required when `force_law = "sarosi"`).
+    pub sarosi: Option<SarosiSpec>,
+    /// Tondu-Lopez parameters (required when `force_law = "tondu-lopez"`).
+    pub tondu_lopez: Option<TonduLopezSpec>,
+}
+
+/// Flow law names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FlowLawName {
+    /// Eqs. (1)-(2) with C·A.
+    Orifice,
+    /// ISO 6358 with C and b.
+    Iso6358,
+}
+
+/// Conductances of one muscle's valve; also the per-muscle override table.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConductanceSpec {
+    /// Orifice law: C·A of the charging path, mm².
+    pub charge_effective_area_mm2: Option<f64>,
+    /// Orifice law: C·A of the discharging path, mm².
+    pub discharge_effective_area_mm2: Option<f64>,
+    /// ISO 6358: C of the charging path, l/(s·bar) (ANR).
+    pub charge_sonic_conductance_l_per_s_bar: Option<f64>,
+    /// ISO 6358: b of the charging path.
+    pub charge_critical_ratio: Option<f64>,
+    /// ISO 6358: C of the discharging path, l/(s·bar) (ANR).
+    pub discharge_sonic_conductance_l_per_s_bar: Option<f64>,
+    /// ISO 6358: b of the discharging path.
+    pub discharge_critical_ratio: Option<f64>,
+}
+
+/// Regularisation switch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RegularisationName {
+    /// Linear above `regularisation_ratio`.
+    Linear,
+    /// Exact law.
+    Off,
+}
+
+/// `[valves]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValvesSpec {
+    /// Flow law of every flow control valve.
+    pub law: FlowLawName,
+    /// Orifice law: C·A of the charging path, mm².
+    pub charge_effective_area_mm2: Option<f64>,
+    /// Orifice law: C·A of the discharging path, mm².
+    pub discharge_effective_area_mm2: Option<f64>,
+    /// ISO 6358: C of the charging path, l/(s·bar) (ANR).
+    pub charge_sonic_conductance_l_per_s_bar: Option<f64>,
+    /// ISO 6358: b of the charging path.
+    pub charge_critical_ratio: Option<f64>,
+    /// ISO 6358: C of the discharging path, l/(s·bar) (ANR).
+    pub discharge_sonic_conductance_l_per_s_bar: Option<f64>,
+    /// ISO 6358: b of the discharging path.
+    pub discharge_critical_ratio: Option<f64>,
+    /// Regularisation near equilibrium.
+    #[serde(default = "linear")]
+    pub regularisation: RegularisationName,
+    /// Ratio above which the law is linear.
+    #[serde(default = "ratio")]
+    pub regularisation_ratio: f64,
+    /// DCV switching delay, ms.
+    #[serde(default)]
+    pub switching_delay_ms: f64,
+    /// Per-muscle overrides.
+    #[serde(default)]
+    pub muscles: BTreeMap<String, ConductanceSpec>,
+}
+
+impl ValvesSpec {
+    /// The conductances given for every valve.
+    pub fn shared(&self) -> ConductanceSpec {
+        ConductanceSpec {
+            charge_effective_area_mm2: self.charge_effective_area_mm2,
+            discharge_effective_area_mm2: self.discharge_effective_area_mm2,
+            charge_sonic_conductance_l_per_s_bar: self.charge_sonic_conductance_l_per_s_bar,
+            charge_critical_ratio: self.charge_critical_ratio,
+            discharge_sonic_conductance_l_per_s_bar: self.discharge_sonic_conductance_l_per_s_bar,
+            discharge_critical_ratio: self.discharge_critical_ratio,
+        }
+    }
+}
+
+fn linear() -> RegularisationName {
+    RegularisationName::Linear
+}
+fn ratio() -> f64 {
+    0.999
+}
+
+/// `[initial]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    /// P_init of every muscle, bar abs.
+    pub pressure_bar_abs: f64,
+    /// Per-muscle overrides, bar abs.
+    #[serde(default)]
+    pub pressures_bar_abs: BTreeMap<String, f64>,
+    /// Initial angles per DOF, degrees (default 0).
+    #[serde(default)]
+    pub angles_deg: BTreeMap<String, f64>,
+}
+
+/// Valve state in files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ValveStateName {
+    /// Supply to muscle.
+    Charge,
+    /// Closed.
+    Block,
+    /// Muscle to atmosphere.
+    Exhaust,
+}
+
+/// One timeline entry.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimelineEntry {
+    /// Time the states take effect, s.
+    pub time_s: f64,
+    /// New state of the named valves; the others keep theirs.
+    pub valves: BTreeMap<String, ValveStateName>,
+}
+
+/// `[schedule]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ScheduleSpec {
+    /// Mode 1.
+    Mode1 {
+        /// Muscles that exhaust, hold and re-charge.
+        active: Vec<String>,
+        /// t_a, s.
+        actuation_time_s: f64,
+        /// t_hold, s.
+        hold_time_s: f64,
+    },
+    /// Mode 2.
+    Mode2 {
+        /// Muscles that charge in the first half period.
+        first: Vec<String>,
+        /// Muscles that exhaust in the first half period.
+        second: Vec<String>,
+        /// Hz.
+        frequency_hz: f64,
+        /// Number of periods.
+        cycles: u32,
+    },
+    /// Hand-written timeline.
+    Timeline {
+        /// Entries in time order.
+        entries: Vec<TimelineEntry>,
+    },
+    /// Every valve blocked.
+    Blocked,
+}
+
+/// `[simulation]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulationSpec {
+    /// End time, s; default: last switch + settle time.
+    pub end_time_s: Option<f64>,
+    /// Time simulated after the last switch when no end time is given, s.
+    pub settle_time_s: f64,
+    /// Output grid spacing, ms.
+    pub output_interval_ms: f64,
+}
+
+impl Default for SimulationSpec {
+    fn default() -> Self {
+        SimulationSpec {
+            end_time_s: None,
+            settle_time_s: 1.0,
+            output_interval_ms: 1.0,
+        }
+    }
+}
+
+/// Integration methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MethodName {
+    /// Adaptive DOPRI5.
+    Dopri5,
+    /// Fixed-step RK4.
+    Rk4,
+}
+
+/// `[solver]`
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverSpec {
+    /// Method.
+    pub method: MethodName,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance of angles, rad.
+    pub atol_angle_rad: f64,
+    /// Absolute tolerance of rates, rad/s.
+    pub atol_rate_rad_per_s: f64,
+    /// Absolute tolerance of pressures, Pa.
+    pub atol_pressure_pa: f64,
+    /// Largest adaptive step, ms.
+    pub max_step_ms: Option<f64>,
+    /// RK4 step, ms.
+    pub fixed_step_ms: f64,
+    /// Step budget per segment.
+    pub max_steps: usize,
+}
+
+impl Default for SolverSpec {
+    fn default() -> Self {
+        SolverSpec {
+            method: MethodName::Dopri5,
+            rtol: 1e-6,
+            atol_angle_rad: 1e-8,
+            atol_rate_rad_per_s: 1e-6,
+            atol_pressure_pa: 1e-3,
+            max_step_ms: None,
+            fixed_step_ms: 0.1,
+            max_steps: 1_000_000,
+        }
+    }
+}

@@ -1,0 +1,70 @@
+//! Writing result files safely: everything goes to a temporary file in the target's directory
+//! and is renamed into place only when complete, so a failure never leaves a partial file; an
+//! existing file is replaced only with `--force`.
+
+use crate::Failure;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Files to write together: either all land or none.
+#[derive(Default)]
+pub struct Outputs {
+    staged: Vec<(tempfile::NamedTempFile, PathBuf)>,
+}
+
+impl Outputs {
+    /// Checks that `path` may be written (refusing to replace an existing file unless `force`).
+    pub fn check_target(path: &Path, force: bool) -> Result<(), Failure> {
+        if path.is_dir() {
+            return Err(Failure::input(format!("{}: is a directory, expected a file path", path.display())));
+        }
+        if path.exists() && !force {
+            return Err(Failure::input(format!(
+                "{}: exists; pass --force to replace it",
+                path.display()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Stages `path` with the bytes written by `write`.
+    pub fn stage(
+        &mut self,
+        path: &Path,
+        write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+    ) -> Result<(), Failure> {
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        if !dir.is_dir() {
+            return Err(Failure::input(format!(
+                "{}: the directory {} does not exist",
+                path.display(),
+                dir.display()
+            )));
+        }
+        let mut tmp = tempfile::Builder::new()
+            .prefix(".pamexo-")
+            .suffix(".tmp")
+            .tempfile_in(&dir)
+            .map_err(|e| Failure::run(format!("{}: cannot create a temporary file: {e}", dir.display())))?;
+        {
+            let mut w = std::io::BufWriter::new(tmp.as_file_mut());
+            write(&mut w)
+                .and_then(|_| w.flush())
+                .map_err(|e| Failure::run(format!("{}: write failed: {e}", path.display())))?;
+        }
+        self.staged.push((tmp, path.to_path_buf()));
+        Ok(())
+    }
+
+    /// Renames every staged file into place.
+    pub fn commit(self) -> Result<(), Failure> {
+        for (tmp, path) in self.staged {
+            tmp.persist(&path)
+                .map_err(|e| Failure::run(format!("{}: cannot move the result into place: {e}", path.display())))?;
+        }
+        Ok(())
+    }
+}
