@@ -28,7 +28,9 @@ pub mod valve;
 pub use error::ModelError;
 pub use gas::Gas;
 pub use joint::Joint;
-pub use model::{Environment, Model, MuscleSpec, Observation, Polytropic, MAX_DOF, MAX_MUSCLES, MAX_STATE};
+pub use model::{
+    Environment, Model, MuscleSpec, Observation, Polytropic, MAX_DOF, MAX_MUSCLES, MAX_STATE,
+};
 pub use muscle::{ForceLaw, Geometry, SarosiCoefficients};
 pub use orifice::{FlowLaw, Regularisation};
 pub use valve::{FlowControlValve, ValveState};

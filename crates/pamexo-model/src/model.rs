@@ -232,14 +232,22 @@ impl Model {
                     "a muscle must act on at least one DOF",
                 ));
             }
-            for (path, law) in [("valve.charge", &m.valve.charge), ("valve.discharge", &m.valve.discharge)] {
+            for (path, law) in [
+                ("valve.charge", &m.valve.charge),
+                ("valve.discharge", &m.valve.discharge),
+            ] {
                 check_flow_law(&p(path), law)?;
             }
             compiled.push(CompiledMuscle {
                 mount_length: g.length(m.mount_contraction),
                 volume_floor: MIN_VOLUME_FRACTION * (g.volume(g.rest_length) - g.dead_volume)
                     + g.dead_volume,
-                charge: Restriction::new(&m.valve.charge, &gas, environment.temperature, regularisation),
+                charge: Restriction::new(
+                    &m.valve.charge,
+                    &gas,
+                    environment.temperature,
+                    regularisation,
+                ),
                 discharge: Restriction::new(
                     &m.valve.discharge,
                     &gas,

@@ -184,7 +184,8 @@ impl ForceLaw {
     /// The muscle's tensile force, N, clamped at zero: F = max(raw, 0).
     #[inline]
     pub fn force(&self, geometry: &Geometry, contraction: f64, gauge_pressure: f64) -> f64 {
-        self.raw_force(geometry, contraction, gauge_pressure).max(0.0)
+        self.raw_force(geometry, contraction, gauge_pressure)
+            .max(0.0)
     }
 
     /// Short lower-case name.

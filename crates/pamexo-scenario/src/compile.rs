@@ -11,7 +11,6 @@ use pamexo_model::{
 use pamexo_sim::schedule::Switch;
 use pamexo_sim::{Method, Schedule, Simulation, SolverOptions};
 
-
 /// 1 l/(s·bar) (ANR) in m³/(s·Pa).
 const L_PER_S_BAR: f64 = 1e-3 / 1e5;
 
@@ -54,7 +53,12 @@ struct Checker<'a> {
 }
 
 impl Checker<'_> {
-    fn err(&self, key: impl Into<String>, value: impl ToString, allowed: impl Into<String>) -> ScenarioError {
+    fn err(
+        &self,
+        key: impl Into<String>,
+        value: impl ToString,
+        allowed: impl Into<String>,
+    ) -> ScenarioError {
         ScenarioError::Field {
             origin: self.origin.to_string(),
             key: key.into(),
@@ -87,7 +91,15 @@ impl Checker<'_> {
             Err(self.err(
                 key,
                 v,
-                format!("must lie in {l}{}, {hi_s}{h}{}", lo.0, if unit.is_empty() { String::new() } else { format!(" {unit}") }),
+                format!(
+                    "must lie in {l}{}, {hi_s}{h}{}",
+                    lo.0,
+                    if unit.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" {unit}")
+                    }
+                ),
             ))
         }
     }
@@ -111,7 +123,11 @@ fn layout(structure: Structure, dofs: &[String]) -> Vec<(String, [f64; MAX_DOF])
         Structure::Pairs => {
             let mut out = Vec::new();
             for (k, d) in dofs.iter().enumerate() {
-                let (pos, neg) = if d == "fe" { ("fe_ext", "fe_flex") } else { ("ru_uln", "ru_rad") };
+                let (pos, neg) = if d == "fe" {
+                    ("fe_ext", "fe_flex")
+                } else {
+                    ("ru_uln", "ru_rad")
+                };
                 let mut a = [0.0; MAX_DOF];
                 a[k] = 1.0;
                 out.push((pos.to_string(), a));
@@ -131,7 +147,10 @@ fn layout(structure: Structure, dofs: &[String]) -> Vec<(String, [f64; MAX_DOF])
 
 /// Names of the muscles a plant section creates, in model order.
 pub fn muscle_names(plant: &PlantSpec) -> Vec<String> {
-    layout(plant.structure, &plant.dofs).into_iter().map(|(n, _)| n).collect()
+    layout(plant.structure, &plant.dofs)
+        .into_iter()
+        .map(|(n, _)| n)
+        .collect()
 }
 
 fn flow_laws(
@@ -210,7 +229,11 @@ fn muscle_indices(
         .enumerate()
         .map(|(j, n)| {
             all.iter().position(|m| m == n).ok_or_else(|| {
-                c.err(format!("{key}[{j}]"), format!("{n:?}"), format!("must name a muscle of the plant: {}", all.join(", ")))
+                c.err(
+                    format!("{key}[{j}]"),
+                    format!("{n:?}"),
+                    format!("must name a muscle of the plant: {}", all.join(", ")),
+                )
             })
         })
         .collect()
@@ -222,15 +245,37 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
 
     // [environment]
     let e = &spec.environment;
-    let atmosphere = c.positive("environment.atmosphere_bar_abs", e.atmosphere_bar_abs, "bar abs (a pressure below vacuum is impossible)")?;
-    let supply = c.range("environment.supply_bar_abs", e.supply_bar_abs, (atmosphere, true), (100.0, true), "bar abs (the supply must not be below the atmosphere)")?;
+    let atmosphere = c.positive(
+        "environment.atmosphere_bar_abs",
+        e.atmosphere_bar_abs,
+        "bar abs (a pressure below vacuum is impossible)",
+    )?;
+    let supply = c.range(
+        "environment.supply_bar_abs",
+        e.supply_bar_abs,
+        (atmosphere, true),
+        (100.0, true),
+        "bar abs (the supply must not be below the atmosphere)",
+    )?;
     let temperature = c.positive("environment.temperature_k", e.temperature_k, "K")?;
-    let r_gas = c.positive("environment.gas_constant_j_per_kg_k", e.gas_constant_j_per_kg_k, "J/(kg·K)")?;
+    let r_gas = c.positive(
+        "environment.gas_constant_j_per_kg_k",
+        e.gas_constant_j_per_kg_k,
+        "J/(kg·K)",
+    )?;
     let gamma = c.range("environment.gamma", e.gamma, (1.0, false), (2.0, true), "")?;
 
     // [chamber]
     let ch = &spec.chamber;
-    let idx = |key: &str, v: f64| c.range(key, v, (1.0, true), (gamma, true), "(between isothermal 1 and adiabatic gamma)");
+    let idx = |key: &str, v: f64| {
+        c.range(
+            key,
+            v,
+            (1.0, true),
+            (gamma, true),
+            "(between isothermal 1 and adiabatic gamma)",
+        )
+    };
     let polytropic = Polytropic {
         charging: idx("chamber.charging_index", ch.charging_index.unwrap_or(gamma))?,
         discharging: idx("chamber.discharging_index", ch.discharging_index)?,
@@ -240,44 +285,92 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
     // [plant]
     let plant = &spec.plant;
     if plant.dofs.is_empty() || plant.dofs.len() > MAX_DOF {
-        return Err(c.err("plant.dofs", format!("{:?}", plant.dofs), "must list 1 or 2 of \"fe\", \"ru\""));
+        return Err(c.err(
+            "plant.dofs",
+            format!("{:?}", plant.dofs),
+            "must list 1 or 2 of \"fe\", \"ru\"",
+        ));
     }
     for (j, d) in plant.dofs.iter().enumerate() {
         if d != "fe" && d != "ru" {
-            return Err(c.err(format!("plant.dofs[{j}]"), format!("{d:?}"), "must be \"fe\" (flexion/extension) or \"ru\" (radial/ulnar)"));
+            return Err(c.err(
+                format!("plant.dofs[{j}]"),
+                format!("{d:?}"),
+                "must be \"fe\" (flexion/extension) or \"ru\" (radial/ulnar)",
+            ));
         }
         if plant.dofs[..j].contains(d) {
-            return Err(c.err(format!("plant.dofs[{j}]"), format!("{d:?}"), "is listed twice"));
+            return Err(c.err(
+                format!("plant.dofs[{j}]"),
+                format!("{d:?}"),
+                "is listed twice",
+            ));
         }
     }
     if plant.structure == Structure::Coupled && plant.dofs != ["fe", "ru"] {
-        return Err(c.err("plant.dofs", format!("{:?}", plant.dofs), "must be [\"fe\", \"ru\"] for structure = \"coupled\""));
+        return Err(c.err(
+            "plant.dofs",
+            format!("{:?}", plant.dofs),
+            "must be [\"fe\", \"ru\"] for structure = \"coupled\"",
+        ));
     }
-    let count = c.range("plant.muscles_per_side", plant.muscles_per_side, (1.0, true), (16.0, true), "")?;
+    let count = c.range(
+        "plant.muscles_per_side",
+        plant.muscles_per_side,
+        (1.0, true),
+        (16.0, true),
+        "",
+    )?;
     if count.fract() != 0.0 {
         return Err(c.err("plant.muscles_per_side", count, "must be a whole number"));
     }
     if plant.structure == Structure::Coupled && count != 1.0 {
-        return Err(c.err("plant.muscles_per_side", count, "must be 1 for structure = \"coupled\" (each of its four muscles is one real muscle)"));
+        return Err(c.err(
+            "plant.muscles_per_side",
+            count,
+            "must be 1 for structure = \"coupled\" (each of its four muscles is one real muscle)",
+        ));
     }
 
     // [joints.<dof>]
     for name in spec.joints.keys() {
         if !plant.dofs.contains(name) {
-            return Err(c.err(format!("joints.{name}"), "(table)", format!("names no DOF of the plant ({})", plant.dofs.join(", "))));
+            return Err(c.err(
+                format!("joints.{name}"),
+                "(table)",
+                format!("names no DOF of the plant ({})", plant.dofs.join(", ")),
+            ));
         }
     }
     let mut joints = Vec::new();
     for d in &plant.dofs {
-        let j = spec.joints.get(d).ok_or_else(|| c.err(format!("joints.{d}"), "(missing)", "every DOF of the plant needs its joint table"))?;
+        let j = spec.joints.get(d).ok_or_else(|| {
+            c.err(
+                format!("joints.{d}"),
+                "(missing)",
+                "every DOF of the plant needs its joint table",
+            )
+        })?;
         let k = |f: &str| format!("joints.{d}.{f}");
         joints.push((
             d.clone(),
             Joint {
                 inertia: c.positive(&k("inertia_kg_m2"), j.inertia_kg_m2, "kg·m²")?,
-                damping: c.non_negative(&k("bearing_damping_n_m_s_per_rad"), j.bearing_damping_n_m_s_per_rad, "N·m·s/rad")?,
-                wrist_damping: c.non_negative(&k("wrist_damping_n_m_s_per_rad"), j.wrist_damping_n_m_s_per_rad, "N·m·s/rad")?,
-                wrist_stiffness: c.non_negative(&k("wrist_stiffness_n_m_per_rad"), j.wrist_stiffness_n_m_per_rad, "N·m/rad")?,
+                damping: c.non_negative(
+                    &k("bearing_damping_n_m_s_per_rad"),
+                    j.bearing_damping_n_m_s_per_rad,
+                    "N·m·s/rad",
+                )?,
+                wrist_damping: c.non_negative(
+                    &k("wrist_damping_n_m_s_per_rad"),
+                    j.wrist_damping_n_m_s_per_rad,
+                    "N·m·s/rad",
+                )?,
+                wrist_stiffness: c.non_negative(
+                    &k("wrist_stiffness_n_m_per_rad"),
+                    j.wrist_stiffness_n_m_per_rad,
+                    "N·m/rad",
+                )?,
                 radius: c.range(&k("radius_m"), j.radius_m, (0.0, false), (1.0, true), "m")?,
             },
         ));
@@ -285,7 +378,13 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
 
     // [muscle]
     let m = &spec.muscle;
-    let rest_length = c.range("muscle.rest_length_m", m.rest_length_m, (0.0, false), (5.0, true), "m")?;
+    let rest_length = c.range(
+        "muscle.rest_length_m",
+        m.rest_length_m,
+        (0.0, false),
+        (5.0, true),
+        "m",
+    )?;
     if !(m.thread_length_m.is_finite() && m.thread_length_m > rest_length) {
         return Err(c.err("muscle.thread_length_m", m.thread_length_m, format!("must exceed the rest length muscle.rest_length_m = {rest_length} m (B <= L leaves no volume)")));
     }
@@ -295,11 +394,30 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         turns: c.positive("muscle.turns", m.turns, "turns")?,
         dead_volume: c.non_negative("muscle.dead_volume_ml", m.dead_volume_ml, "ml")? * 1e-6,
     };
-    let mount = c.range("muscle.mount_contraction_percent", m.mount_contraction_percent, (0.0, true), (100.0 * geometry.max_geometric_contraction(), false), "% (up to the braid's 54.7-degree limit)")? / 100.0;
+    let mount = c.range(
+        "muscle.mount_contraction_percent",
+        m.mount_contraction_percent,
+        (0.0, true),
+        (100.0 * geometry.max_geometric_contraction(), false),
+        "% (up to the braid's 54.7-degree limit)",
+    )? / 100.0;
     let force_law = match m.force_law {
         ForceLawName::Sarosi => {
-            let s = m.sarosi.as_ref().ok_or_else(|| c.err("muscle.sarosi", "(missing)", "required for force_law = \"sarosi\""))?;
-            for (n, v) in [("a", s.a), ("b", s.b), ("c", s.c), ("d", s.d), ("e", s.e), ("f", s.f)] {
+            let s = m.sarosi.as_ref().ok_or_else(|| {
+                c.err(
+                    "muscle.sarosi",
+                    "(missing)",
+                    "required for force_law = \"sarosi\"",
+                )
+            })?;
+            for (n, v) in [
+                ("a", s.a),
+                ("b", s.b),
+                ("c", s.c),
+                ("d", s.d),
+                ("e", s.e),
+                ("f", s.f),
+            ] {
                 if !v.is_finite() {
                     return Err(c.err(format!("muscle.sarosi.{n}"), v, "must be finite"));
                 }
@@ -312,10 +430,28 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         }
         ForceLawName::ChouHannaford => ForceLaw::ChouHannaford,
         ForceLawName::TonduLopez => {
-            let t = m.tondu_lopez.as_ref().ok_or_else(|| c.err("muscle.tondu_lopez", "(missing)", "required for force_law = \"tondu-lopez\""))?;
+            let t = m.tondu_lopez.as_ref().ok_or_else(|| {
+                c.err(
+                    "muscle.tondu_lopez",
+                    "(missing)",
+                    "required for force_law = \"tondu-lopez\"",
+                )
+            })?;
             ForceLaw::TonduLopez(TonduLopezParameters {
-                rest_radius: c.positive("muscle.tondu_lopez.rest_radius_m", t.rest_radius_m, "m")?,
-                rest_braid_angle: c.range("muscle.tondu_lopez.rest_braid_angle_deg", t.rest_braid_angle_deg, (0.0, false), (90.0, false), "deg")?.to_radians(),
+                rest_radius: c.positive(
+                    "muscle.tondu_lopez.rest_radius_m",
+                    t.rest_radius_m,
+                    "m",
+                )?,
+                rest_braid_angle: c
+                    .range(
+                        "muscle.tondu_lopez.rest_braid_angle_deg",
+                        t.rest_braid_angle_deg,
+                        (0.0, false),
+                        (90.0, false),
+                        "deg",
+                    )?
+                    .to_radians(),
                 k: c.positive("muscle.tondu_lopez.k", t.k, "")?,
             })
         }
@@ -326,20 +462,43 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
     let names = muscle_names(plant);
     for name in v.muscles.keys() {
         if !names.contains(name) {
-            return Err(c.err(format!("valves.muscles.{name}"), "(table)", format!("names no muscle of the plant: {}", names.join(", "))));
+            return Err(c.err(
+                format!("valves.muscles.{name}"),
+                "(table)",
+                format!("names no muscle of the plant: {}", names.join(", ")),
+            ));
         }
     }
     let regularisation = match v.regularisation {
         RegularisationName::Off => Regularisation::Off,
         RegularisationName::Linear => Regularisation::Linear {
-            ratio: c.range("valves.regularisation_ratio", v.regularisation_ratio, (0.5, false), (1.0, false), "")?,
+            ratio: c.range(
+                "valves.regularisation_ratio",
+                v.regularisation_ratio,
+                (0.5, false),
+                (1.0, false),
+                "",
+            )?,
         },
     };
-    let delay = c.range("valves.switching_delay_ms", v.switching_delay_ms, (0.0, true), (1000.0, true), "ms")? * 1e-3;
+    let delay = c.range(
+        "valves.switching_delay_ms",
+        v.switching_delay_ms,
+        (0.0, true),
+        (1000.0, true),
+        "ms",
+    )? * 1e-3;
     let shared = v.shared();
     let mut muscles = Vec::new();
     for (name, dirs) in layout(plant.structure, &plant.dofs) {
-        let valve = flow_laws(&c, v.law, &shared, v.muscles.get(&name), "valves", &format!("valves.muscles.{name}"))?;
+        let valve = flow_laws(
+            &c,
+            v.law,
+            &shared,
+            v.muscles.get(&name),
+            "valves",
+            &format!("valves.muscles.{name}"),
+        )?;
         let mut arms = [0.0; MAX_DOF];
         for (k, (_, j)) in joints.iter().enumerate() {
             arms[k] = dirs[k] * j.radius;
@@ -356,8 +515,15 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
     }
 
     let model = Model::new(
-        Gas { gas_constant: r_gas, gamma },
-        Environment { atmosphere: atmosphere * BAR, supply: supply * BAR, temperature },
+        Gas {
+            gas_constant: r_gas,
+            gamma,
+        },
+        Environment {
+            atmosphere: atmosphere * BAR,
+            supply: supply * BAR,
+            temperature,
+        },
         polytropic,
         regularisation,
         joints,
@@ -367,40 +533,97 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
 
     // [initial]
     let init = &spec.initial;
-    let p0 = c.range("initial.pressure_bar_abs", init.pressure_bar_abs, (0.0, false), (100.0, true), "bar abs (a pressure below vacuum is impossible)")?;
+    let p0 = c.range(
+        "initial.pressure_bar_abs",
+        init.pressure_bar_abs,
+        (0.0, false),
+        (100.0, true),
+        "bar abs (a pressure below vacuum is impossible)",
+    )?;
     let mut pressures = vec![p0 * BAR; names.len()];
     for (name, p) in &init.pressures_bar_abs {
         let key = format!("initial.pressures_bar_abs.{name}");
-        let i = names.iter().position(|n| n == name).ok_or_else(|| c.err(&key, p, format!("names no muscle of the plant: {}", names.join(", "))))?;
-        pressures[i] = c.range(&key, *p, (0.0, false), (100.0, true), "bar abs (a pressure below vacuum is impossible)")? * BAR;
+        let i = names.iter().position(|n| n == name).ok_or_else(|| {
+            c.err(
+                &key,
+                p,
+                format!("names no muscle of the plant: {}", names.join(", ")),
+            )
+        })?;
+        pressures[i] = c.range(
+            &key,
+            *p,
+            (0.0, false),
+            (100.0, true),
+            "bar abs (a pressure below vacuum is impossible)",
+        )? * BAR;
     }
     let mut angles = vec![0.0; plant.dofs.len()];
     for (name, a) in &init.angles_deg {
         let key = format!("initial.angles_deg.{name}");
-        let k = plant.dofs.iter().position(|d| d == name).ok_or_else(|| c.err(&key, a, format!("names no DOF of the plant: {}", plant.dofs.join(", "))))?;
-        angles[k] = c.range(&key, *a, (-90.0, false), (90.0, false), "deg")?.to_radians();
+        let k = plant.dofs.iter().position(|d| d == name).ok_or_else(|| {
+            c.err(
+                &key,
+                a,
+                format!("names no DOF of the plant: {}", plant.dofs.join(", ")),
+            )
+        })?;
+        angles[k] = c
+            .range(&key, *a, (-90.0, false), (90.0, false), "deg")?
+            .to_radians();
     }
     let initial_state = model.state(&angles, &pressures);
 
     // [schedule]
     let schedule_err = |key: &str, e: pamexo_sim::ScheduleError| c.err(key, "-", e.to_string());
     let mut schedule = match &spec.schedule {
-        ScheduleSpec::Mode1 { active, actuation_time_s, hold_time_s } => {
+        ScheduleSpec::Mode1 {
+            active,
+            actuation_time_s,
+            hold_time_s,
+        } => {
             let idx = muscle_indices(&c, "schedule.active", active, &names)?;
             if idx.is_empty() {
                 return Err(c.err("schedule.active", "[]", "must name at least one muscle"));
             }
-            let ta = c.range("schedule.actuation_time_s", *actuation_time_s, (0.0, false), (3600.0, true), "s")?;
-            let th = c.range("schedule.hold_time_s", *hold_time_s, (0.0, true), (3600.0, true), "s")?;
+            let ta = c.range(
+                "schedule.actuation_time_s",
+                *actuation_time_s,
+                (0.0, false),
+                (3600.0, true),
+                "s",
+            )?;
+            let th = c.range(
+                "schedule.hold_time_s",
+                *hold_time_s,
+                (0.0, true),
+                (3600.0, true),
+                "s",
+            )?;
             Schedule::mode1(&idx, ta, th).map_err(|e| schedule_err("schedule", e))?
         }
-        ScheduleSpec::Mode2 { first, second, frequency_hz, cycles } => {
+        ScheduleSpec::Mode2 {
+            first,
+            second,
+            frequency_hz,
+            cycles,
+        } => {
             let a = muscle_indices(&c, "schedule.first", first, &names)?;
             let b = muscle_indices(&c, "schedule.second", second, &names)?;
             if let Some(x) = a.iter().find(|i| b.contains(i)) {
-                return Err(c.err("schedule.second", format!("{:?}", names[*x]), "a muscle cannot be in both groups"));
+                return Err(c.err(
+                    "schedule.second",
+                    format!("{:?}", names[*x]),
+                    "a muscle cannot be in both groups",
+                ));
             }
-            let f = c.range("schedule.frequency_hz", *frequency_hz, (0.0, false), (1000.0, true), "Hz")?;
+            let f = c.range(
+                "schedule.frequency_hz",
+                *frequency_hz,
+                (0.0, false),
+                (1000.0, true),
+                "Hz",
+            )?;
             if *cycles == 0 || *cycles > 100_000 {
                 return Err(c.err("schedule.cycles", cycles, "must lie in [1, 100000]"));
             }
@@ -414,12 +637,20 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
                 let key = format!("schedule.entries[{j}].time_s");
                 let t = c.range(&key, entry.time_s, (0.0, true), (f64::INFINITY, false), "s")?;
                 if t < previous {
-                    return Err(c.err(key, t, format!("must not go backwards: the previous entry is at {previous} s")));
+                    return Err(c.err(
+                        key,
+                        t,
+                        format!("must not go backwards: the previous entry is at {previous} s"),
+                    ));
                 }
                 previous = t;
                 for (name, s) in &entry.valves {
                     let i = names.iter().position(|n| n == name).ok_or_else(|| {
-                        c.err(format!("schedule.entries[{j}].valves.{name}"), format!("{s:?}").to_lowercase(), format!("names no muscle of the plant: {}", names.join(", ")))
+                        c.err(
+                            format!("schedule.entries[{j}].valves.{name}"),
+                            format!("{s:?}").to_lowercase(),
+                            format!("names no muscle of the plant: {}", names.join(", ")),
+                        )
                     })?;
                     states[i] = match s {
                         ValveStateName::Charge => ValveState::Charge,
@@ -437,9 +668,13 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         let shifted = schedule
             .switches()
             .iter()
-            .map(|s| Switch { time: s.time + delay, states: s.states })
+            .map(|s| Switch {
+                time: s.time + delay,
+                states: s.states,
+            })
             .collect();
-        schedule = Schedule::new(shifted).map_err(|e| schedule_err("valves.switching_delay_ms", e))?;
+        schedule =
+            Schedule::new(shifted).map_err(|e| schedule_err("valves.switching_delay_ms", e))?;
     }
 
     // [simulation]
@@ -455,9 +690,19 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             t
         }
     };
-    let output_interval = c.range("simulation.output_interval_ms", sim.output_interval_ms, (0.0, false), (end_time * 1e3, true), "ms (at most the run's length)")? * 1e-3;
+    let output_interval = c.range(
+        "simulation.output_interval_ms",
+        sim.output_interval_ms,
+        (0.0, false),
+        (end_time * 1e3, true),
+        "ms (at most the run's length)",
+    )? * 1e-3;
     if end_time / output_interval > 2e7 {
-        return Err(c.err("simulation.output_interval_ms", sim.output_interval_ms, "gives more than 2e7 output rows; choose a larger interval"));
+        return Err(c.err(
+            "simulation.output_interval_ms",
+            sim.output_interval_ms,
+            "gives more than 2e7 output rows; choose a larger interval",
+        ));
     }
 
     // [solver]
@@ -465,7 +710,13 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
     let method = match s.method {
         MethodName::Dopri5 => Method::Dopri5,
         MethodName::Rk4 => Method::Rk4 {
-            step: c.range("solver.fixed_step_ms", s.fixed_step_ms, (0.0, false), (1000.0, true), "ms")? * 1e-3,
+            step: c.range(
+                "solver.fixed_step_ms",
+                s.fixed_step_ms,
+                (0.0, false),
+                (1000.0, true),
+                "ms",
+            )? * 1e-3,
         },
     };
     let solver = SolverOptions {
@@ -499,4 +750,3 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         spec,
     })
 }
-

@@ -15,8 +15,17 @@ struct Variant {
     schedule: Option<&'static str>,
 }
 
-const fn mode1(name: &'static str, description: &'static str, edits: &'static [(&'static str, &'static str)]) -> Variant {
-    Variant { name, description, edits, schedule: None }
+const fn mode1(
+    name: &'static str,
+    description: &'static str,
+    edits: &'static [(&'static str, &'static str)],
+) -> Variant {
+    Variant {
+        name,
+        description,
+        edits,
+        schedule: None,
+    }
 }
 
 const TA: &str = "actuation_time_s = 1.5                    # paper: t_a (Sect. 7.2)";
@@ -90,7 +99,10 @@ pub fn names() -> Vec<&'static str> {
 
 /// One-line description of a preset.
 pub fn description(name: &str) -> Option<&'static str> {
-    VARIANTS.iter().find(|v| v.name == name).map(|v| v.description)
+    VARIANTS
+        .iter()
+        .find(|v| v.name == name)
+        .map(|v| v.description)
 }
 
 /// The complete text of preset `name`.
@@ -111,7 +123,9 @@ pub fn text(name: &str) -> Option<String> {
         text = text.replacen(old, new, 1);
     }
     if let Some(schedule) = v.schedule {
-        let cut = text.find(SCHEDULE_MARKER).map_or(text.len(), |i| i + SCHEDULE_MARKER.len());
+        let cut = text
+            .find(SCHEDULE_MARKER)
+            .map_or(text.len(), |i| i + SCHEDULE_MARKER.len());
         text.truncate(cut);
         text.push_str(schedule);
     }

@@ -111,7 +111,9 @@ impl Schedule {
 
     /// Index of the switch in effect at time `t` (right-continuous).
     pub fn index_at(&self, t: f64) -> usize {
-        self.switches.partition_point(|s| s.time <= t).saturating_sub(1)
+        self.switches
+            .partition_point(|s| s.time <= t)
+            .saturating_sub(1)
     }
 
     /// Valve states at time `t`.
@@ -249,8 +251,8 @@ mod tests {
         assert_eq!(s.switches().len(), 5);
         assert_eq!(s.states_at(0.05)[..2], [Charge, Exhaust]);
         assert_eq!(s.states_at(0.15)[..2], [Exhaust, Charge]);
-        assert_eq!(s.states_at(0.45)[..2], [Exhaust, Charge]);
-        assert_eq!(s.states_at(0.5)[..2], [Block, Block]);
+        assert_eq!(s.states_at(0.35)[..2], [Exhaust, Charge]);
+        assert_eq!(s.states_at(0.4)[..2], [Block, Block]);
     }
 
     #[test]

@@ -15,7 +15,11 @@ pub const EXIT_BAD_INPUT: u8 = 2;
 pub const EXIT_FAILURE: u8 = 1;
 
 #[derive(Debug, Parser)]
-#[command(name = "pamexo", version, about = "Simulate, identify and control PAM-driven joints (the wrist exoskeleton of the paper and beyond)")]
+#[command(
+    name = "pamexo",
+    version,
+    about = "Simulate, identify and control PAM-driven joints (the wrist exoskeleton of the paper and beyond)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -16,7 +16,10 @@ impl Outputs {
     /// Checks that `path` may be written (refusing to replace an existing file unless `force`).
     pub fn check_target(path: &Path, force: bool) -> Result<(), Failure> {
         if path.is_dir() {
-            return Err(Failure::input(format!("{}: is a directory, expected a file path", path.display())));
+            return Err(Failure::input(format!(
+                "{}: is a directory, expected a file path",
+                path.display()
+            )));
         }
         if path.exists() && !force {
             return Err(Failure::input(format!(
@@ -48,7 +51,12 @@ impl Outputs {
             .prefix(".pamexo-")
             .suffix(".tmp")
             .tempfile_in(&dir)
-            .map_err(|e| Failure::run(format!("{}: cannot create a temporary file: {e}", dir.display())))?;
+            .map_err(|e| {
+                Failure::run(format!(
+                    "{}: cannot create a temporary file: {e}",
+                    dir.display()
+                ))
+            })?;
         {
             let mut w = std::io::BufWriter::new(tmp.as_file_mut());
             write(&mut w)
@@ -62,8 +70,12 @@ impl Outputs {
     /// Renames every staged file into place.
     pub fn commit(self) -> Result<(), Failure> {
         for (tmp, path) in self.staged {
-            tmp.persist(&path)
-                .map_err(|e| Failure::run(format!("{}: cannot move the result into place: {e}", path.display())))?;
+            tmp.persist(&path).map_err(|e| {
+                Failure::run(format!(
+                    "{}: cannot move the result into place: {e}",
+                    path.display()
+                ))
+            })?;
         }
         Ok(())
     }

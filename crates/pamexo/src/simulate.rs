@@ -37,7 +37,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let (scenario, _) = pamexo_scenario::load(&args.scenario).map_err(Failure::input)?;
     let sim = &scenario.simulation;
     let started = Instant::now();
-    let trace = simulate(sim, &scenario.solver).map_err(|e| Failure::run(format!("{}: {e}", args.scenario)))?;
+    let trace = simulate(sim, &scenario.solver)
+        .map_err(|e| Failure::run(format!("{}: {e}", args.scenario)))?;
     let elapsed = started.elapsed();
     let columns = trace.columns(&sim.model, &sim.schedule);
     for col in &columns {
@@ -136,7 +137,9 @@ fn summary_json(
         .collect();
     let solver = &scenario.solver;
     let method = match solver.method {
-        Method::Dopri5 => json!({"name": "dopri5", "rtol": solver.rtol, "atol_angle_rad": solver.atol_angle, "atol_rate_rad_per_s": solver.atol_rate, "atol_pressure_pa": solver.atol_pressure}),
+        Method::Dopri5 => {
+            json!({"name": "dopri5", "rtol": solver.rtol, "atol_angle_rad": solver.atol_angle, "atol_rate_rad_per_s": solver.atol_rate, "atol_pressure_pa": solver.atol_pressure})
+        }
         Method::Rk4 { step } => json!({"name": "rk4", "fixed_step_s": step}),
     };
     json!({
