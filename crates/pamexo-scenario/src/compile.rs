@@ -41,10 +41,95 @@ pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
             } else {
                 key
             },
-            message: e.into_inner().to_string().trim().replace('\n', " "),
+            message: e.into_inner().to_string().trim().to_string(),
         }
     })?;
-    compile(spec, origin)
+    compile(spec, origin).map_err(|e| match e {
+        ScenarioError::Field {
+            origin,
+            key,
+            value,
+            allowed,
+        } => {
+            let origin = match locate(text, &key) {
+                Some(line) => format!("{origin}:{line}"),
+                None => origin,
+            };
+            ScenarioError::Field {
+                origin,
+                key,
+                value,
+                allowed,
+            }
+        }
+        other => other,
+    })
+}
+
+/// The 1-based line of a dotted key path such as `joints.fe.inertia_kg_m2` or
+/// `schedule.entries[2].time_s` in a TOML text, or of its closest parent that can be found.
+pub fn locate(text: &str, key: &str) -> Option<usize> {
+    let mut parts: Vec<&str> = key.split('.').collect();
+    while !parts.is_empty() {
+        if let Some(line) = locate_exact(text, &parts) {
+            return Some(line);
+        }
+        parts.pop();
+    }
+    None
+}
+
+fn locate_exact(text: &str, parts: &[&str]) -> Option<usize> {
+    // split a trailing array index off the table part: entries[2]
+    let (table_parts, leaf) = parts.split_at(parts.len() - 1);
+    let leaf = leaf[0];
+    let mut table = String::new();
+    let mut nth = 0usize;
+    for (i, p) in table_parts.iter().enumerate() {
+        if i > 0 {
+            table.push('.');
+        }
+        match p.split_once('[') {
+            Some((name, idx)) => {
+                table.push_str(name);
+                nth = idx.trim_end_matches(']').parse().ok()?;
+            }
+            None => table.push_str(p),
+        }
+    }
+    let leaf_name = leaf.split('[').next()?;
+    let mut in_table = table.is_empty();
+    let mut seen = 0usize;
+    for (n, raw) in text.lines().enumerate() {
+        let line = raw.trim();
+        if line.starts_with('[') {
+            let name = line.trim_start_matches('[').split(']').next()?.trim();
+            if line.starts_with("[[") && name == table {
+                in_table = seen == nth;
+                seen += 1;
+            } else {
+                in_table = name == table;
+            }
+            // the leaf itself may be a table header
+            let full = if table.is_empty() {
+                leaf_name.to_string()
+            } else {
+                format!("{table}.{leaf_name}")
+            };
+            if name == full {
+                return Some(n + 1);
+            }
+            continue;
+        }
+        if in_table {
+            if let Some((k, _)) = line.split_once('=') {
+                if k.trim() == leaf_name {
+                    return Some(n + 1);
+                }
+            }
+        }
+    }
+    None
 }
 
 /// Builds field errors for one origin.
@@ -749,4 +834,20 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         solver,
         spec,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::locate;
+
+    #[test]
+    fn keys_are_located_by_line() {
+        let text = "[a]\nx = 1\n[joints.fe]\ninertia = 2\n[joints.ru]\ninertia = 3\n[[s.entries]]\nt = 0\n[[s.entries]]\nt = 1\n";
+        assert_eq!(locate(text, "joints.ru.inertia"), Some(6));
+        assert_eq!(locate(text, "joints.fe.inertia"), Some(4));
+        assert_eq!(locate(text, "s.entries[1].t"), Some(10));
+        assert_eq!(locate(text, "a.x"), Some(2));
+        assert_eq!(locate(text, "a.missing"), Some(1));
+        assert_eq!(locate(text, "nowhere.at.all"), None);
+    }
 }

@@ -15,7 +15,7 @@ pub enum ScenarioError {
         message: String,
     },
     /// The file is not valid TOML or has a key of the wrong type, a missing key or an unknown key.
-    #[error("{origin}: {key}: {message}")]
+    #[error("{origin}: {key}:\n{message}")]
     Parse {
         /// File or preset name.
         origin: String,

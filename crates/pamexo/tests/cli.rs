@@ -1,0 +1,226 @@
+//! End-to-end tests of the `pamexo` program.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn pamexo(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pamexo"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("pamexo runs")
+}
+
+fn preset(name: &str, dir: &Path) -> String {
+    let out = pamexo(&["preset", "show", name], dir);
+    assert!(out.status.success());
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Writes `text` with `old` replaced by `new` (which must occur) to `file` in `dir`.
+fn edited(dir: &Path, file: &str, old: &str, new: &str) -> PathBuf {
+    let text = preset("wrist-paper", dir);
+    assert!(text.contains(old), "preset lacks {old:?}");
+    let path = dir.join(file);
+    std::fs::write(&path, text.replacen(old, new, 1)).unwrap();
+    path
+}
+
+#[test]
+fn simulate_a_preset_writes_a_trace_with_units_and_a_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = pamexo(
+        &[
+            "simulate",
+            "wrist-paper",
+            "--out",
+            "t.csv",
+            "--summary",
+            "s.json",
+        ],
+        dir.path(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let csv = std::fs::read_to_string(dir.path().join("t.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for col in [
+        "time_s",
+        "theta_fe_deg",
+        "omega_fe_deg_per_s",
+        "torque_fe_n_m",
+        "force_difference_fe_n",
+        "theta_ru_deg",
+        "p_fe_ext_bar_abs",
+        "force_fe_flex_n",
+        "contraction_ru_uln_percent",
+        "volume_ru_rad_ml",
+        "mdot_fe_ext_g_per_s",
+        "valve_fe_ext_state",
+    ] {
+        assert!(header.contains(&col), "missing column {col}");
+    }
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 5001, "0..5 s every 1 ms");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("s.json")).unwrap()).unwrap();
+    assert_eq!(summary["scenario"], "wrist-paper");
+    assert_eq!(summary["rows"], 5001);
+    assert!(summary["integrator"]["accepted_steps"].as_u64().unwrap() > 10);
+    let cols = summary["columns"].as_array().unwrap();
+    assert_eq!(cols.len(), header.len() - 1);
+    let theta = cols.iter().find(|c| c["name"] == "theta_fe_deg").unwrap();
+    assert!(
+        theta["min"].as_f64().unwrap() < -1.0,
+        "the wrist moves towards flexion"
+    );
+    let p = cols
+        .iter()
+        .find(|c| c["name"] == "p_fe_ext_bar_abs")
+        .unwrap();
+    assert!(
+        (p["min"].as_f64().unwrap() - 1.0).abs() < 0.01,
+        "the active muscle vents to 1 bar"
+    );
+}
+
+#[test]
+fn every_preset_shown_runs_as_saved_and_gives_the_same_trace() {
+    let dir = tempfile::tempdir().unwrap();
+    let list = pamexo(&["presets"], dir.path());
+    assert!(list.status.success());
+    let names: Vec<String> = String::from_utf8(list.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| l.split_whitespace().next().unwrap().to_string())
+        .collect();
+    assert!(names.len() >= 8 && names[0] == "wrist-paper");
+    for name in &names {
+        let file = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&file, preset(name, dir.path())).unwrap();
+        let a = pamexo(
+            &["simulate", name, "--out", &format!("{name}-a.csv")],
+            dir.path(),
+        );
+        let b = pamexo(
+            &[
+                "simulate",
+                file.to_str().unwrap(),
+                "--out",
+                &format!("{name}-b.csv"),
+            ],
+            dir.path(),
+        );
+        assert!(
+            a.status.success() && b.status.success(),
+            "{name}: {} {}",
+            stderr(&a),
+            stderr(&b)
+        );
+        let ta = std::fs::read(dir.path().join(format!("{name}-a.csv"))).unwrap();
+        let tb = std::fs::read(dir.path().join(format!("{name}-b.csv"))).unwrap();
+        assert!(ta == tb, "{name}: preset and saved file differ");
+    }
+}
+
+#[test]
+fn an_existing_output_is_kept_unless_forced() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("t.csv"), "precious").unwrap();
+    let out = pamexo(
+        &["simulate", "wrist-paper-ta0.3", "--out", "t.csv"],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("t.csv: exists; pass --force"));
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("t.csv")).unwrap(),
+        "precious"
+    );
+    let out = pamexo(
+        &["simulate", "wrist-paper-ta0.3", "--out", "t.csv", "--force"],
+        dir.path(),
+    );
+    assert!(out.status.success());
+    assert!(std::fs::read_to_string(dir.path().join("t.csv"))
+        .unwrap()
+        .starts_with("time_s,"));
+}
+
+/// Each bad input: (file, old line, new line, text the error must contain).
+const BAD: &[(&str, &str, &str, &[&str])] = &[
+    ("neg-inertia.toml", "inertia_kg_m2 = 3.0e-3                    # chosen (estimate above); calibrate", "inertia_kg_m2 = -0.1", &["joints.fe.inertia_kg_m2", "-0.1", "must lie in (0, inf)"]),
+    ("vacuum.toml", "pressure_bar_abs = 6.0                    # paper: P_init", "pressure_bar_abs = -0.5 # ", &["initial.pressure_bar_abs", "-0.5", "below vacuum"]),
+    ("supply.toml", "supply_bar_abs = 6.0 ", "supply_bar_abs = 0.5 ", &["environment.supply_bar_abs", "0.5", "must not be below the atmosphere"]),
+    ("zero-conductance.toml", "discharge_effective_area_mm2 = 0.4 ", "discharge_effective_area_mm2 = 0.0 ", &["valves.discharge_effective_area_mm2", "= 0", "zero conductance"]),
+    ("short-thread.toml", "thread_length_m = 0.266044 ", "thread_length_m = 0.25 ", &["muscle.thread_length_m", "0.25", "must exceed the rest length"]),
+    ("unknown-key.toml", "turns = 2.896281 ", "turnz = 2.896281 ", &["unknown field `turnz`", "line"]),
+    ("wrong-type.toml", "turns = 2.896281 ", "turns = \"many\" ", &["muscle.turns", "invalid type"]),
+    ("unknown-muscle.toml", "active = [\"fe_ext\", \"ru_uln\"]", "active = [\"fe_ext\", \"biceps\"]", &["schedule.active[1]", "biceps", "fe_ext, fe_flex, ru_uln, ru_rad"]),
+    (
+        "backwards.toml",
+        "kind = \"mode1\"\nactive = [\"fe_ext\", \"ru_uln\"]\nactuation_time_s = 1.5                    # paper: t_a (Sect. 7.2)\nhold_time_s = 1.0                         # chosen: the paper does not print it",
+        "kind = \"timeline\"\n[[schedule.entries]]\ntime_s = 0.0\nvalves = { fe_ext = \"exhaust\" }\n[[schedule.entries]]\ntime_s = 2.0\nvalves = { fe_ext = \"block\" }\n[[schedule.entries]]\ntime_s = 1.0\nvalves = { fe_ext = \"charge\" }",
+        &["schedule.entries[2].time_s", "= 1", "must not go backwards"],
+    ),
+];
+
+#[test]
+fn bad_scenarios_fail_with_the_file_key_value_and_range_and_write_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    for (file, old, new, expect) in BAD {
+        let path = edited(dir.path(), file, old, new);
+        let out = pamexo(
+            &[
+                "simulate",
+                path.to_str().unwrap(),
+                "--out",
+                "bad.csv",
+                "--summary",
+                "bad.json",
+            ],
+            dir.path(),
+        );
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{file}: {err}");
+        assert!(
+            err.contains(file),
+            "{file}: the error names the file: {err}"
+        );
+        for e in *expect {
+            assert!(err.contains(e), "{file}: expected {e:?} in: {err}");
+        }
+        assert!(
+            !dir.path().join("bad.csv").exists() && !dir.path().join("bad.json").exists(),
+            "{file}: no output"
+        );
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".pamexo-"))
+        .collect();
+    assert!(leftovers.is_empty(), "no temporary files left");
+}
+
+#[test]
+fn a_missing_file_or_preset_and_bad_usage_exit_with_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = pamexo(&["simulate", "no-such-thing", "--out", "x.csv"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("no such file, and no such preset"));
+    let out = pamexo(&["preset", "show", "nope"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    let out = pamexo(&["simulate"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    let out = pamexo(
+        &["simulate", "wrist-paper", "--out", "missing-dir/x.csv"],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("does not exist"));
+}
