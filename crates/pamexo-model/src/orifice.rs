@@ -63,7 +63,6 @@ enum Shape {
         b_star: f64,
         k_s: f64,
         k_u: f64,
-        inv_gamma: f64,
         gm1_over_gamma: f64,
     },
     Iso {
@@ -91,7 +90,6 @@ impl Restriction {
                     b_star: gas.critical_ratio(),
                     k_s: gas.sonic_constant(),
                     k_u: gas.subsonic_constant(),
-                    inv_gamma: 1.0 / gas.gamma,
                     gm1_over_gamma: (gas.gamma - 1.0) / gas.gamma,
                 },
             ),
@@ -124,15 +122,14 @@ impl Restriction {
                 b_star,
                 k_s,
                 k_u,
-                inv_gamma,
                 gm1_over_gamma,
             } => {
                 if r <= b_star {
                     k_s
                 } else {
-                    let ln_r = r.ln();
-                    let tail = (1.0 - (gm1_over_gamma * ln_r).exp()).max(0.0);
-                    k_u * (inv_gamma * ln_r).exp() * tail.sqrt()
+                    // u = r^((gamma-1)/gamma); r^(1/gamma) = r / u since 1/gamma = 1 - (gamma-1)/gamma
+                    let u = (gm1_over_gamma * r.ln()).exp();
+                    k_u * (r / u) * (1.0 - u).max(0.0).sqrt()
                 }
             }
             Shape::Iso { b } => {

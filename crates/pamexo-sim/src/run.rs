@@ -83,7 +83,7 @@ struct GridSink<'a> {
 
 impl Sink for GridSink<'_> {
     fn next_time(&self) -> Option<f64> {
-        (self.next < self.count).then(|| self.next as f64 * self.dt)
+        (self.next < self.count).then_some(self.next as f64 * self.dt)
     }
     fn emit(&mut self, t: f64, y: &[f64]) {
         self.trace.push(t, y, self.segment);
@@ -118,7 +118,7 @@ fn slot_name(model: &Model, slot: usize) -> String {
     let n_dof = model.dofs();
     if slot < 2 * n_dof {
         let name = &model.dof_names()[slot / 2];
-        if slot % 2 == 0 {
+        if slot.is_multiple_of(2) {
             format!("theta_{name}")
         } else {
             format!("omega_{name}")

@@ -343,7 +343,7 @@ struct Grid {
 
 impl Sink for Grid {
     fn next_time(&self) -> Option<f64> {
-        (self.next < self.count).then(|| self.next as f64 * self.dt)
+        (self.next < self.count).then_some(self.next as f64 * self.dt)
     }
     fn emit(&mut self, t: f64, y: &[f64]) {
         self.out.push((t, y[0]));

@@ -43,18 +43,35 @@ fn params(sim: &Simulation, o: &SolverOptions, reps: usize) -> String {
     let k = m.polytropic();
     writeln!(s, "dims {} {}", m.dofs(), m.muscle_count()).unwrap();
     writeln!(s, "gas {:e} {:e}", g.gas_constant, g.gamma).unwrap();
-    writeln!(s, "env {:e} {:e} {:e}", e.atmosphere, e.supply, e.temperature).unwrap();
-    writeln!(s, "poly {:e} {:e} {:e}", k.charging, k.discharging, k.blocked).unwrap();
+    writeln!(
+        s,
+        "env {:e} {:e} {:e}",
+        e.atmosphere, e.supply, e.temperature
+    )
+    .unwrap();
+    writeln!(
+        s,
+        "poly {:e} {:e} {:e}",
+        k.charging, k.discharging, k.blocked
+    )
+    .unwrap();
     let r = match m.regularisation() {
         Regularisation::Linear { ratio } => ratio,
         Regularisation::Off => 0.0,
     };
     writeln!(s, "reg {r:e}").unwrap();
     for j in m.joints() {
-        writeln!(s, "joint {:e} {:e} {:e} {:e}", j.inertia, j.damping, j.wrist_damping, j.wrist_stiffness).unwrap();
+        writeln!(
+            s,
+            "joint {:e} {:e} {:e} {:e}",
+            j.inertia, j.damping, j.wrist_damping, j.wrist_stiffness
+        )
+        .unwrap();
     }
     for mu in m.muscles() {
-        let (FlowLaw::Orifice { effective_area: cc }, FlowLaw::Orifice { effective_area: cd }) = (mu.valve.charge, mu.valve.discharge) else {
+        let (FlowLaw::Orifice { effective_area: cc }, FlowLaw::Orifice { effective_area: cd }) =
+            (mu.valve.charge, mu.valve.discharge)
+        else {
             panic!("the baselines implement the orifice law only");
         };
         let ForceLaw::Sarosi(c) = mu.force_law else {
@@ -72,13 +89,24 @@ fn params(sim: &Simulation, o: &SolverOptions, reps: usize) -> String {
     let sw = sim.schedule.switches();
     writeln!(s, "switches {}", sw.len()).unwrap();
     for x in sw {
-        let codes: Vec<String> = x.states[..m.muscle_count()].iter().map(|v| v.code().to_string()).collect();
+        let codes: Vec<String> = x.states[..m.muscle_count()]
+            .iter()
+            .map(|v| v.code().to_string())
+            .collect();
         writeln!(s, "{:e} {}", x.time, codes.join(" ")).unwrap();
     }
     writeln!(s, "grid {:e} {:e}", sim.end_time, sim.output_interval).unwrap();
-    let y0: Vec<String> = sim.initial_state[..m.state_len()].iter().map(|v| format!("{v:e}")).collect();
+    let y0: Vec<String> = sim.initial_state[..m.state_len()]
+        .iter()
+        .map(|v| format!("{v:e}"))
+        .collect();
     writeln!(s, "y0 {}", y0.join(" ")).unwrap();
-    writeln!(s, "tol {:e} {:e} {:e} {:e}", o.rtol, o.atol_angle, o.atol_rate, o.atol_pressure).unwrap();
+    writeln!(
+        s,
+        "tol {:e} {:e} {:e} {:e}",
+        o.rtol, o.atol_angle, o.atol_rate, o.atol_pressure
+    )
+    .unwrap();
     writeln!(s, "reps {reps}").unwrap();
     s
 }
@@ -129,19 +157,36 @@ fn time_pamexo(sim: &Simulation, o: &SolverOptions, reference: &Trace, budget: f
     }
 }
 
-fn run_baseline(cmd: &mut Command, out: &Path, model: &Model, reference: Option<&Trace>) -> Result<(Timing, Vec<Vec<f64>>), String> {
+fn run_baseline(
+    cmd: &mut Command,
+    out: &Path,
+    model: &Model,
+    reference: Option<&Trace>,
+) -> Result<(Timing, Vec<Vec<f64>>), String> {
     let output = cmd.output().map_err(|e| format!("cannot start: {e}"))?;
     if !output.status.success() {
         return Err(String::from_utf8_lossy(&output.stderr).trim().to_string());
     }
     let stdout = String::from_utf8_lossy(&output.stdout);
     let words: Vec<&str> = stdout.split_whitespace().collect();
-    let get = |key: &str| words.iter().position(|w| *w == key).and_then(|i| words.get(i + 1)).map(|s| s.to_string());
-    let seconds: f64 = get("median_seconds").and_then(|s| s.parse().ok()).ok_or("no timing printed")?;
+    let get = |key: &str| {
+        words
+            .iter()
+            .position(|w| *w == key)
+            .and_then(|i| words.get(i + 1))
+            .map(|s| s.to_string())
+    };
+    let seconds: f64 = get("median_seconds")
+        .and_then(|s| s.parse().ok())
+        .ok_or("no timing printed")?;
     let text = std::fs::read_to_string(out).map_err(|e| e.to_string())?;
     let rows: Vec<Vec<f64>> = text
         .lines()
-        .map(|l| l.split_whitespace().map(|v| v.parse().unwrap_or(f64::NAN)).collect())
+        .map(|l| {
+            l.split_whitespace()
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
         .collect();
     let error = reference.map_or((f64::NAN, f64::NAN), |r| errors(model, r, &rows));
     Ok((
@@ -162,18 +207,33 @@ fn build_cvode(dir: &Path) -> Result<PathBuf, String> {
         .args(["-O2", "-o"])
         .arg(&exe)
         .arg(&src)
-        .args(["-lsundials_cvode", "-lsundials_nvecserial", "-lsundials_sunmatrixdense", "-lsundials_sunlinsoldense", "-lm"])
+        .args([
+            "-lsundials_cvode",
+            "-lsundials_nvecserial",
+            "-lsundials_sunmatrixdense",
+            "-lsundials_sunlinsoldense",
+            "-lm",
+        ])
         .output()
         .map_err(|e| format!("gcc: {e}"))?;
     if out.status.success() {
         Ok(exe)
     } else {
-        Err(format!("gcc failed (is libsundials-dev installed?): {}", String::from_utf8_lossy(&out.stderr).lines().next().unwrap_or("")))
+        Err(format!(
+            "gcc failed (is libsundials-dev installed?): {}",
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .next()
+                .unwrap_or("")
+        ))
     }
 }
 
 fn scipy_available() -> Result<(), String> {
-    let out = Command::new("python3").args(["-c", "import scipy, numpy; print(scipy.__version__)"]).output().map_err(|e| format!("python3: {e}"))?;
+    let out = Command::new("python3")
+        .args(["-c", "import scipy, numpy; print(scipy.__version__)"])
+        .output()
+        .map_err(|e| format!("python3: {e}"))?;
     if out.status.success() {
         Ok(())
     } else {
@@ -227,7 +287,12 @@ fn main() {
             if let Ok(exe) = &cvode {
                 std::fs::write(&p, params(sim, &o, if quick { 5 } else { 51 })).unwrap();
                 let out = dir.join(format!("{preset}-{rtol:e}-cvode.txt"));
-                match run_baseline(Command::new(exe).arg(&p).arg(&out), &out, &sim.model, Some(&reference)) {
+                match run_baseline(
+                    Command::new(exe).arg(&p).arg(&out),
+                    &out,
+                    &sim.model,
+                    Some(&reference),
+                ) {
                     Ok((t, _)) => print("CVODE BDF (C)", &t),
                     Err(e) => println!("{label:<22} CVODE failed: {e}"),
                 }
@@ -235,7 +300,16 @@ fn main() {
             if scipy.is_ok() {
                 std::fs::write(&p, params(sim, &o, if quick { 1 } else { 3 })).unwrap();
                 let out = dir.join(format!("{preset}-{rtol:e}-scipy.txt"));
-                match run_baseline(Command::new("python3").arg(&script).arg(&p).arg(&out), &out, &sim.model, Some(&reference)) {
+                match run_baseline(
+                    Command::new("python3")
+                        .env("OPENBLAS_NUM_THREADS", "1")
+                        .arg(&script)
+                        .arg(&p)
+                        .arg(&out),
+                    &out,
+                    &sim.model,
+                    Some(&reference),
+                ) {
                     Ok((t, _)) => print("SciPy LSODA", &t),
                     Err(e) => println!("{label:<22} SciPy failed: {e}"),
                 }

@@ -3,6 +3,8 @@
 //! Differential Equations I", 2nd ed., Sect. II.4 and II.6 (code DOPRI5), and Shampine's
 //! fourth-order continuous extension (Math. Comp. 46, 1986) for output between steps.
 
+#![allow(clippy::needless_range_loop)] // the stage loops read like the Butcher tableau
+
 use super::{wants, OdeSystem, SegmentEnd, Sink, Stats, Tolerances};
 
 const C2: f64 = 1.0 / 5.0;

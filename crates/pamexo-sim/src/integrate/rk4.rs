@@ -5,6 +5,8 @@
 //! Output between steps is the cubic Hermite interpolant of the step's ends (third order).
 //! Stability: for the joint's mechanical pole -B/I the step must satisfy h < 2.78 I / B.
 
+#![allow(clippy::needless_range_loop)] // the stage loops read like the Butcher tableau
+
 use super::dopri5::StepFailure;
 use super::{wants, OdeSystem, SegmentEnd, Sink, Stats};
 
