@@ -1,5 +1,5 @@
 //! Scenario files for pamexo: the TOML format ([`spec`]), its checks and the compilation into a
-//! [`pamexo_sim::Simulation`] ([`compile`]), and the built-in presets ([`presets`]).
+//! [`pamexo_sim::Simulation`] ([`mod@compile`]), and the built-in presets ([`presets`]).
 //!
 //! The flow is one way: text -> [`spec::ScenarioSpec`] (raw, as written) -> [`Scenario`]
 //! (checked, SI, compiled model). The solver never sees TOML. The reference of every key is

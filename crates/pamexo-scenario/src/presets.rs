@@ -157,3 +157,20 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod doc_tests {
+    /// Every key the shipped preset uses is documented in docs/scenario.md.
+    #[test]
+    fn every_key_of_the_preset_is_in_the_reference() {
+        let doc = include_str!("../../../docs/scenario.md");
+        for line in super::BASE.lines() {
+            let line = line.trim();
+            if line.starts_with('#') || line.starts_with('[') || !line.contains('=') {
+                continue;
+            }
+            let key = line.split('=').next().unwrap().trim();
+            assert!(doc.contains(&format!("`{key}`")), "docs/scenario.md lacks `{key}`");
+        }
+    }
+}

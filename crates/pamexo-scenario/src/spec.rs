@@ -1,5 +1,5 @@
 //! The raw, deserialised scenario file. Every key's unit is in its name; unknown keys are
-//! rejected. Nothing here is validated: [`crate::compile`] checks ranges and builds the model.
+//! rejected. Nothing here is validated: [`crate::compile()`] checks ranges and builds the model.
 //! The reference of every key is `docs/scenario.md`.
 
 use serde::{Deserialize, Serialize};
