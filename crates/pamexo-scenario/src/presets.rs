@@ -170,7 +170,10 @@ mod doc_tests {
                 continue;
             }
             let key = line.split('=').next().unwrap().trim();
-            assert!(doc.contains(&format!("`{key}`")), "docs/scenario.md lacks `{key}`");
+            assert!(
+                doc.contains(&format!("`{key}`")),
+                "docs/scenario.md lacks `{key}`"
+            );
         }
     }
 }
