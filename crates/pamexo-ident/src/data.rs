@@ -1,0 +1,310 @@
+//! Force maps: measured (pressure, contraction, force) points read from CSV.
+//!
+//! The header names each column with its unit: a pressure column (`pressure_kpa`,
+//! `pressure_bar`, `pressure_pa`: gauge; add `_abs` for absolute), a contraction column
+//! (`contraction` as a fraction, `contraction_percent`, or `length_m` / `length_mm`, which need the
+//! nominal length) and `force_n`. Lines starting with `#` are comments; `# key = value` comments
+//! carry metadata: `nominal_length_m` and `atmosphere_kpa` (default 101.325, used to turn absolute
+//! pressures into gauge).
+
+use std::collections::BTreeSet;
+use thiserror::Error;
+
+/// Default atmosphere for absolute-pressure data, kPa (standard atmosphere).
+pub const DEFAULT_ATMOSPHERE_KPA: f64 = 101.325;
+
+/// A data file that cannot be used.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum DataError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {message}")]
+    Read {
+        /// File name.
+        file: String,
+        /// Reason.
+        message: String,
+    },
+    /// A problem at a line (and column).
+    #[error("{file}:{line}: {column}: {message}")]
+    At {
+        /// File name.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// Column name (or `header`, `metadata`).
+        column: String,
+        /// What is wrong and what was expected.
+        message: String,
+    },
+    /// A problem of the whole data set.
+    #[error("{file}: {message}")]
+    Set {
+        /// File name.
+        file: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// One measured point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Point {
+    /// Gauge pressure, Pa.
+    pub pressure: f64,
+    /// Contraction, fraction.
+    pub contraction: f64,
+    /// Measured force, N.
+    pub force: f64,
+    /// Line of the file it came from (1-based).
+    pub line: usize,
+}
+
+/// A measured force map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForceMap {
+    /// The points in file order.
+    pub points: Vec<Point>,
+    /// Nominal (rest) length L0, m, when known.
+    pub nominal_length: Option<f64>,
+    /// Where it came from.
+    pub source: String,
+}
+
+#[derive(Clone, Copy)]
+enum PressureCol {
+    Pa(f64, bool),
+}
+
+#[derive(Clone, Copy)]
+enum ContractionCol {
+    Fraction(f64),
+    Length(f64),
+}
+
+impl ForceMap {
+    /// Reads a CSV file. `nominal_length` (m) overrides the file's metadata.
+    pub fn read(path: &std::path::Path, nominal_length: Option<f64>) -> Result<Self, DataError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| DataError::Read {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
+        Self::parse(&text, &file, nominal_length)
+    }
+
+    /// Parses CSV text; `file` names it in errors.
+    pub fn parse(text: &str, file: &str, nominal_length: Option<f64>) -> Result<Self, DataError> {
+        let at = |line: usize, column: &str, message: String| DataError::At {
+            file: file.to_string(),
+            line,
+            column: column.to_string(),
+            message,
+        };
+        let mut meta_length = None;
+        let mut atmosphere_kpa = DEFAULT_ATMOSPHERE_KPA;
+        let mut header: Option<(usize, Vec<String>)> = None;
+        let mut rows: Vec<(usize, &str)> = Vec::new();
+        for (i, raw) in text.lines().enumerate() {
+            let n = i + 1;
+            let line = raw.trim();
+            if line.is_empty() {
+                continue;
+            }
+            if let Some(comment) = line.strip_prefix('#') {
+                if let Some((k, v)) = comment.split_once('=') {
+                    let (k, v) = (k.trim(), v.trim());
+                    let parse = |v: &str| -> Result<f64, DataError> {
+                        v.parse::<f64>()
+                            .ok()
+                            .filter(|x| x.is_finite() && *x > 0.0)
+                            .ok_or_else(|| at(n, k, format!("metadata value {v:?} is not a positive number")))
+                    };
+                    match k {
+                        "nominal_length_m" => meta_length = Some(parse(v)?),
+                        "atmosphere_kpa" => atmosphere_kpa = parse(v)?,
+                        _ => {}
+                    }
+                }
+                continue;
+            }
+            if header.is_none() {
+                header = Some((n, line.split(',').map(|c| c.trim().to_string()).collect()));
+            } else {
+                rows.push((n, line));
+            }
+        }
+        let (hline, names) = header.ok_or_else(|| DataError::Set {
+            file: file.to_string(),
+            message: "no header line: expected columns such as pressure_kpa,contraction_percent,force_n".into(),
+        })?;
+        let mut seen = BTreeSet::new();
+        let (mut pcol, mut ccol, mut fcol) = (None, None, None);
+        for (j, name) in names.iter().enumerate() {
+            if !seen.insert(name.clone()) {
+                return Err(at(hline, name, "column appears twice".into()));
+            }
+            let p = match name.as_str() {
+                "pressure_pa" => Some(PressureCol::Pa(1.0, false)),
+                "pressure_kpa" => Some(PressureCol::Pa(1e3, false)),
+                "pressure_bar" => Some(PressureCol::Pa(1e5, false)),
+                "pressure_pa_abs" => Some(PressureCol::Pa(1.0, true)),
+                "pressure_kpa_abs" => Some(PressureCol::Pa(1e3, true)),
+                "pressure_bar_abs" => Some(PressureCol::Pa(1e5, true)),
+                _ => None,
+            };
+            let c = match name.as_str() {
+                "contraction" => Some(ContractionCol::Fraction(1.0)),
+                "contraction_percent" => Some(ContractionCol::Fraction(0.01)),
+                "length_m" => Some(ContractionCol::Length(1.0)),
+                "length_mm" => Some(ContractionCol::Length(1e-3)),
+                _ => None,
+            };
+            let twice = |what: &str| at(hline, name, format!("a second {what} column; give exactly one"));
+            if let Some(p) = p {
+                if pcol.is_some() {
+                    return Err(twice("pressure"));
+                }
+                pcol = Some((j, p));
+            } else if let Some(c) = c {
+                if ccol.is_some() {
+                    return Err(twice("contraction or length"));
+                }
+                ccol = Some((j, c));
+            } else if name == "force_n" {
+                fcol = Some(j);
+            } else {
+                return Err(at(hline, name, "unknown column; expected one of pressure_kpa, pressure_bar, pressure_pa (gauge; or with _abs), contraction, contraction_percent, length_m, length_mm, force_n".into()));
+            }
+        }
+        let missing = |what: &str| DataError::At {
+            file: file.to_string(),
+            line: hline,
+            column: "header".into(),
+            message: format!("missing {what} column"),
+        };
+        let (pj, pkind) = pcol.ok_or_else(|| missing("a pressure (pressure_kpa, pressure_bar, pressure_pa)"))?;
+        let (cj, ckind) = ccol.ok_or_else(|| missing("a contraction (contraction, contraction_percent, length_m, length_mm)"))?;
+        let fj = fcol.ok_or_else(|| missing("the force_n"))?;
+        let length = nominal_length.or(meta_length);
+        if let (ContractionCol::Length(_), None) = (ckind, length) {
+            return Err(DataError::At {
+                file: file.to_string(),
+                line: hline,
+                column: names[cj].clone(),
+                message: "lengths need the nominal length: add a `# nominal_length_m = ...` line or pass --nominal-length-m".into(),
+            });
+        }
+        let mut points = Vec::with_capacity(rows.len());
+        for (n, line) in rows {
+            let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+            if cells.len() != names.len() {
+                return Err(at(n, "row", format!("{} cells, expected {} (one per header column)", cells.len(), names.len())));
+            }
+            let num = |j: usize| -> Result<f64, DataError> {
+                let v: f64 = cells[j]
+                    .parse()
+                    .map_err(|_| at(n, &names[j], format!("{:?} is not a number", cells[j])))?;
+                if v.is_finite() {
+                    Ok(v)
+                } else {
+                    Err(at(n, &names[j], format!("{} is not finite", cells[j])))
+                }
+            };
+            let PressureCol::Pa(scale, abs) = pkind;
+            let mut pressure = num(pj)? * scale;
+            if abs {
+                if pressure <= 0.0 {
+                    return Err(at(n, &names[pj], format!("{} is not above vacuum", cells[pj])));
+                }
+                pressure -= atmosphere_kpa * 1e3;
+            }
+            if pressure <= -atmosphere_kpa * 1e3 {
+                return Err(at(n, &names[pj], format!("{} is at or below vacuum (gauge must exceed -{atmosphere_kpa} kPa)", cells[pj])));
+            }
+            let contraction = match ckind {
+                ContractionCol::Fraction(s) => num(cj)? * s,
+                ContractionCol::Length(s) => {
+                    let l = num(cj)? * s;
+                    let l0 = length.unwrap_or(1.0);
+                    (l0 - l) / l0
+                }
+            };
+            if !(0.0..1.0).contains(&contraction) {
+                return Err(at(n, &names[cj], format!("{} gives contraction {contraction:.4}, outside [0, 1) (0 = nominal length)", cells[cj])));
+            }
+            let force = num(fj)?;
+            if force < 0.0 {
+                return Err(at(n, &names[fj], format!("{} is negative: a muscle only pulls (forces must be >= 0)", cells[fj])));
+            }
+            points.push(Point {
+                pressure,
+                contraction,
+                force,
+                line: n,
+            });
+        }
+        if points.is_empty() {
+            return Err(DataError::Set {
+                file: file.to_string(),
+                message: "no data rows".into(),
+            });
+        }
+        Ok(ForceMap {
+            points,
+            nominal_length: length,
+            source: file.to_string(),
+        })
+    }
+
+    /// Distinct pressure levels (Pa gauge), sorted.
+    pub fn pressure_levels(&self) -> Vec<f64> {
+        let mut v: Vec<f64> = self.points.iter().map(|p| p.pressure).collect();
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+        v
+    }
+
+    /// Distinct contractions, sorted.
+    pub fn contraction_levels(&self) -> Vec<f64> {
+        let mut v: Vec<f64> = self.points.iter().map(|p| p.contraction).collect();
+        v.sort_by(f64::total_cmp);
+        v.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+        v
+    }
+
+    /// Number of points with zero measured force (slack muscle).
+    pub fn zero_force_points(&self) -> usize {
+        self.points.iter().filter(|p| p.force == 0.0).count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lengths_and_units_are_converted() {
+        let m = ForceMap::parse("# nominal_length_m = 0.25\npressure_bar,length_mm,force_n\n2,200,10\n", "x.csv", None).unwrap();
+        let p = m.points[0];
+        assert_eq!(p.pressure, 2e5);
+        assert!((p.contraction - 0.2).abs() < 1e-12);
+        assert_eq!(p.line, 3);
+        let abs = ForceMap::parse("pressure_kpa_abs,contraction_percent,force_n\n301.325,5,1\n", "x.csv", None).unwrap();
+        assert!((abs.points[0].pressure - 2e5).abs() < 1e-6);
+        assert!((abs.points[0].contraction - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_cells_name_the_line_and_column() {
+        let e = ForceMap::parse("pressure_kpa,contraction,force_n\n1,0.1,2\n1,x,2\n", "d.csv", None).unwrap_err();
+        assert_eq!(e.to_string(), "d.csv:3: contraction: \"x\" is not a number");
+        let e = ForceMap::parse("pressure_kpa,contraction,force_n\n1,0.1,-2\n", "d.csv", None).unwrap_err();
+        assert!(e.to_string().starts_with("d.csv:2: force_n: -2 is negative"));
+        let e = ForceMap::parse("pressure_kpa,contraction,force_n,temp\n", "d.csv", None).unwrap_err();
+        assert!(e.to_string().contains("temp: unknown column"));
+        let e = ForceMap::parse("pressure_kpa,force_n\n1,2\n", "d.csv", None).unwrap_err();
+        assert!(e.to_string().contains("missing a contraction"));
+        let e = ForceMap::parse("pressure_kpa,length_m,force_n\n1,0.2,2\n", "d.csv", None).unwrap_err();
+        assert!(e.to_string().contains("nominal length"));
+    }
+}
