@@ -10,6 +10,12 @@
 use std::collections::BTreeSet;
 use thiserror::Error;
 
+/// Name of the built-in measured map (Festo DMSP-10-250, Martens and Boblan 2017).
+pub const BUILTIN_NAME: &str = "dmsp-10-250";
+
+/// The built-in measured map's CSV text.
+pub const BUILTIN_CSV: &str = include_str!("../../../data/dmsp-10-250-force-map.csv");
+
 /// Default atmosphere for absolute-pressure data, kPa (standard atmosphere).
 pub const DEFAULT_ATMOSPHERE_KPA: f64 = 101.325;
 
@@ -117,7 +123,13 @@ impl ForceMap {
                         v.parse::<f64>()
                             .ok()
                             .filter(|x| x.is_finite() && *x > 0.0)
-                            .ok_or_else(|| at(n, k, format!("metadata value {v:?} is not a positive number")))
+                            .ok_or_else(|| {
+                                at(
+                                    n,
+                                    k,
+                                    format!("metadata value {v:?} is not a positive number"),
+                                )
+                            })
                     };
                     match k {
                         "nominal_length_m" => meta_length = Some(parse(v)?),
@@ -135,7 +147,9 @@ impl ForceMap {
         }
         let (hline, names) = header.ok_or_else(|| DataError::Set {
             file: file.to_string(),
-            message: "no header line: expected columns such as pressure_kpa,contraction_percent,force_n".into(),
+            message:
+                "no header line: expected columns such as pressure_kpa,contraction_percent,force_n"
+                    .into(),
         })?;
         let mut seen = BTreeSet::new();
         let (mut pcol, mut ccol, mut fcol) = (None, None, None);
@@ -159,7 +173,13 @@ impl ForceMap {
                 "length_mm" => Some(ContractionCol::Length(1e-3)),
                 _ => None,
             };
-            let twice = |what: &str| at(hline, name, format!("a second {what} column; give exactly one"));
+            let twice = |what: &str| {
+                at(
+                    hline,
+                    name,
+                    format!("a second {what} column; give exactly one"),
+                )
+            };
             if let Some(p) = p {
                 if pcol.is_some() {
                     return Err(twice("pressure"));
@@ -182,8 +202,11 @@ impl ForceMap {
             column: "header".into(),
             message: format!("missing {what} column"),
         };
-        let (pj, pkind) = pcol.ok_or_else(|| missing("a pressure (pressure_kpa, pressure_bar, pressure_pa)"))?;
-        let (cj, ckind) = ccol.ok_or_else(|| missing("a contraction (contraction, contraction_percent, length_m, length_mm)"))?;
+        let (pj, pkind) =
+            pcol.ok_or_else(|| missing("a pressure (pressure_kpa, pressure_bar, pressure_pa)"))?;
+        let (cj, ckind) = ccol.ok_or_else(|| {
+            missing("a contraction (contraction, contraction_percent, length_m, length_mm)")
+        })?;
         let fj = fcol.ok_or_else(|| missing("the force_n"))?;
         let length = nominal_length.or(meta_length);
         if let (ContractionCol::Length(_), None) = (ckind, length) {
@@ -198,7 +221,15 @@ impl ForceMap {
         for (n, line) in rows {
             let cells: Vec<&str> = line.split(',').map(str::trim).collect();
             if cells.len() != names.len() {
-                return Err(at(n, "row", format!("{} cells, expected {} (one per header column)", cells.len(), names.len())));
+                return Err(at(
+                    n,
+                    "row",
+                    format!(
+                        "{} cells, expected {} (one per header column)",
+                        cells.len(),
+                        names.len()
+                    ),
+                ));
             }
             let num = |j: usize| -> Result<f64, DataError> {
                 let v: f64 = cells[j]
@@ -214,12 +245,23 @@ impl ForceMap {
             let mut pressure = num(pj)? * scale;
             if abs {
                 if pressure <= 0.0 {
-                    return Err(at(n, &names[pj], format!("{} is not above vacuum", cells[pj])));
+                    return Err(at(
+                        n,
+                        &names[pj],
+                        format!("{} is not above vacuum", cells[pj]),
+                    ));
                 }
                 pressure -= atmosphere_kpa * 1e3;
             }
             if pressure <= -atmosphere_kpa * 1e3 {
-                return Err(at(n, &names[pj], format!("{} is at or below vacuum (gauge must exceed -{atmosphere_kpa} kPa)", cells[pj])));
+                return Err(at(
+                    n,
+                    &names[pj],
+                    format!(
+                        "{} is at or below vacuum (gauge must exceed -{atmosphere_kpa} kPa)",
+                        cells[pj]
+                    ),
+                ));
             }
             let contraction = match ckind {
                 ContractionCol::Fraction(s) => num(cj)? * s,
@@ -234,7 +276,14 @@ impl ForceMap {
             }
             let force = num(fj)?;
             if force < 0.0 {
-                return Err(at(n, &names[fj], format!("{} is negative: a muscle only pulls (forces must be >= 0)", cells[fj])));
+                return Err(at(
+                    n,
+                    &names[fj],
+                    format!(
+                        "{} is negative: a muscle only pulls (forces must be >= 0)",
+                        cells[fj]
+                    ),
+                ));
             }
             points.push(Point {
                 pressure,
@@ -284,27 +333,51 @@ mod tests {
 
     #[test]
     fn lengths_and_units_are_converted() {
-        let m = ForceMap::parse("# nominal_length_m = 0.25\npressure_bar,length_mm,force_n\n2,200,10\n", "x.csv", None).unwrap();
+        let m = ForceMap::parse(
+            "# nominal_length_m = 0.25\npressure_bar,length_mm,force_n\n2,200,10\n",
+            "x.csv",
+            None,
+        )
+        .unwrap();
         let p = m.points[0];
         assert_eq!(p.pressure, 2e5);
         assert!((p.contraction - 0.2).abs() < 1e-12);
         assert_eq!(p.line, 3);
-        let abs = ForceMap::parse("pressure_kpa_abs,contraction_percent,force_n\n301.325,5,1\n", "x.csv", None).unwrap();
+        let abs = ForceMap::parse(
+            "pressure_kpa_abs,contraction_percent,force_n\n301.325,5,1\n",
+            "x.csv",
+            None,
+        )
+        .unwrap();
         assert!((abs.points[0].pressure - 2e5).abs() < 1e-6);
         assert!((abs.points[0].contraction - 0.05).abs() < 1e-12);
     }
 
     #[test]
     fn bad_cells_name_the_line_and_column() {
-        let e = ForceMap::parse("pressure_kpa,contraction,force_n\n1,0.1,2\n1,x,2\n", "d.csv", None).unwrap_err();
+        let e = ForceMap::parse(
+            "pressure_kpa,contraction,force_n\n1,0.1,2\n1,x,2\n",
+            "d.csv",
+            None,
+        )
+        .unwrap_err();
         assert_eq!(e.to_string(), "d.csv:3: contraction: \"x\" is not a number");
-        let e = ForceMap::parse("pressure_kpa,contraction,force_n\n1,0.1,-2\n", "d.csv", None).unwrap_err();
-        assert!(e.to_string().starts_with("d.csv:2: force_n: -2 is negative"));
-        let e = ForceMap::parse("pressure_kpa,contraction,force_n,temp\n", "d.csv", None).unwrap_err();
+        let e = ForceMap::parse(
+            "pressure_kpa,contraction,force_n\n1,0.1,-2\n",
+            "d.csv",
+            None,
+        )
+        .unwrap_err();
+        assert!(e
+            .to_string()
+            .starts_with("d.csv:2: force_n: -2 is negative"));
+        let e =
+            ForceMap::parse("pressure_kpa,contraction,force_n,temp\n", "d.csv", None).unwrap_err();
         assert!(e.to_string().contains("temp: unknown column"));
         let e = ForceMap::parse("pressure_kpa,force_n\n1,2\n", "d.csv", None).unwrap_err();
         assert!(e.to_string().contains("missing a contraction"));
-        let e = ForceMap::parse("pressure_kpa,length_m,force_n\n1,0.2,2\n", "d.csv", None).unwrap_err();
+        let e =
+            ForceMap::parse("pressure_kpa,length_m,force_n\n1,0.2,2\n", "d.csv", None).unwrap_err();
         assert!(e.to_string().contains("nominal length"));
     }
 }

@@ -115,6 +115,8 @@ pub struct FitResult {
     pub iterations: usize,
     /// Why the best start stopped.
     pub termination: Termination,
+    /// Parameters that ended on one of their physical bounds (their intervals are not reliable).
+    pub at_bounds: Vec<&'static str>,
     /// Predicted (clamped) force at every point, N, in map order.
     pub predicted: Vec<f64>,
 }
@@ -161,9 +163,9 @@ impl Problem for FitProblem<'_> {
     }
     fn residuals(&self, z: &[f64], r: &mut [f64]) {
         let theta = self.theta(z);
-        for i in 0..self.points.len() {
+        for (i, ri) in r.iter_mut().enumerate() {
             let (active, model) = self.active(&theta, i);
-            r[i] = if active { model } else { 0.0 } - self.points[i].2;
+            *ri = if active { model } else { 0.0 } - self.points[i].2;
         }
     }
     fn jacobian(&self, z: &[f64], jac: &mut [f64]) {
@@ -242,9 +244,18 @@ pub fn fit(map: &ForceMap, law: Law, options: &FitOptions) -> Result<FitResult, 
         (false, None) => 1.0,
     };
     check_identifiable(map, law)?;
-    let points: Vec<(f64, f64, f64)> = map.points.iter().map(|p| (p.contraction, p.pressure, p.force)).collect();
-    let problem = FitProblem { law, l0, points: &points };
-    let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ (law as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let points: Vec<(f64, f64, f64)> = map
+        .points
+        .iter()
+        .map(|p| (p.contraction, p.pressure, p.force))
+        .collect();
+    let problem = FitProblem {
+        law,
+        l0,
+        points: &points,
+    };
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(options.seed ^ (law as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let n = law.len();
     let mut runs = Vec::with_capacity(options.starts);
     for _ in 0..options.starts.max(1) {
@@ -260,9 +271,21 @@ pub fn fit(map: &ForceMap, law: Law, options: &FitOptions) -> Result<FitResult, 
         .min_by(|&a, &b| runs[a].cost.total_cmp(&runs[b].cost))
         .ok_or(FitError::Failed { law: law.name() })?;
     let best = &runs[best_i];
-    let starts_at_best = runs.iter().filter(|r| r.cost <= best.cost * (1.0 + 1e-6) + 1e-12).count();
+    let starts_at_best = runs
+        .iter()
+        .filter(|r| r.cost <= best.cost * (1.0 + 1e-6) + 1e-12)
+        .count();
     let theta = problem.theta(&best.z);
-    Ok(statistics(map, law, l0, &problem, &theta, best, options.starts.max(1), starts_at_best))
+    Ok(statistics(
+        map,
+        law,
+        l0,
+        &problem,
+        &theta,
+        best,
+        options.starts.max(1),
+        starts_at_best,
+    ))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -301,14 +324,26 @@ fn statistics(
         }
     }
     let forces: Vec<f64> = problem.points.iter().map(|q| q.2).collect();
-    let sse: f64 = predicted.iter().zip(&forces).map(|(a, b)| (a - b) * (a - b)).sum();
+    let sse: f64 = predicted
+        .iter()
+        .zip(&forces)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum();
     let mean = forces.iter().sum::<f64>() / m as f64;
     let sst: f64 = forces.iter().map(|f| (f - mean) * (f - mean)).sum();
     let pmean = predicted.iter().sum::<f64>() / m as f64;
-    let cov_fp: f64 = predicted.iter().zip(&forces).map(|(a, b)| (a - pmean) * (b - mean)).sum();
+    let cov_fp: f64 = predicted
+        .iter()
+        .zip(&forces)
+        .map(|(a, b)| (a - pmean) * (b - mean))
+        .sum();
     let var_p: f64 = predicted.iter().map(|a| (a - pmean) * (a - pmean)).sum();
     let r = cov_fp / (var_p * sst).sqrt();
-    let max_error = predicted.iter().zip(&forces).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let max_error = predicted
+        .iter()
+        .zip(&forces)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
     let rmse = (sse / m as f64).sqrt();
     let aic = m as f64 * (sse / m as f64).max(1e-300).ln() + 2.0 * n as f64;
 
@@ -321,17 +356,28 @@ fn statistics(
         }
     }
     let eig = symmetric_eigenvalues(&scaled, n);
-    let condition_number = if eig[0] > 0.0 { eig[n - 1] / eig[0] } else { f64::INFINITY };
+    let condition_number = if eig[0] > 0.0 {
+        eig[n - 1] / eig[0]
+    } else {
+        f64::INFINITY
+    };
     let dof = active_points.saturating_sub(n);
     let inverse = spd_inverse(&jtj, n).filter(|_| dof > 0 && condition_number.is_finite());
     let sigma2 = if dof > 0 { sse / dof as f64 } else { f64::NAN };
-    let t = if dof > 0 { student_t_975(dof as f64) } else { f64::NAN };
+    let t = if dof > 0 {
+        student_t_975(dof as f64)
+    } else {
+        f64::NAN
+    };
     let estimates = law
         .params()
         .iter()
         .enumerate()
         .map(|(i, (name, unit))| {
-            let se = inverse.as_ref().map(|inv| (sigma2 * inv[i * n + i]).sqrt()).filter(|s| s.is_finite());
+            let se = inverse
+                .as_ref()
+                .map(|inv| (sigma2 * inv[i * n + i]).sqrt())
+                .filter(|s| s.is_finite());
             Estimate {
                 name,
                 unit,
@@ -371,24 +417,52 @@ fn statistics(
         condition_number,
         iterations: best.iterations,
         termination: best.termination,
+        at_bounds: law.at_bounds(theta, l0),
         predicted,
     }
 }
 
 /// Standard normal quantile (Acklam's rational approximation, relative error < 1.2e-9).
 pub fn normal_quantile(p: f64) -> f64 {
-    const A: [f64; 6] = [-3.969683028665376e1, 2.209460984245205e2, -2.759285104469687e2, 1.383577518672690e2, -3.066479806614716e1, 2.506628277459239e0];
-    const B: [f64; 5] = [-5.447609879822406e1, 1.615858368580409e2, -1.556989798598866e2, 6.680131188771972e1, -1.328068155288572e1];
-    const C: [f64; 6] = [-7.784894002430293e-3, -3.223964580411365e-1, -2.400758277161838e0, -2.549732539343734e0, 4.374664141464968e0, 2.938163982698783e0];
-    const D: [f64; 4] = [7.784695709041462e-3, 3.224671290700398e-1, 2.445134137142996e0, 3.754408661907416e0];
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.38357751867269e2,
+        -3.066479806614716e1,
+        2.506628277459239e0,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838e0,
+        -2.549732539343734e0,
+        4.374664141464968e0,
+        2.938163982698783e0,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996e0,
+        3.754408661907416e0,
+    ];
     let pl = 0.02425;
     if p < pl {
         let q = (-2.0 * p.ln()).sqrt();
-        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5]) / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
     } else if p <= 1.0 - pl {
         let q = p - 0.5;
         let r = q * q;
-        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
     } else {
         -normal_quantile(1.0 - p)
     }
@@ -399,8 +473,9 @@ pub fn normal_quantile(p: f64) -> f64 {
 /// tabulated values (to 6 decimals) up to 20.
 pub fn student_t_975(nu: f64) -> f64 {
     const SMALL: [f64; 20] = [
-        12.706205, 4.302653, 3.182446, 2.776445, 2.570582, 2.446912, 2.364624, 2.306004, 2.262157, 2.228139,
-        2.200985, 2.178813, 2.160369, 2.144787, 2.131450, 2.119905, 2.109816, 2.100922, 2.093024, 2.085963,
+        12.706205, 4.302653, 3.182446, 2.776445, 2.570582, 2.446912, 2.364624, 2.306004, 2.262157,
+        2.228139, 2.200985, 2.178813, 2.160369, 2.144787, 2.131450, 2.119905, 2.109816, 2.100922,
+        2.093024, 2.085963,
     ];
     if nu < 20.5 {
         return SMALL[(nu.round().max(1.0) as usize) - 1];
@@ -422,8 +497,18 @@ mod tests {
     fn quantiles_match_tables() {
         assert!((normal_quantile(0.975) - 1.959963985).abs() < 1e-8);
         // t tables: nu = 5: 2.570582, 21: 2.079614, 25: 2.059539, 30: 2.042272, 100: 1.983972
-        for (nu, t) in [(5.0, 2.570582), (21.0, 2.079614), (25.0, 2.059539), (30.0, 2.042272), (100.0, 1.983972)] {
-            assert!((student_t_975(nu) - t).abs() < 2e-5, "nu = {nu}: {}", student_t_975(nu));
+        for (nu, t) in [
+            (5.0, 2.570582),
+            (21.0, 2.079614),
+            (25.0, 2.059539),
+            (30.0, 2.042272),
+            (100.0, 1.983972),
+        ] {
+            assert!(
+                (student_t_975(nu) - t).abs() < 2e-5,
+                "nu = {nu}: {}",
+                student_t_975(nu)
+            );
         }
     }
 }

@@ -17,11 +17,11 @@ const BAR: f64 = 1e5;
 pub enum Law {
     /// Eq. (3): F = (a P + b) exp(c eps) + d P eps + e P + f, P in bar gauge and eps in %.
     Sarosi,
-    /// Chou-Hannaford: F = P (3 L² - B²) / (4 pi n²), L = L0 (1 - eps); fits B (m) and n,
-    /// with B > L0 and n > 0.
+    /// Chou-Hannaford: F = P (3 L² - B²) / (4 pi n²), L = L0 (1 - eps); fits B (m) and n
+    /// within [`Law::bounds`].
     ChouHannaford,
     /// Tondu-Lopez: F = pi r0² P [a (1 - k eps)² - b], a = 3/tan²(alpha0), b = 1/sin²(alpha0);
-    /// fits r0 (m) > 0, alpha0 (deg) in (0, 90), k > 0.
+    /// fits r0 (m), alpha0 (deg) and k within [`Law::bounds`].
     TonduLopez,
 }
 
@@ -58,7 +58,11 @@ impl Law {
                 ("f", "N"),
             ],
             Law::ChouHannaford => &[("thread_length", "m"), ("turns", "-")],
-            Law::TonduLopez => &[("rest_radius", "m"), ("rest_braid_angle", "deg"), ("k", "-")],
+            Law::TonduLopez => &[
+                ("rest_radius", "m"),
+                ("rest_braid_angle", "deg"),
+                ("k", "-"),
+            ],
         }
     }
 
@@ -160,54 +164,75 @@ impl Law {
         }
     }
 
-    /// Optimiser coordinates z to parameters theta (bounds by transforms).
-    pub fn to_theta(self, z: &[f64], l0: f64, theta: &mut [f64]) {
+    /// Physical bounds (lo, hi) of each parameter, in reported units; None for an unbounded
+    /// law. Chou-Hannaford: L0 < B < 3 L0, 0.5 < n < 20. Tondu-Lopez: 1 mm < r0 < 30 mm,
+    /// 5 < alpha0 < 60 degrees (McKibben braids are wound at 15-35 degrees), 0.1 < k < 5.
+    pub fn bounds(self, l0: f64) -> Option<Vec<(f64, f64)>> {
         match self {
-            Law::Sarosi => theta.copy_from_slice(z),
-            Law::ChouHannaford => {
-                theta[0] = l0 * (1.0 + z[0].exp());
-                theta[1] = z[1].exp();
-            }
-            Law::TonduLopez => {
-                theta[0] = z[0].exp();
-                theta[1] = 90.0 / (1.0 + (-z[1]).exp());
-                theta[2] = z[2].exp();
+            Law::Sarosi => None,
+            Law::ChouHannaford => Some(vec![(l0, 3.0 * l0), (0.5, 20.0)]),
+            Law::TonduLopez => Some(vec![(1e-3, 30e-3), (5.0, 60.0), (0.1, 5.0)]),
+        }
+    }
+
+    /// Optimiser coordinates z to parameters theta: identity for Sarosi, a logistic map into the
+    /// open bounds otherwise, theta = lo + (hi - lo) / (1 + exp(-z)).
+    pub fn to_theta(self, z: &[f64], l0: f64, theta: &mut [f64]) {
+        match self.bounds(l0) {
+            None => theta.copy_from_slice(z),
+            Some(b) => {
+                for i in 0..theta.len() {
+                    let (lo, hi) = b[i];
+                    theta[i] = lo + (hi - lo) / (1.0 + (-z[i]).exp());
+                }
             }
         }
     }
 
     /// d theta_i / d z_i (the transforms are per-coordinate).
     pub fn dtheta_dz(self, z: &[f64], l0: f64, d: &mut [f64]) {
-        match self {
-            Law::Sarosi => d.iter_mut().for_each(|v| *v = 1.0),
-            Law::ChouHannaford => {
-                d[0] = l0 * z[0].exp();
-                d[1] = z[1].exp();
-            }
-            Law::TonduLopez => {
-                let s = 1.0 / (1.0 + (-z[1]).exp());
-                d[0] = z[0].exp();
-                d[1] = 90.0 * s * (1.0 - s);
-                d[2] = z[2].exp();
+        match self.bounds(l0) {
+            None => d.iter_mut().for_each(|v| *v = 1.0),
+            Some(b) => {
+                for i in 0..d.len() {
+                    let (lo, hi) = b[i];
+                    let s = 1.0 / (1.0 + (-z[i]).exp());
+                    d[i] = (hi - lo) * s * (1.0 - s);
+                }
             }
         }
     }
 
-    /// Parameters theta to optimiser coordinates z (theta must be inside the bounds).
+    /// Parameters theta to optimiser coordinates z (theta strictly inside the bounds; values on
+    /// or outside a bound are pulled just inside).
     pub fn to_z(self, theta: &[f64], l0: f64, z: &mut [f64]) {
-        match self {
-            Law::Sarosi => z.copy_from_slice(theta),
-            Law::ChouHannaford => {
-                z[0] = (theta[0] / l0 - 1.0).ln();
-                z[1] = theta[1].ln();
-            }
-            Law::TonduLopez => {
-                z[0] = theta[0].ln();
-                let s = theta[1] / 90.0;
-                z[1] = (s / (1.0 - s)).ln();
-                z[2] = theta[2].ln();
+        match self.bounds(l0) {
+            None => z.copy_from_slice(theta),
+            Some(b) => {
+                for i in 0..z.len() {
+                    let (lo, hi) = b[i];
+                    let s = ((theta[i] - lo) / (hi - lo)).clamp(1e-9, 1.0 - 1e-9);
+                    z[i] = (s / (1.0 - s)).ln();
+                }
             }
         }
+    }
+
+    /// Names of the parameters that sit within 1e-6 (relative to the range) of a bound.
+    pub fn at_bounds(self, theta: &[f64], l0: f64) -> Vec<&'static str> {
+        let Some(b) = self.bounds(l0) else {
+            return Vec::new();
+        };
+        self.params()
+            .iter()
+            .zip(theta)
+            .zip(b)
+            .filter(|((_, t), (lo, hi))| {
+                let tol = 1e-6 * (hi - lo);
+                **t - lo < tol || hi - **t < tol
+            })
+            .map(|((p, _), _)| p.0)
+            .collect()
     }
 
     /// A start point drawn from `rng` for the map `points` ((eps, p Pa, F N)).
@@ -288,9 +313,14 @@ mod tests {
                     up[i] += h;
                     let mut dn = theta.clone();
                     dn[i] -= h;
-                    let fd = (law.force(&up, 0.25, eps, p) - law.force(&dn, 0.25, eps, p)) / (2.0 * h);
+                    let fd =
+                        (law.force(&up, 0.25, eps, p) - law.force(&dn, 0.25, eps, p)) / (2.0 * h);
                     let tol = 1e-6 * fd.abs().max(1.0);
-                    assert!((fd - g[i]).abs() < tol, "{law:?} param {i} at ({eps}, {p}): {fd} vs {}", g[i]);
+                    assert!(
+                        (fd - g[i]).abs() < tol,
+                        "{law:?} param {i} at ({eps}, {p}): {fd} vs {}",
+                        g[i]
+                    );
                 }
             }
         }
@@ -298,7 +328,10 @@ mod tests {
 
     #[test]
     fn transforms_round_trip_and_respect_bounds() {
-        for (law, theta) in [(Law::ChouHannaford, vec![0.27, 2.9]), (Law::TonduLopez, vec![0.006, 25.0, 1.3])] {
+        for (law, theta) in [
+            (Law::ChouHannaford, vec![0.27, 2.9]),
+            (Law::TonduLopez, vec![0.006, 25.0, 1.3]),
+        ] {
             let mut z = vec![0.0; law.len()];
             law.to_z(&theta, 0.25, &mut z);
             let mut back = vec![0.0; law.len()];
@@ -306,12 +339,15 @@ mod tests {
             for (a, b) in theta.iter().zip(&back) {
                 assert!((a - b).abs() < 1e-12 * a.abs());
             }
-            let mut far = vec![0.0; law.len()];
-            law.to_theta(&vec![-20.0; law.len()], 0.25, &mut far);
-            if law == Law::ChouHannaford {
-                assert!(far[0] > 0.25);
+            for zz in [-30.0, 30.0] {
+                let mut far = vec![0.0; law.len()];
+                law.to_theta(&vec![zz; law.len()], 0.25, &mut far);
+                for (v, (lo, hi)) in far.iter().zip(law.bounds(0.25).unwrap()) {
+                    assert!(*v >= lo && *v <= hi);
+                }
+                assert_eq!(law.at_bounds(&far, 0.25).len(), law.len());
             }
-            assert!(far.iter().all(|v| *v > 0.0));
+            assert!(law.at_bounds(&theta, 0.25).is_empty());
         }
     }
 }

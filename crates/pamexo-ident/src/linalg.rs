@@ -75,7 +75,10 @@ pub fn symmetric_eigenvalues(a: &[f64], n: usize) -> Vec<f64> {
                 }
             }
         }
-        let scale: f64 = (0..n).map(|i| m[i * n + i] * m[i * n + i]).sum::<f64>().max(1e-300);
+        let scale: f64 = (0..n)
+            .map(|i| m[i * n + i] * m[i * n + i])
+            .sum::<f64>()
+            .max(1e-300);
         if off <= 1e-30 * scale {
             break;
         }

@@ -96,7 +96,13 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
     let mut evaluations = 1;
     let mut cost = half_norm2(&r);
     if !cost.is_finite() {
-        return LmResult { z, cost, iterations: 0, evaluations, termination: Termination::Stalled };
+        return LmResult {
+            z,
+            cost,
+            iterations: 0,
+            evaluations,
+            termination: Termination::Stalled,
+        };
     }
     let mut lambda = -1.0;
     let mut nu = 2.0;
@@ -111,12 +117,24 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
             }
             scale[i] = scale[i].max(jtj[i * n + i]).max(1e-300);
         }
-        let gmax = (0..n).map(|i| g[i].abs() / scale[i].sqrt()).fold(0.0, f64::max);
+        let gmax = (0..n)
+            .map(|i| g[i].abs() / scale[i].sqrt())
+            .fold(0.0, f64::max);
         if gmax <= options.gtol * (2.0 * cost).sqrt().max(1e-300) || cost == 0.0 {
-            return LmResult { z, cost, iterations: iteration, evaluations, termination: Termination::Gradient };
+            return LmResult {
+                z,
+                cost,
+                iterations: iteration,
+                evaluations,
+                termination: Termination::Gradient,
+            };
         }
         if lambda < 0.0 {
-            lambda = 1e-3 * (0..n).map(|i| jtj[i * n + i] / scale[i]).fold(0.0, f64::max).max(1e-12);
+            lambda = 1e-3
+                * (0..n)
+                    .map(|i| jtj[i * n + i] / scale[i])
+                    .fold(0.0, f64::max)
+                    .max(1e-12);
         }
         loop {
             a.copy_from_slice(&jtj);
@@ -144,7 +162,11 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
                     }
                     pred -= g[i] * step[i] + 0.5 * step[i] * js;
                 }
-                let rho = if pred > 0.0 { (cost - cost_new) / pred } else { -1.0 };
+                let rho = if pred > 0.0 {
+                    (cost - cost_new) / pred
+                } else {
+                    -1.0
+                };
                 if cost_new.is_finite() && rho > 1e-4 {
                     let reduction = cost - cost_new;
                     z.copy_from_slice(&z_new);
@@ -155,10 +177,22 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
                     let znorm = z.iter().map(|v| v * v).sum::<f64>().sqrt();
                     let snorm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
                     if reduction <= options.ftol * cost.max(1e-300) {
-                        return LmResult { z, cost, iterations: iteration, evaluations, termination: Termination::Cost };
+                        return LmResult {
+                            z,
+                            cost,
+                            iterations: iteration,
+                            evaluations,
+                            termination: Termination::Cost,
+                        };
                     }
                     if snorm <= options.xtol * (znorm + options.xtol) {
-                        return LmResult { z, cost, iterations: iteration, evaluations, termination: Termination::Step };
+                        return LmResult {
+                            z,
+                            cost,
+                            iterations: iteration,
+                            evaluations,
+                            termination: Termination::Step,
+                        };
                     }
                     break;
                 }
@@ -166,11 +200,23 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
             lambda *= nu;
             nu *= 2.0;
             if !lambda.is_finite() || lambda > 1e30 {
-                return LmResult { z, cost, iterations: iteration, evaluations, termination: Termination::Stalled };
+                return LmResult {
+                    z,
+                    cost,
+                    iterations: iteration,
+                    evaluations,
+                    termination: Termination::Stalled,
+                };
             }
         }
     }
-    LmResult { z, cost, iterations: options.max_iterations, evaluations, termination: Termination::MaxIterations }
+    LmResult {
+        z,
+        cost,
+        iterations: options.max_iterations,
+        evaluations,
+        termination: Termination::MaxIterations,
+    }
 }
 
 #[cfg(test)]
@@ -198,7 +244,10 @@ mod tests {
     #[test]
     fn finds_the_rosenbrock_minimum() {
         let res = solve(&Rosenbrock, &[-1.2, 1.0], &LmOptions::default());
-        assert!((res.z[0] - 1.0).abs() < 1e-8 && (res.z[1] - 1.0).abs() < 1e-8, "{res:?}");
+        assert!(
+            (res.z[0] - 1.0).abs() < 1e-8 && (res.z[1] - 1.0).abs() < 1e-8,
+            "{res:?}"
+        );
         assert!(res.cost < 1e-20);
     }
 
@@ -232,6 +281,9 @@ mod tests {
             (t, 3.0 * (-0.7 * t).exp())
         });
         let res = solve(&Decay(data.collect()), &[1.0, 0.1], &LmOptions::default());
-        assert!((res.z[0] - 3.0).abs() < 1e-9 && (res.z[1] - 0.7).abs() < 1e-9, "{res:?}");
+        assert!(
+            (res.z[0] - 3.0).abs() < 1e-9 && (res.z[1] - 0.7).abs() < 1e-9,
+            "{res:?}"
+        );
     }
 }

@@ -16,7 +16,10 @@ fn sarosi_fits_the_measured_dmsp_map_with_r2_above_0_999() {
     let res = fit(&dmsp(), Law::Sarosi, &FitOptions::default()).unwrap();
     assert!(res.r2 >= 0.999, "R² = {}", res.r2);
     assert!(res.r > 0.9995);
-    assert!(res.starts_at_best >= 2, "more than one start reaches the best cost");
+    assert!(
+        res.starts_at_best >= 2,
+        "more than one start reaches the best cost"
+    );
     assert_eq!(res.points, 85);
     assert!(res.zero_force_points > 30);
 }
@@ -53,10 +56,19 @@ fn synthetic(theta: &[f64], sigma: f64, rng: &mut ChaCha8Rng) -> ForceMap {
             let noise = sigma * (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
             let force = (f + noise).max(0.0);
             line += 1;
-            points.push(Point { pressure: p_kpa * 1e3, contraction: eps, force, line });
+            points.push(Point {
+                pressure: p_kpa * 1e3,
+                contraction: eps,
+                force,
+                line,
+            });
         }
     }
-    ForceMap { points, nominal_length: None, source: "synthetic".into() }
+    ForceMap {
+        points,
+        nominal_length: None,
+        source: "synthetic".into(),
+    }
 }
 
 #[test]
@@ -67,7 +79,15 @@ fn known_coefficients_are_recovered_inside_their_95_percent_intervals() {
     let (mut inside, mut total) = (0, 0);
     for _ in 0..40 {
         let map = synthetic(&truth, 2.0, &mut rng);
-        let res = fit(&map, Law::Sarosi, &FitOptions { starts: 4, ..FitOptions::default() }).unwrap();
+        let res = fit(
+            &map,
+            Law::Sarosi,
+            &FitOptions {
+                starts: 4,
+                ..FitOptions::default()
+            },
+        )
+        .unwrap();
         for (e, t) in res.estimates.iter().zip(truth) {
             let (lo, hi) = e.ci95.expect("intervals exist");
             total += 1;
@@ -109,6 +129,11 @@ fn geometric_laws_fit_with_physical_parameters() {
 fn a_single_pressure_is_not_identifiable_for_sarosi() {
     let mut map = dmsp();
     map.points.retain(|p| p.pressure == 650e3);
-    let err = fit(&map, Law::Sarosi, &FitOptions::default()).unwrap_err().to_string();
-    assert!(err.contains("single pressure level (650 kPa)") && err.contains("a and b"), "{err}");
+    let err = fit(&map, Law::Sarosi, &FitOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("single pressure level (650 kPa)") && err.contains("a and b"),
+        "{err}"
+    );
 }

@@ -3,6 +3,7 @@
 //! A thin layer over the library crates: argument parsing, file output and exit codes
 //! (0 success, 1 failure of a run, 2 bad input or usage).
 
+mod identify;
 mod output;
 mod simulate;
 
@@ -29,6 +30,8 @@ struct Cli {
 enum Command {
     /// Simulate a scenario file or a built-in preset; write a CSV trace and a JSON summary.
     Simulate(simulate::Args),
+    /// Fit muscle force laws (Sarosi, Chou-Hannaford, Tondu-Lopez) to a measured force map.
+    Identify(identify::Args),
     /// List the built-in presets.
     Presets,
     /// Work with one preset.
@@ -86,6 +89,7 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
+        Command::Identify(args) => identify::run(&args),
         Command::Presets => {
             for name in pamexo_scenario::presets::names() {
                 println!(

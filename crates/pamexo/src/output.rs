@@ -80,3 +80,79 @@ impl Outputs {
         Ok(())
     }
 }
+
+/// Checks that `dir` may receive results: absent, empty, or `force`.
+pub fn check_dir_target(dir: &Path, force: bool) -> Result<(), Failure> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            return Err(Failure::input(format!(
+                "{}: exists and is not a directory",
+                dir.display()
+            )));
+        }
+        let non_empty = std::fs::read_dir(dir)
+            .map_err(|e| Failure::input(format!("{}: cannot read: {e}", dir.display())))?
+            .next()
+            .is_some();
+        if non_empty && !force {
+            return Err(Failure::input(format!(
+                "{}: exists and is not empty; pass --force to write into it",
+                dir.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Builds a directory of results in a temporary sibling and moves it into place only when
+/// `fill` succeeded: a failure leaves nothing behind.
+pub fn stage_dir(
+    dir: &Path,
+    force: bool,
+    fill: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> Result<(), Failure> {
+    check_dir_target(dir, force)?;
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !parent.is_dir() {
+        return Err(Failure::input(format!(
+            "{}: the directory {} does not exist",
+            dir.display(),
+            parent.display()
+        )));
+    }
+    let tmp = tempfile::Builder::new()
+        .prefix(".pamexo-")
+        .tempdir_in(&parent)
+        .map_err(|e| {
+            Failure::run(format!(
+                "{}: cannot create a temporary directory: {e}",
+                parent.display()
+            ))
+        })?;
+    fill(tmp.path()).map_err(|e| Failure::run(format!("{}: {e}", dir.display())))?;
+    if !dir.exists() {
+        let staged = tmp.keep();
+        std::fs::rename(&staged, dir).map_err(|e| {
+            let _ = std::fs::remove_dir_all(&staged);
+            Failure::run(format!(
+                "{}: cannot move the results into place: {e}",
+                dir.display()
+            ))
+        })?;
+    } else {
+        for entry in std::fs::read_dir(tmp.path()).map_err(|e| Failure::run(e.to_string()))? {
+            let entry = entry.map_err(|e| Failure::run(e.to_string()))?;
+            std::fs::rename(entry.path(), dir.join(entry.file_name())).map_err(|e| {
+                Failure::run(format!(
+                    "{}: cannot move {:?} into place: {e}",
+                    dir.display(),
+                    entry.file_name()
+                ))
+            })?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,426 @@
+//! `pamexo identify`: fit force laws to a measured force map; write fit.toml, fit.json, figures
+//! and a Markdown summary into a directory, all or nothing.
+
+use crate::output::stage_dir;
+use crate::Failure;
+use pamexo_ident::data::{ForceMap, BUILTIN_CSV, BUILTIN_NAME};
+use pamexo_ident::fit::{FitError, FitResult};
+use pamexo_ident::{fit, FitOptions, Law};
+use pamexo_report::{Figure, Series, Style};
+use serde_json::json;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `pamexo identify`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Force map CSV (see docs/identification.md), or `dmsp-10-250` for the built-in measured
+    /// map of a Festo DMSP-10-250 (the default).
+    #[arg(default_value = BUILTIN_NAME)]
+    pub data: String,
+    /// Law to fit: sarosi, chou-hannaford, tondu-lopez or all.
+    #[arg(long, default_value = "all")]
+    pub law: String,
+    /// Number of starts of the multi-start (the paper: 10).
+    #[arg(long, default_value_t = 10)]
+    pub starts: usize,
+    /// Seed of the start generator (same seed, same result).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Nominal (rest) length of the muscle, m, when the data do not say it.
+    #[arg(long)]
+    pub nominal_length_m: Option<f64>,
+    /// Output directory.
+    #[arg(long, default_value = "pamexo-identification")]
+    pub out: PathBuf,
+    /// Write into an existing, non-empty output directory (replacing files of the same names).
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// How zero forces are treated, for the report.
+const ZERO_TREATMENT: &str = "clamped law F = max(law, 0): a zero force where the law is negative has zero residual and no gradient (slack in both); where the law is positive it counts like any point; points with a non-zero force use the law itself";
+
+/// Runs the command.
+pub fn run(args: &Args) -> Result<(), Failure> {
+    let laws: Vec<Law> = if args.law == "all" {
+        Law::ALL.to_vec()
+    } else {
+        vec![Law::from_name(&args.law).ok_or_else(|| {
+            Failure::input(format!(
+                "--law {:?}: expected sarosi, chou-hannaford, tondu-lopez or all",
+                args.law
+            ))
+        })?]
+    };
+    if args.starts == 0 || args.starts > 100_000 {
+        return Err(Failure::input(format!(
+            "--starts {}: expected 1 to 100000",
+            args.starts
+        )));
+    }
+    if let Some(l) = args.nominal_length_m {
+        if !(l.is_finite() && l > 0.0) {
+            return Err(Failure::input(format!(
+                "--nominal-length-m {l}: expected a length > 0 in m"
+            )));
+        }
+    }
+    crate::output::check_dir_target(&args.out, args.force)?;
+    let map = if args.data == BUILTIN_NAME && !Path::new(&args.data).exists() {
+        ForceMap::parse(
+            BUILTIN_CSV,
+            "dmsp-10-250-force-map.csv (built in)",
+            args.nominal_length_m,
+        )
+    } else {
+        ForceMap::read(Path::new(&args.data), args.nominal_length_m)
+    }
+    .map_err(Failure::input)?;
+    let options = FitOptions {
+        starts: args.starts,
+        seed: args.seed,
+        ..FitOptions::default()
+    };
+    let mut results = Vec::new();
+    for &law in &laws {
+        match fit(&map, law, &options) {
+            Ok(r) => results.push(r),
+            Err(e @ (FitError::NotIdentifiable { .. } | FitError::NeedsLength { .. })) => {
+                return Err(Failure::input(format!("{}: {e}", map.source)));
+            }
+            Err(e) => return Err(Failure::run(format!("{}: {e}", map.source))),
+        }
+    }
+    let summary = markdown(&map, &results, &options);
+    stage_dir(&args.out, args.force, |dir| {
+        std::fs::write(dir.join("fit.toml"), fit_toml(&map, &results))?;
+        let json = serde_json::to_string_pretty(&fit_json(&map, &results, &options))?;
+        std::fs::write(dir.join("fit.json"), json + "\n")?;
+        std::fs::write(dir.join("summary.md"), &summary)?;
+        for r in &results {
+            for fig in [fit_figure(&map, r), residual_figure(&map, r)] {
+                let svg = fig.to_svg().map_err(std::io::Error::other)?;
+                std::fs::write(dir.join(format!("{}.svg", fig.name)), svg)?;
+                fig.write_png(&dir.join(format!("{}.png", fig.name)))
+                    .map_err(std::io::Error::other)?;
+            }
+        }
+        Ok(())
+    })?;
+    print!("{summary}");
+    eprintln!("wrote {}", args.out.display());
+    Ok(())
+}
+
+fn best_by_aic(results: &[FitResult]) -> usize {
+    (0..results.len())
+        .min_by(|&a, &b| results[a].aic.total_cmp(&results[b].aic))
+        .unwrap_or(0)
+}
+
+fn fmt_se(e: &pamexo_ident::fit::Estimate) -> String {
+    match (e.standard_error, e.ci95) {
+        (Some(s), Some((lo, hi))) => format!("± {s:.4e} (95 %: {lo:.6} .. {hi:.6})"),
+        _ => "(no standard error: singular)".into(),
+    }
+}
+
+/// The fitted coefficients as scenario fragments: the best law (lowest AIC) ready to paste,
+/// the others commented out.
+fn fit_toml(map: &ForceMap, results: &[FitResult]) -> String {
+    let best = best_by_aic(results);
+    let mut s = String::new();
+    writeln!(s, "# pamexo identify: force laws fitted to {}", map.source).unwrap();
+    writeln!(
+        s,
+        "# {} points ({} with zero force). Paste the block of your law into a scenario;",
+        map.points.len(),
+        map.zero_force_points()
+    )
+    .unwrap();
+    writeln!(
+        s,
+        "# the keys above each sub-table belong in its [muscle] table. Lowest AIC first."
+    )
+    .unwrap();
+    let mut order: Vec<usize> = (0..results.len()).collect();
+    order.sort_by_key(|&i| i != best);
+    for i in order {
+        let r = &results[i];
+        let mut block = String::new();
+        writeln!(
+            block,
+            "\n# --- {} : R² = {:.6}, RMSE = {:.3} N, AIC = {:.2}, conditioning {} ---",
+            r.law.name(),
+            r.r2,
+            r.rmse,
+            r.aic,
+            conditioning(r)
+        )
+        .unwrap();
+        writeln!(block, "# [muscle] force_law = \"{}\"", r.law.name()).unwrap();
+        let e = &r.estimates;
+        match r.law {
+            Law::Sarosi => {
+                writeln!(block, "[muscle.sarosi]").unwrap();
+                writeln!(block, "pressure_unit = \"bar\"          # gauge").unwrap();
+                writeln!(block, "contraction_unit = \"percent\"").unwrap();
+                for est in e {
+                    writeln!(
+                        block,
+                        "{} = {:.9}   # {} {}",
+                        est.name,
+                        est.value,
+                        est.unit,
+                        fmt_se(est)
+                    )
+                    .unwrap();
+                }
+            }
+            Law::ChouHannaford => {
+                writeln!(block, "[muscle]").unwrap();
+                writeln!(block, "rest_length_m = {}", r.nominal_length).unwrap();
+                writeln!(
+                    block,
+                    "thread_length_m = {:.9}   # m {}",
+                    e[0].value,
+                    fmt_se(&e[0])
+                )
+                .unwrap();
+                writeln!(block, "turns = {:.9}   # {}", e[1].value, fmt_se(&e[1])).unwrap();
+            }
+            Law::TonduLopez => {
+                writeln!(block, "[muscle.tondu_lopez]").unwrap();
+                writeln!(
+                    block,
+                    "rest_radius_m = {:.9}   # m {}",
+                    e[0].value,
+                    fmt_se(&e[0])
+                )
+                .unwrap();
+                writeln!(
+                    block,
+                    "rest_braid_angle_deg = {:.9}   # deg {}",
+                    e[1].value,
+                    fmt_se(&e[1])
+                )
+                .unwrap();
+                writeln!(block, "k = {:.9}   # {}", e[2].value, fmt_se(&e[2])).unwrap();
+            }
+        }
+        if i == best {
+            s.push_str(&block);
+        } else {
+            for line in block.lines() {
+                if line.is_empty() || line.starts_with('#') {
+                    writeln!(s, "{line}").unwrap();
+                } else {
+                    writeln!(s, "# {line}").unwrap();
+                }
+            }
+        }
+    }
+    s
+}
+
+fn num(v: f64) -> serde_json::Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        serde_json::Value::Null
+    }
+}
+
+fn fit_json(map: &ForceMap, results: &[FitResult], options: &FitOptions) -> serde_json::Value {
+    let laws: Vec<_> = results
+        .iter()
+        .map(|r| {
+            let coefficients: Vec<_> = r
+                .estimates
+                .iter()
+                .map(|e| {
+                    json!({
+                        "name": e.name,
+                        "unit": e.unit,
+                        "value": e.value,
+                        "standard_error": e.standard_error.map(num),
+                        "ci95": e.ci95.map(|(a, b)| json!([a, b])),
+                    })
+                })
+                .collect();
+            json!({
+                "law": r.law.name(),
+                "coefficients": coefficients,
+                "rmse": r.rmse,
+                "max_error": r.max_error,
+                "r": r.r,
+                "r2": r.r2,
+                "aic": r.aic,
+                "points": r.points,
+                "active_points": r.active_points,
+                "zero_force_points": r.zero_force_points,
+                "zero_force_points_predicted_slack": r.zero_force_predicted_slack,
+                "starts": r.starts,
+                "starts_at_best": r.starts_at_best,
+                "cost": r.cost,
+                "iterations": r.iterations,
+                "termination": format!("{:?}", r.termination).to_lowercase(),
+                "condition_number": num(r.condition_number),
+                "ill_conditioned": r.ill_conditioned,
+                "at_bounds": r.at_bounds,
+                "correlation": r.correlation.as_ref().map(|c| c.iter().map(|v| num(*v)).collect::<Vec<_>>()),
+                "nominal_length_m": r.nominal_length,
+            })
+        })
+        .collect();
+    json!({
+        "source": map.source,
+        "points": map.points.len(),
+        "pressure_levels_kpa": map.pressure_levels().iter().map(|p| p / 1e3).collect::<Vec<_>>(),
+        "zero_force_points": map.zero_force_points(),
+        "zero_force_treatment": ZERO_TREATMENT,
+        "options": {"starts": options.starts, "seed": options.seed, "ftol": options.lm.ftol, "xtol": options.lm.xtol, "gtol": options.lm.gtol},
+        "best_by_aic": results.get(best_by_aic(results)).map(|r| r.law.name()),
+        "laws": laws,
+    })
+}
+
+fn markdown(map: &ForceMap, results: &[FitResult], options: &FitOptions) -> String {
+    let mut s = String::new();
+    writeln!(s, "# Force-law identification: {}\n", map.source).unwrap();
+    writeln!(
+        s,
+        "{} points at {} pressure levels; {} with zero force, treated by the {}.",
+        map.points.len(),
+        map.pressure_levels().len(),
+        map.zero_force_points(),
+        ZERO_TREATMENT
+    )
+    .unwrap();
+    writeln!(
+        s,
+        "Levenberg-Marquardt, {} seeded starts (seed {}), tolerances {:e}.\n",
+        options.starts, options.seed, options.lm.ftol
+    )
+    .unwrap();
+    writeln!(s, "| law | parameters | RMSE (N) | max error (N) | R | R² | AIC | starts at best | conditioning |").unwrap();
+    writeln!(s, "|---|---|---|---|---|---|---|---|---|").unwrap();
+    for r in results {
+        let params: Vec<String> = r
+            .estimates
+            .iter()
+            .map(|e| format!("{} = {:.5} {}", e.name, e.value, e.unit))
+            .collect();
+        writeln!(
+            s,
+            "| {} | {} | {:.3} | {:.3} | {:.6} | {:.6} | {:.2} | {}/{} | {} |",
+            r.law.name(),
+            params.join(", "),
+            r.rmse,
+            r.max_error,
+            r.r,
+            r.r2,
+            r.aic,
+            r.starts_at_best,
+            r.starts,
+            conditioning(r)
+        )
+        .unwrap();
+    }
+    if let Some(b) = results.get(best_by_aic(results)) {
+        writeln!(s, "\nLowest AIC: {}.", b.law.name()).unwrap();
+    }
+    s
+}
+
+fn conditioning(r: &FitResult) -> String {
+    let mut s = if r.ill_conditioned {
+        format!("ILL-CONDITIONED ({:.1e})", r.condition_number)
+    } else {
+        format!("ok ({:.1e})", r.condition_number)
+    };
+    if !r.at_bounds.is_empty() {
+        s.push_str(&format!("; at bound: {}", r.at_bounds.join(", ")));
+    }
+    s
+}
+
+/// Measured points and fitted curves over contraction, one colour per pressure (paper Fig. 16).
+fn fit_figure(map: &ForceMap, r: &FitResult) -> Figure {
+    let levels = map.pressure_levels();
+    let eps_max = map.points.iter().map(|p| p.contraction).fold(0.0, f64::max);
+    let mut series = Vec::new();
+    for (k, &p) in levels.iter().enumerate() {
+        let pts: Vec<(f64, f64)> = map
+            .points
+            .iter()
+            .filter(|q| q.pressure == p)
+            .map(|q| (100.0 * q.contraction, q.force))
+            .collect();
+        series.push(Series {
+            label: format!("{:.0} kPa measured", p / 1e3),
+            points: pts,
+            style: Style::Markers,
+            color: k,
+        });
+        let curve: Vec<(f64, f64)> = (0..=100)
+            .map(|i| {
+                let eps = eps_max * i as f64 / 100.0;
+                (
+                    100.0 * eps,
+                    r.law.force(&r.values(), r.nominal_length, eps, p).max(0.0),
+                )
+            })
+            .collect();
+        series.push(Series {
+            label: String::new(),
+            points: curve,
+            style: Style::Line,
+            color: k,
+        });
+    }
+    Figure {
+        name: format!("fit-{}", r.law.name()),
+        title: format!(
+            "{}: measured (dots) and fitted (lines) force, R² = {:.5}",
+            r.law.name(),
+            r.r2
+        ),
+        x_label: "contraction (%)".into(),
+        y_label: "force (N)".into(),
+        series,
+    }
+}
+
+/// Residuals (fitted - measured) over contraction, one colour per pressure.
+fn residual_figure(map: &ForceMap, r: &FitResult) -> Figure {
+    let levels = map.pressure_levels();
+    let series = levels
+        .iter()
+        .enumerate()
+        .map(|(k, &p)| Series {
+            label: format!("{:.0} kPa", p / 1e3),
+            points: map
+                .points
+                .iter()
+                .zip(&r.predicted)
+                .filter(|(q, _)| q.pressure == p)
+                .map(|(q, f)| (100.0 * q.contraction, f - q.force))
+                .collect(),
+            style: Style::Markers,
+            color: k,
+        })
+        .collect();
+    Figure {
+        name: format!("residuals-{}", r.law.name()),
+        title: format!(
+            "{}: residuals (fitted - measured), RMSE = {:.3} N",
+            r.law.name(),
+            r.rmse
+        ),
+        x_label: "contraction (%)".into(),
+        y_label: "residual (N)".into(),
+        series,
+    }
+}
