@@ -113,6 +113,8 @@ pub struct FitResult {
     pub ill_conditioned: bool,
     /// LM iterations of the best start.
     pub iterations: usize,
+    /// Residual evaluations over all starts.
+    pub evaluations: usize,
     /// Why the best start stopped.
     pub termination: Termination,
     /// Parameters that ended on one of their physical bounds (their intervals are not reliable).
@@ -139,14 +141,17 @@ struct FitProblem<'a> {
     points: &'a [(f64, f64, f64)],
 }
 
+/// Most parameters of any law (fixed-size scratch arrays, no allocation per evaluation).
+const MAX_PARAMS: usize = 8;
+
 impl FitProblem<'_> {
-    fn theta(&self, z: &[f64]) -> Vec<f64> {
-        let mut t = vec![0.0; self.law.len()];
-        self.law.to_theta(z, self.l0, &mut t);
+    fn theta(&self, z: &[f64]) -> [f64; MAX_PARAMS] {
+        let mut t = [0.0; MAX_PARAMS];
+        self.law.to_theta(z, self.l0, &mut t[..self.law.len()]);
         t
     }
 
-    /// Whether point i contributes its gradient at theta.
+    /// Whether point i contributes its gradient at theta, and the law's force there.
     fn active(&self, theta: &[f64], i: usize) -> (bool, f64) {
         let (eps, p, f) = self.points[i];
         let model = self.law.force(theta, self.l0, eps, p);
@@ -161,29 +166,24 @@ impl Problem for FitProblem<'_> {
     fn n_residuals(&self) -> usize {
         self.points.len()
     }
-    fn residuals(&self, z: &[f64], r: &mut [f64]) {
-        let theta = self.theta(z);
-        for (i, ri) in r.iter_mut().enumerate() {
-            let (active, model) = self.active(&theta, i);
-            *ri = if active { model } else { 0.0 } - self.points[i].2;
-        }
-    }
-    fn jacobian(&self, z: &[f64], jac: &mut [f64]) {
+    fn evaluate(&self, z: &[f64], r: &mut [f64], mut jac: Option<&mut [f64]>) {
         let n = self.law.len();
         let theta = self.theta(z);
-        let mut d = vec![0.0; n];
-        self.law.dtheta_dz(z, self.l0, &mut d);
-        let mut g = vec![0.0; n];
-        for i in 0..self.points.len() {
-            let (eps, p, _) = self.points[i];
-            let row = &mut jac[i * n..(i + 1) * n];
-            if self.active(&theta, i).0 {
-                self.law.gradient(&theta, self.l0, eps, p, &mut g);
+        let theta = &theta[..n];
+        let mut d = [0.0; MAX_PARAMS];
+        self.law.dtheta_dz(z, self.l0, &mut d[..n]);
+        let mut g = [0.0; MAX_PARAMS];
+        let law = self.law.compile(theta, self.l0);
+        for (i, ri) in r.iter_mut().enumerate() {
+            let (eps, p, f) = self.points[i];
+            let model = law.force_and_gradient(eps, p, &mut g[..n]);
+            let active = f > 0.0 || model > 0.0;
+            *ri = if active { model } else { 0.0 } - f;
+            if let Some(jac) = jac.as_deref_mut() {
+                let row = &mut jac[i * n..(i + 1) * n];
                 for j in 0..n {
-                    row[j] = g[j] * d[j];
+                    row[j] = if active { g[j] * d[j] } else { 0.0 };
                 }
-            } else {
-                row.iter_mut().for_each(|v| *v = 0.0);
             }
         }
     }
@@ -236,6 +236,22 @@ fn check_identifiable(map: &ForceMap, law: Law) -> Result<(), FitError> {
     Ok(())
 }
 
+/// The start points (reported units) that [`fit`] uses for `law` on `map`: drawn from a
+/// ChaCha8 generator seeded by `options.seed` and the law, so they are the same on every machine.
+pub fn start_points(map: &ForceMap, law: Law, options: &FitOptions) -> Vec<Vec<f64>> {
+    let l0 = map.nominal_length.unwrap_or(1.0);
+    let points: Vec<(f64, f64, f64)> = map
+        .points
+        .iter()
+        .map(|p| (p.contraction, p.pressure, p.force))
+        .collect();
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(options.seed ^ (law as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    (0..options.starts.max(1))
+        .map(|_| law.start(&points, l0, &mut rng))
+        .collect()
+}
+
 /// Fits `law` to `map`.
 pub fn fit(map: &ForceMap, law: Law, options: &FitOptions) -> Result<FitResult, FitError> {
     let l0 = match (law.needs_length(), map.nominal_length) {
@@ -254,12 +270,9 @@ pub fn fit(map: &ForceMap, law: Law, options: &FitOptions) -> Result<FitResult, 
         l0,
         points: &points,
     };
-    let mut rng =
-        ChaCha8Rng::seed_from_u64(options.seed ^ (law as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let n = law.len();
     let mut runs = Vec::with_capacity(options.starts);
-    for _ in 0..options.starts.max(1) {
-        let theta0 = law.start(&points, l0, &mut rng);
+    for theta0 in start_points(map, law, options) {
         let mut z0 = vec![0.0; n];
         law.to_z(&theta0, l0, &mut z0);
         let res = lm::solve(&problem, &z0, &options.lm);
@@ -271,21 +284,25 @@ pub fn fit(map: &ForceMap, law: Law, options: &FitOptions) -> Result<FitResult, 
         .min_by(|&a, &b| runs[a].cost.total_cmp(&runs[b].cost))
         .ok_or(FitError::Failed { law: law.name() })?;
     let best = &runs[best_i];
+    let evaluations = runs.iter().map(|r| r.evaluations).sum();
     let starts_at_best = runs
         .iter()
         .filter(|r| r.cost <= best.cost * (1.0 + 1e-6) + 1e-12)
         .count();
     let theta = problem.theta(&best.z);
-    Ok(statistics(
+    let theta = &theta[..n];
+    let mut result = statistics(
         map,
         law,
         l0,
         &problem,
-        &theta,
+        theta,
         best,
         options.starts.max(1),
         starts_at_best,
-    ))
+    );
+    result.evaluations = evaluations;
+    Ok(result)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -416,6 +433,7 @@ fn statistics(
         starts_at_best,
         condition_number,
         iterations: best.iterations,
+        evaluations: best.evaluations,
         termination: best.termination,
         at_bounds: law.at_bounds(theta, l0),
         predicted,

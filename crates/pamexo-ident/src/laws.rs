@@ -127,40 +127,30 @@ impl Law {
 
     /// Gradient of [`Law::force`] with respect to `theta` (reported units) into `g`.
     pub fn gradient(self, theta: &[f64], l0: f64, eps: f64, p: f64, g: &mut [f64]) {
-        match self {
-            Law::Sarosi => {
-                // Eq. (3) in bar and percent
-                let (pu, eu) = (p / BAR, 100.0 * eps);
-                let ex = (theta[2] * eu).exp();
-                g[0] = pu * ex;
-                g[1] = ex;
-                g[2] = (theta[0] * pu + theta[1]) * eu * ex;
-                g[3] = pu * eu;
-                g[4] = pu;
-                g[5] = 1.0;
-            }
-            Law::ChouHannaford => {
-                let (b, n) = (theta[0], theta[1]);
-                let l = l0 * (1.0 - eps);
-                let q = 4.0 * PI * n * n;
-                g[0] = -2.0 * b * p / q;
-                g[1] = -2.0 * p * (3.0 * l * l - b * b) / (q * n);
-            }
-            Law::TonduLopez => {
-                let (r0, alpha, k) = (theta[0], theta[1].to_radians(), theta[2]);
-                let (s, c) = alpha.sin_cos();
-                let cot = c / s;
-                let csc2 = 1.0 / (s * s);
-                let a = 3.0 * cot * cot;
-                let b = csc2;
-                let x = 1.0 - k * eps;
-                let area = PI * r0 * r0 * p;
-                g[0] = 2.0 * PI * r0 * p * (a * x * x - b);
-                let da = -6.0 * cot * csc2;
-                let db = -2.0 * csc2 * cot;
-                g[1] = area * (x * x * da - db) * PI / 180.0;
-                g[2] = area * a * 2.0 * x * (-eps);
-            }
+        self.force_and_gradient(theta, l0, eps, p, g);
+    }
+
+    /// [`Law::force`] and, into `g`, its gradient with respect to `theta` (reported units).
+    pub fn force_and_gradient(
+        self,
+        theta: &[f64],
+        l0: f64,
+        eps: f64,
+        p: f64,
+        g: &mut [f64],
+    ) -> f64 {
+        self.compile(theta, l0).force_and_gradient(eps, p, g)
+    }
+
+    /// The law at fixed parameters, with the model's law built once for many points.
+    pub fn compile(self, theta: &[f64], l0: f64) -> Compiled<'_> {
+        let (model, geometry) = self.model_law(theta, l0);
+        Compiled {
+            law: self,
+            theta,
+            l0,
+            model,
+            geometry,
         }
     }
 
@@ -255,6 +245,66 @@ impl Law {
                 rng.gen_range(10.0..40.0),
                 rng.gen_range(0.5..2.0),
             ],
+        }
+    }
+}
+
+/// A law at fixed parameters (see [`Law::compile`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Compiled<'a> {
+    law: Law,
+    theta: &'a [f64],
+    l0: f64,
+    model: ForceLaw,
+    geometry: Geometry,
+}
+
+impl Compiled<'_> {
+    /// The unclamped force (N) at contraction `eps` and gauge pressure `p` (Pa), and into `g`
+    /// its gradient with respect to theta (reported units).
+    #[inline]
+    pub fn force_and_gradient(&self, eps: f64, p: f64, g: &mut [f64]) -> f64 {
+        let (theta, l0) = (self.theta, self.l0);
+        match self.law {
+            Law::Sarosi => {
+                // Eq. (3) and its SI gradient from the model; chain rule to bar and percent:
+                // a_SI = a / 1e5, c_SI = 100 c, d_SI = d / 1e3, e_SI = e / 1e5
+                let ForceLaw::Sarosi(c) = self.model else {
+                    unreachable!("Law::Sarosi compiles to ForceLaw::Sarosi")
+                };
+                let (force, si) = c.raw_force_and_gradient(eps, p);
+                const UNIT: [f64; 6] = [1.0 / BAR, 1.0, 100.0, 1.0 / (BAR * 0.01), 1.0 / BAR, 1.0];
+                for i in 0..6 {
+                    g[i] = si[i] * UNIT[i];
+                }
+                force
+            }
+            Law::ChouHannaford => {
+                let force = self.model.raw_force(&self.geometry, eps, p);
+                let (b, n) = (theta[0], theta[1]);
+                let l = l0 * (1.0 - eps);
+                let q = 4.0 * PI * n * n;
+                g[0] = -2.0 * b * p / q;
+                g[1] = -2.0 * p * (3.0 * l * l - b * b) / (q * n);
+                force
+            }
+            Law::TonduLopez => {
+                let force = self.model.raw_force(&self.geometry, eps, p);
+                let (r0, alpha, k) = (theta[0], theta[1].to_radians(), theta[2]);
+                let (s, c) = alpha.sin_cos();
+                let cot = c / s;
+                let csc2 = 1.0 / (s * s);
+                let a = 3.0 * cot * cot;
+                let b = csc2;
+                let x = 1.0 - k * eps;
+                let area = PI * r0 * r0 * p;
+                g[0] = 2.0 * PI * r0 * p * (a * x * x - b);
+                let da = -6.0 * cot * csc2;
+                let db = -2.0 * csc2 * cot;
+                g[1] = area * (x * x * da - db) * PI / 180.0;
+                g[2] = area * a * 2.0 * x * (-eps);
+                force
+            }
         }
     }
 }

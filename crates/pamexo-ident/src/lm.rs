@@ -13,10 +13,9 @@ pub trait Problem {
     fn n_params(&self) -> usize;
     /// Number of residuals.
     fn n_residuals(&self) -> usize;
-    /// Residuals r(z).
-    fn residuals(&self, z: &[f64], r: &mut [f64]);
-    /// Jacobian dr/dz, row-major (residual i, parameter j at `i * n + j`).
-    fn jacobian(&self, z: &[f64], jac: &mut [f64]);
+    /// Residuals r(z) and, when asked, the Jacobian dr/dz, row-major (residual i, parameter j
+    /// at `i * n + j`). Both at once, because they share most of their work.
+    fn evaluate(&self, z: &[f64], r: &mut [f64], jac: Option<&mut [f64]>);
 }
 
 /// Stopping rules.
@@ -86,13 +85,14 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
     let mut r = vec![0.0; m];
     let mut r_new = vec![0.0; m];
     let mut jac = vec![0.0; m * n];
+    let mut jac_new = vec![0.0; m * n];
     let mut jtj = vec![0.0; n * n];
     let mut g = vec![0.0f64; n];
     let mut scale = vec![0.0f64; n];
     let mut a = vec![0.0; n * n];
     let mut step = vec![0.0; n];
     let mut z_new = vec![0.0; n];
-    problem.residuals(&z, &mut r);
+    problem.evaluate(&z, &mut r, Some(&mut jac));
     let mut evaluations = 1;
     let mut cost = half_norm2(&r);
     if !cost.is_finite() {
@@ -107,13 +107,25 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
     let mut lambda = -1.0;
     let mut nu = 2.0;
     for iteration in 1..=options.max_iterations {
-        problem.jacobian(&z, &mut jac);
+        // JᵀJ and Jᵀr, accumulated row by row (cache-friendly), lower triangle then mirrored
+        g.iter_mut().for_each(|v| *v = 0.0);
+        jtj.iter_mut().for_each(|v| *v = 0.0);
+        for k in 0..m {
+            let row = &jac[k * n..(k + 1) * n];
+            for i in 0..n {
+                let ji = row[i];
+                if ji == 0.0 {
+                    continue;
+                }
+                g[i] += ji * r[k];
+                for j in 0..=i {
+                    jtj[i * n + j] += ji * row[j];
+                }
+            }
+        }
         for i in 0..n {
-            g[i] = (0..m).map(|k| jac[k * n + i] * r[k]).sum();
-            for j in 0..=i {
-                let v: f64 = (0..m).map(|k| jac[k * n + i] * jac[k * n + j]).sum();
-                jtj[i * n + j] = v;
-                jtj[j * n + i] = v;
+            for j in 0..i {
+                jtj[j * n + i] = jtj[i * n + j];
             }
             scale[i] = scale[i].max(jtj[i * n + i]).max(1e-300);
         }
@@ -150,7 +162,7 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
                 for i in 0..n {
                     z_new[i] = z[i] + step[i];
                 }
-                problem.residuals(&z_new, &mut r_new);
+                problem.evaluate(&z_new, &mut r_new, Some(&mut jac_new));
                 evaluations += 1;
                 let cost_new = half_norm2(&r_new);
                 // predicted reduction of the quadratic model: -(g·s + 0.5 sᵀ JᵀJ s)
@@ -170,7 +182,8 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
                 if cost_new.is_finite() && rho > 1e-4 {
                     let reduction = cost - cost_new;
                     z.copy_from_slice(&z_new);
-                    r.copy_from_slice(&r_new);
+                    std::mem::swap(&mut r, &mut r_new);
+                    std::mem::swap(&mut jac, &mut jac_new);
                     cost = cost_new;
                     lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
                     nu = 2.0;
@@ -232,12 +245,12 @@ mod tests {
         fn n_residuals(&self) -> usize {
             2
         }
-        fn residuals(&self, z: &[f64], r: &mut [f64]) {
+        fn evaluate(&self, z: &[f64], r: &mut [f64], jac: Option<&mut [f64]>) {
             r[0] = 10.0 * (z[1] - z[0] * z[0]);
             r[1] = 1.0 - z[0];
-        }
-        fn jacobian(&self, z: &[f64], j: &mut [f64]) {
-            j.copy_from_slice(&[-20.0 * z[0], 10.0, -1.0, 0.0]);
+            if let Some(j) = jac {
+                j.copy_from_slice(&[-20.0 * z[0], 10.0, -1.0, 0.0]);
+            }
         }
     }
 
@@ -260,16 +273,14 @@ mod tests {
         fn n_residuals(&self) -> usize {
             self.0.len()
         }
-        fn residuals(&self, z: &[f64], r: &mut [f64]) {
+        fn evaluate(&self, z: &[f64], r: &mut [f64], mut jac: Option<&mut [f64]>) {
             for (k, (t, y)) in self.0.iter().enumerate() {
-                r[k] = z[0] * (-z[1] * t).exp() - y;
-            }
-        }
-        fn jacobian(&self, z: &[f64], j: &mut [f64]) {
-            for (k, (t, _)) in self.0.iter().enumerate() {
                 let e = (-z[1] * t).exp();
-                j[2 * k] = e;
-                j[2 * k + 1] = -z[0] * t * e;
+                r[k] = z[0] * e - y;
+                if let Some(j) = jac.as_deref_mut() {
+                    j[2 * k] = e;
+                    j[2 * k + 1] = -z[0] * t * e;
+                }
             }
         }
     }

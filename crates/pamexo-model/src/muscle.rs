@@ -120,6 +120,20 @@ impl SarosiCoefficients {
         ]
     }
 
+    /// Eq. (3) without the clamp (N) and its gradient with respect to (a, b, c, d, e, f) in SI:
+    /// (P e^{c eps}, e^{c eps}, (a P + b) eps e^{c eps}, P eps, P, 1). One exponential.
+    #[inline]
+    pub fn raw_force_and_gradient(&self, contraction: f64, gauge_pressure: f64) -> (f64, [f64; 6]) {
+        let p = gauge_pressure;
+        let ex = (self.c * contraction).exp();
+        let lead = self.a * p + self.b;
+        let force = lead * ex + self.d * p * contraction + self.e * p + self.f;
+        (
+            force,
+            [p * ex, ex, lead * contraction * ex, p * contraction, p, 1.0],
+        )
+    }
+
     /// Eq. (3) without the clamp, N.
     #[inline]
     pub fn raw_force(&self, contraction: f64, gauge_pressure: f64) -> f64 {
