@@ -2,7 +2,7 @@
 //!
 //! [`data`] reads a force map (CSV with units in the column names), [`laws`] holds the laws
 //! that can be fitted (Sarosi's Eq. (3), Chou-Hannaford, Tondu-Lopez) with analytic gradients,
-//! [`lm`] is a Levenberg-Marquardt solver and [`fit`] runs the seeded multi-start fit and its
+//! [`lm`] is a Levenberg-Marquardt solver and [`mod@fit`] runs the seeded multi-start fit and its
 //! statistics (standard errors, 95 % intervals, R, R², AIC, conditioning).
 //!
 //! Real maps hold many zero forces where the muscle is slack. The fitted model is the clamped law
