@@ -18,5 +18,6 @@ pub mod linalg;
 pub mod lm;
 
 pub use data::{DataError, ForceMap, Point};
+pub use fit::FitError;
 pub use fit::{fit, FitOptions, FitResult};
 pub use laws::Law;

@@ -134,6 +134,16 @@ impl SarosiCoefficients {
         )
     }
 
+    /// Eq. (3) solved for the gauge pressure (Pa) that gives `force` (N) at `contraction`:
+    /// Eq. (3) is affine in P, F = P (a e^{c eps} + d eps + e) + b e^{c eps} + f, so
+    /// P = (F - b e^{c eps} - f) / (a e^{c eps} + d eps + e). None where the slope dF/dP <= 0
+    /// (no pressure makes the muscle pull harder there).
+    pub fn pressure_for_force(&self, contraction: f64, force: f64) -> Option<f64> {
+        let ex = (self.c * contraction).exp();
+        let slope = self.a * ex + self.d * contraction + self.e;
+        (slope > 0.0).then(|| (force - self.b * ex - self.f) / slope)
+    }
+
     /// Eq. (3) without the clamp, N.
     #[inline]
     pub fn raw_force(&self, contraction: f64, gauge_pressure: f64) -> f64 {
@@ -293,6 +303,9 @@ mod tests {
         for (x, y) in back.iter().zip([1.0, 2.0, -0.1, 0.5, 3.0, -4.0]) {
             assert!((x - y).abs() < 1e-12);
         }
+        // the inverse gives the pressure back
+        let p = c.pressure_for_force(0.10, 13.471_517_6).unwrap();
+        assert!((p - 2e5).abs() < 1e-3, "p = {p}");
         // clamped at zero
         let neg = SarosiCoefficients::from_units([0.0, 0.0, 0.0, 0.0, 0.0, -1.0], 1e5, 0.01);
         assert_eq!(ForceLaw::Sarosi(neg).force(&geometry(), 0.1, 1e5), 0.0);

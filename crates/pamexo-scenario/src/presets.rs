@@ -107,8 +107,19 @@ pub fn description(name: &str) -> Option<&'static str> {
 
 /// The complete text of preset `name`.
 pub fn text(name: &str) -> Option<String> {
+    apply_variant(BASE, name)
+}
+
+/// The base preset text shipped with pamexo.
+pub fn base() -> &'static str {
+    BASE
+}
+
+/// Applies the edits of variant `name` to `base`, a text derived from the base preset (for
+/// example with calibrated values): the variant's lines must still be present.
+pub fn apply_variant(base: &str, name: &str) -> Option<String> {
     let v = VARIANTS.iter().find(|v| v.name == name)?;
-    let mut text = BASE.to_string();
+    let mut text = base.to_string();
     text = text.replacen(
         "name = \"wrist-paper\"",
         &format!("name = \"{}\"", v.name),
@@ -175,5 +186,22 @@ mod doc_tests {
                 "docs/scenario.md lacks `{key}`"
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod set_tests {
+    #[test]
+    fn set_value_replaces_one_key_and_keeps_the_file_valid() {
+        let base = super::base();
+        let t =
+            crate::set_value(base, "joints.ru.inertia_kg_m2", 4.5e-3, Some("calibrated")).unwrap();
+        let s = crate::parse(&t, "t").unwrap();
+        assert_eq!(s.simulation.model.joints()[1].inertia, 4.5e-3);
+        assert_eq!(s.simulation.model.joints()[0].inertia, 3.0e-3);
+        assert!(t.contains("# calibrated"));
+        let t = crate::set_value(base, "valves.discharge_effective_area_mm2", 1.0, None).unwrap();
+        assert!(t.contains("discharge_effective_area_mm2 = 1.0"));
+        assert!(crate::set_value(base, "valves.nothing", 1.0, None).is_err());
     }
 }

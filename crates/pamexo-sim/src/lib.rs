@@ -5,6 +5,7 @@
 //! integrator runs each constant piece as its own segment and stops exactly at every switch, so
 //! no step ever straddles a discontinuity of the right-hand side.
 
+pub mod control;
 pub mod error;
 pub mod integrate;
 pub mod run;

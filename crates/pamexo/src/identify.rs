@@ -6,7 +6,7 @@ use crate::Failure;
 use pamexo_ident::data::{ForceMap, BUILTIN_CSV, BUILTIN_NAME};
 use pamexo_ident::fit::{FitError, FitResult};
 use pamexo_ident::{fit, FitOptions, Law};
-use pamexo_report::{Figure, Series, Style};
+use pamexo_repro::figures::{fit_figure, residual_figure};
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -99,7 +99,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         std::fs::write(dir.join("fit.json"), json + "\n")?;
         std::fs::write(dir.join("summary.md"), &summary)?;
         for r in &results {
-            for fig in [fit_figure(&map, r), residual_figure(&map, r)] {
+            let name = r.law.name();
+            for fig in [
+                fit_figure(&map, r, &format!("fit-{name}")),
+                residual_figure(&map, r, &format!("residuals-{name}")),
+            ] {
                 let svg = fig.to_svg().map_err(std::io::Error::other)?;
                 std::fs::write(dir.join(format!("{}.svg", fig.name)), svg)?;
                 fig.write_png(&dir.join(format!("{}.png", fig.name)))
@@ -344,83 +348,4 @@ fn conditioning(r: &FitResult) -> String {
         s.push_str(&format!("; at bound: {}", r.at_bounds.join(", ")));
     }
     s
-}
-
-/// Measured points and fitted curves over contraction, one colour per pressure (paper Fig. 16).
-fn fit_figure(map: &ForceMap, r: &FitResult) -> Figure {
-    let levels = map.pressure_levels();
-    let eps_max = map.points.iter().map(|p| p.contraction).fold(0.0, f64::max);
-    let mut series = Vec::new();
-    for (k, &p) in levels.iter().enumerate() {
-        let pts: Vec<(f64, f64)> = map
-            .points
-            .iter()
-            .filter(|q| q.pressure == p)
-            .map(|q| (100.0 * q.contraction, q.force))
-            .collect();
-        series.push(Series {
-            label: format!("{:.0} kPa measured", p / 1e3),
-            points: pts,
-            style: Style::Markers,
-            color: k,
-        });
-        let curve: Vec<(f64, f64)> = (0..=100)
-            .map(|i| {
-                let eps = eps_max * i as f64 / 100.0;
-                (
-                    100.0 * eps,
-                    r.law.force(&r.values(), r.nominal_length, eps, p).max(0.0),
-                )
-            })
-            .collect();
-        series.push(Series {
-            label: String::new(),
-            points: curve,
-            style: Style::Line,
-            color: k,
-        });
-    }
-    Figure {
-        name: format!("fit-{}", r.law.name()),
-        title: format!(
-            "{}: measured (dots) and fitted (lines) force, R² = {:.5}",
-            r.law.name(),
-            r.r2
-        ),
-        x_label: "contraction (%)".into(),
-        y_label: "force (N)".into(),
-        series,
-    }
-}
-
-/// Residuals (fitted - measured) over contraction, one colour per pressure.
-fn residual_figure(map: &ForceMap, r: &FitResult) -> Figure {
-    let levels = map.pressure_levels();
-    let series = levels
-        .iter()
-        .enumerate()
-        .map(|(k, &p)| Series {
-            label: format!("{:.0} kPa", p / 1e3),
-            points: map
-                .points
-                .iter()
-                .zip(&r.predicted)
-                .filter(|(q, _)| q.pressure == p)
-                .map(|(q, f)| (100.0 * q.contraction, f - q.force))
-                .collect(),
-            style: Style::Markers,
-            color: k,
-        })
-        .collect();
-    Figure {
-        name: format!("residuals-{}", r.law.name()),
-        title: format!(
-            "{}: residuals (fitted - measured), RMSE = {:.3} N",
-            r.law.name(),
-            r.rmse
-        ),
-        x_label: "contraction (%)".into(),
-        y_label: "residual (N)".into(),
-        series,
-    }
 }

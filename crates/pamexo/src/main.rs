@@ -5,6 +5,7 @@
 
 mod identify;
 mod output;
+mod reproduce;
 mod simulate;
 
 use clap::{Parser, Subcommand};
@@ -32,6 +33,10 @@ enum Command {
     Simulate(simulate::Args),
     /// Fit muscle force laws (Sarosi, Chou-Hannaford, Tondu-Lopez) to a measured force map.
     Identify(identify::Args),
+    /// Reproduce the paper's Sect. 7: every experiment, figure and number, beside the paper's.
+    Reproduce(reproduce::ReproduceArgs),
+    /// Calibrate scenario parameters against the paper's numbers or a recorded trace.
+    Calibrate(reproduce::CalibrateArgs),
     /// List the built-in presets.
     Presets,
     /// Work with one preset.
@@ -90,6 +95,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Identify(args) => identify::run(&args),
+        Command::Reproduce(args) => reproduce::reproduce(&args),
+        Command::Calibrate(args) => reproduce::calibrate_command(&args),
         Command::Presets => {
             for name in pamexo_scenario::presets::names() {
                 println!(

@@ -1,0 +1,104 @@
+//! Figures shared by `pamexo identify` and `pamexo reproduce`, and the CSV behind a figure.
+
+use pamexo_ident::{FitResult, ForceMap};
+use pamexo_report::{Figure, Series, Style};
+use std::fmt::Write as _;
+
+/// Measured points and fitted curves over contraction, one colour per pressure (paper Fig. 16).
+pub fn fit_figure(map: &ForceMap, r: &FitResult, name: &str) -> Figure {
+    let levels = map.pressure_levels();
+    let eps_max = map.points.iter().map(|p| p.contraction).fold(0.0, f64::max);
+    let mut series = Vec::new();
+    for (k, &p) in levels.iter().enumerate() {
+        let pts: Vec<(f64, f64)> = map
+            .points
+            .iter()
+            .filter(|q| q.pressure == p)
+            .map(|q| (100.0 * q.contraction, q.force))
+            .collect();
+        series.push(Series {
+            label: format!("{:.0} kPa", p / 1e3),
+            points: pts,
+            style: Style::Markers,
+            color: k,
+        });
+        let curve: Vec<(f64, f64)> = (0..=100)
+            .map(|i| {
+                let eps = eps_max * i as f64 / 100.0;
+                (
+                    100.0 * eps,
+                    r.law.force(&r.values(), r.nominal_length, eps, p).max(0.0),
+                )
+            })
+            .collect();
+        series.push(Series {
+            label: String::new(),
+            points: curve,
+            style: Style::Line,
+            color: k,
+        });
+    }
+    Figure {
+        name: name.to_string(),
+        title: format!(
+            "{}: measured (dots) and fitted (lines) force, R² = {:.5}",
+            r.law.name(),
+            r.r2
+        ),
+        x_label: "contraction (%)".into(),
+        y_label: "force (N)".into(),
+        series,
+    }
+}
+
+/// Residuals (fitted - measured) over contraction, one colour per pressure.
+pub fn residual_figure(map: &ForceMap, r: &FitResult, name: &str) -> Figure {
+    let levels = map.pressure_levels();
+    let series = levels
+        .iter()
+        .enumerate()
+        .map(|(k, &p)| Series {
+            label: format!("{:.0} kPa", p / 1e3),
+            points: map
+                .points
+                .iter()
+                .zip(&r.predicted)
+                .filter(|(q, _)| q.pressure == p)
+                .map(|(q, f)| (100.0 * q.contraction, f - q.force))
+                .collect(),
+            style: Style::Markers,
+            color: k,
+        })
+        .collect();
+    Figure {
+        name: name.to_string(),
+        title: format!(
+            "{}: residuals (fitted - measured), RMSE = {:.3} N",
+            r.law.name(),
+            r.rmse
+        ),
+        x_label: "contraction (%)".into(),
+        y_label: "residual (N)".into(),
+        series,
+    }
+}
+
+/// The data behind a figure as CSV in long form: `series,x,y` with the axis labels in the
+/// header comment.
+pub fn figure_csv(f: &Figure) -> String {
+    let mut s = String::new();
+    writeln!(s, "# {}", f.title).unwrap();
+    writeln!(s, "# x: {}; y: {}", f.x_label, f.y_label).unwrap();
+    writeln!(s, "series,x,y").unwrap();
+    for (k, series) in f.series.iter().enumerate() {
+        let label = if series.label.is_empty() {
+            format!("series {k}")
+        } else {
+            series.label.replace(',', ";")
+        };
+        for (x, y) in &series.points {
+            writeln!(s, "{label},{x},{y}").unwrap();
+        }
+    }
+    s
+}

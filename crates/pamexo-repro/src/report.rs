@@ -1,0 +1,324 @@
+//! The comparison table (paper beside pamexo) and the report files: figures (SVG, PNG, CSV),
+//! `report.md`, a self-contained `report.html` and `results.json`.
+
+use crate::experiments::Outcome;
+use crate::figures::figure_csv;
+use crate::paper::PaperResults;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Why the shipped reproduction misses the values it misses, by result id.
+pub const NOTES: &[(&str, &str)] = &[];
+
+/// One compared value.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row {
+    /// Result id.
+    pub id: String,
+    /// Index into the row's inputs.
+    pub index: usize,
+    /// The input value (t_a in s, frequency in Hz), if any.
+    pub input: Option<f64>,
+    /// The paper's value.
+    pub paper: f64,
+    /// pamexo's value.
+    pub pamexo: f64,
+    /// Unit.
+    pub unit: String,
+    /// pamexo - paper.
+    pub difference: f64,
+    /// The tolerance rule in words.
+    pub tolerance: String,
+    /// Within tolerance.
+    pub pass: bool,
+}
+
+/// One trend check.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrendRow {
+    /// Result id.
+    pub id: String,
+    /// The statement.
+    pub what: String,
+    /// Whether it holds.
+    pub pass: bool,
+    /// What was measured.
+    pub detail: String,
+}
+
+/// The whole comparison.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Comparison {
+    /// Value rows.
+    pub rows: Vec<Row>,
+    /// Trend rows.
+    pub trends: Vec<TrendRow>,
+}
+
+impl Comparison {
+    /// Compares an outcome with the paper.
+    pub fn new(paper: &PaperResults, outcome: &Outcome) -> Self {
+        let mut rows = Vec::new();
+        let mut trends = Vec::new();
+        for r in &paper.result {
+            if r.is_trend() {
+                let (pass, detail) = outcome
+                    .trends
+                    .get(&r.id)
+                    .cloned()
+                    .unwrap_or((false, "not evaluated".into()));
+                trends.push(TrendRow {
+                    id: r.id.clone(),
+                    what: r.what.clone(),
+                    pass,
+                    detail,
+                });
+                continue;
+            }
+            let inputs: Vec<f64> = match r.input.as_deref() {
+                Some("mode1_timings_s") => paper.common.mode1_timings_s.clone(),
+                Some("mode2_frequencies_hz") => paper.common.mode2_frequencies_hz.clone(),
+                _ => Vec::new(),
+            };
+            let ours = outcome.values.get(&r.id);
+            for (i, &p) in r.values.iter().enumerate() {
+                let v = ours.and_then(|o| o.get(i)).copied().unwrap_or(f64::NAN);
+                let tolerance = match r.tolerance(p) {
+                    Some(t) => format!("±{}", trim(t)),
+                    None => "factor 1.5".into(),
+                };
+                rows.push(Row {
+                    id: r.id.clone(),
+                    index: i,
+                    input: inputs.get(i).copied(),
+                    paper: p,
+                    pamexo: v,
+                    unit: r.unit.clone().unwrap_or_default(),
+                    difference: v - p,
+                    tolerance,
+                    pass: r.within(p, v),
+                });
+            }
+        }
+        Comparison { rows, trends }
+    }
+
+    /// Values within tolerance, of all values.
+    pub fn passed(&self) -> (usize, usize) {
+        (self.rows.iter().filter(|r| r.pass).count(), self.rows.len())
+    }
+}
+
+fn trim(v: f64) -> String {
+    let s = format!("{v:.4}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+fn fmt(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.3}")
+    } else {
+        "n/a".into()
+    }
+}
+
+/// `report.md`.
+pub fn markdown(c: &Comparison, outcome: &Outcome, notes: &[(String, String)]) -> String {
+    let mut s = String::new();
+    let (ok, all) = c.passed();
+    let tr = c.trends.iter().filter(|t| t.pass).count();
+    writeln!(s, "# pamexo reproduction of the paper's Sect. 7\n").unwrap();
+    writeln!(
+        s,
+        "{ok} of {all} reported values within tolerance; {tr} of {} trends hold.\n",
+        c.trends.len()
+    )
+    .unwrap();
+    writeln!(s, "## Values\n").unwrap();
+    writeln!(
+        s,
+        "| id | index | input | paper | pamexo | difference | unit | tolerance | within |"
+    )
+    .unwrap();
+    writeln!(s, "|---|---|---|---|---|---|---|---|---|").unwrap();
+    for r in &c.rows {
+        writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.id,
+            r.index,
+            r.input.map_or(String::from("-"), trim),
+            fmt(r.paper),
+            fmt(r.pamexo),
+            fmt(r.difference),
+            r.unit,
+            r.tolerance,
+            if r.pass { "yes" } else { "**no**" }
+        )
+        .unwrap();
+    }
+    writeln!(s, "\n## Trends\n").unwrap();
+    writeln!(s, "| id | statement | holds | measured |").unwrap();
+    writeln!(s, "|---|---|---|---|").unwrap();
+    for t in &c.trends {
+        writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            t.id,
+            t.what,
+            if t.pass { "yes" } else { "**no**" },
+            t.detail
+        )
+        .unwrap();
+    }
+    writeln!(
+        s,
+        "\n## Settings that differ between experiments (device knobs)\n"
+    )
+    .unwrap();
+    for st in &outcome.settings {
+        writeln!(s, "- {st}").unwrap();
+    }
+    if !notes.is_empty() {
+        writeln!(s, "\n## Why values are missed\n").unwrap();
+        for (id, why) in notes {
+            if c.rows.iter().any(|r| &r.id == id && !r.pass) {
+                writeln!(s, "- `{id}`: {why}").unwrap();
+            }
+        }
+    }
+    writeln!(s, "\n## Figures\n").unwrap();
+    for f in &outcome.figures {
+        writeln!(
+            s,
+            "### {}\n\n![{}]({}.svg)\n\nData: [{}.csv]({}.csv)\n",
+            f.title, f.name, f.name, f.name, f.name
+        )
+        .unwrap();
+    }
+    s
+}
+
+fn escape(t: &str) -> String {
+    t.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// A self-contained `report.html`: the tables and every figure inline as SVG.
+pub fn html(
+    c: &Comparison,
+    outcome: &Outcome,
+    notes: &[(String, String)],
+    svgs: &[(String, String)],
+) -> String {
+    let mut s = String::new();
+    let (ok, all) = c.passed();
+    s.push_str("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>pamexo reproduction</title>\n<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}table{border-collapse:collapse;font-size:0.9em}td,th{border:1px solid #ccc;padding:3px 6px;text-align:right}td:first-child,th:first-child{text-align:left}.no{background:#fde2e2}.yes{background:#e2f5e2}figure{margin:1.5em 0}svg{max-width:100%;height:auto}</style></head><body>\n");
+    writeln!(s, "<h1>pamexo reproduction of the paper's Sect. 7</h1><p>{ok} of {all} reported values within tolerance; {} of {} trends hold.</p>", c.trends.iter().filter(|t| t.pass).count(), c.trends.len()).unwrap();
+    s.push_str("<h2>Values</h2><table><tr><th>id</th><th>index</th><th>input</th><th>paper</th><th>pamexo</th><th>difference</th><th>unit</th><th>tolerance</th><th>within</th></tr>\n");
+    for r in &c.rows {
+        let cls = if r.pass { "yes" } else { "no" };
+        writeln!(
+            s,
+            "<tr class=\"{cls}\"><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{cls}</td></tr>",
+            escape(&r.id),
+            r.index,
+            r.input.map_or(String::from("-"), trim),
+            fmt(r.paper),
+            fmt(r.pamexo),
+            fmt(r.difference),
+            escape(&r.unit),
+            escape(&r.tolerance)
+        )
+        .unwrap();
+    }
+    s.push_str("</table><h2>Trends</h2><table><tr><th>id</th><th>statement</th><th>holds</th><th>measured</th></tr>\n");
+    for t in &c.trends {
+        let cls = if t.pass { "yes" } else { "no" };
+        writeln!(s, "<tr class=\"{cls}\"><td>{}</td><td style=\"text-align:left\">{}</td><td>{cls}</td><td style=\"text-align:left\">{}</td></tr>", escape(&t.id), escape(&t.what), escape(&t.detail)).unwrap();
+    }
+    s.push_str("</table><h2>Settings that differ between experiments</h2><ul>\n");
+    for st in &outcome.settings {
+        writeln!(s, "<li>{}</li>", escape(st)).unwrap();
+    }
+    s.push_str("</ul>\n");
+    let missed: Vec<_> = notes
+        .iter()
+        .filter(|(id, _)| c.rows.iter().any(|r| &r.id == id && !r.pass))
+        .collect();
+    if !missed.is_empty() {
+        s.push_str("<h2>Why values are missed</h2><ul>\n");
+        for (id, why) in missed {
+            writeln!(s, "<li><code>{}</code>: {}</li>", escape(id), escape(why)).unwrap();
+        }
+        s.push_str("</ul>\n");
+    }
+    s.push_str("<h2>Figures</h2>\n");
+    for (name, svg) in svgs {
+        let body = svg.find("<svg").map_or(svg.as_str(), |i| &svg[i..]);
+        writeln!(
+            s,
+            "<figure id=\"{}\">{}<figcaption>{}.svg, data in {}.csv</figcaption></figure>",
+            escape(name),
+            body,
+            escape(name),
+            escape(name)
+        )
+        .unwrap();
+    }
+    s.push_str("</body></html>\n");
+    s
+}
+
+/// `results.json`: every value row with the keys `id`, `index`, `paper`, `pamexo`, `unit`,
+/// `pass` (and more), and the trends.
+pub fn json(c: &Comparison) -> serde_json::Value {
+    let num = |v: f64| {
+        if v.is_finite() {
+            serde_json::json!(v)
+        } else {
+            serde_json::Value::Null
+        }
+    };
+    let rows: Vec<_> = c
+        .rows
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "id": r.id, "index": r.index, "input": r.input, "paper": r.paper, "pamexo": num(r.pamexo),
+                "unit": r.unit, "difference": num(r.difference), "tolerance": r.tolerance, "pass": r.pass,
+            })
+        })
+        .collect();
+    let (ok, all) = c.passed();
+    serde_json::json!({ "values": rows, "trends": c.trends, "within": ok, "total": all })
+}
+
+/// Writes every report file into `dir` (which must exist).
+pub fn write_all(
+    dir: &Path,
+    c: &Comparison,
+    outcome: &Outcome,
+    notes: &[(String, String)],
+    progress: &mut dyn FnMut(&str),
+) -> std::io::Result<()> {
+    let mut svgs = Vec::new();
+    for f in &outcome.figures {
+        progress(&format!("figure {}", f.name));
+        let svg = f.to_svg().map_err(std::io::Error::other)?;
+        std::fs::write(dir.join(format!("{}.svg", f.name)), &svg)?;
+        f.write_png(&dir.join(format!("{}.png", f.name)))
+            .map_err(std::io::Error::other)?;
+        std::fs::write(dir.join(format!("{}.csv", f.name)), figure_csv(f))?;
+        svgs.push((f.name.clone(), svg));
+    }
+    std::fs::write(dir.join("report.md"), markdown(c, outcome, notes))?;
+    std::fs::write(dir.join("report.html"), html(c, outcome, notes, &svgs))?;
+    std::fs::write(
+        dir.join("results.json"),
+        serde_json::to_string_pretty(&json(c))? + "\n",
+    )?;
+    Ok(())
+}
