@@ -304,8 +304,8 @@ mod tests {
             assert!((x - y).abs() < 1e-12);
         }
         // the inverse gives the pressure back
-        let p = c.pressure_for_force(0.10, 13.471_517_6).unwrap();
-        assert!((p - 2e5).abs() < 1e-3, "p = {p}");
+        let p = c.pressure_for_force(0.10, c.raw_force(0.10, 2e5)).unwrap();
+        assert!((p - 2e5).abs() < 1e-6, "p = {p}");
         // clamped at zero
         let neg = SarosiCoefficients::from_units([0.0, 0.0, 0.0, 0.0, 0.0, -1.0], 1e5, 0.01);
         assert_eq!(ForceLaw::Sarosi(neg).force(&geometry(), 0.1, 1e5), 0.0);
