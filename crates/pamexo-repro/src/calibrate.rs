@@ -203,16 +203,34 @@ pub fn current(setup: &Setup, params: &[Parameter]) -> Result<Vec<f64>, String> 
         .collect()
 }
 
-/// Residuals of the paper's value rows (controller rows excluded: they depend on the controller
-/// design, not on the plant), weighted by the report's tolerance.
-pub fn paper_residuals(paper: &PaperResults) -> impl Fn(&Setup) -> Result<Evaluation, String> + '_ {
+/// Paper rows left out of the default calibration because no model in which the joint comes to
+/// rest where the muscle forces balance (Eq. 8 with a contraction-dependent force law) can meet
+/// them together with the others (docs/reproduction.md): the blocked muscle's pressure drop (it
+/// needs a volume change 5 times what a braid gives for the travel), the radial/ulnar angles
+/// (the paper's angles scale with r, force balance makes them scale with 1/r), the Eq. (11) - (8)
+/// difference (needs a far stiffer muscle than the measured map) and the force difference at
+/// the limits (zero at a force balance). They are still reported.
+pub const DEFAULT_EXCLUDED: &[&str] = &[
+    "mode1.blocked.p_min",
+    "mode1.ru.angle_end_discharge",
+    "mode1.fe.eq11_vs_eq8_max_steady_state_error",
+    "mode2.fe.min_force_difference_at_limits_0p5hz",
+];
+
+/// Residuals of the paper's value rows, weighted by the report's tolerance; the controller rows
+/// (they depend on the controller design, not on the plant) and the ids in `exclude` are left
+/// out.
+pub fn paper_residuals<'a>(
+    paper: &'a PaperResults,
+    exclude: &'a [String],
+) -> impl Fn(&Setup) -> Result<Evaluation, String> + 'a {
     move |setup: &Setup| {
         let outcome = run_all(setup, &mut |_| {})?;
         let mut out = Vec::new();
         for r in paper
             .result
             .iter()
-            .filter(|r| !r.is_trend() && !r.id.starts_with("control."))
+            .filter(|r| !r.is_trend() && !r.id.starts_with("control.") && !exclude.contains(&r.id))
         {
             let ours = outcome
                 .values
@@ -418,15 +436,19 @@ pub fn calibrate<F: Fn(&Setup) -> Result<Evaluation, String>>(
 ) -> Result<Calibration, String> {
     let mut tight = setup.clone();
     tight.base = set_value(&tight.base, "solver.rtol", 1e-9, None)?;
-    let initial = current(&tight, params)?;
-    for (p, v) in params.iter().zip(&initial) {
-        if !(p.lo < *v && *v < p.hi) {
+    let mut initial = current(&tight, params)?;
+    for (p, v) in params.iter().zip(initial.iter_mut()) {
+        if !(p.lo <= *v && *v <= p.hi) {
             return Err(format!(
-                "{}: its current value {v} is outside the bounds ({}, {})",
+                "{}: its current value {v} is outside the bounds [{}, {}]",
                 p.key, p.lo, p.hi
             ));
         }
+        // a start on a bound (e.g. a previous calibration) moves just inside it
+        let margin = 1e-4 * (p.hi - p.lo);
+        *v = v.clamp(p.lo + margin, p.hi - margin);
     }
+    let tight = apply(&tight, params, &initial)?;
     let first = residuals(&tight)?;
     let m = first.len();
     if m < params.len() {

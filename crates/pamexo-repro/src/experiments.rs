@@ -25,12 +25,21 @@ pub struct Setup {
 }
 
 impl Setup {
-    /// The shipped settings: the preset as shipped, its mode-2 variants' openings, and the
-    /// controller of docs/reproduction.md.
+    /// The shipped settings: the preset as shipped, the mode-2 variants' valve openings (the
+    /// same as the presets'), and the controller of docs/reproduction.md.
     pub fn shipped() -> Self {
         Setup {
             base: presets::base().to_string(),
-            mode2_overrides: Vec::new(),
+            mode2_overrides: vec![
+                (
+                    "valves.charge_effective_area_mm2".into(),
+                    presets::MODE2_CHARGE_MM2,
+                ),
+                (
+                    "valves.discharge_effective_area_mm2".into(),
+                    presets::MODE2_DISCHARGE_MM2,
+                ),
+            ],
             control_bandwidth: CONTROL_BANDWIDTH,
             control_source: PressureSource::Lag { tau: CONTROL_LAG },
         }

@@ -1,6 +1,6 @@
 //! Built-in presets. `wrist-paper` is a complete, commented scenario file shipped as text
-//! (`presets/wrist-paper.toml`); every variant is that text with a few lines replaced, so what
-//! `pamexo preset show` prints is exactly what runs.
+//! (`presets/wrist-paper.toml`); every variant is that text with a few keys set (and, for the
+//! coupled wrist, a line replaced), so what `pamexo preset show` prints is exactly what runs.
 
 const BASE: &str = include_str!("../presets/wrist-paper.toml");
 const SCHEDULE_MARKER: &str = "# ---- schedule ----\n";
@@ -9,7 +9,10 @@ const SCHEDULE_MARKER: &str = "# ---- schedule ----\n";
 struct Variant {
     name: &'static str,
     description: &'static str,
-    /// (exact line in the base, replacement).
+    /// Keys set to new values, each with its origin comment (works on any text derived from the
+    /// base, e.g. a calibrated one).
+    sets: &'static [(&'static str, f64, &'static str)],
+    /// (exact line in the base, replacement), for non-numeric keys.
     edits: &'static [(&'static str, &'static str)],
     /// Replacement of the schedule block, if any.
     schedule: Option<&'static str>,
@@ -18,37 +21,61 @@ struct Variant {
 const fn mode1(
     name: &'static str,
     description: &'static str,
-    edits: &'static [(&'static str, &'static str)],
+    sets: &'static [(&'static str, f64, &'static str)],
 ) -> Variant {
     Variant {
         name,
         description,
-        edits,
+        sets,
+        edits: &[],
         schedule: None,
     }
 }
 
-const TA: &str = "actuation_time_s = 1.5                    # paper: t_a (Sect. 7.2)";
+const TA: &str = "schedule.actuation_time_s";
+const TA_NOTE: &str = "paper: t_a (Sect. 7.2)";
+
+/// Openings of the flow-control valves in the mode-2 experiments: the paper says it adjusts the
+/// mass flow with these valves, and mode 2 reaches in 33 ms an angle that mode 1 needs 300 ms
+/// for, so they were opened wider (MODEL.md). Calibrated against the paper's mode-2 numbers
+/// (docs/reproduction.md).
+const MODE2_VALVES: &[(&str, f64, &str)] = &[
+    (
+        "valves.charge_effective_area_mm2",
+        MODE2_CHARGE_MM2,
+        "calibrated: mode-2 opening (docs/reproduction.md)",
+    ),
+    (
+        "valves.discharge_effective_area_mm2",
+        MODE2_DISCHARGE_MM2,
+        "calibrated: mode-2 opening (docs/reproduction.md)",
+    ),
+];
+/// Mode-2 charging opening, mm².
+pub const MODE2_CHARGE_MM2: f64 = 3.106033;
+/// Mode-2 discharging opening, mm².
+pub const MODE2_DISCHARGE_MM2: f64 = 7.674989;
 
 const VARIANTS: &[Variant] = &[
     mode1("wrist-paper", "Mode 1, t_a = 1.5 s, both DOFs (Figs. 17-a/b/c and 18), paper-faithful pair model, Eq. (8)", &[]),
-    mode1("wrist-paper-ta1.0", "Mode 1, t_a = 1 s, both DOFs (Figs. 17, 18), Eq. (8)", &[(TA, "actuation_time_s = 1.0                    # paper: t_a (Sect. 7.2)")]),
-    mode1("wrist-paper-ta0.5", "Mode 1, t_a = 0.5 s, both DOFs (Figs. 17, 18), Eq. (8)", &[(TA, "actuation_time_s = 0.5                    # paper: t_a (Sect. 7.2)")]),
-    mode1("wrist-paper-ta0.3", "Mode 1, t_a = 0.3 s, both DOFs (Figs. 17, 18), Eq. (8)", &[(TA, "actuation_time_s = 0.3                    # paper: t_a (Sect. 7.2)")]),
+    mode1("wrist-paper-ta1.0", "Mode 1, t_a = 1 s, both DOFs (Figs. 17, 18), Eq. (8)", &[(TA, 1.0, TA_NOTE)]),
+    mode1("wrist-paper-ta0.5", "Mode 1, t_a = 0.5 s, both DOFs (Figs. 17, 18), Eq. (8)", &[(TA, 0.5, TA_NOTE)]),
+    mode1("wrist-paper-ta0.3", "Mode 1, t_a = 0.3 s, both DOFs (Figs. 17, 18), Eq. (8)", &[(TA, 0.3, TA_NOTE)]),
     mode1(
         "wrist-paper-eq11",
         "Mode 1, t_a = 1.5 s, with the human wrist of Eq. (11) on flexion/extension (Fig. 22)",
         &[
-            ("wrist_damping_n_m_s_per_rad = 0.0         # paper: Eq. (8) has no wrist term (Eq. (11): 0.06)", "wrist_damping_n_m_s_per_rad = 0.06        # paper: B_j of Eq. (11), Sect. 7.2"),
-            ("wrist_stiffness_n_m_per_rad = 0.0         # paper: Eq. (8) has no wrist term (Eq. (11): 3)", "wrist_stiffness_n_m_per_rad = 3.0         # paper: k_j of Eq. (11), Sect. 7.2"),
+            ("joints.fe.wrist_damping_n_m_s_per_rad", 0.06, "paper: B_j of Eq. (11), Sect. 7.2"),
+            ("joints.fe.wrist_stiffness_n_m_per_rad", 3.0, "paper: k_j of Eq. (11), Sect. 7.2"),
         ],
     ),
-    Variant { name: "wrist-paper-mode2-0.5hz", description: "Mode 2 at 0.5 Hz, both DOFs (Fig. 24)", edits: &[], schedule: Some(MODE2_05) },
-    Variant { name: "wrist-paper-mode2-5hz", description: "Mode 2 at 5 Hz, both DOFs (Fig. 25)", edits: &[], schedule: Some(MODE2_5) },
-    Variant { name: "wrist-paper-mode2-15hz", description: "Mode 2 at 15 Hz, both DOFs (Fig. 26)", edits: &[], schedule: Some(MODE2_15) },
+    Variant { name: "wrist-paper-mode2-0.5hz", description: "Mode 2 at 0.5 Hz, both DOFs (Fig. 24)", sets: MODE2_VALVES, edits: &[], schedule: Some(MODE2_05) },
+    Variant { name: "wrist-paper-mode2-5hz", description: "Mode 2 at 5 Hz, both DOFs (Fig. 25)", sets: MODE2_VALVES, edits: &[], schedule: Some(MODE2_5) },
+    Variant { name: "wrist-paper-mode2-15hz", description: "Mode 2 at 15 Hz, both DOFs (Fig. 26)", sets: MODE2_VALVES, edits: &[], schedule: Some(MODE2_15) },
     Variant {
         name: "wrist-coupled",
         description: "Mode 1, t_a = 1.5 s on the coupled four-muscle wrist: both upper muscles exhaust (flexion/extension)",
+        sets: &[],
         edits: &[
             ("structure = \"pairs\"               # paper: Eq. (8), one antagonistic pair per DOF (\"PAM-1 / PAM-2\")", "structure = \"coupled\"             # chosen: the four real muscles acting on both DOFs (MODEL.md)"),
         ],
@@ -132,6 +159,9 @@ pub fn apply_variant(base: &str, name: &str) -> Option<String> {
     );
     for (old, new) in v.edits {
         text = text.replacen(old, new, 1);
+    }
+    for (key, value, note) in v.sets {
+        text = crate::set_value(&text, key, *value, Some(note)).ok()?;
     }
     if let Some(schedule) = v.schedule {
         let cut = text

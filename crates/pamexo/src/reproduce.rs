@@ -5,7 +5,7 @@ use crate::Failure;
 use indicatif::{ProgressBar, ProgressStyle};
 use pamexo_repro::calibrate::{
     calibrate, default_parameters, paper_residuals, trace_residuals, Calibration, Parameter,
-    RecordedTrace, Scope,
+    RecordedTrace, Scope, DEFAULT_EXCLUDED,
 };
 use pamexo_repro::report::{write_all, Comparison};
 use pamexo_repro::{run_all, PaperResults, Setup};
@@ -49,6 +49,10 @@ pub struct CalibrateArgs {
     /// Where to write the calibration report (JSON).
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Paper rows (ids) to leave out of the calibration; default: the rows of
+    /// docs/reproduction.md that no force-balance model can meet. `--exclude none` keeps all.
+    #[arg(long, value_delimiter = ',')]
+    pub exclude: Option<Vec<String>>,
     /// Iteration budget of the least-squares solver.
     #[arg(long, default_value_t = 60)]
     pub max_iterations: usize,
@@ -80,8 +84,14 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
         eprintln!(
             "calibrating the wrist-paper parameters against the paper (this takes a while)..."
         );
-        let c = calibrate(&setup, &default_parameters(), paper_residuals(&paper), 60)
-            .map_err(Failure::run)?;
+        let excluded: Vec<String> = DEFAULT_EXCLUDED.iter().map(|s| s.to_string()).collect();
+        let c = calibrate(
+            &setup,
+            &default_parameters(),
+            paper_residuals(&paper, &excluded),
+            60,
+        )
+        .map_err(Failure::run)?;
         eprint!(
             "{}",
             calibration_markdown(&c, "the paper (paper-results.toml)")
@@ -296,6 +306,25 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
         if params.is_empty() {
             params = default_parameters();
         }
+        let excluded: Vec<String> = match &args.exclude {
+            None => DEFAULT_EXCLUDED.iter().map(|s| s.to_string()).collect(),
+            Some(v) if v.len() == 1 && v[0] == "none" => Vec::new(),
+            Some(v) => v.clone(),
+        };
+        for id in &excluded {
+            if !paper.result.iter().any(|r| &r.id == id) {
+                return Err(Failure::input(format!(
+                    "--exclude {id}: no such row in {}",
+                    args.targets
+                )));
+            }
+        }
+        if !excluded.is_empty() {
+            eprintln!(
+                "left out of the fit (still reported): {}",
+                excluded.join(", ")
+            );
+        }
         against = if args.targets == "paper" {
             "the paper (paper-results.toml)".into()
         } else {
@@ -304,7 +333,7 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
         calibrate(
             &setup,
             &params,
-            paper_residuals(&paper),
+            paper_residuals(&paper, &excluded),
             args.max_iterations,
         )
     }

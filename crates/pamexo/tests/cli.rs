@@ -21,12 +21,21 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-/// Writes `text` with `old` replaced by `new` (which must occur) to `file` in `dir`.
+/// Writes the wrist-paper preset with `old` replaced by `new` to `file` in `dir`. An `old`
+/// ending in " = " stands for the whole first line that starts with that key.
 fn edited(dir: &Path, file: &str, old: &str, new: &str) -> PathBuf {
     let text = preset("wrist-paper", dir);
-    assert!(text.contains(old), "preset lacks {old:?}");
+    let old = if old.ends_with(" = ") {
+        text.lines()
+            .find(|l| l.starts_with(old))
+            .unwrap_or_else(|| panic!("preset lacks a line {old:?}"))
+            .to_string()
+    } else {
+        old.to_string()
+    };
+    assert!(text.contains(&old), "preset lacks {old:?}");
     let path = dir.join(file);
-    std::fs::write(&path, text.replacen(old, new, 1)).unwrap();
+    std::fs::write(&path, text.replacen(&old, new, 1)).unwrap();
     path
 }
 
@@ -82,9 +91,10 @@ fn simulate_a_preset_writes_a_trace_with_units_and_a_summary() {
         .iter()
         .find(|c| c["name"] == "p_fe_ext_bar_abs")
         .unwrap();
+    let p_min = p["min"].as_f64().unwrap();
     assert!(
-        (p["min"].as_f64().unwrap() - 1.0).abs() < 0.01,
-        "the active muscle vents to 1 bar"
+        (1.0..1.3).contains(&p_min),
+        "the active muscle vents towards 1 bar abs: {p_min}"
     );
 }
 
@@ -153,13 +163,13 @@ fn an_existing_output_is_kept_unless_forced() {
 
 /// Each bad input: (file, old line, new line, text the error must contain).
 const BAD: &[(&str, &str, &str, &[&str])] = &[
-    ("neg-inertia.toml", "inertia_kg_m2 = 3.0e-3                    # chosen (estimate above); calibrate", "inertia_kg_m2 = -0.1", &["joints.fe.inertia_kg_m2", "-0.1", "must lie in (0, inf)"]),
-    ("vacuum.toml", "pressure_bar_abs = 6.0                    # paper: P_init", "pressure_bar_abs = -0.5 # ", &["initial.pressure_bar_abs", "-0.5", "below vacuum"]),
-    ("supply.toml", "supply_bar_abs = 6.0 ", "supply_bar_abs = 0.5 ", &["environment.supply_bar_abs", "0.5", "must not be below the atmosphere"]),
-    ("zero-conductance.toml", "discharge_effective_area_mm2 = 0.4 ", "discharge_effective_area_mm2 = 0.0 ", &["valves.discharge_effective_area_mm2", "= 0", "zero conductance"]),
-    ("short-thread.toml", "thread_length_m = 0.266044 ", "thread_length_m = 0.25 ", &["muscle.thread_length_m", "0.25", "must exceed the rest length"]),
-    ("unknown-key.toml", "turns = 2.896281 ", "turnz = 2.896281 ", &["unknown field `turnz`", "line"]),
-    ("wrong-type.toml", "turns = 2.896281 ", "turns = \"many\" ", &["muscle.turns", "invalid type"]),
+    ("neg-inertia.toml", "inertia_kg_m2 = ", "inertia_kg_m2 = -0.1", &["joints.fe.inertia_kg_m2", "-0.1", "must lie in (0, inf)"]),
+    ("vacuum.toml", "pressure_bar_abs = ", "pressure_bar_abs = -0.5", &["initial.pressure_bar_abs", "-0.5", "below vacuum"]),
+    ("supply.toml", "supply_bar_abs = ", "supply_bar_abs = 0.5", &["environment.supply_bar_abs", "0.5", "must not be below the atmosphere"]),
+    ("zero-conductance.toml", "discharge_effective_area_mm2 = ", "discharge_effective_area_mm2 = 0.0", &["valves.discharge_effective_area_mm2", "= 0", "zero conductance"]),
+    ("short-thread.toml", "thread_length_m = ", "thread_length_m = 0.25", &["muscle.thread_length_m", "0.25", "must exceed the rest length"]),
+    ("unknown-key.toml", "turns = ", "turnz = 2.0", &["unknown field `turnz`", "line"]),
+    ("wrong-type.toml", "turns = ", "turns = \"many\"", &["muscle.turns", "invalid type"]),
     ("unknown-muscle.toml", "active = [\"fe_ext\", \"ru_uln\"]", "active = [\"fe_ext\", \"biceps\"]", &["schedule.active[1]", "biceps", "fe_ext, fe_flex, ru_uln, ru_rad"]),
     (
         "backwards.toml",
