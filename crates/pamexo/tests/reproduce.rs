@@ -1,0 +1,110 @@
+//! End-to-end tests of `pamexo reproduce` and `pamexo calibrate`.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn pamexo(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pamexo"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("pamexo runs")
+}
+
+#[test]
+fn reproduce_from_a_clean_directory_writes_a_consistent_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = pamexo(&["reproduce"], dir.path());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rep = dir.path().join("pamexo-reproduction");
+    for f in ["report.md", "report.html", "results.json"] {
+        assert!(rep.join(f).is_file(), "missing {f}");
+    }
+    // every figure as valid SVG and PNG, with its CSV
+    let figures: Vec<String> = std::fs::read_dir(&rep)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".svg"))
+        .collect();
+    for fig in [
+        "fig16", "fig17a", "fig17b", "fig17c", "fig18", "fig19", "fig20", "fig21", "fig22",
+        "fig23", "fig24a", "fig25b", "fig26c", "fig27",
+    ] {
+        assert!(figures.contains(&format!("{fig}.svg")), "missing {fig}");
+    }
+    for svg in &figures {
+        let stem = svg.trim_end_matches(".svg");
+        let text = std::fs::read_to_string(rep.join(svg)).unwrap();
+        assert!(
+            text.starts_with("<svg") && text.trim_end().ends_with("</svg>"),
+            "{svg}"
+        );
+        let png = std::fs::read(rep.join(format!("{stem}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{stem}.png");
+        // IHDR: 960 x 640
+        assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 960);
+        let csv = std::fs::read_to_string(rep.join(format!("{stem}.csv"))).unwrap();
+        assert!(
+            csv.lines().any(|l| l == "series,x,y") && csv.lines().count() > 4,
+            "{stem}.csv"
+        );
+    }
+    // results.json agrees with report.md, row by row
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rep.join("results.json")).unwrap()).unwrap();
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    let values = json["values"].as_array().unwrap();
+    assert_eq!(values.len(), 39);
+    let md_rows: Vec<Vec<String>> = md
+        .lines()
+        .filter(|l| l.starts_with("| mode") || l.starts_with("| control"))
+        .map(|l| l.split('|').map(|c| c.trim().to_string()).collect())
+        .filter(|c: &Vec<String>| c.len() == 11)
+        .collect();
+    assert_eq!(md_rows.len(), values.len());
+    for (v, row) in values.iter().zip(&md_rows) {
+        for key in ["id", "index", "paper", "pamexo", "unit", "pass"] {
+            assert!(!v[key].is_null(), "{key}");
+        }
+        assert_eq!(row[1], v["id"].as_str().unwrap());
+        assert_eq!(row[2], v["index"].to_string());
+        assert_eq!(row[5], format!("{:.3}", v["pamexo"].as_f64().unwrap()));
+        assert_eq!(row[4], format!("{:.3}", v["paper"].as_f64().unwrap()));
+        assert_eq!(row[9] == "yes", v["pass"].as_bool().unwrap());
+    }
+    let within = values
+        .iter()
+        .filter(|v| v["pass"].as_bool().unwrap())
+        .count();
+    assert!(md.contains(&format!("{within} of 39 reported values within tolerance")));
+    assert_eq!(json["within"].as_u64().unwrap() as usize, within);
+    let html = std::fs::read_to_string(rep.join("report.html")).unwrap();
+    assert!(html.contains("<svg") && html.contains(&format!("{within} of 39")));
+    // a second run refuses the non-empty directory
+    assert_eq!(pamexo(&["reproduce"], dir.path()).status.code(), Some(2));
+}
+
+#[test]
+fn calibrate_rejects_bad_parameters_with_exit_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = pamexo(
+        &["calibrate", "--param", "joints.fe.nothing:0:1"],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no such key"));
+    let out = pamexo(
+        &["calibrate", "--param", "joints.fe.inertia_kg_m2:1:0"],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("must be below"));
+    let out = pamexo(&["calibrate", "--exclude", "no.such.row"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!dir.path().join("calibrated.toml").exists());
+}
