@@ -270,6 +270,29 @@ impl Model {
         })
     }
 
+    /// The same model with another supply pressure (Pa abs, at least the atmosphere), e.g. for a
+    /// regulator fault; everything else is unchanged.
+    pub fn with_supply(&self, supply: f64) -> Result<Model, ModelError> {
+        if !(supply.is_finite() && supply >= self.environment.atmosphere) {
+            return Err(ModelError::range(
+                "environment.supply",
+                supply,
+                format!(
+                    "must be >= the atmosphere ({} Pa)",
+                    self.environment.atmosphere
+                ),
+            ));
+        }
+        let mut m = self.clone();
+        m.environment.supply = supply;
+        Ok(m)
+    }
+
+    /// R·T of the gas at the model's temperature, J/kg.
+    pub fn rt(&self) -> f64 {
+        self.rt
+    }
+
     /// Number of degrees of freedom.
     pub fn dofs(&self) -> usize {
         self.joints.len()

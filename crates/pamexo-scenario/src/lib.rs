@@ -47,6 +47,16 @@ pub fn set_value(
     value: f64,
     comment: Option<&str>,
 ) -> Result<String, String> {
+    set_raw(text, key, &toml_float(value), comment)
+}
+
+/// Like [`set_value`] with the value given as a TOML literal (`3`, `"fe"`, `["fe_ext"]`).
+pub fn set_raw(
+    text: &str,
+    key: &str,
+    literal: &str,
+    comment: Option<&str>,
+) -> Result<String, String> {
     let leaf = key.rsplit('.').next().unwrap_or(key);
     let line_no = locate(text, key).ok_or_else(|| format!("key {key} not found"))?;
     let mut out = String::with_capacity(text.len() + 64);
@@ -60,7 +70,7 @@ pub fn set_value(
                 .find('#')
                 .map(|c| trimmed[c..].trim_end().to_string());
             let comment = comment.map(|c| format!("# {c}")).or(old_comment);
-            let value = format!("{leaf} = {}", toml_float(value));
+            let value = format!("{leaf} = {literal}");
             let body = match comment {
                 Some(c) => format!("{value:<41} {c}"),
                 None => value,

@@ -7,6 +7,7 @@ mod identify;
 mod output;
 mod reproduce;
 mod simulate;
+mod therapy;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -37,6 +38,10 @@ enum Command {
     Reproduce(reproduce::ReproduceArgs),
     /// Calibrate scenario parameters against the paper's numbers or a recorded trace.
     Calibrate(reproduce::CalibrateArgs),
+    /// Plan a therapist's request for a patient: ranked, simulated settings of mode 1 or 2.
+    Plan(therapy::PlanArgs),
+    /// Run a therapy protocol through the safety supervisor on the simulated plant.
+    Session(therapy::SessionArgs),
     /// List the built-in presets.
     Presets,
     /// Work with one preset.
@@ -96,6 +101,8 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(&args),
         Command::Identify(args) => identify::run(&args),
         Command::Reproduce(args) => reproduce::reproduce(&args),
+        Command::Plan(args) => therapy::plan_command(&args),
+        Command::Session(args) => therapy::session_command(&args),
         Command::Calibrate(args) => reproduce::calibrate_command(&args),
         Command::Presets => {
             for name in pamexo_scenario::presets::names() {

@@ -1,0 +1,100 @@
+//! Errors of the therapy crate: each names where, which key, the value and what is allowed.
+
+use thiserror::Error;
+
+/// A therapy input or run that cannot be used.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum TherapyError {
+    /// A file could not be read.
+    #[error("{origin}: cannot read: {message}")]
+    Read {
+        /// File or built-in name.
+        origin: String,
+        /// Reason.
+        message: String,
+    },
+    /// Not valid TOML, a wrong type, a missing or unknown key.
+    #[error("{origin}: {key}:\n{message}")]
+    Parse {
+        /// File or built-in name.
+        origin: String,
+        /// Key path.
+        key: String,
+        /// Parser message with line and column.
+        message: String,
+    },
+    /// A value out of range.
+    #[error("{origin}: {key} = {value}: {allowed}")]
+    Field {
+        /// File or built-in name.
+        origin: String,
+        /// Key path.
+        key: String,
+        /// The value.
+        value: String,
+        /// The allowed range.
+        allowed: String,
+    },
+    /// A simulation failed.
+    #[error("{0}")]
+    Run(String),
+}
+
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    origin: &str,
+) -> Result<T, TherapyError> {
+    serde_path_to_error::deserialize(toml::Deserializer::new(text)).map_err(|e| {
+        let key = e.path().to_string();
+        TherapyError::Parse {
+            origin: origin.to_string(),
+            key: if key.is_empty() || key == "." {
+                "(document)".into()
+            } else {
+                key
+            },
+            message: e.into_inner().to_string().trim().to_string(),
+        }
+    })
+}
+
+/// Range checks that name the origin.
+pub(crate) struct Check<'a> {
+    pub origin: &'a str,
+}
+
+impl Check<'_> {
+    pub fn err(&self, key: &str, value: impl ToString, allowed: impl Into<String>) -> TherapyError {
+        TherapyError::Field {
+            origin: self.origin.to_string(),
+            key: key.to_string(),
+            value: value.to_string(),
+            allowed: allowed.into(),
+        }
+    }
+
+    /// `lo < v <= hi` (or `lo <= v` when `lo_incl`).
+    pub fn range(
+        &self,
+        key: &str,
+        v: f64,
+        lo: f64,
+        lo_incl: bool,
+        hi: f64,
+        unit: &str,
+    ) -> Result<f64, TherapyError> {
+        let ok = v.is_finite() && (if lo_incl { v >= lo } else { v > lo }) && v <= hi;
+        if ok {
+            Ok(v)
+        } else {
+            Err(self.err(
+                key,
+                v,
+                format!(
+                    "must lie in {}{lo}, {hi}] {unit}",
+                    if lo_incl { "[" } else { "(" }
+                ),
+            ))
+        }
+    }
+}

@@ -1,0 +1,28 @@
+//! Therapy on a PAM-driven wrist exoskeleton: patient profiles ([`profile`]), requests and the
+//! planner that turns them into simulated, ranked settings of mode 1 or mode 2 ([`planner`]), a
+//! safety supervisor that sits between the schedule or controller and the valves ([`supervisor`]),
+//! a plant interface with a simulated plant and fault injection ([`plant`]), and supervised
+//! session runs of therapy protocols ([`session`]).
+//!
+//! The torque on the wrist must never exceed the profile's limit (4 N·m by default, the paper's
+//! Sect. 2), and no muscle may pull harder than [`DEVICE_FORCE_LIMIT_N`], the force the paper's
+//! stress analysis checked the U-shaped joints for.
+
+pub mod error;
+pub mod planner;
+pub mod plant;
+pub mod profile;
+pub mod session;
+pub mod supervisor;
+
+pub use error::TherapyError;
+pub use profile::Profile;
+
+/// The device's own force limit per muscle, N: the paper's stress analysis loads the U-shaped
+/// joint with 300 N (66.5 MPa against the 70 MPa yield of PLA+, Sect. 2.2).
+pub const DEVICE_FORCE_LIMIT_N: f64 = 300.0;
+
+/// How far above the profile's largest pressure a muscle may go before it counts as a breach,
+/// Pa: a muscle charged to its supply rises a little above it when the joint compresses it
+/// (polytropic compression), a physical and harmless overshoot of a few mbar.
+pub const PRESSURE_MARGIN_PA: f64 = 5e3;
