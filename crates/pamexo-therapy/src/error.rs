@@ -98,3 +98,26 @@ impl Check<'_> {
         }
     }
 }
+
+/// The text a command-line argument stands for: the file it names, or else the built-in text
+/// `builtin` gives for it. Returns the text, its origin for messages, and whether it was a file.
+pub(crate) fn read_arg(
+    arg: &str,
+    builtin: impl Fn(&str) -> Option<&'static str>,
+    builtins: &str,
+) -> Result<(String, String, bool), TherapyError> {
+    if std::path::Path::new(arg).exists() {
+        let text = std::fs::read_to_string(arg).map_err(|e| TherapyError::Read {
+            origin: arg.into(),
+            message: e.to_string(),
+        })?;
+        Ok((text, arg.to_string(), true))
+    } else if let Some(t) = builtin(arg) {
+        Ok((t.to_string(), format!("built-in {arg}"), false))
+    } else {
+        Err(TherapyError::Read {
+            origin: arg.into(),
+            message: format!("no such file (or {builtins})"),
+        })
+    }
+}

@@ -3,7 +3,7 @@
 //! (P_init, t_a, t_hold) or mode 2 (frequency, P_init). Every candidate is simulated on the
 //! `wrist-paper` plant with the patient's wrist (Eq. 11); none is guessed.
 
-use crate::error::{parse_toml, Check, TherapyError};
+use crate::error::{parse_toml, read_arg, Check, TherapyError};
 use crate::profile::Profile;
 use crate::DEVICE_FORCE_LIMIT_N;
 use pamexo_scenario::{parse, presets, set_raw, set_value, Scenario};
@@ -159,20 +159,12 @@ impl Request {
 
     /// Loads a request from a file or `example` (the shipped one).
     pub fn load(arg: &str) -> Result<Self, TherapyError> {
-        if std::path::Path::new(arg).exists() {
-            let text = std::fs::read_to_string(arg).map_err(|e| TherapyError::Read {
-                origin: arg.into(),
-                message: e.to_string(),
-            })?;
-            Request::parse(&text, arg)
-        } else if arg == "example" {
-            Request::parse(EXAMPLE_REQUEST, "request example")
-        } else {
-            Err(TherapyError::Read {
-                origin: arg.into(),
-                message: "no such file (or `example` for the shipped request)".into(),
-            })
-        }
+        let (text, origin, _) = read_arg(
+            arg,
+            |a| (a == "example").then_some(EXAMPLE_REQUEST),
+            "`example` for the shipped request",
+        )?;
+        Request::parse(&text, &origin)
     }
 }
 

@@ -3,7 +3,7 @@
 //! speed, and the valves' safe state. Example profiles ship compiled in (`passive`, `stiff`,
 //! `healthy`, in `profiles/`).
 
-use crate::error::{parse_toml, Check, TherapyError};
+use crate::error::{parse_toml, read_arg, Check, TherapyError};
 use pamexo_model::ValveState;
 use serde::Deserialize;
 
@@ -194,23 +194,12 @@ impl Profile {
 
     /// Loads a profile from a file path or a built-in name.
     pub fn load(arg: &str) -> Result<Self, TherapyError> {
-        if std::path::Path::new(arg).exists() {
-            let text = std::fs::read_to_string(arg).map_err(|e| TherapyError::Read {
-                origin: arg.into(),
-                message: e.to_string(),
-            })?;
-            Profile::parse(&text, arg)
-        } else if let Some(t) = builtin(arg) {
-            Profile::parse(t, &format!("profile {arg}"))
-        } else {
-            Err(TherapyError::Read {
-                origin: arg.into(),
-                message: format!(
-                    "no such file, and no built-in profile (built in: {})",
-                    BUILTIN.join(", ")
-                ),
-            })
-        }
+        let (text, origin, _) = read_arg(
+            arg,
+            builtin,
+            &format!("a built-in profile: {}", BUILTIN.join(", ")),
+        )?;
+        Profile::parse(&text, &origin)
     }
 }
 

@@ -4,7 +4,7 @@
 //! its P_init, pre-charges the pair of its DOF, runs the mode's schedule and rests with the
 //! valves blocked. After a trip nothing resumes: the safe state holds until the end.
 
-use crate::error::{parse_toml, Check, TherapyError};
+use crate::error::{parse_toml, read_arg, Check, TherapyError};
 use crate::planner::{plan, scenario_text, Answer, Direction, Request, Settings};
 use crate::plant::{Fault, FaultKind, Plant, SimulatedPlant};
 use crate::profile::Profile;
@@ -344,20 +344,20 @@ impl Protocol {
 
     /// Loads a protocol from a file or `example`.
     pub fn load(arg: &str) -> Result<Self, TherapyError> {
-        if std::path::Path::new(arg).exists() {
-            let text = std::fs::read_to_string(arg).map_err(|e| TherapyError::Read {
-                origin: arg.into(),
-                message: e.to_string(),
-            })?;
-            Protocol::parse(&text, arg, std::path::Path::new(arg).parent())
-        } else if arg == "example" {
-            Protocol::parse(EXAMPLE_PROTOCOL, "protocol example", None)
-        } else {
-            Err(TherapyError::Read {
-                origin: arg.into(),
-                message: "no such file (or `example` for the shipped protocol)".into(),
-            })
-        }
+        let (text, origin, file) = read_arg(
+            arg,
+            |a| (a == "example").then_some(EXAMPLE_PROTOCOL),
+            "`example` for the shipped protocol",
+        )?;
+        Protocol::parse(
+            &text,
+            &origin,
+            if file {
+                std::path::Path::new(arg).parent()
+            } else {
+                None
+            },
+        )
     }
 }
 

@@ -1,24 +1,14 @@
 //! End-to-end tests of the `pamexo` program.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn pamexo(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pamexo"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("pamexo runs")
-}
+use common::{pamexo, stderr};
 
 fn preset(name: &str, dir: &Path) -> String {
     let out = pamexo(&["preset", "show", name], dir);
     assert!(out.status.success());
     String::from_utf8(out.stdout).unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// Writes the wrist-paper preset with `old` replaced by `new` to `file` in `dir`. An `old`

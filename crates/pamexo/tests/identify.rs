@@ -1,19 +1,8 @@
 //! End-to-end tests of `pamexo identify`.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn pamexo(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pamexo"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("pamexo runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use common::{pamexo, stderr};
 
 #[test]
 fn identify_runs_on_the_shipped_map_with_no_other_input() {

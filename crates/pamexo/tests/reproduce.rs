@@ -1,15 +1,8 @@
 //! End-to-end tests of `pamexo reproduce` and `pamexo calibrate`.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn pamexo(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pamexo"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("pamexo runs")
-}
+use common::pamexo;
 
 #[test]
 fn reproduce_from_a_clean_directory_writes_a_consistent_report() {

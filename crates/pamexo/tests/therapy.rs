@@ -1,19 +1,8 @@
 //! End-to-end tests of `pamexo plan` and `pamexo session`.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn pamexo(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pamexo"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("pamexo runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use common::{pamexo, stderr};
 
 #[test]
 fn plan_and_session_run_on_the_shipped_examples_with_no_input() {

@@ -1,0 +1,19 @@
+//! Helpers shared by the end-to-end tests.
+#![allow(dead_code)] // each test binary uses its own subset
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// Runs the `pamexo` binary with `args` in `dir`.
+pub fn pamexo(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pamexo"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("pamexo runs")
+}
+
+/// The standard error of a run, as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
