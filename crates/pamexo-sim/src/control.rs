@@ -108,8 +108,7 @@ impl Loop<'_> {
         if self.controller.compensate_joint {
             tau += (joint.damping + joint.wrist_damping) * wd + joint.wrist_stiffness * td;
         }
-        let mut valves = [ValveState::Block; MAX_MUSCLES];
-        valves[self.agonist] = ValveState::Block;
+        let valves = [ValveState::Block; MAX_MUSCLES];
         let obs = m.observe(&valves[..m.muscle_count()], y);
         let ag = &m.muscles()[self.agonist];
         let an = &m.muscles()[self.antagonist];
@@ -192,17 +191,11 @@ impl Sink for Collect<'_> {
         self.out.push(TrackingSample {
             time: t,
             reference: self.lp.reference.at(t).0,
-            angle: y[m.angle_index(self.dof())],
+            angle: y[m.angle_index(self.lp.dof)],
             pressure,
             command,
         });
         self.next += 1;
-    }
-}
-
-impl Collect<'_> {
-    fn dof(&self) -> usize {
-        self.lp.dof
     }
 }
 

@@ -272,6 +272,11 @@ pub enum Answer {
     },
 }
 
+/// Index of the DOF of a direction (0 fe, 1 ru).
+fn dof_index(d: Direction) -> usize {
+    usize::from(d.dof().0 == "ru")
+}
+
 /// The scenario text of a candidate on the patient's plant.
 pub fn scenario_text(
     profile: &Profile,
@@ -279,7 +284,6 @@ pub fn scenario_text(
     settings: &Settings,
 ) -> Result<String, String> {
     let (agonist, antagonist) = direction.muscles();
-    let (dof, _) = direction.dof();
     let mut text = match settings {
         Settings::Mode1 { .. } => presets::base().to_string(),
         Settings::Mode2 { .. } => {
@@ -341,7 +345,6 @@ pub fn scenario_text(
             text = set_raw(&text, "schedule.cycles", &cycles.to_string(), Some("plan"))?;
         }
     }
-    let _ = dof;
     Ok(text)
 }
 
@@ -527,12 +530,7 @@ fn score(request: &Request, p: &Prediction) -> f64 {
 
 /// Plans a request for a profile: at most `keep` ranked plans.
 pub fn plan(profile: &Profile, request: &Request, keep: usize) -> Result<Answer, TherapyError> {
-    let (_, _) = request.direction.dof();
-    let (lo, hi) = profile.range[if request.direction.dof().0 == "fe" {
-        0
-    } else {
-        1
-    }];
+    let (lo, hi) = profile.range[dof_index(request.direction)];
     let permitted = if request.direction.dof().1 < 0.0 {
         -lo
     } else {
@@ -608,17 +606,12 @@ pub fn plan(profile: &Profile, request: &Request, keep: usize) -> Result<Answer,
             list.join(", ")
         ));
     }
-    if let (Some(h), Some(w)) = (
-        request.hold_torque,
-        Some(
-            profile.wrist[if request.direction.dof().0 == "fe" {
-                0
-            } else {
-                1
-            }],
-        ),
-    ) {
-        reason.push_str(&format!("; at rest the wrist's stiffness needs k_j theta = {:.2} N m at the target, against the {h:.2} N m asked", w.stiffness * request.angle));
+    if let Some(h) = request.hold_torque {
+        let w = profile.wrist[dof_index(request.direction)];
+        reason.push_str(&format!(
+            "; at rest the wrist's stiffness needs k_j theta = {:.2} N m at the target, against the {h:.2} N m asked",
+            w.stiffness * request.angle
+        ));
     }
     Ok(Answer::Infeasible { reason, closest })
 }

@@ -17,7 +17,7 @@
 use crate::plant::Sensors;
 use crate::profile::Profile;
 use crate::DEVICE_FORCE_LIMIT_N;
-use pamexo_model::{Model, ValveState, MAX_DOF, MAX_MUSCLES, MAX_STATE};
+use pamexo_model::{Model, ValveState, MAX_MUSCLES, MAX_STATE};
 
 /// Settings of the supervisor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -369,7 +369,6 @@ impl Supervisor {
                 }
             }
         }
-        let _ = MAX_DOF;
         None
     }
 }
