@@ -573,14 +573,52 @@ fn control(setup: &Setup, out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> 
         series.push(line(if eq11 { "Eq. (11)" } else { "Eq. (8)" }, &t, &th, k));
         errors.push(line(if eq11 { "Eq. (11)" } else { "Eq. (8)" }, &t, &e, k));
     }
-    let label = match setup.control_source {
-        PressureSource::Ideal => "ideal pressure source".to_string(),
-        PressureSource::Lag { tau } => format!("first-order pressure lag, tau = {} ms", tau * 1e3),
-    };
     out.settings.push(format!(
-        "controller: PD + acceleration feedforward, pole placement at -{} rad/s (double), {label}",
-        setup.control_bandwidth
+        "controller: PD + acceleration feedforward, pole placement at -{} rad/s (double), {}",
+        setup.control_bandwidth,
+        source_label(setup.control_source)
     ));
+    // the other pressure sources, for comparison (docs/reproduction.md)
+    for source in [
+        PressureSource::Ideal,
+        PressureSource::OnOff {
+            band: 5e3,
+            period: 1e-3,
+        },
+    ] {
+        let mut errs = Vec::new();
+        for eq11 in [false, true] {
+            let s = setup.mode1(1.5, eq11)?;
+            let m = &s.simulation.model;
+            let dof = m.dof_index("fe").ok_or("no fe DOF")?;
+            let (ag, an) = (
+                m.muscle_index("fe_ext").ok_or("no fe_ext")?,
+                m.muscle_index("fe_flex").ok_or("no fe_flex")?,
+            );
+            let j = &m.joints()[dof];
+            let c = Controller::pole_placement(
+                j.inertia,
+                j.damping + j.wrist_damping,
+                setup.control_bandwidth,
+                source,
+            );
+            let samples =
+                track(m, dof, ag, an, c, reference, 3.0, 1e-3).map_err(|e| e.to_string())?;
+            errs.push(
+                samples
+                    .iter()
+                    .map(|s| (s.reference - s.angle).abs())
+                    .fold(0.0, f64::max)
+                    .to_degrees(),
+            );
+        }
+        out.settings.push(format!(
+            "for comparison, the same controller with {}: largest error {:.3} degree (Eq. 8), {:.3} degree (Eq. 11)",
+            source_label(source),
+            errs[0],
+            errs[1]
+        ));
+    }
     out.figures.push(figure(
         "fig27",
         "Fig. 27: tracking 10 degrees in 2 s, PD + acceleration feedforward",
@@ -596,6 +634,18 @@ fn control(setup: &Setup, out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> 
         errors,
     ));
     Ok(())
+}
+
+fn source_label(source: PressureSource) -> String {
+    match source {
+        PressureSource::Ideal => "an ideal pressure source".to_string(),
+        PressureSource::Lag { tau } => format!("a first-order pressure lag, tau = {} ms", tau * 1e3),
+        PressureSource::OnOff { band, period } => format!(
+            "the agonist's own on/off valve through the orifice model (hysteresis ±{} mbar, switched every {} ms, the mode-1 openings)",
+            band / 100.0,
+            period * 1e3
+        ),
+    }
 }
 
 fn identification(out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> Result<(), String> {

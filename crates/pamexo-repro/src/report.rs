@@ -26,7 +26,7 @@ pub const NOTES: &[(&str, &str)] = &[
     ("mode2.fe.max_force_difference", "45 N against 52 N: the largest imbalance right after a switch is set by the force at the mount contraction, traded in the calibration against mode 1's small differences."),
     ("mode2.fe.min_force_difference_at_limits_0p5hz", "with both muscles at their limits the joint rests where their forces balance (Eq. 8 has no other spring), so the difference is 0; the paper's 2.7 N implies a force the mechanics do not show. Left out of the calibration."),
     ("control.max_error_eq8", "depends on the controller design (pressure lag 10 ms, bandwidth 40 rad/s), not on the plant: an ideal pressure source tracks to 1e-5 degree."),
-    ("control.max_error_eq11", "the wrist's stiffness is compensated in the feedforward, so the lag error is about the same as with Eq. (8); the paper's 5-fold smaller error with Eq. (11) is not reproduced."),
+    ("control.max_error_eq11", "near 10 degrees the agonist cannot hold the wrist's 3 N m/rad: at 17 % contraction the calibrated muscle (13 % mount contraction) is nearly slack even at supply, so the command saturates; the ideal source gives the same 0.39 degree. The paper's 5-fold smaller error with Eq. (11) is not reproduced."),
 ];
 
 /// One compared value.

@@ -23,6 +23,15 @@ pub enum PressureSource {
         /// Time constant, s.
         tau: f64,
     },
+    /// The agonist's own 5/3 valve and flow-control valve (the orifice model, Eqs. 1-2, with the
+    /// chamber Eqs. 5-6), switched by a sampled hysteresis controller: every `period` s it
+    /// charges if P < P_cmd - band, exhausts if P > P_cmd + band, blocks otherwise.
+    OnOff {
+        /// Hysteresis half-band, Pa.
+        band: f64,
+        /// Switching period, s.
+        period: f64,
+    },
 }
 
 /// A minimum-jerk move from 0 to `amplitude` (rad) in `duration` (s), then held
@@ -92,6 +101,8 @@ struct Loop<'a> {
     antagonist: usize,
     controller: Controller,
     reference: MinimumJerk,
+    /// The agonist's valve state during this control period (on/off source only).
+    valve: ValveState,
 }
 
 impl Loop<'_> {
@@ -134,6 +145,14 @@ impl OdeSystem for Loop<'_> {
     fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
         let m = self.model;
         let n = m.state_len();
+        if let PressureSource::OnOff { .. } = self.controller.source {
+            // the real valves: the agonist's as decided for this period, the antagonist vented
+            let mut valves = [ValveState::Block; MAX_MUSCLES];
+            valves[self.agonist] = self.valve;
+            valves[self.antagonist] = ValveState::Exhaust;
+            m.rhs(&valves[..m.muscle_count()], &y[..n], dy);
+            return;
+        }
         let p_cmd = self.command(t, y);
         let mut ys = [0.0; MAX_STATE];
         ys[..n].copy_from_slice(&y[..n]);
@@ -213,13 +232,14 @@ pub fn track(
     end_time: f64,
     dt: f64,
 ) -> Result<Vec<TrackingSample>, crate::SimError> {
-    let lp = Loop {
+    let mut lp = Loop {
         model,
         dof,
         agonist,
         antagonist,
         controller,
         reference,
+        valve: ValveState::Block,
     };
     let n = model.state_len();
     let mut y = [0.0; MAX_STATE];
@@ -234,42 +254,51 @@ pub fn track(
     }
     let mut solver = Dopri5::new(n, Tolerances { rtol: 1e-8, atol });
     let count = (end_time / dt).round() as usize + 1;
-    let mut sink = Collect {
-        lp: &lp,
-        dt,
-        next: 0,
-        count,
-        out: Vec::with_capacity(count),
-    };
-    // the reference has a kink in its jerk at the end of the move: a segment boundary there
-    let t_move = reference.duration.min(end_time);
-    solver
-        .integrate(
-            &lp,
-            0.0,
-            t_move,
-            &mut y[..n],
-            &mut sink,
-            if t_move >= end_time {
-                SegmentEnd::Closed
-            } else {
-                SegmentEnd::Open
-            },
-        )
-        .map_err(|f| crate::SimError::Invalid(format!("tracking loop failed: {f:?}")))?;
-    if t_move < end_time {
-        solver
-            .integrate(
-                &lp,
-                t_move,
-                end_time,
-                &mut y[..n],
-                &mut sink,
-                SegmentEnd::Closed,
-            )
-            .map_err(|f| crate::SimError::Invalid(format!("tracking loop failed: {f:?}")))?;
+    let mut out = Vec::with_capacity(count);
+    let mut next = 0;
+    // segments: the reference has a kink in its jerk at the end of the move, and the on/off
+    // source holds its valve state for a switching period
+    let mut cuts = vec![0.0];
+    if let PressureSource::OnOff { period, .. } = controller.source {
+        let k = (end_time / period).ceil() as usize;
+        cuts.extend((1..=k).map(|i| (i as f64 * period).min(end_time)));
+    } else {
+        cuts.push(reference.duration.min(end_time));
+        cuts.push(end_time);
     }
-    Ok(sink.out)
+    cuts.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+    for w in cuts.windows(2) {
+        let (t0, t1) = (w[0], w[1]);
+        if let PressureSource::OnOff { band, .. } = controller.source {
+            let p = y[model.pressure_index(agonist)];
+            let p_cmd = lp.command(t0, &y[..n]);
+            lp.valve = if p < p_cmd - band {
+                ValveState::Charge
+            } else if p > p_cmd + band {
+                ValveState::Exhaust
+            } else {
+                ValveState::Block
+            };
+        }
+        let end = if t1 >= end_time - 1e-12 {
+            SegmentEnd::Closed
+        } else {
+            SegmentEnd::Open
+        };
+        let mut sink = Collect {
+            lp: &lp,
+            dt,
+            next,
+            count,
+            out,
+        };
+        solver
+            .integrate(&lp, t0, t1, &mut y[..n], &mut sink, end)
+            .map_err(|f| crate::SimError::Invalid(format!("tracking loop failed: {f:?}")))?;
+        next = sink.next;
+        out = sink.out;
+    }
+    Ok(out)
 }
 
 #[cfg(test)]
