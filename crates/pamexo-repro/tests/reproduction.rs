@@ -173,3 +173,44 @@ fn calibration_recovers_known_parameters_from_a_simulated_trace() {
         c.initial_cost
     );
 }
+
+/// The controller's three pressure sources on the Eq. (8) plant: the ideal source inverts
+/// Eq. (3) exactly, the lag and the on/off valves track within their stated errors, and the
+/// on/off run's pressures stay between atmosphere and supply.
+#[test]
+fn the_controller_tracks_with_every_pressure_source() {
+    use pamexo_sim::control::{track, Controller, MinimumJerk, PressureSource};
+    let s = parse(presets::base(), "base").unwrap();
+    let m = &s.simulation.model;
+    let (ag, an) = (
+        m.muscle_index("fe_ext").unwrap(),
+        m.muscle_index("fe_flex").unwrap(),
+    );
+    let j = m.joints()[0];
+    let reference = MinimumJerk {
+        amplitude: 10f64.to_radians(),
+        duration: 2.0,
+    };
+    let run = |source| {
+        let c = Controller::pole_placement(j.inertia, j.damping, 40.0, source);
+        track(m, 0, ag, an, c, reference, 3.0, 1e-3).unwrap()
+    };
+    let err = |v: &[pamexo_sim::control::TrackingSample]| {
+        v.iter()
+            .map(|s| (s.reference - s.angle).abs())
+            .fold(0.0, f64::max)
+            .to_degrees()
+    };
+    assert!(err(&run(PressureSource::Ideal)) < 1e-3);
+    let lag = err(&run(PressureSource::Lag { tau: 0.01 }));
+    assert!(lag > 0.05 && lag < 1.0, "lag error {lag}");
+    let onoff = run(PressureSource::OnOff {
+        band: 5e3,
+        period: 1e-3,
+    });
+    assert!(err(&onoff) < 3.0, "on/off error {}", err(&onoff));
+    assert!(onoff
+        .iter()
+        .all(|s| s.pressure >= 1e5 - 1.0 && s.pressure <= 6e5 + 5e3));
+    assert_eq!(onoff.len(), 3001);
+}
