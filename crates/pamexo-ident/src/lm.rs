@@ -7,6 +7,9 @@
 
 use crate::linalg::{cholesky, cholesky_solve};
 
+/// Initial damping relative to the largest scaled diagonal of JᵀJ.
+const LAMBDA0: f64 = 1e-3;
+
 /// A least-squares problem.
 pub trait Problem {
     /// Number of unknowns.
@@ -142,7 +145,7 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
             };
         }
         if lambda < 0.0 {
-            lambda = 1e-3
+            lambda = LAMBDA0
                 * (0..n)
                     .map(|i| jtj[i * n + i] / scale[i])
                     .fold(0.0, f64::max)
