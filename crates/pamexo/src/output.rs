@@ -63,6 +63,7 @@ impl Outputs {
                 .and_then(|_| w.flush())
                 .map_err(|e| Failure::run(format!("{}: write failed: {e}", path.display())))?;
         }
+        readable(tmp.path(), 0o644);
         self.staged.push((tmp, path.to_path_buf()));
         Ok(())
     }
@@ -133,6 +134,7 @@ pub fn stage_dir(
             ))
         })?;
     fill(tmp.path()).map_err(|e| Failure::run(format!("{}: {e}", dir.display())))?;
+    readable(tmp.path(), 0o755);
     if !dir.exists() {
         let staged = tmp.keep();
         std::fs::rename(&staged, dir).map_err(|e| {
@@ -155,4 +157,16 @@ pub fn stage_dir(
         }
     }
     Ok(())
+}
+
+/// Temporary files and directories are created private (0600 / 0700); results are ordinary
+/// files, so they get the usual permissions before they move into place.
+fn readable(path: &Path, mode: u32) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode));
+    }
+    #[cfg(not(unix))]
+    let _ = (path, mode);
 }

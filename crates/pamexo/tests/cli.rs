@@ -224,3 +224,30 @@ fn a_missing_file_or_preset_and_bad_usage_exit_with_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("does not exist"));
 }
+
+/// Regression: results were written through private temporary files and kept their 0600 mode.
+#[cfg(unix)]
+#[test]
+fn output_files_are_ordinary_readable_files() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let out = pamexo(
+        &["simulate", "wrist-paper-ta0.3", "--out", "t.csv"],
+        dir.path(),
+    );
+    assert!(out.status.success());
+    let mode = std::fs::metadata(dir.path().join("t.csv"))
+        .unwrap()
+        .permissions()
+        .mode()
+        & 0o777;
+    assert_eq!(mode, 0o644);
+    let out = pamexo(&["identify", "--law", "sarosi", "--out", "fit"], dir.path());
+    assert!(out.status.success());
+    let mode = std::fs::metadata(dir.path().join("fit"))
+        .unwrap()
+        .permissions()
+        .mode()
+        & 0o777;
+    assert_eq!(mode, 0o755);
+}
