@@ -531,21 +531,8 @@ pub fn calibrate<F: Fn(&Setup) -> Result<Evaluation, String>>(
             .collect()
     });
     let initial_cost = 0.5 * first.iter().map(|t| t.weighted * t.weighted).sum::<f64>();
-    let mut out_setup = calibrated;
-    out_setup.base = set_value(
-        &out_setup.base,
-        "solver.rtol",
-        current(
-            setup,
-            &[Parameter {
-                key: "solver.rtol".into(),
-                lo: 0.0,
-                hi: 1.0,
-                scope: Scope::All,
-            }],
-        )?[0],
-        None,
-    )?;
+    // the calibrated values on the caller's setup, with its own solver tolerance
+    let out_setup = apply(setup, params, &theta)?;
     Ok(Calibration {
         estimates,
         correlation,

@@ -7,7 +7,7 @@ use pamexo_ident::data::{ForceMap, BUILTIN_CSV};
 use pamexo_ident::{fit, FitOptions, Law};
 use pamexo_report::{Figure, Series, Style};
 use pamexo_scenario::{parse, presets, set_value, Scenario};
-use pamexo_sim::control::{track, Controller, MinimumJerk, PressureSource};
+use pamexo_sim::control::{track, Controller, MinimumJerk, PressureSource, TrackingSample};
 use pamexo_sim::{simulate, Column};
 use std::collections::BTreeMap;
 
@@ -119,6 +119,14 @@ fn figure(name: &str, title: &str, x: &str, y: &str, series: Vec<Series>) -> Fig
     }
 }
 
+/// t_hold of a mode-1 scenario, s.
+fn hold_time(s: &Scenario) -> Result<f64, String> {
+    match &s.spec.schedule {
+        pamexo_scenario::spec::ScheduleSpec::Mode1 { hold_time_s, .. } => Ok(*hold_time_s),
+        _ => Err(format!("{} must be a mode-1 schedule", s.name)),
+    }
+}
+
 fn abs_max(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
@@ -160,10 +168,7 @@ fn mode1(setup: &Setup, out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> Re
         let trace = simulate(sim, &s.solver).map_err(|e| e.to_string())?;
         let cols = trace.columns(&sim.model, &sim.schedule);
         let t = col(&cols, "time_s")?;
-        let hold = match &s.spec.schedule {
-            pamexo_scenario::spec::ScheduleSpec::Mode1 { hold_time_s, .. } => *hold_time_s,
-            _ => return Err("wrist-paper must be a mode-1 schedule".into()),
-        };
+        let hold = hold_time(&s)?;
         let dt = sim.output_interval;
         let n = t.len();
         let i_dis = row(dt, ta, n);
@@ -354,10 +359,7 @@ fn eq11(setup: &Setup, out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> Res
             let cols = trace.columns(&sim.model, &sim.schedule);
             let t = col(&cols, "time_s")?;
             let th = col(&cols, "theta_fe_deg")?;
-            let hold = match &s.spec.schedule {
-                pamexo_scenario::spec::ScheduleSpec::Mode1 { hold_time_s, .. } => *hold_time_s,
-                _ => 0.0,
-            };
+            let hold = hold_time(&s)?;
             // steady states: at the end of the hold (after discharge) and at the end (after charge)
             let a = th[row(sim.output_interval, ta + hold, th.len())];
             let b = th[th.len() - 1];
@@ -534,27 +536,8 @@ fn control(setup: &Setup, out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> 
             "controller, {}",
             if eq11 { "Eq. (11)" } else { "Eq. (8)" }
         ));
-        let s = setup.mode1(1.5, eq11)?;
-        let m = &s.simulation.model;
-        let dof = m.dof_index("fe").ok_or("no fe DOF")?;
-        let (ag, an) = (
-            m.muscle_index("fe_ext").ok_or("no fe_ext")?,
-            m.muscle_index("fe_flex").ok_or("no fe_flex")?,
-        );
-        let j = &m.joints()[dof];
-        let c = Controller::pole_placement(
-            j.inertia,
-            j.damping + j.wrist_damping,
-            setup.control_bandwidth,
-            setup.control_source,
-        );
-        let samples = track(m, dof, ag, an, c, reference, 3.0, 1e-3).map_err(|e| e.to_string())?;
-        let err = samples
-            .iter()
-            .map(|s| (s.reference - s.angle).abs())
-            .fold(0.0, f64::max)
-            .to_degrees();
-        out.values.insert(id.into(), vec![err]);
+        let samples = tracking(setup, eq11, setup.control_source, reference)?;
+        out.values.insert(id.into(), vec![largest_error(&samples)]);
         let t: Vec<f64> = samples.iter().map(|s| s.time).collect();
         let th: Vec<f64> = samples.iter().map(|s| s.angle.to_degrees()).collect();
         let e: Vec<f64> = samples
@@ -588,29 +571,7 @@ fn control(setup: &Setup, out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> 
     ] {
         let mut errs = Vec::new();
         for eq11 in [false, true] {
-            let s = setup.mode1(1.5, eq11)?;
-            let m = &s.simulation.model;
-            let dof = m.dof_index("fe").ok_or("no fe DOF")?;
-            let (ag, an) = (
-                m.muscle_index("fe_ext").ok_or("no fe_ext")?,
-                m.muscle_index("fe_flex").ok_or("no fe_flex")?,
-            );
-            let j = &m.joints()[dof];
-            let c = Controller::pole_placement(
-                j.inertia,
-                j.damping + j.wrist_damping,
-                setup.control_bandwidth,
-                source,
-            );
-            let samples =
-                track(m, dof, ag, an, c, reference, 3.0, 1e-3).map_err(|e| e.to_string())?;
-            errs.push(
-                samples
-                    .iter()
-                    .map(|s| (s.reference - s.angle).abs())
-                    .fold(0.0, f64::max)
-                    .to_degrees(),
-            );
+            errs.push(largest_error(&tracking(setup, eq11, source, reference)?));
         }
         out.settings.push(format!(
             "for comparison, the same controller with {}: largest error {:.3} degree (Eq. 8), {:.3} degree (Eq. 11)",
@@ -634,6 +595,38 @@ fn control(setup: &Setup, out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> 
         errors,
     ));
     Ok(())
+}
+
+/// The controller of Fig. 27 on the flexion/extension DOF of the Eq. (8) or Eq. (11) plant,
+/// 3 s sampled every 1 ms.
+fn tracking(
+    setup: &Setup,
+    eq11: bool,
+    source: PressureSource,
+    reference: MinimumJerk,
+) -> Result<Vec<TrackingSample>, String> {
+    let s = setup.mode1(1.5, eq11)?;
+    let m = &s.simulation.model;
+    let dof = m.dof_index("fe").ok_or("no fe DOF")?;
+    let ag = m.muscle_index("fe_ext").ok_or("no fe_ext")?;
+    let an = m.muscle_index("fe_flex").ok_or("no fe_flex")?;
+    let j = &m.joints()[dof];
+    let c = Controller::pole_placement(
+        j.inertia,
+        j.damping + j.wrist_damping,
+        setup.control_bandwidth,
+        source,
+    );
+    track(m, dof, ag, an, c, reference, 3.0, 1e-3).map_err(|e| e.to_string())
+}
+
+/// Largest |theta_d - theta| of a tracking run, degrees.
+fn largest_error(samples: &[TrackingSample]) -> f64 {
+    samples
+        .iter()
+        .map(|s| (s.reference - s.angle).abs())
+        .fold(0.0, f64::max)
+        .to_degrees()
 }
 
 fn source_label(source: PressureSource) -> String {

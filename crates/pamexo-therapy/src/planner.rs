@@ -227,8 +227,6 @@ impl Settings {
 pub struct Prediction {
     /// Largest angle in the requested direction, rad (signed: positive is towards the target).
     pub peak_angle: f64,
-    /// Largest excursion the other way, rad.
-    pub opposite_angle: f64,
     /// Largest |torque| of the muscles on any DOF, N·m.
     pub peak_torque: f64,
     /// Torque at the end of the hold (mode 1), N·m.
@@ -370,7 +368,6 @@ pub fn predict(
     let t = get("time_s")?;
     let mut p = Prediction {
         peak_angle: f64::NEG_INFINITY,
-        opposite_angle: 0.0,
         peak_torque: 0.0,
         hold_torque: 0.0,
         peak_pressure: 0.0,
@@ -383,7 +380,6 @@ pub fn predict(
     for (i, &a) in th.iter().enumerate() {
         let s = sign * a.to_radians();
         p.peak_angle = p.peak_angle.max(s);
-        p.opposite_angle = p.opposite_angle.max(-s);
         if p.time_to_target.is_none() && s >= request.angle - request.tolerance {
             p.time_to_target = Some(t[i]);
         }

@@ -100,10 +100,12 @@ impl OdeSystem for PlantOde<'_> {
         let m = self.model;
         let n = m.muscle_count();
         m.rhs(&self.valves[..n], y, dy);
-        let atm = m.environment().atmosphere;
-        let obs = m.observe(&self.valves[..n], y);
-        for (i, leak) in self.leak.iter().enumerate().take(n) {
-            if let Some(r) = leak {
+        if self.leak.iter().any(Option::is_some) {
+            let atm = m.environment().atmosphere;
+            // only a leaking plant pays for the volumes (a second pass over the muscles)
+            let obs = m.observe(&self.valves[..n], y);
+            for (i, leak) in self.leak.iter().enumerate().take(n) {
+                let Some(r) = leak else { continue };
                 let p = y[m.pressure_index(i)];
                 // isothermal outflow through the leak (Eq. 6 with the leak's flow)
                 dy[m.pressure_index(i)] -= m.rt() * r.mass_flow(p, atm) / obs.volume[i];

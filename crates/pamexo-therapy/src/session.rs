@@ -461,18 +461,19 @@ impl SessionLog {
     }
 }
 
-fn schedule_for(
-    model: &pamexo_model::Model,
-    direction: Direction,
-    settings: &Settings,
-) -> Result<Schedule, TherapyError> {
+/// Model indices of (the muscle that pulls towards `direction`, its antagonist).
+fn pair(model: &pamexo_model::Model, direction: Direction) -> Result<(usize, usize), TherapyError> {
     let (ag, an) = direction.muscles();
-    let ia = model
-        .muscle_index(ag)
-        .ok_or_else(|| TherapyError::Run(format!("no muscle {ag}")))?;
-    let ib = model
-        .muscle_index(an)
-        .ok_or_else(|| TherapyError::Run(format!("no muscle {an}")))?;
+    let index = |name: &str| {
+        model
+            .muscle_index(name)
+            .ok_or_else(|| TherapyError::Run(format!("no muscle {name}")))
+    };
+    Ok((index(ag)?, index(an)?))
+}
+
+/// The valve schedule of one repetition (agonist `ia`, antagonist `ib`).
+fn schedule_for(ia: usize, ib: usize, settings: &Settings) -> Result<Schedule, TherapyError> {
     match *settings {
         Settings::Mode1 {
             actuation, hold, ..
@@ -593,12 +594,7 @@ pub fn run_on(
                 repetition: rep,
                 settings: ex.settings.describe(),
             });
-            let m = plant.model().clone();
-            let (ag, an) = ex.direction.muscles();
-            let (ia, ib) = (
-                m.muscle_index(ag).unwrap_or(0),
-                m.muscle_index(an).unwrap_or(1),
-            );
+            let (ia, ib) = pair(plant.model(), ex.direction)?;
             // pre-charge the pair to P_init
             let mut pre = [ValveState::Block; MAX_MUSCLES];
             pre[ia] = ValveState::Charge;
@@ -609,7 +605,7 @@ pub fn run_on(
                     break 'exercises;
                 }
             }
-            let schedule = schedule_for(&m, ex.direction, &ex.settings)?;
+            let schedule = schedule_for(ia, ib, &ex.settings)?;
             let n_run = ((schedule.last_switch_time() + ex.rest) / dt).round() as usize;
             for s in 0..n_run {
                 let local = s as f64 * dt;

@@ -61,9 +61,6 @@ pub struct CalibrateArgs {
     pub force: bool,
 }
 
-/// Why the shipped reproduction misses the values it misses (docs/reproduction.md).
-pub const NOTES: &[(&str, &str)] = pamexo_repro::report::NOTES;
-
 fn bar(len: u64) -> ProgressBar {
     let pb = ProgressBar::new(len);
     pb.set_style(
@@ -106,7 +103,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
     })
     .map_err(Failure::run)?;
     let comparison = Comparison::new(&paper, &outcome);
-    let notes: Vec<(String, String)> = NOTES
+    let notes: Vec<(String, String)> = pamexo_repro::report::NOTES
         .iter()
         .map(|(a, b)| (a.to_string(), b.to_string()))
         .collect();
