@@ -1,5 +1,5 @@
 //! Pressure dynamics of a muscle chamber, Eqs. (5)-(6) of the paper, written once with a
-//! polytropic index k (`MODEL.md`):
+//! polytropic index k (`docs/model.md`):
 //!
 //! dP/dt = k · R T / V · m_dot - k · P / V · dV/dt   [Pa/s]
 //!

@@ -1,6 +1,6 @@
 //! Ideal-gas constants and the flow constants derived from them.
 //!
-//! The paper's copy lost the digits of Eqs. (1)-(2); `MODEL.md` restores them from gamma and R:
+//! The paper's copy lost the digits of Eqs. (1)-(2); `docs/model.md` restores them from gamma and R:
 //! b* = (2/(gamma+1))^(gamma/(gamma-1)) = 0.5283,
 //! k_s = sqrt(gamma/R · (2/(gamma+1))^((gamma+1)/(gamma-1))) = 0.0404 s·sqrt(K)/m,
 //! k_u = sqrt(2 gamma / (R (gamma-1))) = 0.156 s·sqrt(K)/m.

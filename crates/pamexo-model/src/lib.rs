@@ -1,7 +1,7 @@
 //! Pure physics of joints driven by pneumatic artificial muscles (PAMs).
 //!
 //! The equations are those of the wrist exoskeleton paper (`Development of an exoskeleton for
-//! wrist-joint rehabilitation`, Sect. 3) with the conventions of the project's `MODEL.md`:
+//! wrist-joint rehabilitation`, Sect. 3) with the conventions of the project's `docs/model.md`:
 //!
 //! | module | element | paper |
 //! |---|---|---|

@@ -1,7 +1,7 @@
 //! The compiled, immutable model of a PAM-driven joint system and its right-hand side.
 //!
 //! A [`Model`] holds 1 or 2 rotational degrees of freedom ([`Joint`], Eqs. 8/11) and up to 4
-//! muscles. Muscle i has the length (`MODEL.md`, Mechanics)
+//! muscles. Muscle i has the length (`docs/model.md`, Mechanics)
 //!
 //! L_i = L_mount,i - sum_k a_ik theta_k,   a_ik = s_ik r_k (signed moment arm, m),
 //!
@@ -67,6 +67,9 @@ pub struct MuscleSpec {
     pub geometry: Geometry,
     /// Static force law.
     pub force_law: ForceLaw,
+    /// Force-law scale s, dimensionless: the muscle pulls s · F(eps, P) of its law. An unknown
+    /// of the device when the law was identified on another muscle (1 = the law as given).
+    pub force_scale: f64,
     /// Contraction eps_mount at theta = 0, fraction (0 <= eps_mount < 1).
     pub mount_contraction: f64,
     /// Signed moment arm a_k = s_k r_k on each DOF, m (positive: the muscle pulls theta_k positive).
@@ -211,6 +214,13 @@ impl Model {
                     p("mount_contraction"),
                     m.mount_contraction,
                     "must lie in [0, 1)",
+                ));
+            }
+            if !(m.force_scale.is_finite() && m.force_scale > 0.0) {
+                return Err(ModelError::range(
+                    p("force_scale"),
+                    m.force_scale,
+                    "must be finite and positive",
                 ));
             }
             if !(m.count.is_finite() && m.count >= 1.0) {
@@ -415,9 +425,9 @@ impl Model {
             ValveState::Exhaust => -c.discharge.mass_flow(pressure, self.environment.atmosphere),
         };
         let contraction = g.contraction(length);
-        let force = m
-            .force_law
-            .force(g, contraction, pressure - self.environment.atmosphere);
+        let force = m.force_scale
+            * m.force_law
+                .force(g, contraction, pressure - self.environment.atmosphere);
         MuscleTerms {
             contraction,
             volume,

@@ -30,7 +30,7 @@ pub struct FigureError {
 }
 
 /// How a series is drawn.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Style {
     /// A polyline.
     Line,
@@ -38,6 +38,14 @@ pub enum Style {
     ThinLine,
     /// Circles at the points.
     Markers,
+    /// A reference value (the paper's): a black cross at each point with a vertical bar over
+    /// its tolerance band, from `lo` to `hi` (absolute y values).
+    Band {
+        /// Lower end of the band.
+        lo: f64,
+        /// Upper end of the band.
+        hi: f64,
+    },
 }
 
 /// One data series.
@@ -104,23 +112,37 @@ impl Figure {
             f64::NEG_INFINITY,
         );
         for s in &self.series {
+            let band = match s.style {
+                Style::Band { lo, hi } => vec![lo, hi],
+                _ => Vec::new(),
+            };
             for &(x, y) in &s.points {
                 if x.is_finite() && y.is_finite() {
                     x0 = x0.min(x);
                     x1 = x1.max(x);
-                    y0 = y0.min(y);
-                    y1 = y1.max(y);
+                    for v in band.iter().copied().chain([y]).filter(|v| v.is_finite()) {
+                        y0 = y0.min(v);
+                        y1 = y1.max(v);
+                    }
                 }
             }
         }
         if !x0.is_finite() {
             return ((0.0, 1.0), (0.0, 1.0));
         }
-        let pad = |a: f64, b: f64| {
-            let span = (b - a).abs().max(1e-9 * a.abs().max(1.0));
-            (a - 0.05 * span, b + 0.05 * span)
+        let span = |a: f64, b: f64| (b - a).abs().max(1e-9 * a.abs().max(1.0));
+        let (sx, sy) = (span(x0, x1), span(y0, y1));
+        // headroom above the data for the legend (about 24 px per entry of a 520 px plot), so
+        // that the legend never covers a curve or a point
+        let labels = self.series.iter().filter(|s| !s.label.is_empty()).count();
+        let legend = if labels == 0 {
+            0.05
+        } else {
+            0.1 + 0.055 * labels as f64
         };
-        (pad(x0, x1), pad(y0, y1))
+        let frac = legend.min(0.6);
+        let top = y1 + 0.05 * sy + frac / (1.0 - frac) * sy;
+        ((x0 - 0.05 * sx, x1 + 0.05 * sx), (y0 - 0.05 * sy, top))
     }
 
     fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String>
@@ -164,6 +186,18 @@ impl Figure {
                 Style::Markers => chart
                     .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, color.filled())))
                     .map_err(|e| e.to_string())?,
+                Style::Band { lo, hi } => {
+                    let bars = pts.iter().map(|&(x, _)| {
+                        PathElement::new(vec![(x, lo), (x, hi)], BLACK.mix(0.6).stroke_width(3))
+                    });
+                    chart.draw_series(bars).map_err(|e| e.to_string())?;
+                    chart
+                        .draw_series(
+                            pts.into_iter()
+                                .map(|p| Cross::new(p, 6, BLACK.stroke_width(2))),
+                        )
+                        .map_err(|e| e.to_string())?
+                }
             };
             if !s.label.is_empty() {
                 any_label = true;
@@ -173,6 +207,9 @@ impl Figure {
                         match style {
                             Style::Markers => {
                                 Circle::new((x + 10, y), 4, color.filled()).into_dyn()
+                            }
+                            Style::Band { .. } => {
+                                Cross::new((x + 10, y), 6, BLACK.stroke_width(2)).into_dyn()
                             }
                             _ => PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
                                 .into_dyn(),

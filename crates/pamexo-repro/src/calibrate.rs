@@ -1,27 +1,33 @@
-//! Calibration of scenario parameters by weighted least squares: the parameters are scenario
-//! keys (dotted paths) with physical bounds, the targets either the rows of a results file like
-//! `paper-results.toml` (through the paper's experiments) or the columns of a recorded trace.
-//! Levenberg-Marquardt (`pamexo_ident::lm`) on logistic-transformed parameters with a
-//! forward-difference Jacobian; uncertainty from the Jacobian at the optimum.
+//! Calibration of scenario keys against the paper's rows (a global search) or a recorded trace
+//! (a local fit).
+//!
+//! - Parameters are scenario keys (dotted paths, set through [`pamexo_scenario::keys`]) with
+//!   physical bounds. The default box and the generic start are documented in
+//!   docs/reproduction.md.
+//! - Objective: every row's scaled residual r (|r| <= 1 is within tolerance) enters twice: a
+//!   smooth hinge on |r| - 1 (zero inside the band, so the count within tolerance comes first)
+//!   and a small multiple of r itself (then the residuals). The trend criteria enter as hinges
+//!   on their margins.
+//! - Global search: a seeded Latin hypercube over the box; the best starts are polished by
+//!   Levenberg-Marquardt (`pamexo_ident::lm`) on logistic-transformed parameters with a
+//!   forward-difference Jacobian whose columns re-run only the experiment groups the key moves.
+//!   Starts and columns run on all cores; every result is the same whatever the thread count
+//!   (each task is deterministic and the best is chosen by a total order).
 
-use crate::experiments::{run_all, Setup};
+use crate::experiments::{affected_groups, Measurements, Setup};
+use crate::outcome::Outcome;
 use crate::paper::PaperResults;
 use pamexo_ident::linalg::{spd_inverse, symmetric_eigenvalues};
 use pamexo_ident::lm::{self, LmOptions, Problem};
-use pamexo_scenario::{parse, set_value};
+use pamexo_scenario::spec::ScenarioSpec;
+use pamexo_scenario::{compile, keys};
 use pamexo_sim::simulate;
-use std::cell::RefCell;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use std::sync::Mutex;
 
-/// Which experiments a parameter applies to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Scope {
-    /// The physical parameter set shared by every experiment (or the one scenario of a trace).
-    All,
-    /// The mode-2 experiments only (a device knob: the valve openings).
-    Mode2,
-}
-
-/// A parameter to calibrate.
+/// A parameter to calibrate: a scenario key and its bounds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Parameter {
     /// Scenario key, e.g. `joints.fe.bearing_damping_n_m_s_per_rad`.
@@ -30,30 +36,25 @@ pub struct Parameter {
     pub lo: f64,
     /// Upper bound.
     pub hi: f64,
-    /// Scope.
-    pub scope: Scope,
 }
 
 impl Parameter {
-    /// Parses `key:lo:hi` or `mode2:key:lo:hi`.
+    /// Parses `key:lo:hi`.
     pub fn parse(spec: &str) -> Result<Self, String> {
         let parts: Vec<&str> = spec.split(':').collect();
-        let (scope, rest) = match parts.as_slice() {
-            ["mode2", rest @ ..] => (Scope::Mode2, rest),
-            rest => (Scope::All, rest),
+        let [key, lo, hi] = parts.as_slice() else {
+            return Err(format!("--param {spec:?}: expected key:lo:hi"));
         };
-        let [key, lo, hi] = rest else {
-            return Err(format!(
-                "--param {spec:?}: expected key:lo:hi or mode2:key:lo:hi"
-            ));
-        };
-        let num = |v: &str| {
-            v.parse::<f64>()
+        let num = |v: &str, what: &str| {
+            v.trim()
+                .parse::<f64>()
                 .ok()
                 .filter(|x| x.is_finite())
-                .ok_or_else(|| format!("--param {spec:?}: {v:?} is not a number"))
+                .ok_or_else(|| {
+                    format!("--param {spec:?}: the {what} bound {v:?} is not a finite number")
+                })
         };
-        let (lo, hi) = (num(lo)?, num(hi)?);
+        let (lo, hi) = (num(lo, "lower")?, num(hi, "upper")?);
         if lo >= hi {
             return Err(format!(
                 "--param {spec:?}: the lower bound {lo} must be below the upper bound {hi}"
@@ -63,55 +64,122 @@ impl Parameter {
             key: key.to_string(),
             lo,
             hi,
-            scope,
         })
+    }
+
+    /// Checks that the key exists in `spec` and holds a number.
+    pub fn check(&self, spec: &ScenarioSpec) -> Result<f64, String> {
+        keys::get_f64(spec, &self.key).map_err(|e| format!("--param {}: {e}", self.key))
     }
 }
 
-/// The default parameter set for calibrating `wrist-paper` against the paper, with physical
-/// bounds (docs/reproduction.md): the braid of a 10 mm muscle wound at 15 to 30 degrees
-/// (B = L0 / cos alpha0, n = B sin alpha0 / (pi D0) with D0 of 8 to 12 mm), up to 20 ml of
-/// tubing, bearing damping 0.01 to 5 N m s/rad, and valve openings of 0.02 to 5 mm² (10 mm² for
-/// mode 2). The inertias stay at their physical estimate (hand and front part, 3e-3 kg m²): left
-/// free, the fit drives them to opposite bounds (1e-2 for fe, 1e-3 for ru) to bend the ratio of
-/// the two angles, which the physics cannot give (docs/reproduction.md).
+/// The default box for calibrating the wrist against the paper (docs/reproduction.md): every
+/// free parameter of the physical set and the knobs of each experiment, each within a physical
+/// range.
 pub fn default_parameters() -> Vec<Parameter> {
-    let p = |key: &str, lo: f64, hi: f64, scope: Scope| Parameter {
+    let p = |key: &str, lo: f64, hi: f64| Parameter {
         key: key.into(),
         lo,
         hi,
-        scope,
     };
     vec![
-        p("muscle.thread_length_m", 0.2588, 0.2887, Scope::All),
-        p("muscle.turns", 1.8, 6.0, Scope::All),
-        p("muscle.mount_contraction_percent", 0.0, 18.0, Scope::All),
-        p("muscle.dead_volume_ml", 0.0, 20.0, Scope::All),
+        // the muscle: strength (an unknown of the device), geometry
+        p("muscle.force_scale", 0.1, 1.5),
+        p("muscle.rest_length_m", 0.10, 0.30),
+        p("muscle.rest_braid_angle_deg", 15.0, 30.0),
+        p("muscle.rest_diameter_mm", 8.0, 12.0),
+        p("muscle.mount_contraction_percent", 0.0, 15.0),
+        p("muscle.dead_volume_ml", 0.0, 20.0),
+        // the joints
+        p("joints.fe.bearing_damping_n_m_s_per_rad", 0.01, 5.0),
+        p("joints.ru.bearing_damping_n_m_s_per_rad", 0.01, 5.0),
+        p("joints.fe.inertia_kg_m2", 1.5e-3, 6.0e-3),
+        p("joints.ru.inertia_kg_m2", 1.5e-3, 6.0e-3),
+        // the mode-1 openings
+        p("valves.charge_effective_area_mm2", 0.02, 2.0),
+        p("valves.discharge_effective_area_mm2", 0.02, 2.0),
+        // knobs of each experiment
+        p("schedule.hold_time_s", 0.5, 3.0),
         p(
-            "joints.fe.bearing_damping_n_m_s_per_rad",
-            0.01,
-            5.0,
-            Scope::All,
+            "reproduction.mode2_0p5hz.charge_effective_area_mm2",
+            0.05,
+            20.0,
         ),
         p(
-            "joints.ru.bearing_damping_n_m_s_per_rad",
-            0.01,
-            5.0,
-            Scope::All,
+            "reproduction.mode2_0p5hz.discharge_effective_area_mm2",
+            0.05,
+            20.0,
         ),
-        p("valves.charge_effective_area_mm2", 0.02, 5.0, Scope::All),
-        p("valves.discharge_effective_area_mm2", 0.02, 5.0, Scope::All),
-        p("valves.charge_effective_area_mm2", 0.02, 10.0, Scope::Mode2),
         p(
-            "valves.discharge_effective_area_mm2",
-            0.02,
-            10.0,
-            Scope::Mode2,
+            "reproduction.mode2_5hz.charge_effective_area_mm2",
+            0.05,
+            20.0,
+        ),
+        p(
+            "reproduction.mode2_5hz.discharge_effective_area_mm2",
+            0.05,
+            20.0,
+        ),
+        p(
+            "reproduction.mode2_15hz.charge_effective_area_mm2",
+            0.05,
+            20.0,
+        ),
+        p(
+            "reproduction.mode2_15hz.discharge_effective_area_mm2",
+            0.05,
+            20.0,
         ),
     ]
 }
 
-/// One target's residual at the optimum.
+/// The generic start of the paper calibration (docs/reproduction.md): a DMSP-10-250-like
+/// muscle as measured, mid-range damping, the inertia estimate, openings of 0.4 mm² (mode 1)
+/// and 2 mm² (mode 2), a 1 s hold. Nothing in it is tuned to the paper.
+pub fn generic_start() -> Vec<(&'static str, f64)> {
+    vec![
+        ("muscle.force_scale", 1.0),
+        ("muscle.rest_length_m", 0.25),
+        ("muscle.rest_braid_angle_deg", 20.0),
+        ("muscle.rest_diameter_mm", 10.0),
+        ("muscle.mount_contraction_percent", 10.0),
+        ("muscle.dead_volume_ml", 5.0),
+        ("joints.fe.bearing_damping_n_m_s_per_rad", 0.5),
+        ("joints.ru.bearing_damping_n_m_s_per_rad", 0.5),
+        ("joints.fe.inertia_kg_m2", 3.0e-3),
+        ("joints.ru.inertia_kg_m2", 3.0e-3),
+        ("valves.charge_effective_area_mm2", 0.4),
+        ("valves.discharge_effective_area_mm2", 0.4),
+        ("schedule.hold_time_s", 1.0),
+        ("reproduction.mode2_0p5hz.charge_effective_area_mm2", 2.0),
+        ("reproduction.mode2_0p5hz.discharge_effective_area_mm2", 2.0),
+        ("reproduction.mode2_5hz.charge_effective_area_mm2", 2.0),
+        ("reproduction.mode2_5hz.discharge_effective_area_mm2", 2.0),
+        ("reproduction.mode2_15hz.charge_effective_area_mm2", 2.0),
+        ("reproduction.mode2_15hz.discharge_effective_area_mm2", 2.0),
+    ]
+}
+
+/// `spec` with every parameter set to its value (one typed update).
+pub fn apply(
+    spec: &ScenarioSpec,
+    params: &[Parameter],
+    values: &[f64],
+) -> Result<ScenarioSpec, String> {
+    let pairs: Vec<(&str, f64)> = params
+        .iter()
+        .map(|p| p.key.as_str())
+        .zip(values.iter().copied())
+        .collect();
+    keys::set_many_f64(spec, &pairs)
+}
+
+/// The values of the parameters in `spec`.
+pub fn current(spec: &ScenarioSpec, params: &[Parameter]) -> Result<Vec<f64>, String> {
+    params.iter().map(|p| p.check(spec)).collect()
+}
+
+/// One target's residual.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TargetResidual {
     /// What it is (row id and index, or column and time).
@@ -120,8 +188,413 @@ pub struct TargetResidual {
     pub target: f64,
     /// Model value.
     pub model: f64,
-    /// Weighted residual (|r| <= 1: within tolerance for paper rows).
+    /// Scaled residual (|r| <= 1: within tolerance for paper rows).
     pub weighted: f64,
+}
+
+/// Residuals of the paper's value rows for a measurement (NaN where pamexo has no value).
+pub fn paper_residuals(paper: &PaperResults, m: &Measurements) -> Vec<TargetResidual> {
+    let out = Outcome::rows(paper, m);
+    let mut res = Vec::new();
+    for r in paper.result.iter().filter(|r| !r.is_trend()) {
+        let ours = out.values.get(&r.id);
+        for (i, &p) in r.values.iter().enumerate() {
+            let v = ours.and_then(|o| o.get(i)).copied().unwrap_or(f64::NAN);
+            res.push(TargetResidual {
+                name: format!("{}[{i}]", r.id),
+                target: p,
+                model: v,
+                weighted: r.scaled_residual(p, v),
+            });
+        }
+    }
+    res
+}
+
+/// Margins of the trend criteria as scaled residuals (<= 0: the criterion holds there).
+fn trend_margins(m: &Measurements) -> Vec<f64> {
+    let mut out = Vec::new();
+    for r in &m.mode1 {
+        let (f, u) = (&r.fe, &r.ru);
+        let d = f.p0 - f.active_end_discharge;
+        let c = f.active_end_charge - f.active_end_discharge;
+        // Fig. 19: d >= c - 0.15 (tie at 1.5 s), d > c + 0.15 otherwise
+        out.push(if r.ta == 1.5 {
+            (c - 0.15 - d) / 0.15
+        } else {
+            (c + 0.15 - d) / 0.15
+        });
+        // Fig. 18: radial/ulnar pressures within 0.15 bar of flexion/extension ones
+        for (a, b) in [
+            (f.active_end_discharge, u.active_end_discharge),
+            (f.active_end_charge, u.active_end_charge),
+            (f.blocked_end_discharge, u.blocked_end_discharge),
+            (f.blocked_end_charge, u.blocked_end_charge),
+        ] {
+            out.push((a - b).abs() / 0.15 - 1.0);
+        }
+    }
+    // Sect. 7.4: the largest mode-2 torque in 2.7-3.3 N m
+    let t = m
+        .mode2
+        .iter()
+        .flatten()
+        .map(|r| r.max_torque)
+        .fold(0.0f64, f64::max);
+    out.push((t - 3.0).abs() / 0.3 - 1.0);
+    out
+}
+
+/// Weight of the plain residual beside its hinge.
+const PLAIN_WEIGHT: f64 = 0.1;
+/// Smoothing of the hinge (in units of the tolerance).
+const HINGE_SMOOTHING: f64 = 0.05;
+/// Steepness of the hinge: a row 0.3 outside its band costs half a miss.
+const HINGE_SCALE: f64 = 3.0;
+/// Where the hinge starts, a little inside the band (|r| = 0.95), so that the optimum does not
+/// sit on the edge.
+const HINGE_START: f64 = 0.95;
+/// Residual used for a value pamexo could not compute.
+const MISSING: f64 = 10.0;
+
+/// Smooth max(x, 0).
+fn hinge(x: f64) -> f64 {
+    0.5 * (x + (x * x + HINGE_SMOOTHING * HINGE_SMOOTHING).sqrt())
+}
+
+/// The loss on each hinge, in least-squares form (the objective is 0.5 Σ v²).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Loss {
+    /// v² = x² / (1 + x²): about x² near 0 and tending to 1 far out, so a row far outside its
+    /// band costs about one "miss" and cannot drag the rest (a smooth count of the misses).
+    Bounded,
+    /// v² = 2 (sqrt(1 + x²) - 1): quadratic near 0, linear far out, so far rows still pull
+    /// (used first, on the experiment knobs, before the bounded pass).
+    SoftL1,
+}
+
+impl Loss {
+    fn apply(self, x: f64) -> f64 {
+        match self {
+            Loss::Bounded => x / (1.0 + x * x).sqrt(),
+            Loss::SoftL1 => x.signum() * (2.0 * ((1.0 + x * x).sqrt() - 1.0)).sqrt(),
+        }
+    }
+}
+
+/// The least-squares vector of the objective: per row the loss of the hinge on |r| - 1 and a
+/// plain term (at most 0.1 under the bounded loss, so the count comes first); per trend margin
+/// the loss of a hinge.
+fn objective_vector(rows: &[TargetResidual], margins: &[f64], loss: Loss, out: &mut Vec<f64>) {
+    out.clear();
+    for t in rows {
+        let r = if t.weighted.is_finite() {
+            t.weighted
+        } else {
+            MISSING
+        };
+        out.push(loss.apply(HINGE_SCALE * hinge(r.abs() - HINGE_START)));
+        out.push(PLAIN_WEIGHT * loss.apply(r / 3.0));
+    }
+    for &g in margins {
+        out.push(loss.apply(HINGE_SCALE * hinge(if g.is_finite() { g + 0.05 } else { MISSING })));
+    }
+}
+
+/// The score by which candidates are ranked: more rows within tolerance, then more trends
+/// holding, then the lower cost.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Score {
+    /// Value rows within tolerance.
+    pub within: usize,
+    /// Trends that hold.
+    pub trends: usize,
+    /// 0.5 |objective vector|².
+    pub cost: f64,
+}
+
+impl Score {
+    fn better_than(&self, other: &Score) -> bool {
+        (self.within, self.trends) > (other.within, other.trends)
+            || ((self.within, self.trends) == (other.within, other.trends)
+                && self.cost < other.cost)
+    }
+}
+
+/// A candidate of the paper calibration: values and their evaluation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// Parameter values.
+    pub values: Vec<f64>,
+    /// Its score.
+    pub score: Score,
+    /// The scaled residual of every value row (NaN when the experiments failed).
+    pub rows: Vec<f64>,
+}
+
+/// Evaluates the paper objective at parameter values.
+pub struct PaperObjective<'a> {
+    base: &'a ScenarioSpec,
+    params: &'a [Parameter],
+    paper: &'a PaperResults,
+    error: Mutex<Option<String>>,
+    groups: Vec<Vec<crate::experiments::Group>>,
+    loss: Loss,
+}
+
+impl<'a> PaperObjective<'a> {
+    /// The objective of `params` on `base` (a reproduction spec) against `paper`.
+    pub fn new(base: &'a ScenarioSpec, params: &'a [Parameter], paper: &'a PaperResults) -> Self {
+        PaperObjective {
+            base,
+            params,
+            paper,
+            error: Mutex::new(None),
+            groups: params.iter().map(|p| affected_groups(&p.key)).collect(),
+            loss: Loss::Bounded,
+        }
+    }
+
+    /// The same objective with another loss.
+    pub fn with_loss(mut self, loss: Loss) -> Self {
+        self.loss = loss;
+        self
+    }
+
+    fn setup(&self, values: &[f64]) -> Result<Setup, String> {
+        let spec = apply(self.base, self.params, values)?;
+        Ok(Setup::unchecked(spec))
+    }
+
+    /// Every experiment at `values`.
+    pub fn measure(&self, values: &[f64]) -> Result<Measurements, String> {
+        Measurements::run(&self.setup(values)?, false)
+    }
+
+    /// The score and objective vector of a measurement.
+    pub fn score(&self, m: &Measurements, vector: &mut Vec<f64>) -> Score {
+        let rows = paper_residuals(self.paper, m);
+        let trends = Outcome::rows(self.paper, m)
+            .trends
+            .values()
+            .filter(|t| t.0)
+            .count();
+        objective_vector(&rows, &trend_margins(m), self.loss, vector);
+        Score {
+            within: rows.iter().filter(|r| r.weighted.abs() <= 1.0).count(),
+            trends,
+            cost: 0.5 * vector.iter().map(|v| v * v).sum::<f64>(),
+        }
+    }
+
+    /// The score at `values` (a failed simulation scores as nothing within).
+    pub fn evaluate(&self, values: &[f64]) -> Candidate {
+        let mut v = Vec::new();
+        let (score, rows) = match self.measure(values) {
+            Ok(m) => (
+                self.score(&m, &mut v),
+                paper_residuals(self.paper, &m)
+                    .iter()
+                    .map(|t| t.weighted)
+                    .collect(),
+            ),
+            Err(e) => {
+                self.error.lock().expect("not poisoned").get_or_insert(e);
+                let failed = Score {
+                    within: 0,
+                    trends: 0,
+                    cost: f64::INFINITY,
+                };
+                (failed, vec![f64::NAN; self.paper.value_count()])
+            }
+        };
+        Candidate {
+            values: values.to_vec(),
+            score,
+            rows,
+        }
+    }
+
+    fn theta(&self, z: &[f64]) -> Vec<f64> {
+        self.params
+            .iter()
+            .zip(z)
+            .map(|(p, z)| p.lo + (p.hi - p.lo) / (1.0 + (-z).exp()))
+            .collect()
+    }
+
+    fn zeta(&self, values: &[f64]) -> Vec<f64> {
+        self.params
+            .iter()
+            .zip(values)
+            .map(|(p, v)| {
+                let margin = 1e-4 * (p.hi - p.lo);
+                let v = v.clamp(p.lo + margin, p.hi - margin);
+                ((v - p.lo) / (p.hi - v)).ln()
+            })
+            .collect()
+    }
+
+    fn n_vector(&self) -> usize {
+        2 * self.paper.value_count() + 4 * 5 + 1
+    }
+
+    fn fill(&self, m: Result<Measurements, String>, r: &mut [f64]) -> Option<Measurements> {
+        let mut v = Vec::with_capacity(r.len());
+        match m {
+            Ok(m) => {
+                self.score(&m, &mut v);
+                if v.len() == r.len() {
+                    r.copy_from_slice(&v);
+                    return Some(m);
+                }
+                r.iter_mut().for_each(|x| *x = MISSING);
+                Some(m)
+            }
+            Err(e) => {
+                self.error.lock().expect("not poisoned").get_or_insert(e);
+                r.iter_mut().for_each(|x| *x = MISSING);
+                None
+            }
+        }
+    }
+}
+
+/// Step of the forward differences in the transformed parameters.
+const FD_STEP: f64 = 1e-3;
+
+impl Problem for PaperObjective<'_> {
+    fn n_params(&self) -> usize {
+        self.params.len()
+    }
+    fn n_residuals(&self) -> usize {
+        self.n_vector()
+    }
+    fn evaluate(&self, z: &[f64], r: &mut [f64], jac: Option<&mut [f64]>) {
+        let base = self.fill(self.measure(&self.theta(z)), r);
+        let (Some(jac), Some(base)) = (jac, base) else {
+            return;
+        };
+        let n = self.params.len();
+        let m = r.len();
+        let columns: Vec<Vec<f64>> = (0..n)
+            .into_par_iter()
+            .map(|j| {
+                let mut zp = z.to_vec();
+                zp[j] += FD_STEP;
+                let mut rp = vec![0.0; m];
+                let mut meas = base.clone();
+                let moved = self
+                    .setup(&self.theta(&zp))
+                    .and_then(|s| meas.update(&s, &self.groups[j], false).map(|_| meas));
+                self.fill(moved, &mut rp);
+                rp
+            })
+            .collect();
+        for (j, rp) in columns.iter().enumerate() {
+            for i in 0..m {
+                jac[i * n + j] = (rp[i] - r[i]) / FD_STEP;
+            }
+        }
+    }
+}
+
+/// Settings of the global search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GlobalOptions {
+    /// Latin-hypercube samples of the box (the generic start is added to them): the first
+    /// population of the differential evolution.
+    pub samples: usize,
+    /// Generations of differential evolution (DE/rand/1/bin).
+    pub generations: usize,
+    /// How many of the best samples are polished by LM.
+    pub polish: usize,
+    /// LM iteration budget per polished start.
+    pub max_iterations: usize,
+    /// Seed of the sampling.
+    pub seed: u64,
+    /// Relative tolerance of the simulations during the search.
+    pub rtol: f64,
+}
+
+impl Default for GlobalOptions {
+    fn default() -> Self {
+        GlobalOptions {
+            samples: 60,
+            generations: 80,
+            polish: 4,
+            max_iterations: 10,
+            seed: 1,
+            rtol: 1e-8,
+        }
+    }
+}
+
+/// What the search reports while it runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Progress {
+    /// Phase: "sampling", "evolving" or "polishing".
+    pub phase: &'static str,
+    /// Evaluations (full experiment sets) done so far in this phase.
+    pub done: usize,
+    /// Of how many (for the polish, an upper bound).
+    pub total: usize,
+    /// The best score so far.
+    pub best: Option<Score>,
+}
+
+/// `samples` points of a Latin hypercube in the box, seeded: each parameter's range is cut
+/// into `samples` equal strata, one point per stratum, strata shuffled per parameter.
+pub fn latin_hypercube(params: &[Parameter], samples: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut columns: Vec<Vec<f64>> = Vec::new();
+    for p in params {
+        let mut strata: Vec<usize> = (0..samples).collect();
+        for i in (1..samples).rev() {
+            strata.swap(i, rng.gen_range(0..=i));
+        }
+        columns.push(
+            strata
+                .iter()
+                .map(|&s| {
+                    let u = (s as f64 + rng.gen::<f64>()) / samples as f64;
+                    p.lo + u * (p.hi - p.lo)
+                })
+                .collect(),
+        );
+    }
+    (0..samples)
+        .map(|i| columns.iter().map(|c| c[i]).collect())
+        .collect()
+}
+
+/// The result of a calibration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Calibration {
+    /// Parameters with their start, value and uncertainty.
+    pub estimates: Vec<Estimate>,
+    /// Correlation matrix (row-major), when not singular.
+    pub correlation: Option<Vec<f64>>,
+    /// Condition number of the column-scaled JᵀJ at the optimum.
+    pub condition_number: f64,
+    /// Residuals at the optimum.
+    pub residuals: Vec<TargetResidual>,
+    /// Cost at the start.
+    pub initial_cost: f64,
+    /// Cost at the optimum.
+    pub cost: f64,
+    /// Score at the optimum (paper targets).
+    pub score: Option<Score>,
+    /// LM iterations of the best start.
+    pub iterations: usize,
+    /// Full evaluations in all.
+    pub evaluations: usize,
+    /// The calibrated spec (the caller's solver settings).
+    pub spec: ScenarioSpec,
+    /// Every polished start: its sample score and its final score.
+    pub starts: Vec<(Score, Score)>,
+    /// Every candidate the search evaluated (sampling, evolution, polished results).
+    pub history: Vec<Candidate>,
 }
 
 /// A calibrated parameter.
@@ -129,125 +602,486 @@ pub struct TargetResidual {
 pub struct Estimate {
     /// The parameter.
     pub parameter: Parameter,
-    /// Starting value.
+    /// Starting value (the generic start).
     pub initial: f64,
     /// Calibrated value.
     pub value: f64,
-    /// Standard error, when the Jacobian allows one.
+    /// Standard error from the Jacobian of the objective, when it allows one.
     pub standard_error: Option<f64>,
     /// Whether the value sits on a bound (within 0.1 % of the range).
     pub at_bound: bool,
 }
 
-/// The result of a calibration.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Calibration {
-    /// Parameters.
-    pub estimates: Vec<Estimate>,
-    /// Correlation matrix (row-major), when not singular.
-    pub correlation: Option<Vec<f64>>,
-    /// Condition number of the column-scaled JᵀJ.
-    pub condition_number: f64,
-    /// Residuals at the optimum.
-    pub residuals: Vec<TargetResidual>,
-    /// Residuals at the start.
-    pub initial_cost: f64,
-    /// 0.5 |r|² at the optimum.
-    pub cost: f64,
-    /// LM iterations.
-    pub iterations: usize,
-    /// The setup with the calibrated values.
-    pub setup: Setup,
+/// The same spec with the solver's rtol set to `rtol`.
+fn with_rtol(spec: &ScenarioSpec, rtol: f64) -> ScenarioSpec {
+    let mut s = spec.clone();
+    s.solver.rtol = rtol;
+    s
 }
 
-/// Residuals of a setup, with their names and values.
-pub type Evaluation = Vec<TargetResidual>;
+/// Global calibration of `params` of the reproduction spec `base` against `paper`: a Latin
+/// hypercube plus the generic start (the values in `base`), the best `polish` of them
+/// polished by LM; the best result by [`Score`].
+pub fn calibrate_paper(
+    base: &ScenarioSpec,
+    params: &[Parameter],
+    paper: &PaperResults,
+    options: &GlobalOptions,
+    progress: &(dyn Fn(&Progress) + Sync),
+) -> Result<Calibration, String> {
+    check_box(base, params)?;
+    let initial = current(base, params)?;
+    let tight = with_rtol(base, options.rtol);
+    let objective = PaperObjective::new(&tight, params, paper);
+    let mut samples = vec![initial.clone()];
+    samples.extend(latin_hypercube(params, options.samples, options.seed));
+    let done = Mutex::new((0usize, None::<Score>));
+    let report = |phase, total, s: Option<Score>| {
+        let mut d = done.lock().expect("not poisoned");
+        d.0 += 1;
+        if let Some(s) = s {
+            if d.1.is_none_or(|b| s.better_than(&b)) {
+                d.1 = Some(s);
+            }
+        }
+        progress(&Progress {
+            phase,
+            done: d.0,
+            total,
+            best: d.1,
+        });
+    };
+    let n_samples = samples.len();
+    let mut population: Vec<Candidate> = samples
+        .par_iter()
+        .map(|v| {
+            let c = objective.evaluate(v);
+            report("sampling", n_samples, Some(c.score));
+            c
+        })
+        .collect();
+    let first_score = population[0].score;
+    *done.lock().expect("not poisoned") = (0, None);
+    let n_evolve = options.generations * population.len();
+    let mut history = population.clone();
+    evolve(
+        &objective,
+        &mut population,
+        options,
+        &|s| report("evolving", n_evolve, s),
+        &mut history,
+    );
+    let mut scored: Vec<(usize, Candidate)> = population.into_iter().enumerate().collect();
+    scored.sort_by(|a, b| rank(&a.1.score, &b.1.score).then(a.0.cmp(&b.0)));
+    let lm_options = LmOptions {
+        ftol: 1e-6,
+        xtol: 1e-6,
+        gtol: 1e-8,
+        max_iterations: options.max_iterations,
+    };
+    *done.lock().expect("not poisoned") = (0, None);
+    let n_polish = options.polish.min(scored.len()).max(1);
+    let budget =
+        n_polish * ((options.max_iterations + 1) * (params.len() + 2) + 8 * KNOB_GRID * KNOB_GRID);
+    let polished: Vec<(Score, Candidate, usize, usize)> = scored[..n_polish]
+        .par_iter()
+        .map(|(_, start)| {
+            let counting = |s| report("polishing", budget, s);
+            // pass 1: the experiment knobs on grids (each moves only its own experiments)
+            let (knobs, evaluations_1) = grid_knobs(&objective, &start.values, &counting)
+                .unwrap_or((start.values.clone(), 0));
+            let iterations_1 = 0;
+            let after_knobs = objective.evaluate(&knobs);
+            let from = if after_knobs.score.better_than(&start.score) {
+                after_knobs
+            } else {
+                start.clone()
+            };
+            // pass 2: everything, under the bounded (count-like) loss
+            let counted = CountingProblem {
+                inner: &objective,
+                report: &counting,
+            };
+            let res = lm::solve(&counted, &objective.zeta(&from.values), &lm_options);
+            let end = objective.evaluate(&objective.theta(&res.z));
+            // LM minimises the cost; keep the earlier point when it scored better by count
+            let best = if end.score.better_than(&from.score) {
+                end
+            } else {
+                from
+            };
+            // pass 3: the knobs again, for the moved physical set
+            let (knobs, _) =
+                grid_knobs(&objective, &best.values, &counting).unwrap_or((best.values.clone(), 0));
+            let again = objective.evaluate(&knobs);
+            let best = if again.score.better_than(&best.score) {
+                again
+            } else {
+                best
+            };
+            (
+                start.score,
+                best,
+                res.iterations + iterations_1,
+                res.evaluations + evaluations_1,
+            )
+        })
+        .collect();
+    if let Some(e) = objective.error.lock().expect("not poisoned").clone() {
+        if polished.iter().all(|p| !p.1.score.cost.is_finite()) {
+            return Err(e);
+        }
+    }
+    let best = polished
+        .iter()
+        .enumerate()
+        .min_by(|a, b| rank(&a.1 .1.score, &b.1 .1.score).then(a.0.cmp(&b.0)))
+        .map(|(_, p)| p.clone())
+        .expect("at least one start is polished");
+    let evaluations = n_samples + n_evolve + polished.iter().map(|p| p.3).sum::<usize>();
+    let m = objective.measure(&best.1.values)?;
+    let residuals = paper_residuals(paper, &m);
+    let stats = statistics(&objective, &best.1.values, best.1.score.cost);
+    Ok(Calibration {
+        estimates: estimates(
+            params,
+            &initial,
+            &best.1.values,
+            stats.0.as_deref(),
+            stats.2,
+        ),
+        correlation: stats.1,
+        condition_number: stats.2,
+        residuals,
+        initial_cost: first_score.cost,
+        cost: best.1.score.cost,
+        score: Some(best.1.score),
+        iterations: best.2,
+        evaluations,
+        spec: apply(base, params, &best.1.values)?,
+        starts: polished.iter().map(|p| (p.0, p.1.score)).collect(),
+        history: history
+            .into_iter()
+            .chain(polished.iter().map(|p| p.1.clone()))
+            .collect(),
+    })
+}
 
-/// Applies parameter values to a setup.
-pub fn apply(setup: &Setup, params: &[Parameter], values: &[f64]) -> Result<Setup, String> {
-    let mut s = setup.clone();
-    for (p, v) in params.iter().zip(values) {
-        match p.scope {
-            Scope::All => s.base = set_value(&s.base, &p.key, *v, None)?,
-            Scope::Mode2 => {
-                s.mode2_overrides.retain(|(k, _)| k != &p.key);
-                s.mode2_overrides.push((p.key.clone(), *v));
+/// Differential evolution (DE/rand/1/bin, F = 0.6, CR = 0.9) in the box's unit cube: each
+/// generation draws every trial from the seeded generator first (in order), evaluates them in
+/// parallel and keeps a trial when it scores better than its parent, so the result does not
+/// depend on the thread count.
+fn evolve(
+    objective: &PaperObjective,
+    population: &mut [Candidate],
+    options: &GlobalOptions,
+    report: &(dyn Fn(Option<Score>) + Sync),
+    history: &mut Vec<Candidate>,
+) {
+    const F: f64 = 0.6;
+    const CR: f64 = 0.9;
+    let np = population.len();
+    if np < 4 {
+        return;
+    }
+    let params = objective.params;
+    let n = params.len();
+    let unit = |v: &[f64]| -> Vec<f64> {
+        params
+            .iter()
+            .zip(v)
+            .map(|(p, x)| (x - p.lo) / (p.hi - p.lo))
+            .collect()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0xD1FF_E5E5);
+    for _ in 0..options.generations {
+        let trials: Vec<Vec<f64>> = (0..np)
+            .map(|i| {
+                let pick = |rng: &mut ChaCha8Rng, not: &[usize]| loop {
+                    let k = rng.gen_range(0..np);
+                    if !not.contains(&k) {
+                        return k;
+                    }
+                };
+                let a = pick(&mut rng, &[i]);
+                let b = pick(&mut rng, &[i, a]);
+                let c = pick(&mut rng, &[i, a, b]);
+                let (x, ua, ub, uc) = (
+                    unit(&population[i].values),
+                    unit(&population[a].values),
+                    unit(&population[b].values),
+                    unit(&population[c].values),
+                );
+                let forced = rng.gen_range(0..n);
+                (0..n)
+                    .map(|j| {
+                        let cross = j == forced || rng.gen::<f64>() < CR;
+                        let mut u = if cross {
+                            ua[j] + F * (ub[j] - uc[j])
+                        } else {
+                            x[j]
+                        };
+                        // bounce back inside the box, between the parent and the bound
+                        if u < 0.0 {
+                            u = 0.5 * x[j];
+                        } else if u > 1.0 {
+                            u = 0.5 * (1.0 + x[j]);
+                        }
+                        params[j].lo + u * (params[j].hi - params[j].lo)
+                    })
+                    .collect()
+            })
+            .collect();
+        let scored: Vec<Candidate> = trials
+            .par_iter()
+            .map(|t| {
+                let c = objective.evaluate(t);
+                report(Some(c.score));
+                c
+            })
+            .collect();
+        for (parent, trial) in population.iter_mut().zip(scored) {
+            history.push(trial.clone());
+            if trial.score.better_than(&parent.score) {
+                *parent = trial;
             }
         }
     }
-    Ok(s)
 }
 
-/// Current values of the parameters in a setup.
-pub fn current(setup: &Setup, params: &[Parameter]) -> Result<Vec<f64>, String> {
+/// Points per axis of the knob grids.
+const KNOB_GRID: usize = 9;
+
+/// Grid search of the experiment knobs among `params`, the physical set held at `values`:
+/// each mode-2 frequency's two openings on a 9 x 9 log-spaced grid over their boxes (each
+/// point re-runs only that frequency), then the hold time on 9 points. A point is kept when
+/// it scores better ([`Score`]). Returns the values and the count of evaluations.
+fn grid_knobs(
+    objective: &PaperObjective,
+    values: &[f64],
+    report: &(dyn Fn(Option<Score>) + Sync),
+) -> Result<(Vec<f64>, usize), String> {
+    let params = objective.params;
+    let find = |key: String| params.iter().position(|p| p.key == key);
+    let mut axes: Vec<Vec<usize>> = ["mode2_0p5hz", "mode2_5hz", "mode2_15hz"]
+        .iter()
+        .filter_map(|t| {
+            let c = find(format!("reproduction.{t}.charge_effective_area_mm2"))?;
+            let d = find(format!("reproduction.{t}.discharge_effective_area_mm2"))?;
+            Some(vec![c, d])
+        })
+        .collect();
+    if let Some(h) = find("schedule.hold_time_s".into()) {
+        axes.push(vec![h]);
+    }
+    let mut best_values = values.to_vec();
+    let mut base = objective.measure(values)?;
+    let mut v = Vec::new();
+    let mut best = objective.score(&base, &mut v);
+    let mut evaluations = 1;
+    for axis in axes {
+        let points = grid_points(params, &axis, &best_values);
+        let groups = &objective.groups[axis[0]];
+        let scored: Vec<(Score, Vec<f64>, Measurements)> = points
+            .par_iter()
+            .filter_map(|p| {
+                let setup = objective.setup(p).ok()?;
+                let mut m = base.clone();
+                m.update(&setup, groups, false).ok()?;
+                let mut v = Vec::new();
+                let s = objective.score(&m, &mut v);
+                report(Some(s));
+                Some((s, p.clone(), m))
+            })
+            .collect();
+        evaluations += points.len();
+        for (s, p, m) in scored {
+            if s.better_than(&best) {
+                best = s;
+                best_values = p;
+                base = m;
+            }
+        }
+    }
+    Ok((best_values, evaluations))
+}
+
+/// The grid of one knob axis (one or two parameters), the others at `values`: log-spaced for
+/// openings, linear for the hold.
+fn grid_points(params: &[Parameter], axis: &[usize], values: &[f64]) -> Vec<Vec<f64>> {
+    let ticks = |p: &Parameter| -> Vec<f64> {
+        (0..KNOB_GRID)
+            .map(|i| {
+                let u = i as f64 / (KNOB_GRID - 1) as f64;
+                if p.lo > 0.0 && p.key.ends_with("_mm2") {
+                    p.lo * (p.hi / p.lo).powf(u)
+                } else {
+                    p.lo + u * (p.hi - p.lo)
+                }
+            })
+            .collect()
+    };
+    let mut out = vec![values.to_vec()];
+    for &j in axis {
+        out = out
+            .iter()
+            .flat_map(|v| {
+                ticks(&params[j]).into_iter().map(move |t| {
+                    let mut w = v.clone();
+                    w[j] = t;
+                    w
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+/// Ascending order: the better score first.
+fn rank(a: &Score, b: &Score) -> std::cmp::Ordering {
+    if a.better_than(b) {
+        std::cmp::Ordering::Less
+    } else if b.better_than(a) {
+        std::cmp::Ordering::Greater
+    } else {
+        std::cmp::Ordering::Equal
+    }
+}
+
+/// A problem that reports each of its evaluations.
+struct CountingProblem<'a, P: Problem> {
+    inner: &'a P,
+    report: &'a (dyn Fn(Option<Score>) + Sync),
+}
+
+impl<P: Problem> Problem for CountingProblem<'_, P> {
+    fn n_params(&self) -> usize {
+        self.inner.n_params()
+    }
+    fn n_residuals(&self) -> usize {
+        self.inner.n_residuals()
+    }
+    fn evaluate(&self, z: &[f64], r: &mut [f64], jac: Option<&mut [f64]>) {
+        let with_jac = jac.is_some();
+        self.inner.evaluate(z, r, jac);
+        let columns = if with_jac { self.inner.n_params() } else { 0 };
+        for _ in 0..=columns {
+            (self.report)(None);
+        }
+    }
+}
+
+/// Checks a parameter box against a spec: finite bounds with lo < hi, no key twice, every key
+/// a number of the scenario, and its start inside the box.
+pub fn check_box(spec: &ScenarioSpec, params: &[Parameter]) -> Result<(), String> {
+    if params.is_empty() {
+        return Err("no parameters to calibrate".into());
+    }
+    for (i, p) in params.iter().enumerate() {
+        if !(p.lo.is_finite() && p.hi.is_finite() && p.lo < p.hi) {
+            return Err(format!(
+                "{}: the bounds [{}, {}] must be finite with lo < hi",
+                p.key, p.lo, p.hi
+            ));
+        }
+        if params[..i].iter().any(|q| q.key == p.key) {
+            return Err(format!("{}: given twice", p.key));
+        }
+        let v = p.check(spec)?;
+        if !(p.lo <= v && v <= p.hi) {
+            return Err(format!(
+                "{}: its start {v} (in the scenario) lies outside the bounds [{}, {}]",
+                p.key, p.lo, p.hi
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Standard errors, correlations and the condition number from the objective's Jacobian at
+/// `values` (in the parameters' own units).
+fn statistics<P: Problem + ParamMap>(
+    problem: &P,
+    values: &[f64],
+    cost: f64,
+) -> (Option<Vec<f64>>, Option<Vec<f64>>, f64) {
+    let z = problem.to_z(values);
+    let n = problem.n_params();
+    let m = problem.n_residuals();
+    let mut r = vec![0.0; m];
+    let mut jz = vec![0.0; m * n];
+    problem.evaluate(&z, &mut r, Some(&mut jz));
+    let d: Vec<f64> = (0..n).map(|a| problem.dtheta_dz(&z, a)).collect();
+    let mut jtj = vec![0.0; n * n];
+    for a in 0..n {
+        for b in 0..n {
+            let v: f64 = (0..m).map(|i| jz[i * n + a] * jz[i * n + b]).sum();
+            jtj[a * n + b] = v / (d[a] * d[b]);
+        }
+    }
+    let diag: Vec<f64> = (0..n).map(|i| jtj[i * n + i]).collect();
+    let scaled: Vec<f64> = (0..n * n)
+        .map(|k| jtj[k] / (diag[k / n] * diag[k % n]).sqrt().max(1e-300))
+        .collect();
+    let eig = symmetric_eigenvalues(&scaled, n);
+    let condition = if eig[0] > 0.0 {
+        eig[n - 1] / eig[0]
+    } else {
+        f64::INFINITY
+    };
+    let dof = m.saturating_sub(n).max(1);
+    let sigma2 = 2.0 * cost / dof as f64;
+    let Some(inv) = spd_inverse(&jtj, n).filter(|_| condition < 1e14) else {
+        return (None, None, condition);
+    };
+    let se = (0..n).map(|i| (sigma2 * inv[i * n + i]).sqrt()).collect();
+    let corr = (0..n * n)
+        .map(|k| inv[k] / (inv[(k / n) * n + k / n] * inv[(k % n) * n + k % n]).sqrt())
+        .collect();
+    (Some(se), Some(corr), condition)
+}
+
+/// The logistic map between a problem's parameters and its unknowns.
+trait ParamMap {
+    fn to_z(&self, values: &[f64]) -> Vec<f64>;
+    fn dtheta_dz(&self, z: &[f64], a: usize) -> f64;
+}
+
+fn logistic_slope(p: &Parameter, z: f64) -> f64 {
+    let s = 1.0 / (1.0 + (-z).exp());
+    (p.hi - p.lo) * s * (1.0 - s)
+}
+
+impl ParamMap for PaperObjective<'_> {
+    fn to_z(&self, values: &[f64]) -> Vec<f64> {
+        self.zeta(values)
+    }
+    fn dtheta_dz(&self, z: &[f64], a: usize) -> f64 {
+        logistic_slope(&self.params[a], z[a])
+    }
+}
+
+fn estimates(
+    params: &[Parameter],
+    initial: &[f64],
+    values: &[f64],
+    se: Option<&[f64]>,
+    _condition: f64,
+) -> Vec<Estimate> {
     params
         .iter()
-        .map(|p| {
-            if p.scope == Scope::Mode2 {
-                if let Some((_, v)) = setup.mode2_overrides.iter().find(|(k, _)| k == &p.key) {
-                    return Ok(*v);
-                }
+        .enumerate()
+        .map(|(i, p)| {
+            let range = p.hi - p.lo;
+            Estimate {
+                parameter: p.clone(),
+                initial: initial[i],
+                value: values[i],
+                standard_error: se.map(|s| s[i]).filter(|v| v.is_finite()),
+                at_bound: values[i] - p.lo < 1e-3 * range || p.hi - values[i] < 1e-3 * range,
             }
-            let line = pamexo_scenario::locate(&setup.base, &p.key)
-                .ok_or_else(|| format!("key {} not in the scenario", p.key))?;
-            let text = setup.base.lines().nth(line - 1).unwrap_or("");
-            let value = text
-                .split('=')
-                .nth(1)
-                .map(|v| v.split('#').next().unwrap_or("").trim())
-                .unwrap_or("");
-            value
-                .parse::<f64>()
-                .map_err(|_| format!("key {} (line {line}) is not a number: {value:?}", p.key))
         })
         .collect()
-}
-
-/// Paper rows left out of the default calibration because no model in which the joint comes to
-/// rest where the muscle forces balance (Eq. 8 with a contraction-dependent force law) can meet
-/// them together with the others (docs/reproduction.md): the blocked muscle's pressure drop (it
-/// needs a volume change 5 times what a braid gives for the travel), the radial/ulnar angles
-/// (the paper's angles scale with r, force balance makes them scale with 1/r), the Eq. (11) - (8)
-/// difference (needs a far stiffer muscle than the measured map) and the force difference at
-/// the limits (zero at a force balance). They are still reported.
-pub const DEFAULT_EXCLUDED: &[&str] = &[
-    "mode1.blocked.p_min",
-    "mode1.ru.angle_end_discharge",
-    "mode1.fe.eq11_vs_eq8_max_steady_state_error",
-    "mode2.fe.min_force_difference_at_limits_0p5hz",
-];
-
-/// Residuals of the paper's value rows, weighted by the report's tolerance; the controller rows
-/// (they depend on the controller design, not on the plant) and the ids in `exclude` are left
-/// out.
-pub fn paper_residuals<'a>(
-    paper: &'a PaperResults,
-    exclude: &'a [String],
-) -> impl Fn(&Setup) -> Result<Evaluation, String> + 'a {
-    move |setup: &Setup| {
-        let outcome = run_all(setup, &mut |_| {})?;
-        let mut out = Vec::new();
-        for r in paper
-            .result
-            .iter()
-            .filter(|r| !r.is_trend() && !r.id.starts_with("control.") && !exclude.contains(&r.id))
-        {
-            let ours = outcome
-                .values
-                .get(&r.id)
-                .ok_or_else(|| format!("no pamexo value for {}", r.id))?;
-            for (i, &p) in r.values.iter().enumerate() {
-                let v = ours.get(i).copied().unwrap_or(f64::NAN);
-                out.push(TargetResidual {
-                    name: format!("{}[{i}]", r.id),
-                    target: p,
-                    model: v,
-                    weighted: r.scaled_residual(p, v),
-                });
-            }
-        }
-        Ok(out)
-    }
 }
 
 /// A recorded trace: times and measured columns named like pamexo's trace columns.
@@ -260,46 +1094,44 @@ pub struct RecordedTrace {
 }
 
 impl RecordedTrace {
-    /// Parses CSV text: a `time_s` column and any columns of `pamexo simulate`'s trace.
+    /// Parses CSV text: a `time_s` column and any columns of `pamexo simulate`'s trace. Lines
+    /// starting with `#` are comments.
     pub fn parse(text: &str, origin: &str) -> Result<Self, String> {
-        let mut lines = text
-            .lines()
-            .enumerate()
-            .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-        let (_, header) = lines.next().ok_or_else(|| format!("{origin}: no header"))?;
-        let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
+        let mut reader = csv::ReaderBuilder::new()
+            .comment(Some(b'#'))
+            .trim(csv::Trim::All)
+            .from_reader(text.trim_start_matches('\u{feff}').as_bytes());
+        let names: Vec<String> = reader
+            .headers()
+            .map_err(|e| format!("{origin}: {e}"))?
+            .iter()
+            .map(str::to_string)
+            .collect();
         let ti = names
             .iter()
             .position(|n| n == "time_s")
-            .ok_or_else(|| format!("{origin}: no time_s column"))?;
-        let mut times = Vec::new();
+            .ok_or_else(|| format!("{origin}: no time_s column (columns: {})", names.join(", ")))?;
         let mut cols: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
-        for (n, l) in lines {
-            let cells: Vec<&str> = l.split(',').collect();
-            if cells.len() != names.len() {
-                return Err(format!(
-                    "{origin}:{}: {} cells, expected {}",
-                    n + 1,
-                    cells.len(),
-                    names.len()
-                ));
-            }
-            for (j, c) in cells.iter().enumerate() {
+        for record in reader.records() {
+            let record = record.map_err(|e| format!("{origin}: {e}"))?;
+            let line = record.position().map_or(0, |p| p.line());
+            for (j, c) in record.iter().enumerate() {
                 let v: f64 = c
-                    .trim()
                     .parse()
                     .ok()
                     .filter(|v: &f64| v.is_finite())
                     .ok_or_else(|| {
                         format!(
-                            "{origin}:{}: {}: {c:?} is not a finite number",
-                            n + 1,
+                            "{origin}:{line}: {}: {c:?} is not a finite number",
                             names[j]
                         )
                     })?;
                 cols[j].push(v);
             }
-            times.push(cols[ti][cols[ti].len() - 1]);
+        }
+        let times = cols[ti].clone();
+        if times.is_empty() {
+            return Err(format!("{origin}: no data rows"));
         }
         let columns = names
             .into_iter()
@@ -327,49 +1159,49 @@ pub fn column_scale(name: &str) -> f64 {
     }
 }
 
-/// Residuals of one scenario (the setup's base text) against a recorded trace.
+/// Residuals of one scenario against a recorded trace.
 pub fn trace_residuals(
+    spec: &ScenarioSpec,
     trace: &RecordedTrace,
-) -> impl Fn(&Setup) -> Result<Evaluation, String> + '_ {
-    move |setup: &Setup| {
-        let s = parse(&setup.base, "calibration").map_err(|e| e.to_string())?;
-        let sim = simulate(&s.simulation, &s.solver).map_err(|e| e.to_string())?;
-        let cols = sim.columns(&s.simulation.model, &s.simulation.schedule);
-        let dt = s.simulation.output_interval;
-        let mut out = Vec::new();
-        for (name, values) in &trace.columns {
-            let c = cols
-                .iter()
-                .find(|c| &c.name == name)
-                .ok_or_else(|| format!("the model has no column {name}"))?;
-            for (t, v) in trace.times.iter().zip(values) {
-                // linear interpolation on the model's uniform grid
-                let x = t / dt;
-                let i = (x.floor() as usize).min(c.values.len() - 1);
-                let j = (i + 1).min(c.values.len() - 1);
-                let w = (x - i as f64).clamp(0.0, 1.0);
-                let m = c.values[i] * (1.0 - w) + c.values[j] * w;
-                out.push(TargetResidual {
-                    name: format!("{name}@{t}"),
-                    target: *v,
-                    model: m,
-                    weighted: (m - v) / column_scale(name),
-                });
-            }
+) -> Result<Vec<TargetResidual>, String> {
+    let s = compile(spec.clone(), "calibration").map_err(|e| e.to_string())?;
+    let sim = simulate(&s.simulation, &s.solver).map_err(|e| e.to_string())?;
+    let cols = sim.columns(&s.simulation.model, &s.simulation.schedule);
+    let dt = s.simulation.output_interval;
+    let mut out = Vec::new();
+    for (name, values) in &trace.columns {
+        let c = cols
+            .iter()
+            .find(|c| &c.name == name)
+            .ok_or_else(|| format!("the model has no column {name}"))?;
+        for (t, v) in trace.times.iter().zip(values) {
+            // linear interpolation on the model's uniform grid
+            let x = t / dt;
+            let i = (x.floor().max(0.0) as usize).min(c.values.len() - 1);
+            let j = (i + 1).min(c.values.len() - 1);
+            let w = (x - i as f64).clamp(0.0, 1.0);
+            let m = c.values[i] * (1.0 - w) + c.values[j] * w;
+            out.push(TargetResidual {
+                name: format!("{name}@{t:.6}"),
+                target: *v,
+                model: m,
+                weighted: (m - v) / column_scale(name),
+            });
         }
-        Ok(out)
     }
+    Ok(out)
 }
 
-struct CalProblem<'a, F: Fn(&Setup) -> Result<Evaluation, String>> {
-    setup: &'a Setup,
+/// Least squares of one scenario against a recorded trace.
+struct TraceProblem<'a> {
+    base: &'a ScenarioSpec,
     params: &'a [Parameter],
-    residuals: F,
+    trace: &'a RecordedTrace,
     m: usize,
-    error: RefCell<Option<String>>,
+    error: Mutex<Option<String>>,
 }
 
-impl<F: Fn(&Setup) -> Result<Evaluation, String>> CalProblem<'_, F> {
+impl TraceProblem<'_> {
     fn theta(&self, z: &[f64]) -> Vec<f64> {
         self.params
             .iter()
@@ -377,11 +1209,10 @@ impl<F: Fn(&Setup) -> Result<Evaluation, String>> CalProblem<'_, F> {
             .map(|(p, z)| p.lo + (p.hi - p.lo) / (1.0 + (-z).exp()))
             .collect()
     }
-
     fn eval(&self, z: &[f64], r: &mut [f64]) {
-        let result =
-            apply(self.setup, self.params, &self.theta(z)).and_then(|s| (self.residuals)(&s));
-        match result {
+        let res = apply(self.base, self.params, &self.theta(z))
+            .and_then(|s| trace_residuals(&s, self.trace));
+        match res {
             Ok(e) if e.len() == r.len() => {
                 for (ri, t) in r.iter_mut().zip(&e) {
                     *ri = if t.weighted.is_finite() {
@@ -393,14 +1224,14 @@ impl<F: Fn(&Setup) -> Result<Evaluation, String>> CalProblem<'_, F> {
             }
             Ok(_) => r.iter_mut().for_each(|v| *v = 1e6),
             Err(e) => {
-                *self.error.borrow_mut() = Some(e);
+                self.error.lock().expect("not poisoned").get_or_insert(e);
                 r.iter_mut().for_each(|v| *v = 1e6);
             }
         }
     }
 }
 
-impl<F: Fn(&Setup) -> Result<Evaluation, String>> Problem for CalProblem<'_, F> {
+impl Problem for TraceProblem<'_> {
     fn n_params(&self) -> usize {
         self.params.len()
     }
@@ -411,136 +1242,91 @@ impl<F: Fn(&Setup) -> Result<Evaluation, String>> Problem for CalProblem<'_, F> 
         self.eval(z, r);
         if let Some(jac) = jac {
             let n = self.params.len();
-            let mut zp = z.to_vec();
-            let mut rp = vec![0.0; self.m];
-            for j in 0..n {
-                let h = 1e-4 * (1.0 + z[j].abs());
-                zp[j] = z[j] + h;
-                self.eval(&zp, &mut rp);
+            let cols: Vec<Vec<f64>> = (0..n)
+                .into_par_iter()
+                .map(|j| {
+                    let mut zp = z.to_vec();
+                    let h = 1e-4 * (1.0 + z[j].abs());
+                    zp[j] += h;
+                    let mut rp = vec![0.0; self.m];
+                    self.eval(&zp, &mut rp);
+                    rp.iter().zip(r.iter()).map(|(a, b)| (a - b) / h).collect()
+                })
+                .collect();
+            for (j, c) in cols.iter().enumerate() {
                 for i in 0..self.m {
-                    jac[i * n + j] = (rp[i] - r[i]) / h;
+                    jac[i * n + j] = c[i];
                 }
-                zp[j] = z[j];
             }
         }
     }
 }
 
-/// Calibrates `params` of `setup` so that `residuals` are least in the weighted sense.
-/// Simulations run with rtol 1e-9 so that the finite-difference Jacobian is clean.
-pub fn calibrate<F: Fn(&Setup) -> Result<Evaluation, String>>(
-    setup: &Setup,
+impl ParamMap for TraceProblem<'_> {
+    fn to_z(&self, values: &[f64]) -> Vec<f64> {
+        self.params
+            .iter()
+            .zip(values)
+            .map(|(p, v)| {
+                let margin = 1e-4 * (p.hi - p.lo);
+                let v = v.clamp(p.lo + margin, p.hi - margin);
+                ((v - p.lo) / (p.hi - v)).ln()
+            })
+            .collect()
+    }
+    fn dtheta_dz(&self, z: &[f64], a: usize) -> f64 {
+        logistic_slope(&self.params[a], z[a])
+    }
+}
+
+/// Calibrates `params` of the scenario `base` against a recorded trace by LM from the values
+/// in `base` (simulations at rtol 1e-9, so that the finite differences are clean).
+pub fn calibrate_trace(
+    base: &ScenarioSpec,
     params: &[Parameter],
-    residuals: F,
+    trace: &RecordedTrace,
     max_iterations: usize,
 ) -> Result<Calibration, String> {
-    let mut tight = setup.clone();
-    tight.base = set_value(&tight.base, "solver.rtol", 1e-9, None)?;
-    let mut initial = current(&tight, params)?;
-    for (p, v) in params.iter().zip(initial.iter_mut()) {
-        if !(p.lo <= *v && *v <= p.hi) {
-            return Err(format!(
-                "{}: its current value {v} is outside the bounds [{}, {}]",
-                p.key, p.lo, p.hi
-            ));
-        }
-        // a start on a bound (e.g. a previous calibration) moves just inside it
-        let margin = 1e-4 * (p.hi - p.lo);
-        *v = v.clamp(p.lo + margin, p.hi - margin);
-    }
-    let tight = apply(&tight, params, &initial)?;
-    let first = residuals(&tight)?;
+    check_box(base, params)?;
+    let tight = with_rtol(base, 1e-9);
+    let initial = current(base, params)?;
+    let first = trace_residuals(&tight, trace)?;
     let m = first.len();
     if m < params.len() {
         return Err(format!("{m} targets for {} parameters", params.len()));
     }
-    let problem = CalProblem {
-        setup: &tight,
+    let problem = TraceProblem {
+        base: &tight,
         params,
-        residuals,
+        trace,
         m,
-        error: RefCell::new(None),
+        error: Mutex::new(None),
     };
-    let z0: Vec<f64> = params
-        .iter()
-        .zip(&initial)
-        .map(|(p, v)| ((v - p.lo) / (p.hi - v)).ln())
-        .collect();
     let options = LmOptions {
         ftol: 1e-8,
         xtol: 1e-8,
         gtol: 1e-8,
         max_iterations,
     };
-    let res = lm::solve(&problem, &z0, &options);
-    if let Some(e) = problem.error.borrow().clone() {
+    let res = lm::solve(&problem, &problem.to_z(&initial), &options);
+    if let Some(e) = problem.error.lock().expect("not poisoned").clone() {
         return Err(e);
     }
-    let theta = problem.theta(&res.z);
-    let calibrated = apply(&tight, params, &theta)?;
-    let final_eval = (problem.residuals)(&calibrated)?;
-    // Jacobian in the parameters' own units, at the optimum
-    let n = params.len();
-    let mut r = vec![0.0; m];
-    let mut jz = vec![0.0; m * n];
-    problem.evaluate(&res.z, &mut r, Some(&mut jz));
-    let mut jtj = vec![0.0; n * n];
-    for a in 0..n {
-        let s = 1.0 / (1.0 + (-res.z[a]).exp());
-        let da = (params[a].hi - params[a].lo) * s * (1.0 - s);
-        for b in 0..n {
-            let s2 = 1.0 / (1.0 + (-res.z[b]).exp());
-            let db = (params[b].hi - params[b].lo) * s2 * (1.0 - s2);
-            let v: f64 = (0..m).map(|i| jz[i * n + a] * jz[i * n + b]).sum();
-            jtj[a * n + b] = v / (da * db);
-        }
-    }
-    let diag: Vec<f64> = (0..n).map(|i| jtj[i * n + i]).collect();
-    let scaled: Vec<f64> = (0..n * n)
-        .map(|k| jtj[k] / (diag[k / n] * diag[k % n]).sqrt().max(1e-300))
-        .collect();
-    let eig = symmetric_eigenvalues(&scaled, n);
-    let condition_number = if eig[0] > 0.0 {
-        eig[n - 1] / eig[0]
-    } else {
-        f64::INFINITY
-    };
-    let dof = m.saturating_sub(n).max(1);
-    let sigma2 = 2.0 * res.cost / dof as f64;
-    let inverse = spd_inverse(&jtj, n).filter(|_| condition_number < 1e14);
-    let estimates = params
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let range = p.hi - p.lo;
-            Estimate {
-                parameter: p.clone(),
-                initial: initial[i],
-                value: theta[i],
-                standard_error: inverse
-                    .as_ref()
-                    .map(|inv| (sigma2 * inv[i * n + i]).sqrt())
-                    .filter(|v| v.is_finite()),
-                at_bound: theta[i] - p.lo < 1e-3 * range || p.hi - theta[i] < 1e-3 * range,
-            }
-        })
-        .collect();
-    let correlation = inverse.map(|inv| {
-        (0..n * n)
-            .map(|k| inv[k] / (inv[(k / n) * n + k / n] * inv[(k % n) * n + k % n]).sqrt())
-            .collect()
-    });
-    let initial_cost = 0.5 * first.iter().map(|t| t.weighted * t.weighted).sum::<f64>();
-    // the calibrated values on the caller's setup, with its own solver tolerance
-    let out_setup = apply(setup, params, &theta)?;
+    let values = problem.theta(&res.z);
+    let stats = statistics(&problem, &values, res.cost);
+    let spec = apply(base, params, &values)?;
     Ok(Calibration {
-        estimates,
-        correlation,
-        condition_number,
-        residuals: final_eval,
-        initial_cost,
+        estimates: estimates(params, &initial, &values, stats.0.as_deref(), stats.2),
+        correlation: stats.1,
+        condition_number: stats.2,
+        residuals: trace_residuals(&apply(&tight, params, &values)?, trace)?,
+        initial_cost: 0.5 * first.iter().map(|t| t.weighted * t.weighted).sum::<f64>(),
         cost: res.cost,
+        score: None,
         iterations: res.iterations,
-        setup: out_setup,
+        evaluations: res.evaluations,
+        spec,
+        starts: Vec::new(),
+        history: Vec::new(),
     })
 }

@@ -1,71 +1,38 @@
-//! The experiments of the paper's Sect. 7, each run from the `wrist-paper` preset (or a text
-//! derived from it, e.g. calibrated), with one physical parameter set for all of them. Only the
-//! knobs of the real device differ between experiments: the openings of the flow-control valves
-//! (`Setup::mode2_overrides`), the supply pressure (the P_init sweep) and the hold time.
+//! The experiments of the paper's Sect. 7, run from one reproduction file: one physical
+//! parameter set plus the device knobs of each experiment (`[reproduction]`: the mode-2
+//! openings per frequency; the mode-1 hold time is the file's own `schedule.hold_time_s`).
+//!
+//! Each experiment group ([`Group`]) runs its simulations and keeps the raw readings
+//! ([`Measurements`]); the paper's rows are computed from them, one function per row, in
+//! [`crate::rows`]. Groups are independent, so a calibration re-runs only the groups a
+//! parameter moves ([`affected_groups`]).
 
-use pamexo_ident::data::{ForceMap, BUILTIN_CSV};
-use pamexo_ident::{fit, FitOptions, Law};
-use pamexo_report::{Figure, Series, Style};
-use pamexo_scenario::{parse, presets, set_value, Scenario};
+use pamexo_scenario::spec::{ScenarioSpec, ScheduleSpec};
+use pamexo_scenario::{compile, Scenario};
 use pamexo_sim::control::{track, Controller, MinimumJerk, PressureSource, TrackingSample};
 use pamexo_sim::{simulate, Column};
-use std::collections::BTreeMap;
+use rayon::prelude::*;
+
+/// Actuation timings of mode 1, s (Sect. 7.2).
+pub const TIMINGS: [f64; 4] = [1.5, 1.0, 0.5, 0.3];
+/// P_init of the Fig. 21 sweep, bar abs.
+pub const P_INIT: [f64; 7] = [2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0];
+/// Mode-2 periods simulated per frequency (0.5, 5, 15 Hz): 4 s, 2 s, 2 s.
+const MODE2_CYCLES: [u32; 3] = [2, 10, 30];
+/// Settling criterion of the Eq. (11) - (8) comparison, deg/s (paper-results row definition).
+pub const SETTLED_DEG_PER_S: f64 = 0.1;
+/// Longest hold the Eq. (11) comparison may lengthen to, s.
+const MAX_SETTLE_HOLD_S: f64 = 16.0;
 
 /// What the experiments are run from.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Setup {
-    /// Scenario text of the wrist-paper preset (possibly calibrated).
-    pub base: String,
-    /// Key overrides applied to the mode-2 experiments only (valve openings).
-    pub mode2_overrides: Vec<(String, f64)>,
+    /// The reproduction scenario: a mode-1, pairs scenario with a `[reproduction]` table.
+    pub spec: ScenarioSpec,
     /// Closed-loop bandwidth of the controller's pole placement, rad/s.
     pub control_bandwidth: f64,
     /// Pressure source of the controller.
     pub control_source: PressureSource,
-}
-
-impl Setup {
-    /// The shipped settings: the preset as shipped, the mode-2 variants' valve openings (the
-    /// same as the presets'), and the controller of docs/reproduction.md.
-    pub fn shipped() -> Self {
-        Setup {
-            base: presets::base().to_string(),
-            mode2_overrides: vec![
-                (
-                    "valves.charge_effective_area_mm2".into(),
-                    presets::MODE2_CHARGE_MM2,
-                ),
-                (
-                    "valves.discharge_effective_area_mm2".into(),
-                    presets::MODE2_DISCHARGE_MM2,
-                ),
-            ],
-            control_bandwidth: CONTROL_BANDWIDTH,
-            control_source: PressureSource::Lag { tau: CONTROL_LAG },
-        }
-    }
-
-    /// The scenario of preset variant `variant` under this setup.
-    pub fn scenario(&self, variant: &str) -> Result<Scenario, String> {
-        let mut text = presets::apply_variant(&self.base, variant)
-            .ok_or_else(|| format!("no preset variant {variant}"))?;
-        if variant.contains("mode2") {
-            for (k, v) in &self.mode2_overrides {
-                text = set_value(&text, k, *v, None)?;
-            }
-        }
-        parse(&text, variant).map_err(|e| e.to_string())
-    }
-
-    /// The mode-1 scenario at actuation time `ta` (s), optionally with Eq. (11) on fe.
-    fn mode1(&self, ta: f64, eq11: bool) -> Result<Scenario, String> {
-        let mut text = self.base.clone();
-        if eq11 {
-            text = presets::apply_variant(&text, "wrist-paper-eq11").ok_or("no eq11 variant")?;
-        }
-        text = set_value(&text, "schedule.actuation_time_s", ta, None)?;
-        parse(&text, &format!("mode 1, t_a = {ta} s")).map_err(|e| e.to_string())
-    }
 }
 
 /// Time constant of the controller's first-order pressure source, s (chosen: the response of a
@@ -75,20 +42,349 @@ pub const CONTROL_LAG: f64 = 0.01;
 /// pressure lag then costs 22 degrees of phase at w_c. A double pole at -40 rad/s.
 pub const CONTROL_BANDWIDTH: f64 = 1.0 / (2.5 * CONTROL_LAG);
 
-/// All results of one reproduction run.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Outcome {
-    /// pamexo's value of each paper row, by id, in the order of the row's inputs.
-    pub values: BTreeMap<String, Vec<f64>>,
-    /// Trend verdicts: id -> (holds, what was measured).
-    pub trends: BTreeMap<String, (bool, String)>,
-    /// The figures, in paper order.
-    pub figures: Vec<Figure>,
-    /// Every setting that differs between experiments (device knobs), for the report.
-    pub settings: Vec<String>,
+impl Setup {
+    /// A setup from a reproduction file's text; `origin` names it in errors. The file must be
+    /// a mode-1 scenario of the pair model on both DOFs with a `[reproduction]` table.
+    pub fn from_text(text: &str, origin: &str) -> Result<Self, String> {
+        let s = pamexo_scenario::parse(text, origin).map_err(|e| e.to_string())?;
+        Self::from_spec(s.spec, origin)
+    }
+
+    /// A setup from a parsed reproduction spec (checked as in [`Setup::from_text`]).
+    pub fn from_spec(spec: ScenarioSpec, origin: &str) -> Result<Self, String> {
+        if spec.reproduction.is_none() {
+            return Err(format!(
+                "{origin}: reproduction: (missing) a reproduction file needs the table [reproduction] with mode2_0p5hz, mode2_5hz and mode2_15hz (the mode-2 openings), as in `pamexo preset show wrist-paper`"
+            ));
+        }
+        if !matches!(spec.schedule, ScheduleSpec::Mode1 { .. }) {
+            return Err(format!(
+                "{origin}: schedule.kind: a reproduction file runs mode 1 (kind = \"mode1\"); its hold_time_s is the hold of the mode-1 experiments"
+            ));
+        }
+        if spec.plant.dofs != ["fe", "ru"]
+            || spec.plant.structure != pamexo_scenario::spec::Structure::Pairs
+        {
+            return Err(format!(
+                "{origin}: plant: a reproduction file needs structure = \"pairs\" and dofs = [\"fe\", \"ru\"] (the paper's Eq. (8) model of both DOFs)"
+            ));
+        }
+        let setup = Setup {
+            spec,
+            control_bandwidth: CONTROL_BANDWIDTH,
+            control_source: PressureSource::Lag { tau: CONTROL_LAG },
+        };
+        // every experiment's scenario must compile
+        setup
+            .mode1(1.5, 1.0, false)
+            .map_err(|e| format!("{origin}: {e}"))?;
+        for k in 0..3 {
+            setup.mode2(k).map_err(|e| format!("{origin}: {e}"))?;
+        }
+        Ok(setup)
+    }
+
+    /// A setup from a spec known to be a reproduction spec (the calibration's candidates: the
+    /// same file with other numbers), without the checks of [`Setup::from_spec`].
+    pub fn unchecked(spec: ScenarioSpec) -> Self {
+        Setup {
+            spec,
+            control_bandwidth: CONTROL_BANDWIDTH,
+            control_source: PressureSource::Lag { tau: CONTROL_LAG },
+        }
+    }
+
+    /// The shipped `wrist-paper` preset.
+    pub fn shipped() -> Self {
+        Self::from_text(pamexo_scenario::presets::base(), "preset wrist-paper")
+            .expect("the shipped preset is a reproduction file")
+    }
+
+    /// The file's mode-1 hold time, s.
+    pub fn hold_time(&self) -> f64 {
+        match &self.spec.schedule {
+            ScheduleSpec::Mode1 { hold_time_s, .. } => *hold_time_s,
+            _ => unreachable!("checked by Setup::from_spec"),
+        }
+    }
+
+    /// The mode-1 scenario at actuation time `ta` and hold `hold` (s), optionally with the
+    /// wrist of Eq. (11) on flexion/extension (B_j = 0.06 N·m·s/rad, k_j = 3 N·m/rad).
+    pub fn mode1(&self, ta: f64, hold: f64, eq11: bool) -> Result<Scenario, String> {
+        let mut spec = self.spec.clone();
+        if let ScheduleSpec::Mode1 {
+            actuation_time_s,
+            hold_time_s,
+            ..
+        } = &mut spec.schedule
+        {
+            *actuation_time_s = ta;
+            *hold_time_s = hold;
+        }
+        if eq11 {
+            let fe = spec.joints.get_mut("fe").ok_or("joints.fe: (missing)")?;
+            fe.wrist_damping_n_m_s_per_rad = 0.06;
+            fe.wrist_stiffness_n_m_per_rad = 3.0;
+        }
+        compile(spec, &format!("mode 1, t_a = {ta} s")).map_err(|e| e.to_string())
+    }
+
+    /// The mode-1 run of the Fig. 21 sweep: supply = P_init = `p` bar abs, t_a = 1.5 s.
+    fn p_init(&self, p: f64) -> Result<Scenario, String> {
+        let mut spec = self.mode1(1.5, self.hold_time(), false)?.spec;
+        spec.environment.supply_bar_abs = p;
+        spec.initial.pressure_bar_abs = p;
+        compile(spec, &format!("P_init = {p} bar")).map_err(|e| e.to_string())
+    }
+
+    /// The mode-2 scenario of frequency `k` (0: 0.5 Hz, 1: 5 Hz, 2: 15 Hz) with its openings.
+    pub fn mode2(&self, k: usize) -> Result<Scenario, String> {
+        let knobs = self.spec.reproduction.as_ref().ok_or("no [reproduction]")?;
+        let (table, f, o) = knobs.mode2()[k];
+        let mut spec = self.spec.clone();
+        spec.valves.charge_effective_area_mm2 = Some(o.charge_effective_area_mm2);
+        spec.valves.discharge_effective_area_mm2 = Some(o.discharge_effective_area_mm2);
+        spec.schedule = ScheduleSpec::Mode2 {
+            first: vec!["fe_ext".into(), "ru_uln".into()],
+            second: vec!["fe_flex".into(), "ru_rad".into()],
+            frequency_hz: f,
+            cycles: MODE2_CYCLES[k],
+        };
+        compile(spec, &format!("mode 2 ({table})")).map_err(|e| e.to_string())
+    }
 }
 
-fn col<'a>(cols: &'a [Column], name: &str) -> Result<&'a [f64], String> {
+/// An experiment group: simulations that share their inputs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Group {
+    /// Mode 1 at the four timings, both DOFs (Figs. 17-20).
+    Mode1,
+    /// The P_init sweep (Fig. 21).
+    PInit,
+    /// Eq. (11) against Eq. (8) (Figs. 22-23).
+    Eq11,
+    /// Mode 2 at one frequency (index into 0.5, 5, 15 Hz; Figs. 24-26).
+    Mode2(usize),
+    /// The controller on both plants (Fig. 27).
+    Control,
+}
+
+/// Every group, in paper order.
+pub const ALL_GROUPS: [Group; 7] = [
+    Group::Mode1,
+    Group::PInit,
+    Group::Eq11,
+    Group::Mode2(0),
+    Group::Mode2(1),
+    Group::Mode2(2),
+    Group::Control,
+];
+
+/// The groups whose results a scenario key can change: a mode-2 opening moves only its
+/// frequency; the mode-1 openings and the hold move every mode-1 group (mode 2 runs its own
+/// openings); anything else moves everything.
+pub fn affected_groups(key: &str) -> Vec<Group> {
+    let mode1 = vec![Group::Mode1, Group::PInit, Group::Eq11, Group::Control];
+    match key {
+        k if k.starts_with("reproduction.mode2_0p5hz.") => vec![Group::Mode2(0)],
+        k if k.starts_with("reproduction.mode2_5hz.") => vec![Group::Mode2(1)],
+        k if k.starts_with("reproduction.mode2_15hz.") => vec![Group::Mode2(2)],
+        "schedule.hold_time_s" => vec![Group::Mode1, Group::PInit, Group::Eq11],
+        k if k.starts_with("valves.") && k.ends_with("effective_area_mm2") => mode1,
+        _ => ALL_GROUPS.to_vec(),
+    }
+}
+
+/// Readings of one side pair (active and blocked muscle) of one mode-1 run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PairReadings {
+    /// Active muscle at the end of discharge (t = t_a), bar abs.
+    pub active_end_discharge: f64,
+    /// Active muscle at the end of re-charge (t = 2 t_a + t_hold), bar abs.
+    pub active_end_charge: f64,
+    /// Blocked muscle at the end of discharge, bar abs.
+    pub blocked_end_discharge: f64,
+    /// Blocked muscle at the end of re-charge, bar abs.
+    pub blocked_end_charge: f64,
+    /// The angle of largest magnitude between t = 0 and the start of re-charge, degrees.
+    pub angle_extreme: f64,
+    /// The angle at t = t_a, degrees.
+    pub angle_at_ta: f64,
+    /// Largest |F1 - F2| over the run, N.
+    pub max_force_difference: f64,
+    /// Largest |torque| over the run, N·m.
+    pub max_torque: f64,
+    /// Initial pressure of the active muscle, bar abs.
+    pub p0: f64,
+}
+
+/// One mode-1 run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mode1Run {
+    /// t_a, s.
+    pub ta: f64,
+    /// t_hold, s.
+    pub hold: f64,
+    /// Flexion/extension pair (fe_ext active).
+    pub fe: PairReadings,
+    /// Radial/ulnar pair (ru_uln active).
+    pub ru: PairReadings,
+    /// The trace (kept for figures only).
+    pub columns: Option<Vec<Column>>,
+}
+
+/// One run of the P_init sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PInitRun {
+    /// P_init = supply, bar abs.
+    pub p_init: f64,
+    /// Largest radial/ulnar |F1 - F2|, N.
+    pub max_force_difference: f64,
+    /// Largest radial/ulnar |torque|, N·m.
+    pub max_torque: f64,
+    /// Radial/ulnar angle range max - min, degrees.
+    pub angle_range: f64,
+    /// Largest |torque| of either DOF, N·m.
+    pub max_torque_any: f64,
+}
+
+/// Eq. (11) against Eq. (8) at one timing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Eq11Run {
+    /// t_a, s.
+    pub ta: f64,
+    /// The hold used (lengthened until both plants settle), s.
+    pub hold: f64,
+    /// Whether both plants settled (|omega| < 0.1 deg/s) at both readings.
+    pub settled: bool,
+    /// Eq. (8): steady angle after discharge and after charge, degrees.
+    pub eq8: (f64, f64),
+    /// Eq. (11): the same.
+    pub eq11: (f64, f64),
+    /// Eq. (11) angle trace (time s, degrees), for figures.
+    pub trace: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+/// One mode-2 run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mode2Run {
+    /// Frequency, Hz.
+    pub frequency: f64,
+    /// Charging and discharging openings used, mm².
+    pub openings: (f64, f64),
+    /// Half the peak-to-peak angle over the last full period, degrees.
+    pub amplitude: f64,
+    /// Largest pressure of either muscle over the last full period, bar abs.
+    pub max_pressure: f64,
+    /// Largest |F1 - F2| over the last full period, N.
+    pub max_force_difference: f64,
+    /// Mean |F1 - F2| over the samples of the last full period where both pressures lie within
+    /// 0.05 bar of their limits (supply and atmosphere), N; NaN when there are none.
+    pub plateau_force_difference: f64,
+    /// Largest |torque| of either DOF over the run, N·m.
+    pub max_torque: f64,
+    /// Start and end of the last full period, s.
+    pub last_period: (f64, f64),
+    /// The trace (kept for figures only).
+    pub columns: Option<Vec<Column>>,
+}
+
+/// The controller's runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControlRun {
+    /// Largest tracking error on the Eq. (8) plant, degrees.
+    pub error_eq8: f64,
+    /// The same on the Eq. (11) plant.
+    pub error_eq11: f64,
+    /// The samples of both runs, for figures.
+    pub samples: Option<[Vec<TrackingSample>; 2]>,
+    /// For comparison (figures only): (source, Eq. 8 error, Eq. 11 error) of the other sources.
+    pub others: Vec<(String, f64, f64)>,
+}
+
+/// The readings of every group.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Measurements {
+    /// Mode 1, in the order of [`TIMINGS`].
+    pub mode1: Vec<Mode1Run>,
+    /// The P_init sweep, in the order of [`P_INIT`].
+    pub p_init: Vec<PInitRun>,
+    /// Eq. (11) against (8), in the order of [`TIMINGS`].
+    pub eq11: Vec<Eq11Run>,
+    /// Mode 2 at 0.5, 5 and 15 Hz (None until run).
+    pub mode2: [Option<Mode2Run>; 3],
+    /// The controller.
+    pub control: Option<ControlRun>,
+}
+
+/// The result of running one group.
+enum GroupResult {
+    Mode1(Vec<Mode1Run>),
+    PInit(Vec<PInitRun>),
+    Eq11(Vec<Eq11Run>),
+    Mode2(usize, Mode2Run),
+    Control(ControlRun),
+}
+
+impl Measurements {
+    /// Runs every group (in parallel; the result does not depend on the thread count).
+    pub fn run(setup: &Setup, keep_traces: bool) -> Result<Self, String> {
+        let mut m = Measurements::default();
+        m.update(setup, &ALL_GROUPS, keep_traces)?;
+        Ok(m)
+    }
+
+    /// Re-runs `groups` under `setup`, keeping the others.
+    pub fn update(
+        &mut self,
+        setup: &Setup,
+        groups: &[Group],
+        keep_traces: bool,
+    ) -> Result<(), String> {
+        let results: Vec<Result<GroupResult, String>> = groups
+            .par_iter()
+            .map(|g| run_group(setup, *g, keep_traces))
+            .collect();
+        for r in results {
+            match r? {
+                GroupResult::Mode1(v) => self.mode1 = v,
+                GroupResult::PInit(v) => self.p_init = v,
+                GroupResult::Eq11(v) => self.eq11 = v,
+                GroupResult::Mode2(k, v) => self.mode2[k] = Some(v),
+                GroupResult::Control(v) => self.control = Some(v),
+            }
+        }
+        Ok(())
+    }
+}
+
+fn run_group(setup: &Setup, g: Group, keep: bool) -> Result<GroupResult, String> {
+    Ok(match g {
+        Group::Mode1 => GroupResult::Mode1(
+            TIMINGS
+                .iter()
+                .map(|&ta| mode1_run(setup, ta, keep))
+                .collect::<Result<_, _>>()?,
+        ),
+        Group::PInit => GroupResult::PInit(
+            P_INIT
+                .iter()
+                .map(|&p| p_init_run(setup, p))
+                .collect::<Result<_, _>>()?,
+        ),
+        Group::Eq11 => GroupResult::Eq11(
+            TIMINGS
+                .iter()
+                .map(|&ta| eq11_run(setup, ta, keep))
+                .collect::<Result<_, _>>()?,
+        ),
+        Group::Mode2(k) => GroupResult::Mode2(k, mode2_run(setup, k, keep)?),
+        Group::Control => GroupResult::Control(control_run(setup, keep)?),
+    })
+}
+
+/// The named column of a trace.
+pub fn col<'a>(cols: &'a [Column], name: &str) -> Result<&'a [f64], String> {
     cols.iter()
         .find(|c| c.name == name)
         .map(|c| c.values.as_slice())
@@ -97,504 +393,214 @@ fn col<'a>(cols: &'a [Column], name: &str) -> Result<&'a [f64], String> {
 
 /// Row of the output grid at time `t`.
 fn row(dt: f64, t: f64, len: usize) -> usize {
-    ((t / dt).round() as usize).min(len - 1)
-}
-
-fn line(label: impl Into<String>, xs: &[f64], ys: &[f64], color: usize) -> Series {
-    Series {
-        label: label.into(),
-        points: xs.iter().copied().zip(ys.iter().copied()).collect(),
-        style: Style::Line,
-        color,
-    }
-}
-
-fn figure(name: &str, title: &str, x: &str, y: &str, series: Vec<Series>) -> Figure {
-    Figure {
-        name: name.into(),
-        title: title.into(),
-        x_label: x.into(),
-        y_label: y.into(),
-        series,
-    }
-}
-
-/// t_hold of a mode-1 scenario, s.
-fn hold_time(s: &Scenario) -> Result<f64, String> {
-    match &s.spec.schedule {
-        pamexo_scenario::spec::ScheduleSpec::Mode1 { hold_time_s, .. } => Ok(*hold_time_s),
-        _ => Err(format!("{} must be a mode-1 schedule", s.name)),
-    }
+    ((t / dt).round().max(0.0) as usize).min(len - 1)
 }
 
 fn abs_max(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
-/// Runs every experiment.
-pub fn run_all(setup: &Setup, progress: &mut dyn FnMut(&str)) -> Result<Outcome, String> {
-    let mut out = Outcome::default();
-    mode1(setup, &mut out, progress)?;
-    p_init_sweep(setup, &mut out, progress)?;
-    eq11(setup, &mut out, progress)?;
-    mode2(setup, &mut out, progress)?;
-    control(setup, &mut out, progress)?;
-    identification(&mut out, progress)?;
-    Ok(out)
+/// The value of largest magnitude (its sign kept).
+fn extreme(v: &[f64]) -> f64 {
+    v.iter()
+        .copied()
+        .fold(0.0f64, |m, x| if x.abs() > m.abs() { x } else { m })
 }
 
-const TIMINGS: [f64; 4] = [1.5, 1.0, 0.5, 0.3];
-
-fn mode1(setup: &Setup, out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
-    let ids = [
-        "mode1.active.p_end_discharge",
-        "mode1.active.p_end_charge",
-        "mode1.blocked.p_min",
-        "mode1.blocked.p_end_charge",
-        "mode1.fe.angle_end_discharge",
-        "mode1.ru.angle_end_discharge",
-    ];
-    let mut vals: Vec<Vec<f64>> = vec![Vec::new(); ids.len()];
-    let (mut dfe, mut dru, mut tfe, mut tru) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut fig_a = Vec::new();
-    let mut fig_b = Vec::new();
-    let mut fig_c = Vec::new();
-    let mut fig_18 = Vec::new();
-    let mut trend19 = Vec::new();
-    for (k, &ta) in TIMINGS.iter().enumerate() {
-        progress(&format!("mode 1, t_a = {ta} s"));
-        let s = setup.mode1(ta, false)?;
-        let sim = &s.simulation;
-        let trace = simulate(sim, &s.solver).map_err(|e| e.to_string())?;
-        let cols = trace.columns(&sim.model, &sim.schedule);
-        let t = col(&cols, "time_s")?;
-        let hold = hold_time(&s)?;
-        let dt = sim.output_interval;
-        let n = t.len();
-        let i_dis = row(dt, ta, n);
-        let i_chg = row(dt, 2.0 * ta + hold, n);
-        let pa = col(&cols, "p_fe_ext_bar_abs")?;
-        let pb = col(&cols, "p_fe_flex_bar_abs")?;
-        let th_fe = col(&cols, "theta_fe_deg")?;
-        let th_ru = col(&cols, "theta_ru_deg")?;
-        let p0 = pa[0];
-        vals[0].push(pa[i_dis]);
-        vals[1].push(pa[i_chg]);
-        vals[2].push(pb[i_dis]);
-        vals[3].push(pb[i_chg]);
-        vals[4].push(th_fe[i_dis]);
-        vals[5].push(th_ru[i_dis]);
-        dfe.push(abs_max(col(&cols, "force_difference_fe_n")?));
-        dru.push(abs_max(col(&cols, "force_difference_ru_n")?));
-        tfe.push(abs_max(col(&cols, "torque_fe_n_m")?));
-        tru.push(abs_max(col(&cols, "torque_ru_n_m")?));
-        let label = format!("t_a = {ta} s");
-        fig_a.push(line(&label, t, pa, k));
-        fig_b.push(line(&label, t, pb, k));
-        fig_c.push(line(&label, t, th_fe, k));
-        fig_18.push(line(&label, t, th_ru, k));
-        trend19.push((ta, p0 - pa[i_dis], pa[i_chg] - pa[i_dis]));
-    }
-    for (id, v) in ids.iter().zip(vals) {
-        out.values.insert((*id).to_string(), v);
-    }
-    let (mf, mr) = (
-        dfe.iter().cloned().fold(0.0, f64::max),
-        dru.iter().cloned().fold(0.0, f64::max),
-    );
-    out.values
-        .insert("mode1.fe.max_force_difference".into(), vec![mf]);
-    out.values.insert(
-        "mode1.fe.max_torque".into(),
-        vec![tfe.iter().cloned().fold(0.0, f64::max)],
-    );
-    out.values
-        .insert("mode1.ru.max_force_difference".into(), vec![mr]);
-    out.values.insert(
-        "mode1.ru.max_torque".into(),
-        vec![tru.iter().cloned().fold(0.0, f64::max)],
-    );
-    let holds = trend19.iter().all(|(_, d, c)| d > c);
-    let detail = trend19
-        .iter()
-        .map(|(ta, d, c)| format!("t_a {ta} s: discharge {d:.2} bar, charge {c:.2} bar"))
-        .collect::<Vec<_>>()
-        .join("; ");
-    out.trends.insert(
-        "mode1.pressure_change_discharge_exceeds_charge".into(),
-        (holds, detail),
-    );
-    out.figures.push(figure(
-        "fig17a",
-        "Fig. 17-a: active (upper) muscle pressure, mode 1",
-        "time (s)",
-        "pressure (bar abs)",
-        fig_a,
-    ));
-    out.figures.push(figure(
-        "fig17b",
-        "Fig. 17-b: blocked (lower) muscle pressure, mode 1",
-        "time (s)",
-        "pressure (bar abs)",
-        fig_b,
-    ));
-    out.figures.push(figure(
-        "fig17c",
-        "Fig. 17-c: flexion/extension angle, mode 1, Eq. (8)",
-        "time (s)",
-        "theta_fe (deg)",
-        fig_c,
-    ));
-    out.figures.push(figure(
-        "fig18",
-        "Fig. 18: radial/ulnar angle, mode 1, Eq. (8)",
-        "time (s)",
-        "theta_ru (deg)",
-        fig_18,
-    ));
-    let xs: Vec<f64> = TIMINGS.to_vec();
-    out.figures.push(figure(
-        "fig19",
-        "Fig. 19: pressure change of the active muscle while discharging and charging",
-        "actuation time t_a (s)",
-        "pressure change (bar)",
-        vec![
-            Series {
-                label: "discharging".into(),
-                points: trend19.iter().map(|(t, d, _)| (*t, *d)).collect(),
-                style: Style::Markers,
-                color: 0,
-            },
-            Series {
-                label: "charging".into(),
-                points: trend19.iter().map(|(t, _, c)| (*t, *c)).collect(),
-                style: Style::Markers,
-                color: 1,
-            },
-        ],
-    ));
-    out.figures.push(figure(
-        "fig20",
-        "Fig. 20: largest force difference |F1 - F2| per actuation time",
-        "actuation time t_a (s)",
-        "force difference (N)",
-        vec![
-            Series {
-                label: "flexion/extension".into(),
-                points: xs.iter().copied().zip(dfe).collect(),
-                style: Style::Markers,
-                color: 0,
-            },
-            Series {
-                label: "radial/ulnar".into(),
-                points: xs.iter().copied().zip(dru).collect(),
-                style: Style::Markers,
-                color: 1,
-            },
-        ],
-    ));
-    Ok(())
+fn run_columns(s: &Scenario) -> Result<Vec<Column>, String> {
+    let sim = &s.simulation;
+    let trace = simulate(sim, &s.solver).map_err(|e| format!("{}: {e}", s.name))?;
+    Ok(trace.columns(&sim.model, &sim.schedule))
 }
 
-fn p_init_sweep(
-    setup: &Setup,
-    out: &mut Outcome,
-    progress: &mut dyn FnMut(&str),
-) -> Result<(), String> {
-    let mut pts = Vec::new();
-    let mut angle = Vec::new();
-    for p in [2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0] {
-        progress(&format!("P_init sweep, {p} bar"));
-        let mut text = set_value(&setup.base, "initial.pressure_bar_abs", p, None)?;
-        text = set_value(&text, "environment.supply_bar_abs", p, None)?;
-        text = set_value(&text, "schedule.actuation_time_s", 1.5, None)?;
-        let s = parse(&text, &format!("P_init = {p} bar")).map_err(|e| e.to_string())?;
-        let trace = simulate(&s.simulation, &s.solver).map_err(|e| e.to_string())?;
-        let cols = trace.columns(&s.simulation.model, &s.simulation.schedule);
-        pts.push((p, abs_max(col(&cols, "force_difference_ru_n")?)));
-        angle.push((p, abs_max(col(&cols, "theta_ru_deg")?)));
-    }
-    out.settings.push(
-        "Fig. 21 sweep: supply pressure = P_init = 2, 3, ..., 8 bar abs (the regulator is a knob)"
-            .into(),
-    );
-    let rising =
-        pts.windows(2).all(|w| w[1].1 > w[0].1) && angle.windows(2).all(|w| w[1].1 > w[0].1);
-    let detail = pts
-        .iter()
-        .zip(&angle)
-        .map(|((p, f), (_, a))| format!("{p} bar: {f:.2} N, {a:.2} deg"))
-        .collect::<Vec<_>>()
-        .join("; ");
-    out.trends.insert(
-        "mode1.ru.max_force_difference_rises_with_p_init".into(),
-        (rising, detail),
-    );
-    out.figures.push(figure(
-        "fig21",
-        "Fig. 21: largest radial/ulnar force difference against P_init, t_a = 1.5 s",
-        "initial pressure P_init (bar abs)",
-        "force difference (N)",
-        vec![Series {
-            label: "pamexo".into(),
-            points: pts,
-            style: Style::Line,
-            color: 0,
-        }],
-    ));
-    Ok(())
-}
-
-fn eq11(setup: &Setup, out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
-    let mut series = Vec::new();
-    let mut steady = Vec::new();
-    let mut worst: f64 = 0.0;
-    for (k, &ta) in TIMINGS.iter().enumerate() {
-        progress(&format!("Eq. (11), t_a = {ta} s"));
-        let mut pair = Vec::new();
-        for eq11 in [false, true] {
-            let s = setup.mode1(ta, eq11)?;
-            let sim = &s.simulation;
-            let trace = simulate(sim, &s.solver).map_err(|e| e.to_string())?;
-            let cols = trace.columns(&sim.model, &sim.schedule);
-            let t = col(&cols, "time_s")?;
-            let th = col(&cols, "theta_fe_deg")?;
-            let hold = hold_time(&s)?;
-            // steady states: at the end of the hold (after discharge) and at the end (after charge)
-            let a = th[row(sim.output_interval, ta + hold, th.len())];
-            let b = th[th.len() - 1];
-            pair.push((a, b));
-            if eq11 {
-                series.push(line(format!("t_a = {ta} s"), t, th, k));
-            }
-        }
-        let d = (pair[1].0 - pair[0].0)
-            .abs()
-            .max((pair[1].1 - pair[0].1).abs());
-        worst = worst.max(d);
-        steady.push((ta, pair));
-    }
-    out.values.insert(
-        "mode1.fe.eq11_vs_eq8_max_steady_state_error".into(),
-        vec![worst],
-    );
-    out.figures.push(figure(
-        "fig22",
-        "Fig. 22: flexion/extension angle with the wrist, Eq. (11)",
-        "time (s)",
-        "theta_fe (deg)",
-        series,
-    ));
-    out.figures.push(figure(
-        "fig23",
-        "Fig. 23: steady-state angles, Eq. (8) and Eq. (11)",
-        "actuation time t_a (s)",
-        "steady-state theta_fe (deg)",
-        vec![
-            Series {
-                label: "Eq. (8), after discharge".into(),
-                points: steady.iter().map(|(t, p)| (*t, p[0].0)).collect(),
-                style: Style::Markers,
-                color: 0,
-            },
-            Series {
-                label: "Eq. (11), after discharge".into(),
-                points: steady.iter().map(|(t, p)| (*t, p[1].0)).collect(),
-                style: Style::Markers,
-                color: 1,
-            },
-            Series {
-                label: "Eq. (8), after charge".into(),
-                points: steady.iter().map(|(t, p)| (*t, p[0].1)).collect(),
-                style: Style::Markers,
-                color: 2,
-            },
-            Series {
-                label: "Eq. (11), after charge".into(),
-                points: steady.iter().map(|(t, p)| (*t, p[1].1)).collect(),
-                style: Style::Markers,
-                color: 3,
-            },
-        ],
-    ));
-    Ok(())
-}
-
-fn mode2(setup: &Setup, out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
-    let (mut amp, mut pmax, mut dmax) = (Vec::new(), Vec::new(), Vec::new());
-    let mut max_torque: f64 = 0.0;
-    let mut at_limits = f64::NAN;
-    for (fig, variant, f) in [
-        ("fig24", "wrist-paper-mode2-0.5hz", 0.5),
-        ("fig25", "wrist-paper-mode2-5hz", 5.0),
-        ("fig26", "wrist-paper-mode2-15hz", 15.0),
-    ] {
-        progress(&format!("mode 2, {f} Hz"));
-        let s = setup.scenario(variant)?;
-        let sim = &s.simulation;
-        let trace = simulate(sim, &s.solver).map_err(|e| e.to_string())?;
-        let cols = trace.columns(&sim.model, &sim.schedule);
-        let t = col(&cols, "time_s")?;
-        let th = col(&cols, "theta_fe_deg")?;
-        let p1 = col(&cols, "p_fe_ext_bar_abs")?;
-        let p2 = col(&cols, "p_fe_flex_bar_abs")?;
-        let df = col(&cols, "force_difference_fe_n")?;
-        let cycles = match &s.spec.schedule {
-            pamexo_scenario::spec::ScheduleSpec::Mode2 { cycles, .. } => *cycles as f64,
-            _ => return Err(format!("{variant} must be a mode-2 schedule")),
-        };
-        // "once oscillating": the last full period before the valves block
-        let t_end = cycles / f;
-        let (i0, i1) = (
-            row(sim.output_interval, t_end - 1.0 / f, t.len()),
-            row(sim.output_interval, t_end, t.len()),
+fn mode1_run(setup: &Setup, ta: f64, keep: bool) -> Result<Mode1Run, String> {
+    let hold = setup.hold_time();
+    let s = setup.mode1(ta, hold, false)?;
+    let cols = run_columns(&s)?;
+    let dt = s.simulation.output_interval;
+    let pair = |active: &str, blocked: &str, dof: &str| -> Result<PairReadings, String> {
+        let pa = col(&cols, &format!("p_{active}_bar_abs"))?;
+        let pb = col(&cols, &format!("p_{blocked}_bar_abs"))?;
+        let th = col(&cols, &format!("theta_{dof}_deg"))?;
+        let n = pa.len();
+        let (i_dis, i_chg, i_rech) = (
+            row(dt, ta, n),
+            row(dt, 2.0 * ta + hold, n),
+            row(dt, ta + hold, n),
         );
-        let w = &th[i0..i1];
-        let hi = w.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let lo = w.iter().cloned().fold(f64::INFINITY, f64::min);
-        amp.push(0.5 * (hi - lo));
-        pmax.push(
-            p1[i0..i1]
-                .iter()
-                .chain(&p2[i0..i1])
-                .cloned()
-                .fold(0.0, f64::max),
-        );
-        dmax.push(abs_max(&df[..i1]));
-        max_torque = max_torque.max(abs_max(col(&cols, "torque_fe_n_m")?));
-        if f == 0.5 {
-            // both muscles at their limits: just before the last switch of the run
-            at_limits = df[row(sim.output_interval, t_end - 0.002, t.len())].abs();
-        }
-        out.figures.push(figure(
-            &format!("{fig}a"),
-            &format!("Fig. {}-a: muscle pressures, mode 2, {f} Hz", &fig[3..]),
-            "time (s)",
-            "pressure (bar abs)",
-            vec![
-                line("upper (first charged)", t, p1, 0),
-                line("lower", t, p2, 1),
-            ],
-        ));
-        out.figures.push(figure(
-            &format!("{fig}b"),
-            &format!(
-                "Fig. {}-b: flexion/extension angle, mode 2, {f} Hz",
-                &fig[3..]
-            ),
-            "time (s)",
-            "theta_fe (deg)",
-            vec![line("", t, th, 0)],
-        ));
-        out.figures.push(figure(
-            &format!("{fig}c"),
-            &format!(
-                "Fig. {}-c: force difference F1 - F2, mode 2, {f} Hz",
-                &fig[3..]
-            ),
-            "time (s)",
-            "force difference (N)",
-            vec![line("", t, df, 0)],
-        ));
-    }
-    out.values.insert("mode2.fe.angle_amplitude".into(), amp);
-    out.values.insert("mode2.max_pressure".into(), pmax);
-    out.values.insert(
-        "mode2.fe.max_force_difference".into(),
-        vec![dmax.iter().cloned().fold(0.0, f64::max)],
-    );
-    out.values.insert(
-        "mode2.fe.min_force_difference_at_limits_0p5hz".into(),
-        vec![at_limits],
-    );
-    for (k, v) in &setup.mode2_overrides {
-        out.settings.push(format!("mode 2 experiments: {k} = {v}"));
-    }
-    // torque range: the largest torque (mode 2) inside the permitted 4 N m, of the order of 3
-    out.trends.insert(
-        "torque_range".into(),
-        ((1.0..=4.0).contains(&max_torque), format!("largest torque over the mode-2 runs {max_torque:.2} N m (limit 4 N m; the paper: about 3)")),
-    );
-    Ok(())
-}
-
-fn control(setup: &Setup, out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
-    let reference = MinimumJerk {
-        amplitude: 10f64.to_radians(),
-        duration: 2.0,
+        Ok(PairReadings {
+            active_end_discharge: pa[i_dis],
+            active_end_charge: pa[i_chg],
+            blocked_end_discharge: pb[i_dis],
+            blocked_end_charge: pb[i_chg],
+            angle_extreme: extreme(&th[..=i_rech]),
+            angle_at_ta: th[i_dis],
+            max_force_difference: abs_max(col(&cols, &format!("force_difference_{dof}_n"))?),
+            max_torque: abs_max(col(&cols, &format!("torque_{dof}_n_m"))?),
+            p0: pa[0],
+        })
     };
-    let mut series = Vec::new();
-    let mut errors = Vec::new();
-    for (k, (id, eq11)) in [
-        ("control.max_error_eq8", false),
-        ("control.max_error_eq11", true),
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        progress(&format!(
-            "controller, {}",
-            if eq11 { "Eq. (11)" } else { "Eq. (8)" }
-        ));
-        let samples = tracking(setup, eq11, setup.control_source, reference)?;
-        out.values.insert(id.into(), vec![largest_error(&samples)]);
-        let t: Vec<f64> = samples.iter().map(|s| s.time).collect();
-        let th: Vec<f64> = samples.iter().map(|s| s.angle.to_degrees()).collect();
-        let e: Vec<f64> = samples
-            .iter()
-            .map(|s| (s.reference - s.angle).to_degrees())
-            .collect();
-        if k == 0 {
-            let r: Vec<f64> = samples.iter().map(|s| s.reference.to_degrees()).collect();
-            series.push(Series {
-                label: "reference".into(),
-                points: t.iter().copied().zip(r).collect(),
-                style: Style::ThinLine,
-                color: 7,
+    Ok(Mode1Run {
+        ta,
+        hold,
+        fe: pair("fe_ext", "fe_flex", "fe")?,
+        ru: pair("ru_uln", "ru_rad", "ru")?,
+        columns: keep.then_some(cols),
+    })
+}
+
+fn p_init_run(setup: &Setup, p: f64) -> Result<PInitRun, String> {
+    let cols = run_columns(&setup.p_init(p)?)?;
+    let th = col(&cols, "theta_ru_deg")?;
+    let hi = th.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let lo = th.iter().copied().fold(f64::INFINITY, f64::min);
+    let t_fe = abs_max(col(&cols, "torque_fe_n_m")?);
+    let t_ru = abs_max(col(&cols, "torque_ru_n_m")?);
+    Ok(PInitRun {
+        p_init: p,
+        max_force_difference: abs_max(col(&cols, "force_difference_ru_n")?),
+        max_torque: t_ru,
+        angle_range: hi - lo,
+        max_torque_any: t_fe.max(t_ru),
+    })
+}
+
+/// Steady flexion/extension angles (after discharge, after charge) of one plant, with whether
+/// |omega| < 0.1 deg/s at both readings, and the trace.
+type Steady = ((f64, f64), bool, Vec<f64>, Vec<f64>);
+
+fn steady_angles(setup: &Setup, ta: f64, hold: f64, eq11: bool) -> Result<Steady, String> {
+    let mut s = setup.mode1(ta, hold, eq11)?;
+    // the run ends `hold` after the re-charge, so both readings get the same settling time
+    s.spec.simulation.settle_time_s = s.spec.simulation.settle_time_s.max(hold);
+    let s = compile(s.spec, &s.name).map_err(|e| e.to_string())?;
+    let cols = run_columns(&s)?;
+    let t = col(&cols, "time_s")?;
+    let th = col(&cols, "theta_fe_deg")?;
+    let w = col(&cols, "omega_fe_deg_per_s")?;
+    let i_a = row(s.simulation.output_interval, ta + hold, th.len());
+    let i_b = th.len() - 1;
+    let settled = w[i_a].abs() < SETTLED_DEG_PER_S && w[i_b].abs() < SETTLED_DEG_PER_S;
+    Ok(((th[i_a], th[i_b]), settled, t.to_vec(), th.to_vec()))
+}
+
+fn eq11_run(setup: &Setup, ta: f64, keep: bool) -> Result<Eq11Run, String> {
+    let mut hold = setup.hold_time();
+    loop {
+        let (eq8, ok8, _, _) = steady_angles(setup, ta, hold, false)?;
+        let (eq11, ok11, t, th) = steady_angles(setup, ta, hold, true)?;
+        let settled = ok8 && ok11;
+        if settled || hold >= MAX_SETTLE_HOLD_S {
+            return Ok(Eq11Run {
+                ta,
+                hold,
+                settled,
+                eq8,
+                eq11,
+                trace: keep.then_some((t, th)),
             });
         }
-        series.push(line(if eq11 { "Eq. (11)" } else { "Eq. (8)" }, &t, &th, k));
-        errors.push(line(if eq11 { "Eq. (11)" } else { "Eq. (8)" }, &t, &e, k));
+        hold *= 2.0;
     }
-    out.settings.push(format!(
-        "controller: PD + acceleration feedforward, pole placement at -{} rad/s (double), {}",
-        setup.control_bandwidth,
-        source_label(setup.control_source)
-    ));
-    // the other pressure sources, for comparison (docs/reproduction.md)
-    for source in [
+}
+
+fn mode2_run(setup: &Setup, k: usize, keep: bool) -> Result<Mode2Run, String> {
+    let s = setup.mode2(k)?;
+    let cols = run_columns(&s)?;
+    let (f, cycles) = match &s.spec.schedule {
+        ScheduleSpec::Mode2 {
+            frequency_hz,
+            cycles,
+            ..
+        } => (*frequency_hz, *cycles as f64),
+        _ => unreachable!("Setup::mode2 builds a mode-2 schedule"),
+    };
+    let dt = s.simulation.output_interval;
+    let t = col(&cols, "time_s")?;
+    let th = col(&cols, "theta_fe_deg")?;
+    let p1 = col(&cols, "p_fe_ext_bar_abs")?;
+    let p2 = col(&cols, "p_fe_flex_bar_abs")?;
+    let df = col(&cols, "force_difference_fe_n")?;
+    let t_end = cycles / f;
+    let (i0, i1) = (row(dt, t_end - 1.0 / f, t.len()), row(dt, t_end, t.len()));
+    let w = &th[i0..i1];
+    let hi = w.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let lo = w.iter().copied().fold(f64::INFINITY, f64::min);
+    let env = &s.spec.environment;
+    let (supply, atm) = (env.supply_bar_abs, env.atmosphere_bar_abs);
+    let near = |p: f64, limit: f64| (p - limit).abs() <= 0.05;
+    let plateau: Vec<f64> = (i0..i1)
+        .filter(|&i| {
+            (near(p1[i], supply) && near(p2[i], atm)) || (near(p1[i], atm) && near(p2[i], supply))
+        })
+        .map(|i| df[i].abs())
+        .collect();
+    let plateau_force_difference = if plateau.is_empty() {
+        f64::NAN
+    } else {
+        plateau.iter().sum::<f64>() / plateau.len() as f64
+    };
+    let v = &s.spec.valves;
+    Ok(Mode2Run {
+        frequency: f,
+        openings: (
+            v.charge_effective_area_mm2.unwrap_or(f64::NAN),
+            v.discharge_effective_area_mm2.unwrap_or(f64::NAN),
+        ),
+        amplitude: 0.5 * (hi - lo),
+        max_pressure: p1[i0..i1]
+            .iter()
+            .chain(&p2[i0..i1])
+            .copied()
+            .fold(0.0, f64::max),
+        max_force_difference: abs_max(&df[i0..i1]),
+        plateau_force_difference,
+        max_torque: abs_max(col(&cols, "torque_fe_n_m")?)
+            .max(abs_max(col(&cols, "torque_ru_n_m")?)),
+        last_period: (t_end - 1.0 / f, t_end),
+        columns: keep.then_some(cols),
+    })
+}
+
+/// The reference of Fig. 27: 10 degrees in 2 s, minimum jerk.
+pub fn control_reference() -> MinimumJerk {
+    MinimumJerk {
+        amplitude: 10f64.to_radians(),
+        duration: 2.0,
+    }
+}
+
+/// The other pressure sources the report compares (the run's own is the setup's).
+pub fn other_sources() -> [PressureSource; 2] {
+    [
         PressureSource::Ideal,
         PressureSource::OnOff {
             band: 5e3,
             period: 1e-3,
         },
-    ] {
-        let mut errs = Vec::new();
-        for eq11 in [false, true] {
-            errs.push(largest_error(&tracking(setup, eq11, source, reference)?));
+    ]
+}
+
+fn control_run(setup: &Setup, keep: bool) -> Result<ControlRun, String> {
+    let reference = control_reference();
+    let a = tracking(setup, false, setup.control_source, reference)?;
+    let b = tracking(setup, true, setup.control_source, reference)?;
+    let mut others = Vec::new();
+    if keep {
+        for source in other_sources() {
+            others.push((
+                source_label(source),
+                largest_error(&tracking(setup, false, source, reference)?),
+                largest_error(&tracking(setup, true, source, reference)?),
+            ));
         }
-        out.settings.push(format!(
-            "for comparison, the same controller with {}: largest error {:.3} degree (Eq. 8), {:.3} degree (Eq. 11)",
-            source_label(source),
-            errs[0],
-            errs[1]
-        ));
     }
-    out.figures.push(figure(
-        "fig27",
-        "Fig. 27: tracking 10 degrees in 2 s, PD + acceleration feedforward",
-        "time (s)",
-        "theta_fe (deg)",
-        series,
-    ));
-    out.figures.push(figure(
-        "fig27-error",
-        "Fig. 27: tracking error",
-        "time (s)",
-        "theta_d - theta (deg)",
-        errors,
-    ));
-    Ok(())
+    Ok(ControlRun {
+        error_eq8: largest_error(&a),
+        error_eq11: largest_error(&b),
+        samples: keep.then_some([a, b]),
+        others,
+    })
 }
 
 /// The controller of Fig. 27 on the flexion/extension DOF of the Eq. (8) or Eq. (11) plant,
@@ -605,7 +611,7 @@ fn tracking(
     source: PressureSource,
     reference: MinimumJerk,
 ) -> Result<Vec<TrackingSample>, String> {
-    let s = setup.mode1(1.5, eq11)?;
+    let s = setup.mode1(1.5, setup.hold_time(), eq11)?;
     let m = &s.simulation.model;
     let dof = m.dof_index("fe").ok_or("no fe DOF")?;
     let ag = m.muscle_index("fe_ext").ok_or("no fe_ext")?;
@@ -629,7 +635,8 @@ fn largest_error(samples: &[TrackingSample]) -> f64 {
         .to_degrees()
 }
 
-fn source_label(source: PressureSource) -> String {
+/// A pressure source in words.
+pub fn source_label(source: PressureSource) -> String {
     match source {
         PressureSource::Ideal => "an ideal pressure source".to_string(),
         PressureSource::Lag { tau } => format!("a first-order pressure lag, tau = {} ms", tau * 1e3),
@@ -639,18 +646,4 @@ fn source_label(source: PressureSource) -> String {
             period * 1e3
         ),
     }
-}
-
-fn identification(out: &mut Outcome, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
-    progress("identification (Fig. 16)");
-    let map = ForceMap::parse(BUILTIN_CSV, "dmsp-10-250-force-map.csv", None)
-        .map_err(|e| e.to_string())?;
-    let r = fit(&map, Law::Sarosi, &FitOptions::default()).map_err(|e| e.to_string())?;
-    out.figures
-        .push(crate::figures::fit_figure(&map, &r, "fig16"));
-    out.settings.push(format!(
-        "Fig. 16 from the shipped DMSP-10-250 map (the paper's data are not published): R² = {:.5}",
-        r.r2
-    ));
-    Ok(())
 }

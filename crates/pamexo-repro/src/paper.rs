@@ -1,5 +1,5 @@
-//! The paper's reported numbers (`data/paper-results.toml`) and what "within tolerance" means
-//! for each (issue 4): pressures ±0.15 bar; angles, forces and torques ±10 % of the paper's value
+//! The paper's reported numbers (`data/paper-results.toml`, version 2) and what "within
+//! tolerance" means for each (pamexo's rule, docs/reproduction.md): pressures ±0.15 bar; angles, forces and torques ±10 % of the paper's value
 //! or ±0.5 degree, ±0.3 N, ±0.02 N·m, whichever is larger; the two controller errors and the
 //! Eq. (11)-(8) difference within a factor of 1.5.
 
@@ -32,6 +32,9 @@ pub struct PaperResult {
     /// Note.
     #[serde(default)]
     pub note: Option<String>,
+    /// For trends: the criterion that decides them.
+    #[serde(default)]
+    pub criterion: Option<String>,
 }
 
 impl PaperResult {
@@ -85,6 +88,8 @@ impl PaperResult {
 /// The whole results file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct PaperResults {
+    /// Format version (2: exact definitions of every row).
+    pub version: u32,
     /// Shared inputs.
     pub common: Common,
     /// The rows.
@@ -107,7 +112,27 @@ pub struct Common {
 impl PaperResults {
     /// Parses a results file.
     pub fn parse(text: &str, origin: &str) -> Result<Self, String> {
-        toml::from_str(text).map_err(|e| format!("{origin}: {e}"))
+        let r: Self = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
+        if r.version != 2 {
+            return Err(format!(
+                "{origin}: version = {}: pamexo reads version 2 (exact row definitions)",
+                r.version
+            ));
+        }
+        for row in &r.result {
+            if let Some(v) = row.values.iter().find(|v| !v.is_finite()) {
+                return Err(format!(
+                    "{origin}: result {}: value {v} is not finite",
+                    row.id
+                ));
+            }
+        }
+        Ok(r)
+    }
+
+    /// The number of values (not trends).
+    pub fn value_count(&self) -> usize {
+        self.result.iter().map(|r| r.values.len()).sum()
     }
 
     /// The shipped copy.

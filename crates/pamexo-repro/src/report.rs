@@ -1,33 +1,16 @@
 //! The comparison table (paper beside pamexo) and the report files: figures (SVG, PNG, CSV),
 //! `report.md`, a self-contained `report.html` and `results.json`.
 
-use crate::experiments::Outcome;
 use crate::figures::figure_csv;
+use crate::outcome::Outcome;
 use crate::paper::PaperResults;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// Why the shipped reproduction misses the values it misses, by result id (shown for the ids
-/// that miss; docs/reproduction.md has the arithmetic).
-pub const NOTES: &[(&str, &str)] = &[
-    ("mode1.active.p_end_discharge", "one constant C·A per direction cannot give both the paper's discharge (fast: 6 to 1.6 bar in 1 s) and its slow re-charge; the calibration trades the two, and the discharge ends 0.2-0.6 bar high at 0.3-1 s."),
-    ("mode1.active.p_end_charge", "the same trade-off as the discharge: one effective area per direction for all four timings."),
-    ("mode1.blocked.p_min", "the blocked muscle's pressure falls only through its volume growth (P V = const). 6 to 4.26 bar needs +41 % volume for a 7-10 mm shortening; the braid of Eq. (7) gives about +10 % within physical braid angles, so the pressure stays near 5.4 bar. Left out of the calibration."),
-    ("mode1.fe.angle_end_discharge", "with the measured force map the joint stops where the blocked muscle's force falls to zero (the vented one is slack), within 0.4 s for every timing, so the angle hardly depends on t_a; the paper's angles grow with t_a as if the joint were still drifting."),
-    ("mode1.ru.angle_end_discharge", "at a force balance the muscle travel is the same for both DOFs, so theta scales with 1/r: theta_ru is about 2 theta_fe. The paper's radial/ulnar angles are about half its flexion/extension ones, theta scaling with r, which a force-balance model cannot give. Left out of the calibration."),
-    ("mode1.fe.max_force_difference", "the force difference is the dynamic imbalance while the joint moves; with the calibrated damping it is 2.9 N against the paper's 3.6 N, traded against the angles."),
-    ("mode1.fe.max_torque", "follows the force difference (torque = difference x 0.06 m)."),
-    ("mode1.ru.max_force_difference", "the radial/ulnar joint travels twice as far (1/r scaling) and faster, so its imbalance is larger than the paper's."),
-    ("mode1.ru.max_torque", "follows the force difference (x 0.029 m)."),
-    ("mode1.fe.eq11_vs_eq8_max_steady_state_error", "the wrist's 3 N m/rad stiffness shifts the rest angle by k_j theta / (k_j + K_m); the paper's 0.146 degree at a 6.5-9.5 degree rest angle needs a muscle stiffness K_m of 130-190 N m/rad, the measured map gives about 20 N m/rad at the rest point (Eq. 3 slope d P = -2.9 N/(bar %) at 5 bar, times r²/L0). Left out of the calibration."),
-    ("mode2.fe.angle_amplitude", "at 5 and 15 Hz the pressures swing around a level where the calibrated muscles are slack (13 % mount contraction), so the joint barely moves: amplitude falls much faster with frequency than in the paper; at 0.5 Hz it is 11 degrees against 12.3."),
-    ("mode2.max_pressure", "with the wide mode-2 openings the charging muscle gets closer to supply in a half period than in the paper at 5 and 15 Hz."),
-    ("mode2.fe.max_force_difference", "45 N against 52 N: the largest imbalance right after a switch is set by the force at the mount contraction, traded in the calibration against mode 1's small differences."),
-    ("mode2.fe.min_force_difference_at_limits_0p5hz", "with both muscles at their limits the joint rests where their forces balance (Eq. 8 has no other spring), so the difference is 0; the paper's 2.7 N implies a force the mechanics do not show. Left out of the calibration."),
-    ("control.max_error_eq8", "depends on the controller design (pressure lag 10 ms, bandwidth 40 rad/s), not on the plant: an ideal pressure source tracks to 1e-5 degree."),
-    ("control.max_error_eq11", "near 10 degrees the agonist cannot hold the wrist's 3 N m/rad: at 17 % contraction the calibrated muscle (13 % mount contraction) is nearly slack even at supply, so the command saturates; the ideal source gives the same 0.39 degree. The paper's 5-fold smaller error with Eq. (11) is not reproduced."),
-];
+/// The stated argument for a row the shipped calibration misses, by row id (shown with the
+/// computed profiles of the row's residual, [`crate::evidence`]).
+pub const ARGUMENTS: &[(&str, &str)] = &[];
 
 /// One compared value.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -122,6 +105,13 @@ impl Comparison {
         Comparison { rows, trends }
     }
 
+    /// Whether the row named `id[index]` (or any index of `id`) misses.
+    pub fn missed(&self, name: &str) -> bool {
+        self.rows
+            .iter()
+            .any(|r| !r.pass && (r.id == name || format!("{}[{}]", r.id, r.index) == name))
+    }
+
     /// Values within tolerance, of all values.
     pub fn passed(&self) -> (usize, usize) {
         (self.rows.iter().filter(|r| r.pass).count(), self.rows.len())
@@ -201,7 +191,7 @@ pub fn markdown(c: &Comparison, outcome: &Outcome, notes: &[(String, String)]) -
     if !notes.is_empty() {
         writeln!(s, "\n## Why values are missed\n").unwrap();
         for (id, why) in notes {
-            if c.rows.iter().any(|r| &r.id == id && !r.pass) {
+            if c.missed(id) {
                 writeln!(s, "- `{id}`: {why}").unwrap();
             }
         }
@@ -262,10 +252,7 @@ pub fn html(
         writeln!(s, "<li>{}</li>", escape(st)).unwrap();
     }
     s.push_str("</ul>\n");
-    let missed: Vec<_> = notes
-        .iter()
-        .filter(|(id, _)| c.rows.iter().any(|r| &r.id == id && !r.pass))
-        .collect();
+    let missed: Vec<_> = notes.iter().filter(|(id, _)| c.missed(id)).collect();
     if !missed.is_empty() {
         s.push_str("<h2>Why values are missed</h2><ul>\n");
         for (id, why) in missed {

@@ -324,6 +324,68 @@ fn muscle_indices(
         .collect()
 }
 
+/// The braid of Eq. (7), from B and n or from the rest shape (alpha0, D0):
+/// B = L0 / cos(alpha0), n = B sin(alpha0) / (pi D0).
+fn muscle_geometry(
+    c: &Checker,
+    m: &MuscleSpecToml,
+    rest_length: f64,
+) -> Result<Geometry, ScenarioError> {
+    let dead_volume = c.non_negative("muscle.dead_volume_ml", m.dead_volume_ml, "ml")? * 1e-6;
+    let both =
+        "give either thread_length_m and turns, or rest_braid_angle_deg and rest_diameter_mm";
+    let mut g = match (
+        m.thread_length_m,
+        m.turns,
+        m.rest_braid_angle_deg,
+        m.rest_diameter_mm,
+    ) {
+        (Some(b), Some(n), None, None) => {
+            if !(b.is_finite() && b > rest_length) {
+                return Err(c.err("muscle.thread_length_m", b, format!("must exceed the rest length muscle.rest_length_m = {rest_length} m (B <= L leaves no volume)")));
+            }
+            Geometry {
+                rest_length,
+                thread_length: b,
+                turns: c.positive("muscle.turns", n, "turns")?,
+                dead_volume,
+            }
+        }
+        (None, None, Some(angle), Some(d)) => {
+            let angle = c.range(
+                "muscle.rest_braid_angle_deg",
+                angle,
+                (0.0, false),
+                (54.7356, false),
+                "deg (below the braid's 54.7-degree limit, where the muscle cannot contract)",
+            )?;
+            let d = c.range(
+                "muscle.rest_diameter_mm",
+                d,
+                (0.0, false),
+                (1000.0, true),
+                "mm",
+            )?;
+            Geometry::from_rest_shape(rest_length, d * 1e-3, angle.to_radians())
+        }
+        (b, n, a, d) => {
+            let given: Vec<&str> = [
+                ("thread_length_m", b),
+                ("turns", n),
+                ("rest_braid_angle_deg", a),
+                ("rest_diameter_mm", d),
+            ]
+            .iter()
+            .filter(|(_, v)| v.is_some())
+            .map(|(k, _)| *k)
+            .collect();
+            return Err(c.err("muscle", format!("[{}]", given.join(", ")), both));
+        }
+    };
+    g.dead_volume = dead_volume;
+    Ok(g)
+}
+
 /// Checks every key of `spec` and compiles it. `origin` names the file in errors.
 pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioError> {
     let c = Checker { origin };
@@ -470,15 +532,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         (5.0, true),
         "m",
     )?;
-    if !(m.thread_length_m.is_finite() && m.thread_length_m > rest_length) {
-        return Err(c.err("muscle.thread_length_m", m.thread_length_m, format!("must exceed the rest length muscle.rest_length_m = {rest_length} m (B <= L leaves no volume)")));
-    }
-    let geometry = Geometry {
-        rest_length,
-        thread_length: m.thread_length_m,
-        turns: c.positive("muscle.turns", m.turns, "turns")?,
-        dead_volume: c.non_negative("muscle.dead_volume_ml", m.dead_volume_ml, "ml")? * 1e-6,
-    };
+    let geometry = muscle_geometry(&c, m, rest_length)?;
     let mount = c.range(
         "muscle.mount_contraction_percent",
         m.mount_contraction_percent,
@@ -542,6 +596,33 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         }
     };
 
+    if let Some(r) = &spec.reproduction {
+        for (table, _, o) in r.mode2() {
+            for (leaf, v) in [
+                ("charge_effective_area_mm2", o.charge_effective_area_mm2),
+                (
+                    "discharge_effective_area_mm2",
+                    o.discharge_effective_area_mm2,
+                ),
+            ] {
+                c.range(
+                    &format!("reproduction.{table}.{leaf}"),
+                    v,
+                    (0.0, false),
+                    (100.0, true),
+                    "mm² (an opening of a flow-control valve)",
+                )?;
+            }
+        }
+    }
+    let force_scale = c.range(
+        "muscle.force_scale",
+        m.force_scale,
+        (0.0, false),
+        (100.0, true),
+        "(a factor on the force law)",
+    )?;
+
     // [valves]
     let v = &spec.valves;
     let names = muscle_names(plant);
@@ -592,6 +673,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             name,
             geometry,
             force_law,
+            force_scale,
             mount_contraction: mount,
             arms,
             count,

@@ -16,6 +16,8 @@ struct Variant {
     edits: &'static [(&'static str, &'static str)],
     /// Replacement of the schedule block, if any.
     schedule: Option<&'static str>,
+    /// A `[reproduction]` table whose valve openings the variant runs (mode 2).
+    openings: Option<&'static str>,
 }
 
 const fn mode1(
@@ -29,32 +31,12 @@ const fn mode1(
         sets,
         edits: &[],
         schedule: None,
+        openings: None,
     }
 }
 
 const TA: &str = "schedule.actuation_time_s";
 const TA_NOTE: &str = "paper: t_a (Sect. 7.2)";
-
-/// Openings of the flow-control valves in the mode-2 experiments: the paper says it adjusts the
-/// mass flow with these valves, and mode 2 reaches in 33 ms an angle that mode 1 needs 300 ms
-/// for, so they were opened wider (MODEL.md). Calibrated against the paper's mode-2 numbers
-/// (docs/reproduction.md).
-const MODE2_VALVES: &[(&str, f64, &str)] = &[
-    (
-        "valves.charge_effective_area_mm2",
-        MODE2_CHARGE_MM2,
-        "calibrated: mode-2 opening (docs/reproduction.md)",
-    ),
-    (
-        "valves.discharge_effective_area_mm2",
-        MODE2_DISCHARGE_MM2,
-        "calibrated: mode-2 opening (docs/reproduction.md)",
-    ),
-];
-/// Mode-2 charging opening, mm².
-pub const MODE2_CHARGE_MM2: f64 = 3.106033;
-/// Mode-2 discharging opening, mm².
-pub const MODE2_DISCHARGE_MM2: f64 = 7.674989;
 
 const VARIANTS: &[Variant] = &[
     mode1("wrist-paper", "Mode 1, t_a = 1.5 s, both DOFs (Figs. 17-a/b/c and 18), paper-faithful pair model, Eq. (8)", &[]),
@@ -69,22 +51,23 @@ const VARIANTS: &[Variant] = &[
             ("joints.fe.wrist_stiffness_n_m_per_rad", 3.0, "paper: k_j of Eq. (11), Sect. 7.2"),
         ],
     ),
-    Variant { name: "wrist-paper-mode2-0.5hz", description: "Mode 2 at 0.5 Hz, both DOFs (Fig. 24)", sets: MODE2_VALVES, edits: &[], schedule: Some(MODE2_05) },
-    Variant { name: "wrist-paper-mode2-5hz", description: "Mode 2 at 5 Hz, both DOFs (Fig. 25)", sets: MODE2_VALVES, edits: &[], schedule: Some(MODE2_5) },
-    Variant { name: "wrist-paper-mode2-15hz", description: "Mode 2 at 15 Hz, both DOFs (Fig. 26)", sets: MODE2_VALVES, edits: &[], schedule: Some(MODE2_15) },
+    Variant { name: "wrist-paper-mode2-0.5hz", description: "Mode 2 at 0.5 Hz, both DOFs (Fig. 24)", sets: &[], edits: &[], schedule: Some(MODE2_05), openings: Some("mode2_0p5hz") },
+    Variant { name: "wrist-paper-mode2-5hz", description: "Mode 2 at 5 Hz, both DOFs (Fig. 25)", sets: &[], edits: &[], schedule: Some(MODE2_5), openings: Some("mode2_5hz") },
+    Variant { name: "wrist-paper-mode2-15hz", description: "Mode 2 at 15 Hz, both DOFs (Fig. 26)", sets: &[], edits: &[], schedule: Some(MODE2_15), openings: Some("mode2_15hz") },
     Variant {
         name: "wrist-coupled",
         description: "Mode 1, t_a = 1.5 s on the coupled four-muscle wrist: both upper muscles exhaust (flexion/extension)",
         sets: &[],
         edits: &[
-            ("structure = \"pairs\"               # paper: Eq. (8), one antagonistic pair per DOF (\"PAM-1 / PAM-2\")", "structure = \"coupled\"             # chosen: the four real muscles acting on both DOFs (MODEL.md)"),
+            ("structure = \"pairs\"               # paper: Eq. (8), one antagonistic pair per DOF (\"PAM-1 / PAM-2\")", "structure = \"coupled\"             # chosen: the four real muscles acting on both DOFs (docs/model.md)"),
         ],
         schedule: Some(COUPLED),
+        openings: None,
     },
 ];
 
 const MODE2_05: &str = "[schedule]
-# Mode 2 (MODEL.md): one muscle of each pair charges while the other exhausts, swapping every
+# Mode 2 (docs/model.md): one muscle of each pair charges while the other exhausts, swapping every
 # half period.
 kind = \"mode2\"
 first = [\"fe_ext\", \"ru_uln\"]
@@ -93,7 +76,7 @@ frequency_hz = 0.5                        # paper: Sect. 7.3
 cycles = 2                                # chosen
 ";
 const MODE2_5: &str = "[schedule]
-# Mode 2 (MODEL.md): one muscle of each pair charges while the other exhausts, swapping every
+# Mode 2 (docs/model.md): one muscle of each pair charges while the other exhausts, swapping every
 # half period.
 kind = \"mode2\"
 first = [\"fe_ext\", \"ru_uln\"]
@@ -102,7 +85,7 @@ frequency_hz = 5.0                        # paper: Sect. 7.3
 cycles = 10                               # chosen: 2 s
 ";
 const MODE2_15: &str = "[schedule]
-# Mode 2 (MODEL.md): one muscle of each pair charges while the other exhausts, swapping every
+# Mode 2 (docs/model.md): one muscle of each pair charges while the other exhausts, swapping every
 # half period.
 kind = \"mode2\"
 first = [\"fe_ext\", \"ru_uln\"]
@@ -163,12 +146,28 @@ pub fn apply_variant(base: &str, name: &str) -> Option<String> {
     for (key, value, note) in v.sets {
         text = crate::set_value(&text, key, *value, Some(note)).ok()?;
     }
+    if let Some(table) = v.openings {
+        text = set_openings(&text, table)?;
+    }
     if let Some(schedule) = v.schedule {
         let cut = text
             .find(SCHEDULE_MARKER)
             .map_or(text.len(), |i| i + SCHEDULE_MARKER.len());
         text.truncate(cut);
         text.push_str(schedule);
+    }
+    Some(text)
+}
+
+/// Sets `[valves]` to the openings of the text's own `[reproduction.<table>]`.
+fn set_openings(text: &str, table: &str) -> Option<String> {
+    let doc: toml::Table = text.parse().ok()?;
+    let knobs = doc.get("reproduction")?.get(table)?;
+    let mut text = text.to_string();
+    for leaf in ["charge_effective_area_mm2", "discharge_effective_area_mm2"] {
+        let v = knobs.get(leaf)?.as_float()?;
+        let note = format!("reproduction.{table}.{leaf}: the opening of this experiment");
+        text = crate::set_value(&text, &format!("valves.{leaf}"), v, Some(&note)).ok()?;
     }
     Some(text)
 }
@@ -216,22 +215,5 @@ mod doc_tests {
                 "docs/scenario.md lacks `{key}`"
             );
         }
-    }
-}
-
-#[cfg(test)]
-mod set_tests {
-    #[test]
-    fn set_value_replaces_one_key_and_keeps_the_file_valid() {
-        let base = super::base();
-        let t =
-            crate::set_value(base, "joints.ru.inertia_kg_m2", 4.5e-3, Some("calibrated")).unwrap();
-        let s = crate::parse(&t, "t").unwrap();
-        assert_eq!(s.simulation.model.joints()[1].inertia, 4.5e-3);
-        assert_eq!(s.simulation.model.joints()[0].inertia, 3.0e-3);
-        assert!(t.contains("# calibrated"));
-        let t = crate::set_value(base, "valves.discharge_effective_area_mm2", 1.0, None).unwrap();
-        assert!(t.contains("discharge_effective_area_mm2 = 1.0"));
-        assert!(crate::set_value(base, "valves.nothing", 1.0, None).is_err());
     }
 }

@@ -35,6 +35,45 @@ pub struct ScenarioSpec {
     /// `[solver]`: integrator.
     #[serde(default)]
     pub solver: SolverSpec,
+    /// `[reproduction]`: the device knobs of the paper's experiments, read by
+    /// `pamexo reproduce` (ignored by `pamexo simulate`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reproduction: Option<ReproductionSpec>,
+}
+
+/// `[reproduction]`: what differs between the paper's experiments on the device. The mode-1
+/// experiments run the file's own `[valves]` and `[schedule]` (its `hold_time_s`); each
+/// mode-2 frequency has its own openings of the flow-control valves.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReproductionSpec {
+    /// `[reproduction.mode2_0p5hz]`: openings at 0.5 Hz (Fig. 24).
+    pub mode2_0p5hz: OpeningsSpec,
+    /// `[reproduction.mode2_5hz]`: openings at 5 Hz (Fig. 25).
+    pub mode2_5hz: OpeningsSpec,
+    /// `[reproduction.mode2_15hz]`: openings at 15 Hz (Fig. 26).
+    pub mode2_15hz: OpeningsSpec,
+}
+
+impl ReproductionSpec {
+    /// The mode-2 experiments: (table name, frequency in Hz, openings).
+    pub fn mode2(&self) -> [(&'static str, f64, &OpeningsSpec); 3] {
+        [
+            ("mode2_0p5hz", 0.5, &self.mode2_0p5hz),
+            ("mode2_5hz", 5.0, &self.mode2_5hz),
+            ("mode2_15hz", 15.0, &self.mode2_15hz),
+        ]
+    }
+}
+
+/// Openings of the flow-control valves of one experiment (orifice law), mm².
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct OpeningsSpec {
+    /// C·A of the charging path, mm².
+    pub charge_effective_area_mm2: f64,
+    /// C·A of the discharging path, mm².
+    pub discharge_effective_area_mm2: f64,
 }
 
 /// `[scenario]`
@@ -238,10 +277,21 @@ pub struct TonduLopezSpec {
 pub struct MuscleSpecToml {
     /// L0, m.
     pub rest_length_m: f64,
-    /// B, m.
-    pub thread_length_m: f64,
-    /// n.
-    pub turns: f64,
+    /// B, m (with `turns`; or give the rest shape instead).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thread_length_m: Option<f64>,
+    /// n (with `thread_length_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turns: Option<f64>,
+    /// alpha0, the braid angle at rest, degrees (with `rest_diameter_mm`, instead of B and n).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rest_braid_angle_deg: Option<f64>,
+    /// D0, the inner diameter at rest, mm (with `rest_braid_angle_deg`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rest_diameter_mm: Option<f64>,
+    /// Force-law scale s: the muscle pulls s times its law's force (default 1).
+    #[serde(default = "one")]
+    pub force_scale: f64,
     /// V_dead, ml.
     #[serde(default)]
     pub dead_volume_ml: f64,

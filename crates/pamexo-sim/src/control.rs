@@ -1,5 +1,5 @@
 //! The PD controller with acceleration feedforward of the paper (Sect. 6 is missing from our
-//! copy; `MODEL.md` fixes it): on one DOF driven in mode 1, the antagonist stays at atmospheric
+//! copy; `docs/model.md` fixes it): on one DOF driven in mode 1, the antagonist stays at atmospheric
 //! pressure and the agonist's pressure is commanded so that its force makes the torque
 //!
 //! tau_cmd = I theta_d'' + K_p e + K_d e' [+ (B_v + B_j) theta_d' + k_j theta_d],  e = theta_d - theta,
@@ -126,10 +126,12 @@ impl Loop<'_> {
         // tau = count (a_ag F_ag + a_an F_an): the agonist force that makes tau_cmd
         let f_an = obs.force[self.antagonist];
         let f_cmd = (tau / ag.count - an.arms[self.dof] * f_an) / ag.arms[self.dof];
+        // the law's own force is F / s (force-law scale s)
+        let f_law = f_cmd / ag.force_scale;
         let env = m.environment();
         let p_gauge = match ag.force_law {
             ForceLaw::Sarosi(c) => {
-                c.pressure_for_force(obs.contraction[self.agonist], f_cmd.max(0.0))
+                c.pressure_for_force(obs.contraction[self.agonist], f_law.max(0.0))
             }
             _ => None,
         };

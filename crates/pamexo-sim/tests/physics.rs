@@ -36,6 +36,7 @@ fn muscle(name: &str, arms: [f64; MAX_DOF], count: f64) -> MuscleSpec {
         name: name.into(),
         geometry: Geometry::from_rest_shape(0.25, 0.01, 20f64.to_radians()),
         force_law: sarosi(),
+        force_scale: 1.0,
         mount_contraction: 0.12,
         arms,
         count,

@@ -4,11 +4,12 @@ use crate::output::{stage_dir, Outputs};
 use crate::Failure;
 use indicatif::{ProgressBar, ProgressStyle};
 use pamexo_repro::calibrate::{
-    calibrate, default_parameters, paper_residuals, trace_residuals, Calibration, Parameter,
-    RecordedTrace, Scope, DEFAULT_EXCLUDED,
+    calibrate_paper, calibrate_trace, check_box, default_parameters, generic_start,
+    paper_residuals, Calibration, GlobalOptions, Parameter, Progress, RecordedTrace,
 };
+use pamexo_repro::evidence;
 use pamexo_repro::report::{write_all, Comparison};
-use pamexo_repro::{run_all, PaperResults, Setup};
+use pamexo_repro::{run_all, Measurements, PaperResults, Setup};
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -17,12 +18,16 @@ use std::time::Instant;
 /// Arguments of `pamexo reproduce`.
 #[derive(Debug, clap::Args)]
 pub struct ReproduceArgs {
+    /// A reproduction file (a scenario with a `[reproduction]` table, as `pamexo calibrate`
+    /// writes); default: the shipped `wrist-paper` preset.
+    #[arg(long)]
+    pub scenario: Option<String>,
     /// Output directory.
     #[arg(long, default_value = "pamexo-reproduction")]
     pub out: PathBuf,
-    /// Redo the calibration of the wrist-paper parameters against the paper first.
+    /// Leave out the evidence for the missed rows (profiles of their residuals; a few seconds).
     #[arg(long)]
-    pub calibrate: bool,
+    pub no_evidence: bool,
     /// Write into an existing, non-empty output directory.
     #[arg(long)]
     pub force: bool,
@@ -31,41 +36,55 @@ pub struct ReproduceArgs {
 /// Arguments of `pamexo calibrate`.
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
-    /// Scenario file or preset to start from.
+    /// Scenario file or preset to start from. Against the paper it must be a reproduction
+    /// file; the generic start (docs/reproduction.md) replaces its values of the default
+    /// parameters unless `--from-file` is given.
     #[arg(default_value = "wrist-paper")]
     pub scenario: String,
     /// Targets: `paper` (the shipped paper-results.toml), a results file (.toml) of that form,
     /// or a recorded trace (.csv with time_s and columns named as in pamexo's traces).
     #[arg(long, default_value = "paper")]
     pub targets: String,
-    /// A parameter to calibrate, `key:lo:hi` (a scenario key with its bounds) or
-    /// `mode2:key:lo:hi` (paper targets: the mode-2 experiments only). Repeat for more; the
-    /// default for paper targets is the set in docs/reproduction.md.
+    /// A parameter to calibrate, `key:lo:hi` (any numeric scenario key with its bounds).
+    /// Repeat for more; the default for paper targets is the box of docs/reproduction.md.
     #[arg(long = "param")]
     pub params: Vec<String>,
+    /// Start from the file's own values instead of the generic start.
+    #[arg(long)]
+    pub from_file: bool,
     /// Where to write the calibrated scenario.
     #[arg(long, default_value = "calibrated.toml")]
     pub out: PathBuf,
     /// Where to write the calibration report (JSON).
     #[arg(long)]
     pub report: Option<PathBuf>,
-    /// Paper rows (ids) to leave out of the calibration; default: the rows of
-    /// docs/reproduction.md that no force-balance model can meet. `--exclude none` keeps all.
-    #[arg(long, value_delimiter = ',')]
-    pub exclude: Option<Vec<String>>,
-    /// Iteration budget of the least-squares solver.
-    #[arg(long, default_value_t = 60)]
+    /// Latin-hypercube samples of the global search (paper targets).
+    #[arg(long, default_value_t = GlobalOptions::default().samples)]
+    pub samples: usize,
+    /// Generations of differential evolution after the sampling.
+    #[arg(long, default_value_t = GlobalOptions::default().generations)]
+    pub generations: usize,
+    /// How many of the best candidates are polished by Levenberg-Marquardt.
+    #[arg(long, default_value_t = GlobalOptions::default().polish)]
+    pub polish: usize,
+    /// Iteration budget of each Levenberg-Marquardt polish.
+    #[arg(long, default_value_t = GlobalOptions::default().max_iterations)]
     pub max_iterations: usize,
+    /// Seed of the sampling (the result is the same for a seed on any thread count).
+    #[arg(long, default_value_t = GlobalOptions::default().seed)]
+    pub seed: u64,
+    /// Worker threads (default: every core).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Replace output files that exist.
     #[arg(long)]
     pub force: bool,
 }
 
-fn bar(len: u64) -> ProgressBar {
-    let pb = ProgressBar::new(len);
+fn spinner(template: &str) -> ProgressBar {
+    let pb = ProgressBar::new(1);
     pb.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     pb
 }
@@ -75,55 +94,30 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
     crate::output::check_dir_target(&args.out, args.force)?;
     let started = Instant::now();
     let paper = PaperResults::shipped();
-    let mut setup = Setup::shipped();
-    let mut calibration = None;
-    if args.calibrate {
-        eprintln!(
-            "calibrating the wrist-paper parameters against the paper (this takes a while)..."
-        );
-        let excluded: Vec<String> = DEFAULT_EXCLUDED.iter().map(|s| s.to_string()).collect();
-        let c = calibrate(
-            &setup,
-            &default_parameters(),
-            paper_residuals(&paper, &excluded),
-            60,
-        )
-        .map_err(Failure::run)?;
-        eprint!(
-            "{}",
-            calibration_markdown(&c, "the paper (paper-results.toml)")
-        );
-        setup = c.setup.clone();
-        calibration = Some(c);
-    }
-    let pb = bar(60);
-    let outcome = run_all(&setup, &mut |m| {
-        pb.set_message(m.to_string());
-        pb.inc(1);
-    })
-    .map_err(Failure::run)?;
+    let setup = match &args.scenario {
+        None => Setup::shipped(),
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| Failure::input(format!("{path}: cannot read: {e}")))?;
+            Setup::from_text(&text, path).map_err(Failure::input)?
+        }
+    };
+    let pb = spinner("{spinner} {msg}");
+    pb.set_message("running the experiments of Sect. 7");
+    let mut outcome = run_all(&setup, &paper).map_err(Failure::run)?;
     let comparison = Comparison::new(&paper, &outcome);
-    let notes: Vec<(String, String)> = pamexo_repro::report::NOTES
-        .iter()
-        .map(|(a, b)| (a.to_string(), b.to_string()))
-        .collect();
-    pb.set_length(pb.position() + outcome.figures.len() as u64);
+    let mut notes = Vec::new();
+    if !args.no_evidence {
+        pb.set_message("profiling the missed rows (evidence)");
+        let (figs, found) = evidence_of(&setup, &paper)?;
+        notes = found;
+        outcome.figures.extend(figs);
+    }
+    pb.set_message("writing the report");
     stage_dir(&args.out, args.force, |dir| {
         write_all(dir, &comparison, &outcome, &notes, &mut |m| {
-            pb.set_message(m.to_string());
-            pb.inc(1);
-        })?;
-        if let Some(c) = &calibration {
-            std::fs::write(
-                dir.join("calibration.md"),
-                calibration_markdown(c, "the paper (paper-results.toml)"),
-            )?;
-            std::fs::write(
-                dir.join("calibrated-wrist-paper.toml"),
-                calibrated_text(c, "the paper (paper-results.toml)"),
-            )?;
-        }
-        Ok(())
+            pb.set_message(m.to_string())
+        })
     })?;
     pb.finish_and_clear();
     let (ok, all) = comparison.passed();
@@ -137,53 +131,108 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-fn calibration_markdown(c: &Calibration, against: &str) -> String {
+/// The evidence figures and, per missed row, its note.
+type Evidence = (Vec<pamexo_report::Figure>, Vec<(String, String)>);
+
+/// Profiles of the missed rows along every default parameter, as figures and notes.
+fn evidence_of(setup: &Setup, paper: &PaperResults) -> Result<Evidence, Failure> {
+    let params: Vec<Parameter> = default_parameters()
+        .into_iter()
+        .filter(|p| p.check(&setup.spec).is_ok())
+        .collect();
+    let m = Measurements::run(setup, false).map_err(Failure::run)?;
+    let at: Vec<f64> = paper_residuals(paper, &m)
+        .iter()
+        .map(|t| t.weighted)
+        .collect();
+    let profiles = evidence::profiles(&setup.spec, &params, paper, 9).map_err(Failure::run)?;
+    let found = evidence::findings(paper, &at, &profiles);
+    let figs = evidence::figures(paper, &found, &profiles);
+    let notes = found
+        .iter()
+        .enumerate()
+        .map(|(k, f)| {
+            (
+                f.row.clone(),
+                evidence::describe(f, &format!("evidence-{k:02}")),
+            )
+        })
+        .collect();
+    Ok((figs, notes))
+}
+
+fn calibration_markdown(c: &Calibration, against: &str, paper: Option<&PaperResults>) -> String {
     let mut s = String::new();
     writeln!(s, "# Calibration against {against}\n").unwrap();
+    if let Some(sc) = c.score {
+        writeln!(
+            s,
+            "{} rows within tolerance, {} trends hold; objective {:.4} (generic start {:.4}); {} evaluations of every experiment; best start polished in {} iteration{}; condition number {:.2e}\n",
+            sc.within, sc.trends, c.cost, c.initial_cost, c.evaluations, c.iterations,
+            if c.iterations == 1 { "" } else { "s" }, c.condition_number
+        )
+        .unwrap();
+        for (k, (a, b)) in c.starts.iter().enumerate() {
+            writeln!(
+                s,
+                "- polished start {}: {} within / {} trends (objective {:.3}) -> {} within / {} trends ({:.3})",
+                k + 1, a.within, a.trends, a.cost, b.within, b.trends, b.cost
+            )
+            .unwrap();
+        }
+        writeln!(s).unwrap();
+    } else {
+        writeln!(
+            s,
+            "cost 0.5·Σr² from {:.4} to {:.4} in {} iteration{}; condition number {:.2e}\n",
+            c.initial_cost,
+            c.cost,
+            c.iterations,
+            if c.iterations == 1 { "" } else { "s" },
+            c.condition_number
+        )
+        .unwrap();
+    }
     writeln!(
         s,
-        "cost 0.5·Σr² from {:.3} to {:.3} in {} iterations; condition number {:.2e}\n",
-        c.initial_cost, c.cost, c.iterations, c.condition_number
-    )
-    .unwrap();
-    writeln!(
-        s,
-        "| parameter | scope | start | calibrated | standard error | note |"
+        "| parameter | box | start | calibrated | standard error | note |"
     )
     .unwrap();
     writeln!(s, "|---|---|---|---|---|---|").unwrap();
     for e in &c.estimates {
+        let p = &e.parameter;
+        let wide = e.standard_error.is_some_and(|se| se > 0.5 * (p.hi - p.lo));
         writeln!(
             s,
-            "| {} | {} | {:.6} | {:.6} | {} | {} |",
-            e.parameter.key,
-            if e.parameter.scope == Scope::Mode2 {
-                "mode 2"
-            } else {
-                "all"
-            },
+            "| {} | [{}, {}] | {:.6} | {:.6} | {} | {} |",
+            p.key,
+            p.lo,
+            p.hi,
             e.initial,
             e.value,
             e.standard_error.map_or("-".into(), |v| format!("{v:.3e}")),
-            if e.at_bound { "AT BOUND" } else { "" }
+            match (e.at_bound, wide) {
+                (true, _) => "AT BOUND",
+                (false, true) => "not determined (error wider than half its box)",
+                _ => "",
+            }
         )
         .unwrap();
     }
     if let Some(corr) = &c.correlation {
         let n = c.estimates.len();
-        let mut strong = Vec::new();
-        for a in 0..n {
-            for b in a + 1..n {
-                if corr[a * n + b].abs() > 0.9 {
-                    strong.push(format!(
-                        "{} / {}: {:.3}",
-                        c.estimates[a].parameter.key,
-                        c.estimates[b].parameter.key,
-                        corr[a * n + b]
-                    ));
-                }
-            }
-        }
+        let strong: Vec<String> = (0..n)
+            .flat_map(|a| (a + 1..n).map(move |b| (a, b)))
+            .filter(|&(a, b)| corr[a * n + b].abs() > 0.9)
+            .map(|(a, b)| {
+                format!(
+                    "{} / {}: {:.3}",
+                    c.estimates[a].parameter.key,
+                    c.estimates[b].parameter.key,
+                    corr[a * n + b]
+                )
+            })
+            .collect();
         if !strong.is_empty() {
             writeln!(
                 s,
@@ -199,50 +248,109 @@ fn calibration_markdown(c: &Calibration, against: &str) -> String {
         )
         .unwrap();
     }
-    writeln!(s, "\n| target | target value | model | weighted residual |").unwrap();
-    writeln!(s, "|---|---|---|---|").unwrap();
-    for r in &c.residuals {
+    let best = c.history.iter().rfind(|h| Some(h.score) == c.score);
+    if let (Some(best), Some(paper)) = (best, paper) {
+        let most = c
+            .history
+            .iter()
+            .map(|h| h.rows.iter().filter(|r| r.abs() <= 1.0).count())
+            .max()
+            .unwrap_or(0);
         writeln!(
             s,
-            "| {} | {:.4} | {:.4} | {:+.3} |",
-            r.name, r.target, r.model, r.weighted
+            "\n## What the search shows about the rows still missed\n\n{} sets evaluated; the most rows any of them meets: {most}.\n",
+            c.history.len()
         )
         .unwrap();
+        writeln!(s, "| row missed | sets meeting it | most rows met by one of them | rows it loses against the calibrated set |").unwrap();
+        writeln!(s, "|---|---|---|---|").unwrap();
+        for t in evidence::tradeoffs(paper, &c.history, best) {
+            writeln!(
+                s,
+                "| {} | {} | {} | {} |",
+                t.row,
+                t.meeting,
+                t.best_total_with,
+                if t.lost.is_empty() {
+                    "-".to_string()
+                } else {
+                    t.lost.join(", ")
+                }
+            )
+            .unwrap();
+        }
+    }
+    if c.residuals.len() <= 200 {
+        writeln!(s, "\n| target | target value | model | scaled residual |").unwrap();
+        writeln!(s, "|---|---|---|---|").unwrap();
+        for r in &c.residuals {
+            writeln!(
+                s,
+                "| {} | {:.4} | {:.4} | {:+.3} |",
+                r.name, r.target, r.model, r.weighted
+            )
+            .unwrap();
+        }
+    } else {
+        let worst = c
+            .residuals
+            .iter()
+            .max_by(|a, b| a.weighted.abs().total_cmp(&b.weighted.abs()));
+        if let Some(w) = worst {
+            writeln!(
+                s,
+                "\n{} residuals (in the --report JSON); the largest: {} ({:+.3})",
+                c.residuals.len(),
+                w.name,
+                w.weighted
+            )
+            .unwrap();
+        }
     }
     s
 }
 
-fn calibrated_text(c: &Calibration, against: &str) -> String {
-    let mut text = c.setup.base.clone();
-    let mut header = format!(
-        "# Calibrated by pamexo calibrate against {against}; cost {:.4} (from {:.4}).\n",
-        c.cost, c.initial_cost
-    );
+/// The calibrated file: the start's text with every calibrated key set, each marked with its
+/// origin, and a header that says how it was made.
+fn calibrated_text(
+    c: &Calibration,
+    text: &str,
+    against: &str,
+    how: &str,
+) -> Result<String, String> {
+    let mut text = text.to_string();
     for e in &c.estimates {
-        let se = e
-            .standard_error
-            .map_or(String::new(), |v| format!(" ± {v:.3e}"));
+        let p = &e.parameter;
         let note = format!(
-            "calibrated against {against}: {:.6}{se} (was {}){}",
-            e.value,
+            "calibrated against {against} in [{}, {}] (start {}){}",
+            p.lo,
+            p.hi,
             e.initial,
             if e.at_bound { ", AT BOUND" } else { "" }
         );
-        match e.parameter.scope {
-            Scope::All => {
-                if let Ok(t) =
-                    pamexo_scenario::set_value(&text, &e.parameter.key, e.value, Some(&note))
-                {
-                    text = t;
-                }
-            }
-            Scope::Mode2 => header.push_str(&format!(
-                "# mode-2 experiments only: {} = {}\n",
-                e.parameter.key, note
-            )),
-        }
+        text = pamexo_scenario::set_value(&text, &p.key, round(e.value), Some(&note))?;
     }
-    header + &text
+    let header = format!(
+        "# Written by `{how}`: {}\n",
+        match c.score {
+            Some(s) => format!(
+                "{} of the paper's values within tolerance, {} trends hold (objective {:.4}).",
+                s.within, s.trends, c.cost
+            ),
+            None => format!("cost {:.4} (from {:.4}).", c.cost, c.initial_cost),
+        }
+    );
+    // the header replaces an earlier one, so a file calibrated twice says how it was made once
+    let body = text
+        .strip_prefix("# Written by `")
+        .and_then(|t| t.split_once('\n').map(|x| x.1))
+        .unwrap_or(&text);
+    Ok(header + body)
+}
+
+/// Seven significant digits: what a file needs, without the float noise.
+fn round(v: f64) -> f64 {
+    format!("{v:.6e}").parse().unwrap_or(v)
 }
 
 /// Runs `pamexo calibrate`.
@@ -250,48 +358,62 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
     Outputs::check_target(&args.out, args.force)?;
     if let Some(r) = &args.report {
         Outputs::check_target(r, args.force)?;
+        if same_file(r, &args.out) {
+            return Err(Failure::input(format!(
+                "--report {} and --out {} name the same file",
+                r.display(),
+                args.out.display()
+            )));
+        }
     }
-    let (_, text) = pamexo_scenario::load(&args.scenario).map_err(Failure::input)?;
-    let mut setup = Setup::shipped();
-    setup.base = text;
+    let (scenario, text) = pamexo_scenario::load(&args.scenario).map_err(Failure::input)?;
     let mut params: Vec<Parameter> = args
         .params
         .iter()
         .map(|p| Parameter::parse(p))
         .collect::<Result<_, _>>()
         .map_err(Failure::input)?;
-    for p in &params {
-        if pamexo_scenario::locate(&setup.base, &p.key).is_none()
-            || pamexo_scenario::set_value(&setup.base, &p.key, 0.5 * (p.lo + p.hi), None).is_err()
-        {
-            return Err(Failure::input(format!(
-                "--param {}: no such key in {}",
-                p.key, args.scenario
-            )));
-        }
-    }
-    let against;
-    let result = if args.targets.ends_with(".csv") {
-        let t = std::fs::read_to_string(&args.targets)
-            .map_err(|e| Failure::input(format!("{}: cannot read: {e}", args.targets)))?;
-        let trace = RecordedTrace::parse(&t, &args.targets).map_err(Failure::input)?;
-        if params.is_empty() {
+    let trace_targets = args.targets.ends_with(".csv");
+    if params.is_empty() {
+        if trace_targets {
             return Err(Failure::input(
                 "a trace calibration needs at least one --param key:lo:hi",
             ));
         }
-        if params.iter().any(|p| p.scope == Scope::Mode2) {
-            return Err(Failure::input(
-                "mode2: parameters apply to paper targets only",
-            ));
+        params = default_parameters();
+    }
+    let mut spec = scenario.spec;
+    let mut start_text = text;
+    if !trace_targets && !args.from_file {
+        for (key, value) in generic_start() {
+            if params.iter().any(|p| p.key == key) {
+                spec = pamexo_scenario::keys::set_f64(&spec, key, value).map_err(Failure::input)?;
+                start_text = pamexo_scenario::set_value(&start_text, key, value, None)
+                    .map_err(|e| Failure::input(format!("{}: {e}", args.scenario)))?;
+            }
         }
-        against = args.targets.clone();
-        calibrate(
-            &setup,
-            &params,
-            trace_residuals(&trace),
-            args.max_iterations,
-        )
+    }
+    check_box(&spec, &params).map_err(Failure::input)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Failure::run(format!("cannot start the worker threads: {e}")))?;
+    let how = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
+    let how = format!("pamexo {how}");
+    let mut used_paper = None;
+    let (result, against) = if trace_targets {
+        let t = std::fs::read_to_string(&args.targets)
+            .map_err(|e| Failure::input(format!("{}: cannot read: {e}", args.targets)))?;
+        let trace = RecordedTrace::parse(&t, &args.targets).map_err(Failure::input)?;
+        eprintln!(
+            "calibrating {} parameters against {} ...",
+            params.len(),
+            args.targets
+        );
+        let r = pool
+            .install(|| calibrate_trace(&spec, &params, &trace, args.max_iterations))
+            .map_err(Failure::run)?;
+        (r, args.targets.clone())
     } else {
         let paper = if args.targets == "paper" {
             PaperResults::shipped()
@@ -300,60 +422,53 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
                 .map_err(|e| Failure::input(format!("{}: cannot read: {e}", args.targets)))?;
             PaperResults::parse(&t, &args.targets).map_err(Failure::input)?
         };
-        if params.is_empty() {
-            params = default_parameters();
-        }
-        let excluded: Vec<String> = match &args.exclude {
-            None => DEFAULT_EXCLUDED.iter().map(|s| s.to_string()).collect(),
-            Some(v) if v.len() == 1 && v[0] == "none" => Vec::new(),
-            Some(v) => v.clone(),
+        Setup::from_spec(spec.clone(), &args.scenario).map_err(Failure::input)?;
+        let options = GlobalOptions {
+            samples: args.samples,
+            generations: args.generations,
+            polish: args.polish,
+            max_iterations: args.max_iterations,
+            seed: args.seed,
+            ..GlobalOptions::default()
         };
-        for id in &excluded {
-            if !paper.result.iter().any(|r| &r.id == id) {
-                return Err(Failure::input(format!(
-                    "--exclude {id}: no such row in {}",
-                    args.targets
-                )));
+        let pb = ProgressBar::new(1);
+        pb.set_style(
+            ProgressStyle::with_template("{prefix:>9} [{bar:30}] {pos}/{len} {msg} ({elapsed})")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        let show = |p: &Progress| {
+            pb.set_prefix(p.phase);
+            pb.set_length(p.total as u64);
+            pb.set_position(p.done.min(p.total) as u64);
+            if let Some(b) = p.best {
+                pb.set_message(format!(
+                    "best: {} rows within, {} trends, objective {:.3}",
+                    b.within, b.trends, b.cost
+                ));
             }
-        }
-        if !excluded.is_empty() {
-            eprintln!(
-                "left out of the fit (still reported): {}",
-                excluded.join(", ")
-            );
-        }
-        against = if args.targets == "paper" {
-            "the paper (paper-results.toml)".into()
+        };
+        let r = pool
+            .install(|| calibrate_paper(&spec, &params, &paper, &options, &show))
+            .map_err(Failure::run)?;
+        pb.finish_and_clear();
+        used_paper = Some(paper);
+        let against = if args.targets == "paper" {
+            "the paper".to_string()
         } else {
             args.targets.clone()
         };
-        calibrate(
-            &setup,
-            &params,
-            paper_residuals(&paper, &excluded),
-            args.max_iterations,
-        )
-    }
-    .map_err(Failure::run)?;
-    let md = calibration_markdown(&result, &against);
+        (r, against)
+    };
+    let md = calibration_markdown(&result, &against, used_paper.as_ref());
+    let text = calibrated_text(&result, &start_text, &against, &how).map_err(Failure::run)?;
+    // what is written must read back as the scenario that was calibrated
+    pamexo_scenario::parse(&text, &args.out.display().to_string())
+        .map_err(|e| Failure::run(format!("the calibrated file does not read back: {e}")))?;
     let mut outputs = Outputs::default();
-    let text = calibrated_text(&result, &against);
     outputs.stage(&args.out, |w| w.write_all(text.as_bytes()))?;
     if let Some(path) = &args.report {
-        let report = json!({
-            "against": against,
-            "initial_cost": result.initial_cost,
-            "cost": result.cost,
-            "iterations": result.iterations,
-            "condition_number": if result.condition_number.is_finite() { json!(result.condition_number) } else { serde_json::Value::Null },
-            "parameters": result.estimates.iter().map(|e| json!({
-                "key": e.parameter.key, "scope": if e.parameter.scope == Scope::Mode2 { "mode2" } else { "all" },
-                "lo": e.parameter.lo, "hi": e.parameter.hi, "initial": e.initial, "value": e.value,
-                "standard_error": e.standard_error, "at_bound": e.at_bound,
-            })).collect::<Vec<_>>(),
-            "correlation": result.correlation,
-            "residuals": result.residuals.iter().map(|r| json!({"target": r.name, "value": r.target, "model": r.model, "weighted": r.weighted})).collect::<Vec<_>>(),
-        });
+        let report = report_json(&result, &against);
         outputs.stage(path, |w| {
             serde_json::to_writer_pretty(&mut *w, &report)?;
             writeln!(w)
@@ -362,6 +477,45 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
     outputs.commit()?;
     print!("{md}");
     eprintln!("wrote {}", args.out.display());
-
     Ok(())
+}
+
+fn report_json(result: &Calibration, against: &str) -> serde_json::Value {
+    let finite = |v: f64| {
+        if v.is_finite() {
+            json!(v)
+        } else {
+            serde_json::Value::Null
+        }
+    };
+    json!({
+        "against": against,
+        "within": result.score.map(|s| s.within),
+        "trends": result.score.map(|s| s.trends),
+        "initial_cost": finite(result.initial_cost),
+        "cost": finite(result.cost),
+        "iterations": result.iterations,
+        "evaluations": result.evaluations,
+        "condition_number": finite(result.condition_number),
+        "parameters": result.estimates.iter().map(|e| json!({
+            "key": e.parameter.key, "lo": e.parameter.lo, "hi": e.parameter.hi,
+            "initial": e.initial, "value": e.value,
+            "standard_error": e.standard_error, "at_bound": e.at_bound,
+        })).collect::<Vec<_>>(),
+        "correlation": result.correlation,
+        "residuals": result.residuals.iter().map(|r| json!({"target": r.name, "value": r.target, "model": finite(r.model), "scaled": finite(r.weighted)})).collect::<Vec<_>>(),
+    })
+}
+
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    let canon = |p: &std::path::Path| {
+        let dir = p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(std::path::Path::new("."));
+        dir.canonicalize()
+            .ok()
+            .map(|d| d.join(p.file_name().unwrap_or_default()))
+    };
+    canon(a).is_some() && canon(a) == canon(b)
 }

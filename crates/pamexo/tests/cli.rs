@@ -25,7 +25,13 @@ fn edited(dir: &Path, file: &str, old: &str, new: &str) -> PathBuf {
     };
     assert!(text.contains(&old), "preset lacks {old:?}");
     let path = dir.join(file);
-    std::fs::write(&path, text.replacen(&old, new, 1)).unwrap();
+    let edited = if old == "[schedule]" {
+        // the whole schedule block is replaced
+        format!("{}{new}\n", &text[..text.find("[schedule]").unwrap()])
+    } else {
+        text.replacen(&old, new, 1)
+    };
+    std::fs::write(&path, edited).unwrap();
     path
 }
 
@@ -64,11 +70,14 @@ fn simulate_a_preset_writes_a_trace_with_units_and_a_summary() {
         assert!(header.contains(&col), "missing column {col}");
     }
     let rows: Vec<&str> = lines.collect();
-    assert_eq!(rows.len(), 5001, "0..5 s every 1 ms");
+    // mode 1: discharge 1.5 s, hold, charge 1.5 s, settle 1 s; every 1 ms
+    let preset = pamexo_scenario::parse(pamexo_scenario::presets::base(), "p").unwrap();
+    let expected = (preset.simulation.end_time * 1e3).round() as usize + 1;
+    assert_eq!(rows.len(), expected, "0..end every 1 ms");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("s.json")).unwrap()).unwrap();
     assert_eq!(summary["scenario"], "wrist-paper");
-    assert_eq!(summary["rows"], 5001);
+    assert_eq!(summary["rows"], expected);
     assert!(summary["integrator"]["accepted_steps"].as_u64().unwrap() > 10);
     let cols = summary["columns"].as_array().unwrap();
     assert_eq!(cols.len(), header.len() - 1);
@@ -157,14 +166,16 @@ const BAD: &[(&str, &str, &str, &[&str])] = &[
     ("vacuum.toml", "pressure_bar_abs = ", "pressure_bar_abs = -0.5", &["initial.pressure_bar_abs", "-0.5", "below vacuum"]),
     ("supply.toml", "supply_bar_abs = ", "supply_bar_abs = 0.5", &["environment.supply_bar_abs", "0.5", "must not be below the atmosphere"]),
     ("zero-conductance.toml", "discharge_effective_area_mm2 = ", "discharge_effective_area_mm2 = 0.0", &["valves.discharge_effective_area_mm2", "= 0", "zero conductance"]),
-    ("short-thread.toml", "thread_length_m = ", "thread_length_m = 0.25", &["muscle.thread_length_m", "0.25", "must exceed the rest length"]),
-    ("unknown-key.toml", "turns = ", "turnz = 2.0", &["unknown field `turnz`", "line"]),
-    ("wrong-type.toml", "turns = ", "turns = \"many\"", &["muscle.turns", "invalid type"]),
+    ("flat-braid.toml", "rest_braid_angle_deg = ", "rest_braid_angle_deg = 60.0", &["muscle.rest_braid_angle_deg", "60", "54.7-degree limit"]),
+    ("two-braids.toml", "rest_diameter_mm = ", "thread_length_m = 0.3", &["muscle", "thread_length_m, rest_braid_angle_deg", "give either"]),
+    ("unknown-key.toml", "rest_diameter_mm = ", "rest_diametre_mm = 9.0", &["unknown field `rest_diametre_mm`", "line"]),
+    ("wrong-type.toml", "rest_diameter_mm = ", "rest_diameter_mm = \"wide\"", &["muscle.rest_diameter_mm", "invalid type"]),
+    ("scale.toml", "force_scale = ", "force_scale = 0.0", &["muscle.force_scale", "must lie in (0, 100]"]),
     ("unknown-muscle.toml", "active = [\"fe_ext\", \"ru_uln\"]", "active = [\"fe_ext\", \"biceps\"]", &["schedule.active[1]", "biceps", "fe_ext, fe_flex, ru_uln, ru_rad"]),
     (
         "backwards.toml",
-        "kind = \"mode1\"\nactive = [\"fe_ext\", \"ru_uln\"]\nactuation_time_s = 1.5                    # paper: t_a (Sect. 7.2)\nhold_time_s = 1.0                         # chosen: the paper does not print it",
-        "kind = \"timeline\"\n[[schedule.entries]]\ntime_s = 0.0\nvalves = { fe_ext = \"exhaust\" }\n[[schedule.entries]]\ntime_s = 2.0\nvalves = { fe_ext = \"block\" }\n[[schedule.entries]]\ntime_s = 1.0\nvalves = { fe_ext = \"charge\" }",
+        "[schedule]",
+        "[schedule]\nkind = \"timeline\"\n[[schedule.entries]]\ntime_s = 0.0\nvalves = { fe_ext = \"exhaust\" }\n[[schedule.entries]]\ntime_s = 2.0\nvalves = { fe_ext = \"block\" }\n[[schedule.entries]]\ntime_s = 1.0\nvalves = { fe_ext = \"charge\" }",
         &["schedule.entries[2].time_s", "= 1", "must not go backwards"],
     ),
 ];

@@ -52,7 +52,7 @@ fn reproduce_from_a_clean_directory_writes_a_consistent_report() {
         serde_json::from_str(&std::fs::read_to_string(rep.join("results.json")).unwrap()).unwrap();
     let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
     let values = json["values"].as_array().unwrap();
-    assert_eq!(values.len(), 39);
+    assert_eq!(values.len(), 41);
     let md_rows: Vec<Vec<String>> = md
         .lines()
         .filter(|l| l.starts_with("| mode") || l.starts_with("| control"))
@@ -74,30 +74,141 @@ fn reproduce_from_a_clean_directory_writes_a_consistent_report() {
         .iter()
         .filter(|v| v["pass"].as_bool().unwrap())
         .count();
-    assert!(md.contains(&format!("{within} of 39 reported values within tolerance")));
+    assert!(md.contains(&format!("{within} of 41 reported values within tolerance")));
     assert_eq!(json["within"].as_u64().unwrap() as usize, within);
     let html = std::fs::read_to_string(rep.join("report.html")).unwrap();
-    assert!(html.contains("<svg") && html.contains(&format!("{within} of 39")));
+    assert!(html.contains("<svg") && html.contains(&format!("{within} of 41")));
     // a second run refuses the non-empty directory
     assert_eq!(pamexo(&["reproduce"], dir.path()).status.code(), Some(2));
 }
 
 #[test]
-fn calibrate_rejects_bad_parameters_with_exit_code_2() {
+fn calibrate_rejects_bad_input_with_exit_code_2_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: &[(&[&str], &str)] = &[
+        (
+            &["calibrate", "--param", "joints.fe.nothing:0:1"],
+            "joints.fe.nothing",
+        ),
+        (
+            &["calibrate", "--param", "joints.fe.inertia_kg_m2:1:0"],
+            "must be below",
+        ),
+        (
+            &["calibrate", "--param", "joints.fe.inertia_kg_m2:NaN:1"],
+            "not a finite number",
+        ),
+        (
+            &["calibrate", "--param", "joints.fe.inertia_kg_m2:0:inf"],
+            "not a finite number",
+        ),
+        (
+            &["calibrate", "--param", "muscle.force_scale:5:6"],
+            "outside the bounds",
+        ),
+        (&["calibrate", "--targets", "nan.toml"], "not finite"),
+        (&["calibrate", "--targets", "inf.toml"], "not finite"),
+    ];
+    let paper = include_str!("../../../data/paper-results.toml");
+    std::fs::write(
+        dir.path().join("nan.toml"),
+        paper.replacen("values = [3.62]", "values = [nan]", 1),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("inf.toml"),
+        paper.replacen("values = [3.62]", "values = [inf]", 1),
+    )
+    .unwrap();
+    for (args, needle) in cases {
+        let out = pamexo(args, dir.path());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(
+            !dir.path().join("calibrated.toml").exists(),
+            "{args:?} wrote output"
+        );
+    }
+}
+
+#[test]
+fn reproduce_rejects_a_bad_reproduction_file_with_its_key_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = pamexo_scenario::presets::base();
+    let bad = base.replacen(
+        "[reproduction.mode2_5hz]\n",
+        "[reproduction.mode2_5hz]\ncolour = 1\n",
+        1,
+    );
+    std::fs::write(dir.path().join("bad.toml"), bad).unwrap();
+    let out = pamexo(&["reproduce", "--scenario", "bad.toml"], dir.path());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("reproduction.mode2_5hz") && err.contains("colour"),
+        "{err}"
+    );
+    assert!(!dir.path().join("pamexo-reproduction").exists());
+    // a plain scenario without [reproduction] names what is missing
+    let cut = base.find("[reproduction]").unwrap();
+    let end = base.find("# ---- schedule ----").unwrap();
+    std::fs::write(
+        dir.path().join("plain.toml"),
+        format!("{}{}", &base[..cut], &base[end..]),
+    )
+    .unwrap();
+    let out = pamexo(&["reproduce", "--scenario", "plain.toml"], dir.path());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("[reproduction]"), "{err}");
+}
+
+#[test]
+fn calibrate_from_the_shipped_file_and_reproduce_its_output() {
+    // a short search (the full one is the benchmark's): it must write a reproduction file that
+    // `pamexo reproduce --scenario` reads, with the count the calibration reports
     let dir = tempfile::tempdir().unwrap();
     let out = pamexo(
-        &["calibrate", "--param", "joints.fe.nothing:0:1"],
+        &[
+            "calibrate",
+            "--from-file",
+            "--samples",
+            "2",
+            "--generations",
+            "0",
+            "--polish",
+            "1",
+            "--max-iterations",
+            "1",
+            "--out",
+            "r.toml",
+        ],
         dir.path(),
     );
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no such key"));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let within: usize = text
+        .lines()
+        .find(|l| l.contains(" rows within tolerance"))
+        .and_then(|l| l.split_whitespace().next()?.parse().ok())
+        .expect("the calibration reports its count");
     let out = pamexo(
-        &["calibrate", "--param", "joints.fe.inertia_kg_m2:1:0"],
+        &["reproduce", "--scenario", "r.toml", "--no-evidence"],
         dir.path(),
     );
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("must be below"));
-    let out = pamexo(&["calibrate", "--exclude", "no.such.row"], dir.path());
-    assert_eq!(out.status.code(), Some(2));
-    assert!(!dir.path().join("calibrated.toml").exists());
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        said.starts_with(&format!("{within} of 41 values")),
+        "{said} vs {within}"
+    );
 }

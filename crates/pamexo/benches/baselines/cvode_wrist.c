@@ -2,7 +2,7 @@
  * model, integrated by SUNDIALS CVODE (BDF, Newton, dense direct solver), restarted at every
  * valve switch (CVodeReInit) with the switch as stop time.
  *
- * Equations (the paper's numbering, MODEL.md conventions, SI units):
+ * Equations (the paper's numbering, docs/model.md conventions, SI units):
  *   orifice Eqs. (1)-(2) with C*A, linear regularisation above r_lin;
  *   chamber Eqs. (5)-(6): dP/dt = k (R T m_dot - P dV/dt) / V, k by flow direction;
  *   volume Eq. (7): V = L (B^2 - L^2) / (4 pi n^2) + V_dead;

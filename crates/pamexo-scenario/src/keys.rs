@@ -1,0 +1,306 @@
+//! One typed way to read and set any scenario key by its dotted path
+//! (`joints.fe.inertia_kg_m2`, `initial.angles_deg.fe`, `schedule.entries[2].time_s`).
+//!
+//! - On a [`ScenarioSpec`] ([`get`], [`set`]): the spec is serialised to a TOML value, the key
+//!   is read or replaced there and the result deserialised again, so every key of the format,
+//!   defaults included, is reachable, and a wrong key or type is refused by the same checks
+//!   as a file (unknown keys, types), with the key path in the message.
+//! - On a scenario *text* ([`set_value`], [`set_raw`]): the text is parsed as a TOML document
+//!   (`toml_edit`) and the value replaced in it, keeping every comment and the layout; the
+//!   value's own comment is kept or replaced.
+
+use crate::spec::ScenarioSpec;
+use toml::Value;
+
+/// One step of a key path: a table key or an array index.
+#[derive(Debug, Clone, PartialEq)]
+enum Step<'a> {
+    Key(&'a str),
+    Index(usize),
+}
+
+/// Splits `a.b[2].c` into steps.
+fn steps(key: &str) -> Result<Vec<Step<'_>>, String> {
+    let mut out = Vec::new();
+    for part in key.split('.') {
+        let (name, mut rest) = match part.find('[') {
+            Some(i) => (&part[..i], &part[i..]),
+            None => (part, ""),
+        };
+        if name.is_empty() {
+            return Err(format!("key {key:?}: empty name in the path"));
+        }
+        out.push(Step::Key(name));
+        while let Some(r) = rest.strip_prefix('[') {
+            let close = r
+                .find(']')
+                .ok_or_else(|| format!("key {key:?}: unclosed '['"))?;
+            let index = r[..close]
+                .parse::<usize>()
+                .map_err(|_| format!("key {key:?}: {:?} is not an index", &r[..close]))?;
+            out.push(Step::Index(index));
+            rest = &r[close + 1..];
+        }
+        if !rest.is_empty() {
+            return Err(format!("key {key:?}: unexpected {rest:?} after an index"));
+        }
+    }
+    Ok(out)
+}
+
+fn to_value(spec: &ScenarioSpec) -> Result<Value, String> {
+    Value::try_from(spec).map_err(|e| format!("the scenario cannot be written as TOML: {e}"))
+}
+
+/// The value of `key` in `spec` (defaults included), or an error naming the key.
+pub fn get(spec: &ScenarioSpec, key: &str) -> Result<Value, String> {
+    let root = to_value(spec)?;
+    let mut node = &root;
+    for step in steps(key)? {
+        node = match (step, node) {
+            (Step::Key(k), Value::Table(t)) => t.get(k),
+            (Step::Index(i), Value::Array(a)) => a.get(i),
+            _ => None,
+        }
+        .ok_or_else(|| format!("key {key}: no such key in the scenario"))?;
+    }
+    Ok(node.clone())
+}
+
+/// The numeric value of `key` (integers are widened), or an error naming the key.
+pub fn get_f64(spec: &ScenarioSpec, key: &str) -> Result<f64, String> {
+    match get(spec, key)? {
+        Value::Float(v) => Ok(v),
+        Value::Integer(v) => Ok(v as f64),
+        other => Err(format!(
+            "key {key}: holds {} {other}, expected a number",
+            other.type_str()
+        )),
+    }
+}
+
+/// `spec` with `key` set to `value`. A key that the format does not have, or a value of the
+/// wrong type, is refused with the key path. Ranges are checked when the spec is compiled.
+pub fn set(spec: &ScenarioSpec, key: &str, value: Value) -> Result<ScenarioSpec, String> {
+    let mut root = to_value(spec)?;
+    insert(&mut root, key, value)?;
+    from_value(root, key)
+}
+
+fn insert(root: &mut Value, key: &str, value: Value) -> Result<(), String> {
+    let path = steps(key)?;
+    let (last, parents) = path.split_last().expect("a path has at least one step");
+    let mut node = root;
+    for step in parents {
+        node = match (step, node) {
+            (Step::Key(k), Value::Table(t)) => t
+                .entry(k.to_string())
+                .or_insert_with(|| Value::Table(Default::default())),
+            (Step::Index(i), Value::Array(a)) => a
+                .get_mut(*i)
+                .ok_or_else(|| format!("key {key}: index {i} is out of range"))?,
+            _ => return Err(format!("key {key}: no such key in the scenario")),
+        };
+    }
+    match (last, node) {
+        (Step::Key(k), Value::Table(t)) => {
+            t.insert(k.to_string(), value);
+        }
+        (Step::Index(i), Value::Array(a)) if *i < a.len() => a[*i] = value,
+        _ => return Err(format!("key {key}: no such key in the scenario")),
+    }
+    Ok(())
+}
+
+fn from_value(root: Value, key: &str) -> Result<ScenarioSpec, String> {
+    serde_path_to_error::deserialize(root).map_err(|e| {
+        format!(
+            "key {key}: {} (at {})",
+            e.inner().to_string().trim(),
+            e.path()
+        )
+    })
+}
+
+/// `spec` with every `(key, number)` of `pairs` set, in one pass (as [`set`] for each).
+pub fn set_many_f64(spec: &ScenarioSpec, pairs: &[(&str, f64)]) -> Result<ScenarioSpec, String> {
+    let mut root = to_value(spec)?;
+    for (key, value) in pairs {
+        insert(&mut root, key, Value::Float(*value))?;
+    }
+    from_value(root, pairs.first().map_or("", |p| p.0))
+}
+
+/// `spec` with the number `value` at `key`.
+pub fn set_f64(spec: &ScenarioSpec, key: &str, value: f64) -> Result<ScenarioSpec, String> {
+    set(spec, key, Value::Float(value))
+}
+
+/// Replaces the value of `key` in a scenario text with the number `value`, keeping every
+/// comment; `comment` replaces the value's own comment when given.
+pub fn set_value(
+    text: &str,
+    key: &str,
+    value: f64,
+    comment: Option<&str>,
+) -> Result<String, String> {
+    set_item(text, key, toml_edit::Value::from(value), comment)
+}
+
+/// Like [`set_value`] with the value given as a TOML literal (`3`, `"fe"`, `["fe_ext"]`).
+pub fn set_raw(
+    text: &str,
+    key: &str,
+    literal: &str,
+    comment: Option<&str>,
+) -> Result<String, String> {
+    let value: toml_edit::Value = literal
+        .parse()
+        .map_err(|e| format!("key {key}: {literal:?} is not a TOML value: {e}"))?;
+    set_item(text, key, value, comment)
+}
+
+/// Column at which a value's comment starts in the shipped files.
+const COMMENT_COLUMN: usize = 42;
+
+fn set_item(
+    text: &str,
+    key: &str,
+    mut value: toml_edit::Value,
+    comment: Option<&str>,
+) -> Result<String, String> {
+    let mut doc: toml_edit::DocumentMut = text
+        .parse()
+        .map_err(|e| format!("the scenario text is not valid TOML: {e}"))?;
+    let path = steps(key)?;
+    let old = leaf(doc.as_table_mut(), &path).ok_or_else(|| format!("key {key} not found"))?;
+    let width = match path.last() {
+        Some(Step::Key(k)) => k.len() + 3 + value.to_string().trim().len(),
+        _ => 0,
+    };
+    let prefix = old.decor().prefix().and_then(|p| p.as_str()).unwrap_or(" ");
+    let suffix = match comment {
+        Some(c) => format!(
+            "{}# {c}",
+            " ".repeat(COMMENT_COLUMN.saturating_sub(width).max(1))
+        ),
+        None => old
+            .decor()
+            .suffix()
+            .and_then(|s| s.as_str())
+            .unwrap_or("")
+            .to_string(),
+    };
+    value.decor_mut().set_prefix(prefix.to_string());
+    value.decor_mut().set_suffix(suffix);
+    *old = value;
+    Ok(doc.to_string())
+}
+
+/// The value at `path` under `table`, through tables, inline tables and arrays.
+fn leaf<'a>(
+    table: &'a mut dyn toml_edit::TableLike,
+    path: &[Step],
+) -> Option<&'a mut toml_edit::Value> {
+    let (Step::Key(k), rest) = path.split_first()? else {
+        return None;
+    };
+    let item = table.get_mut(k)?;
+    match (rest.first(), item) {
+        (None, toml_edit::Item::Value(v)) => Some(v),
+        (Some(Step::Index(i)), toml_edit::Item::ArrayOfTables(a)) => {
+            leaf(a.get_mut(*i)?, &rest[1..])
+        }
+        (Some(Step::Index(i)), toml_edit::Item::Value(toml_edit::Value::Array(a))) => {
+            value_leaf(a.get_mut(*i)?, &rest[1..])
+        }
+        (Some(Step::Key(_)), item) => leaf(item.as_table_like_mut()?, rest),
+        _ => None,
+    }
+}
+
+fn value_leaf<'a>(
+    value: &'a mut toml_edit::Value,
+    path: &[Step],
+) -> Option<&'a mut toml_edit::Value> {
+    match value {
+        _ if path.is_empty() => Some(value),
+        toml_edit::Value::InlineTable(t) => leaf(t, path),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn base() -> ScenarioSpec {
+        crate::parse(crate::presets::base(), "base").unwrap().spec
+    }
+
+    #[test]
+    fn get_reads_written_and_default_keys() {
+        let s = base();
+        assert_eq!(get_f64(&s, "joints.fe.radius_m").unwrap(), 0.06);
+        // not written in the preset: its default
+        assert_eq!(get_f64(&s, "solver.max_steps").unwrap(), 1_000_000.0);
+        assert!(get(&s, "joints.fe.nothing")
+            .unwrap_err()
+            .contains("joints.fe.nothing"));
+    }
+
+    #[test]
+    fn set_changes_one_key_and_refuses_unknown_ones() {
+        let s = base();
+        let t = set_f64(&s, "joints.ru.inertia_kg_m2", 4.5e-3).unwrap();
+        assert_eq!(t.joints["ru"].inertia_kg_m2, 4.5e-3);
+        assert_eq!(t.joints["fe"].inertia_kg_m2, s.joints["fe"].inertia_kg_m2);
+        let e = set_f64(&s, "muscle.colour", 1.0).unwrap_err();
+        assert!(
+            e.contains("muscle.colour") && e.contains("unknown field"),
+            "{e}"
+        );
+        let e = set(&s, "muscle.force_law", Value::Float(1.0)).unwrap_err();
+        assert!(e.contains("muscle.force_law"), "{e}");
+        let t = set_f64(&s, "initial.angles_deg.fe", 3.0).unwrap();
+        assert_eq!(t.initial.angles_deg["fe"], 3.0);
+    }
+
+    #[test]
+    fn set_value_keeps_comments_and_the_file_valid() {
+        let text = crate::presets::base();
+        let t = set_value(text, "joints.ru.inertia_kg_m2", 4.5e-3, Some("calibrated")).unwrap();
+        let s = crate::parse(&t, "t").unwrap();
+        assert_eq!(s.simulation.model.joints()[1].inertia, 4.5e-3);
+        assert!(t.contains("# calibrated"));
+        assert_eq!(t.lines().count(), text.lines().count());
+        let t = set_value(text, "muscle.rest_length_m", 0.2, None).unwrap();
+        let line = t.lines().find(|l| l.starts_with("rest_length_m")).unwrap();
+        let old = text
+            .lines()
+            .find(|l| l.starts_with("rest_length_m"))
+            .unwrap();
+        assert_eq!(line.split('#').nth(1), old.split('#').nth(1));
+        assert!(set_value(text, "valves.nothing", 1.0, None).is_err());
+        let t = set_value(text, "initial.angles_deg.fe", 2.0, None).unwrap();
+        assert_eq!(
+            crate::parse(&t, "t").unwrap().spec.initial.angles_deg["fe"],
+            2.0
+        );
+    }
+
+    #[test]
+    fn paths_with_indices_parse() {
+        assert_eq!(
+            steps("s.entries[1].t").unwrap(),
+            vec![
+                Step::Key("s"),
+                Step::Key("entries"),
+                Step::Index(1),
+                Step::Key("t")
+            ]
+        );
+        assert!(steps("a..b").is_err());
+        assert!(steps("a[x]").is_err());
+    }
+}
