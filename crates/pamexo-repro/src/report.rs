@@ -10,7 +10,17 @@ use std::path::Path;
 
 /// The stated argument for a row the shipped calibration misses, by row id (shown with the
 /// computed profiles of the row's residual, [`crate::evidence`]).
-pub const ARGUMENTS: &[(&str, &str)] = &[];
+pub const ARGUMENTS: &[(&str, &str)] = &[
+    ("mode1.ru.angle_end_discharge", "Argument: the four muscles are alike and the radial/ulnar pressures equal the flexion/extension ones (the paper's Fig. 18 statement), so where the joint comes to rest both pairs have shortened by the same travel: r_ru theta_ru = r_fe theta_fe, theta_ru = 2.07 theta_fe with r_fe = 0.06 m and r_ru = 0.029 m (both radii come from the paper's own force/torque pairs). The paper's theta_ru is 0.48 theta_fe. Only a joint still far from rest at the start of re-charge escapes the 1/r scaling, and such a joint carries a large force difference (B omega / r), which loses the rows of Fig. 20."),
+    ("mode1.fe.max_force_difference", "Argument: the largest |F1 - F2| comes in the first instants of the discharge, before the joint moves; it grows with the force-law scale s and the muscle's stiffness. The same strength is what the Eq. (11) - (8) row needs (that difference falls as 1/s) and what mode 2's 52 N needs, so the small 3.62 N trades against them."),
+    ("mode1.fe.max_torque", "Argument: it is the force difference times r_fe = 0.06 m; it moves with the force-difference row and trades the same way."),
+    ("mode1.ru.max_force_difference", "Argument: the radial/ulnar pair has the same muscles and pressures, so its force difference at the start of the discharge is the flexion/extension one; the paper's 2.8 N against 3.62 N needs the two joints to differ, which only their damping and inertia allow."),
+    ("mode1.ru.max_torque", "Argument: the force difference times r_ru = 0.029 m; it trades with the row above."),
+    ("mode2.fe.angle_amplitude", "Argument: at 15 Hz a half period is 33 ms; with one set of muscles, the openings that keep the pressure swing below 4.2 bar (the paper's pressure row at 15 Hz) leave too little force change to swing the joint 3.5 degrees, and wider openings that swing it break the pressure row."),
+    ("mode2.fe.max_force_difference", "Argument: the largest force difference once oscillating is the dynamic imbalance at each switch; at 5 Hz the openings that give the paper's 6.5-degree amplitude and 5-bar peak also give a larger imbalance than 52 N at this muscle strength, and a weaker muscle loses the mode-1 and Eq. (11) rows."),
+    ("mode2.fe.min_force_difference_at_limits_0p5hz", "Argument: Eq. (8) has no spring: where the joint rests, F1 = F2 exactly. A force difference on the plateaus (both pressures at their limits) is B_v omega / r of a joint still drifting; the paper's 2.7 N needs a slow drift that the same damping makes too slow for the mode-1 angles."),
+    ("control.max_error_eq11", "Argument: the paper's controller design (its Sect. 6) is not available. With pamexo's controller (the known wrist terms in the feedforward) both plants track alike; the error is the pressure source's 10 ms lag (an ideal source tracks to below 0.001 degree), so the paper's 5-fold smaller error with the wrist is not a property of the plant."),
+];
 
 /// One compared value.
 #[derive(Debug, Clone, PartialEq, Serialize)]

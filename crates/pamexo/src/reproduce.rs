@@ -106,7 +106,11 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
     pb.set_message("running the experiments of Sect. 7");
     let mut outcome = run_all(&setup, &paper).map_err(Failure::run)?;
     let comparison = Comparison::new(&paper, &outcome);
-    let mut notes = Vec::new();
+    // without the profiles, each missed row still gets its stated argument
+    let mut notes: Vec<(String, String)> = pamexo_repro::report::ARGUMENTS
+        .iter()
+        .map(|(id, a)| (id.to_string(), a.to_string()))
+        .collect();
     if !args.no_evidence {
         pb.set_message("profiling the missed rows (evidence)");
         let (figs, found) = evidence_of(&setup, &paper)?;
