@@ -416,23 +416,11 @@ impl<'a> PaperObjective<'a> {
     }
 
     fn theta(&self, z: &[f64]) -> Vec<f64> {
-        self.params
-            .iter()
-            .zip(z)
-            .map(|(p, z)| p.lo + (p.hi - p.lo) / (1.0 + (-z).exp()))
-            .collect()
+        logistic(self.params, z)
     }
 
     fn zeta(&self, values: &[f64]) -> Vec<f64> {
-        self.params
-            .iter()
-            .zip(values)
-            .map(|(p, v)| {
-                let margin = 1e-4 * (p.hi - p.lo);
-                let v = v.clamp(p.lo + margin, p.hi - margin);
-                ((v - p.lo) / (p.hi - v)).ln()
-            })
-            .collect()
+        logit(self.params, values)
     }
 
     fn n_vector(&self) -> usize {
@@ -1047,6 +1035,28 @@ trait ParamMap {
     fn dtheta_dz(&self, z: &[f64], a: usize) -> f64;
 }
 
+/// The box's logistic map: unknown z to value lo + (hi - lo) / (1 + e^-z).
+fn logistic(params: &[Parameter], z: &[f64]) -> Vec<f64> {
+    params
+        .iter()
+        .zip(z)
+        .map(|(p, z)| p.lo + (p.hi - p.lo) / (1.0 + (-z).exp()))
+        .collect()
+}
+
+/// Its inverse, for values moved just inside the box (a start on a bound has no finite z).
+fn logit(params: &[Parameter], values: &[f64]) -> Vec<f64> {
+    params
+        .iter()
+        .zip(values)
+        .map(|(p, v)| {
+            let margin = 1e-4 * (p.hi - p.lo);
+            let v = v.clamp(p.lo + margin, p.hi - margin);
+            ((v - p.lo) / (p.hi - v)).ln()
+        })
+        .collect()
+}
+
 fn logistic_slope(p: &Parameter, z: f64) -> f64 {
     let s = 1.0 / (1.0 + (-z).exp());
     (p.hi - p.lo) * s * (1.0 - s)
@@ -1203,11 +1213,7 @@ struct TraceProblem<'a> {
 
 impl TraceProblem<'_> {
     fn theta(&self, z: &[f64]) -> Vec<f64> {
-        self.params
-            .iter()
-            .zip(z)
-            .map(|(p, z)| p.lo + (p.hi - p.lo) / (1.0 + (-z).exp()))
-            .collect()
+        logistic(self.params, z)
     }
     fn eval(&self, z: &[f64], r: &mut [f64]) {
         let res = apply(self.base, self.params, &self.theta(z))
@@ -1264,15 +1270,7 @@ impl Problem for TraceProblem<'_> {
 
 impl ParamMap for TraceProblem<'_> {
     fn to_z(&self, values: &[f64]) -> Vec<f64> {
-        self.params
-            .iter()
-            .zip(values)
-            .map(|(p, v)| {
-                let margin = 1e-4 * (p.hi - p.lo);
-                let v = v.clamp(p.lo + margin, p.hi - margin);
-                ((v - p.lo) / (p.hi - v)).ln()
-            })
-            .collect()
+        logit(self.params, values)
     }
     fn dtheta_dz(&self, z: &[f64], a: usize) -> f64 {
         logistic_slope(&self.params[a], z[a])

@@ -11,6 +11,11 @@ use pamexo_report::{Figure, Series, Style};
 use pamexo_scenario::keys;
 use pamexo_scenario::spec::ScenarioSpec;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// The report of the calibration that wrote the shipped `wrist-paper` file
+/// (`pamexo calibrate --out wrist-paper.toml --report wrist-paper-calibration.json`).
+pub const SHIPPED_CALIBRATION: &str = include_str!("../../../data/wrist-paper-calibration.json");
 
 /// One point of a profile.
 #[derive(Debug, Clone, PartialEq)]
@@ -221,7 +226,7 @@ fn short(key: &str) -> String {
 }
 
 /// What the global search's candidates say about a row missed by the best set.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Tradeoff {
     /// The row (`id[index]`).
     pub row: String,
@@ -263,4 +268,129 @@ pub fn tradeoffs(
             }
         })
         .collect()
+}
+
+/// What a global search found, kept with its result (`pamexo calibrate --report`) so that a
+/// reproduction report can show it: the Pareto front between the rows the best set misses and
+/// the rows it meets, and the trade-off of each missed row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SearchSummary {
+    /// Sets evaluated.
+    pub evaluated: usize,
+    /// Rows within tolerance of the best set.
+    pub best_within: usize,
+    /// The most rows any evaluated set meets.
+    pub most_within: usize,
+    /// The rows the best set misses.
+    pub missed: Vec<String>,
+    /// The Pareto front over every evaluated set: (rows met among `missed`, rows met among the
+    /// others), non-dominated, by increasing first count.
+    pub front: Vec<(usize, usize)>,
+    /// Per missed row: what meeting it costs.
+    pub tradeoffs: Vec<Tradeoff>,
+}
+
+/// The search summary of a calibration's history around its best candidate.
+pub fn summarize(
+    paper: &PaperResults,
+    history: &[crate::calibrate::Candidate],
+    best: &crate::calibrate::Candidate,
+) -> SearchSummary {
+    let names = row_names(paper);
+    let within = |r: &[f64], i: usize| r.get(i).is_some_and(|v| v.abs() <= 1.0);
+    let missed: Vec<usize> = (0..names.len())
+        .filter(|&i| !within(&best.rows, i))
+        .collect();
+    let split = |r: &[f64]| {
+        let a = missed.iter().filter(|&&i| within(r, i)).count();
+        let b = (0..names.len()).filter(|&i| within(r, i)).count() - a;
+        (a, b)
+    };
+    let mut points: Vec<(usize, usize)> = history.iter().map(|c| split(&c.rows)).collect();
+    points.sort_unstable();
+    points.dedup();
+    let front: Vec<(usize, usize)> = points
+        .iter()
+        .copied()
+        .filter(|&(a, b)| {
+            !points
+                .iter()
+                .any(|&(c, d)| c >= a && d >= b && (c, d) != (a, b))
+        })
+        .collect();
+    SearchSummary {
+        evaluated: history.len(),
+        best_within: best.rows.iter().filter(|r| r.abs() <= 1.0).count(),
+        most_within: points.iter().map(|(a, b)| a + b).max().unwrap_or(0),
+        missed: missed.iter().map(|&i| names[i].clone()).collect(),
+        front,
+        tradeoffs: tradeoffs(paper, history, best),
+    }
+}
+
+/// The Pareto front as a figure: each front point, and the lines of 29 and 33 rows in all.
+pub fn front_figure(s: &SearchSummary) -> Figure {
+    let m = s.missed.len() as f64;
+    let total = |t: f64| Series {
+        label: format!("{t} rows in all"),
+        points: vec![(0.0, t), (m.min(t), t - m.min(t))],
+        style: Style::ThinLine,
+        color: if t > s.best_within as f64 { 3 } else { 7 },
+    };
+    Figure {
+        name: "search-front".into(),
+        title: format!(
+            "Pareto front of the calibration's search ({} sets)",
+            s.evaluated
+        ),
+        x_label: format!(
+            "rows met among the {} missed by the calibrated set",
+            s.missed.len()
+        ),
+        y_label: "rows met among the others".into(),
+        series: vec![
+            Series {
+                label: "front (no evaluated set meets more of both)".into(),
+                points: s.front.iter().map(|&(a, b)| (a as f64, b as f64)).collect(),
+                style: Style::Markers,
+                color: 0,
+            },
+            total(s.best_within as f64),
+            total(33.0),
+        ],
+    }
+}
+
+/// The search summary in words, a line each.
+pub fn search_lines(s: &SearchSummary) -> Vec<String> {
+    let mut out = vec![
+        format!(
+            "{} parameter sets evaluated by the global calibration; the most rows any of them meets: {} (the calibrated set: {}).",
+            s.evaluated, s.most_within, s.best_within
+        ),
+        format!(
+            "Pareto front (figure search-front), as (rows met among the {} missed, rows met among the others): {}; the largest total on it is {}.",
+            s.missed.len(),
+            s.front
+                .iter()
+                .map(|(a, b)| format!("({a}, {b})"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            s.front.iter().map(|(a, b)| a + b).max().unwrap_or(0)
+        ),
+    ];
+    for t in &s.tradeoffs {
+        out.push(format!(
+            "{}: met by {} sets; the best of them meets {} rows in all{}",
+            t.row,
+            t.meeting,
+            t.best_total_with,
+            if t.lost.is_empty() {
+                String::new()
+            } else {
+                format!(" and misses {}", t.lost.join(", "))
+            }
+        ));
+    }
+    out
 }

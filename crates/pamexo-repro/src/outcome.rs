@@ -21,6 +21,8 @@ pub struct Outcome {
     pub figures: Vec<Figure>,
     /// Every setting that differs between experiments (device knobs), for the report.
     pub settings: Vec<String>,
+    /// Further sections of the report: (title, lines).
+    pub sections: Vec<(String, Vec<String>)>,
 }
 
 impl Outcome {

@@ -206,6 +206,12 @@ pub fn markdown(c: &Comparison, outcome: &Outcome, notes: &[(String, String)]) -
             }
         }
     }
+    for (title, lines) in &outcome.sections {
+        writeln!(s, "\n## {title}\n").unwrap();
+        for l in lines {
+            writeln!(s, "- {l}").unwrap();
+        }
+    }
     writeln!(s, "\n## Figures\n").unwrap();
     for f in &outcome.figures {
         writeln!(
@@ -267,6 +273,13 @@ pub fn html(
         s.push_str("<h2>Why values are missed</h2><ul>\n");
         for (id, why) in missed {
             writeln!(s, "<li><code>{}</code>: {}</li>", escape(id), escape(why)).unwrap();
+        }
+        s.push_str("</ul>\n");
+    }
+    for (title, lines) in &outcome.sections {
+        writeln!(s, "<h2>{}</h2><ul>", escape(title)).unwrap();
+        for l in lines {
+            writeln!(s, "<li>{}</li>", escape(l)).unwrap();
         }
         s.push_str("</ul>\n");
     }

@@ -28,6 +28,11 @@ pub struct ReproduceArgs {
     /// Leave out the evidence for the missed rows (profiles of their residuals; a few seconds).
     #[arg(long)]
     pub no_evidence: bool,
+    /// The JSON report of the calibration that wrote the file (`pamexo calibrate --report`): its
+    /// search (Pareto front, trade-offs) goes into the report. Default for the shipped file: the
+    /// shipped calibration's report.
+    #[arg(long)]
+    pub search: Option<PathBuf>,
     /// Write into an existing, non-empty output directory.
     #[arg(long)]
     pub force: bool,
@@ -117,6 +122,13 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
         notes = found;
         outcome.figures.extend(figs);
     }
+    if let Some(summary) = search_summary(args)? {
+        outcome.figures.push(evidence::front_figure(&summary));
+        outcome.sections.push((
+            "What the global search shows".into(),
+            evidence::search_lines(&summary),
+        ));
+    }
     pb.set_message("writing the report");
     stage_dir(&args.out, args.force, |dir| {
         write_all(dir, &comparison, &outcome, &notes, &mut |m| {
@@ -133,6 +145,32 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
         started.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// The search summary of `--search`, or of the shipped calibration for the shipped file.
+fn search_summary(args: &ReproduceArgs) -> Result<Option<evidence::SearchSummary>, Failure> {
+    let (text, origin) = match (&args.search, &args.scenario) {
+        (Some(path), _) => (
+            std::fs::read_to_string(path)
+                .map_err(|e| Failure::input(format!("{}: cannot read: {e}", path.display())))?,
+            path.display().to_string(),
+        ),
+        (None, None) => (
+            pamexo_repro::evidence::SHIPPED_CALIBRATION.to_string(),
+            "the shipped calibration report".to_string(),
+        ),
+        (None, Some(_)) => return Ok(None),
+    };
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| Failure::input(format!("{origin}: not a calibration report: {e}")))?;
+    let search = v.get("search").cloned().ok_or_else(|| {
+        Failure::input(format!(
+            "{origin}: search: (missing) expected the report of `pamexo calibrate --report` against the paper"
+        ))
+    })?;
+    serde_json::from_value(search)
+        .map(Some)
+        .map_err(|e| Failure::input(format!("{origin}: search: {e}")))
 }
 
 /// The evidence figures and, per missed row, its note.
@@ -472,7 +510,7 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
     let mut outputs = Outputs::default();
     outputs.stage(&args.out, |w| w.write_all(text.as_bytes()))?;
     if let Some(path) = &args.report {
-        let report = report_json(&result, &against);
+        let report = report_json(&result, &against, used_paper.as_ref());
         outputs.stage(path, |w| {
             serde_json::to_writer_pretty(&mut *w, &report)?;
             writeln!(w)
@@ -484,7 +522,19 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-fn report_json(result: &Calibration, against: &str) -> serde_json::Value {
+fn report_json(
+    result: &Calibration,
+    against: &str,
+    paper: Option<&PaperResults>,
+) -> serde_json::Value {
+    let best = result
+        .history
+        .iter()
+        .rfind(|h| Some(h.score) == result.score);
+    let search = match (paper, best) {
+        (Some(p), Some(b)) => json!(evidence::summarize(p, &result.history, b)),
+        _ => serde_json::Value::Null,
+    };
     let finite = |v: f64| {
         if v.is_finite() {
             json!(v)
@@ -508,6 +558,7 @@ fn report_json(result: &Calibration, against: &str) -> serde_json::Value {
         })).collect::<Vec<_>>(),
         "correlation": result.correlation,
         "residuals": result.residuals.iter().map(|r| json!({"target": r.name, "value": r.target, "model": finite(r.model), "scaled": finite(r.weighted)})).collect::<Vec<_>>(),
+        "search": search,
     })
 }
 

@@ -78,6 +78,11 @@ fn reproduce_from_a_clean_directory_writes_a_consistent_report() {
     assert_eq!(json["within"].as_u64().unwrap() as usize, within);
     let html = std::fs::read_to_string(rep.join("report.html")).unwrap();
     assert!(html.contains("<svg") && html.contains(&format!("{within} of 41")));
+    // the missed rows carry their evidence: the argument, the profiles and the search's front
+    assert!(md.contains("## What the global search shows") && md.contains("Pareto front"));
+    assert!(figures.contains(&"search-front.svg".to_string()));
+    assert!(figures.iter().any(|f| f.starts_with("evidence-")));
+    assert!(md.contains("Argument:") && md.contains("Computed (figure evidence-"));
     // a second run refuses the non-empty directory
     assert_eq!(pamexo(&["reproduce"], dir.path()).status.code(), Some(2));
 }
@@ -162,6 +167,20 @@ fn reproduce_rejects_a_bad_reproduction_file_with_its_key_and_line() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("[reproduction]"), "{err}");
+}
+
+#[test]
+fn reproduce_rejects_a_search_file_that_is_not_a_calibration_report() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("s.json"), "{\"cost\": 1}").unwrap();
+    let out = pamexo(
+        &["reproduce", "--search", "s.json", "--no-evidence"],
+        dir.path(),
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("s.json") && err.contains("search"), "{err}");
+    assert!(!dir.path().join("pamexo-reproduction").exists());
 }
 
 #[test]
