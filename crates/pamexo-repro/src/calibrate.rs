@@ -509,8 +509,8 @@ impl Default for GlobalOptions {
     fn default() -> Self {
         GlobalOptions {
             samples: 60,
-            generations: 80,
-            polish: 4,
+            generations: 60,
+            polish: 8,
             max_iterations: 10,
             seed: 1,
             rtol: 1e-8,

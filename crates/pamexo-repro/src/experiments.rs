@@ -407,16 +407,25 @@ fn extreme(v: &[f64]) -> f64 {
         .fold(0.0f64, |m, x| if x.abs() > m.abs() { x } else { m })
 }
 
-fn run_columns(s: &Scenario) -> Result<Vec<Column>, String> {
+/// The trace columns the experiments read (all of them when `keep` is set, for figures).
+fn run_columns(s: &Scenario, keep: bool) -> Result<Vec<Column>, String> {
     let sim = &s.simulation;
     let trace = simulate(sim, &s.solver).map_err(|e| format!("{}: {e}", s.name))?;
-    Ok(trace.columns(&sim.model, &sim.schedule))
+    let needed = |name: &str| {
+        keep || name == "time_s"
+            || name.starts_with("theta_")
+            || name.starts_with("omega_")
+            || name.starts_with("torque_")
+            || name.starts_with("force_difference_")
+            || name.starts_with("p_")
+    };
+    Ok(trace.columns_where(&sim.model, &sim.schedule, &needed))
 }
 
 fn mode1_run(setup: &Setup, ta: f64, keep: bool) -> Result<Mode1Run, String> {
     let hold = setup.hold_time();
     let s = setup.mode1(ta, hold, false)?;
-    let cols = run_columns(&s)?;
+    let cols = run_columns(&s, keep)?;
     let dt = s.simulation.output_interval;
     let pair = |active: &str, blocked: &str, dof: &str| -> Result<PairReadings, String> {
         let pa = col(&cols, &format!("p_{active}_bar_abs"))?;
@@ -450,7 +459,7 @@ fn mode1_run(setup: &Setup, ta: f64, keep: bool) -> Result<Mode1Run, String> {
 }
 
 fn p_init_run(setup: &Setup, p: f64) -> Result<PInitRun, String> {
-    let cols = run_columns(&setup.p_init(p)?)?;
+    let cols = run_columns(&setup.p_init(p)?, false)?;
     let th = col(&cols, "theta_ru_deg")?;
     let hi = th.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let lo = th.iter().copied().fold(f64::INFINITY, f64::min);
@@ -474,7 +483,7 @@ fn steady_angles(setup: &Setup, ta: f64, hold: f64, eq11: bool) -> Result<Steady
     // the run ends `hold` after the re-charge, so both readings get the same settling time
     s.spec.simulation.settle_time_s = s.spec.simulation.settle_time_s.max(hold);
     let s = compile(s.spec, &s.name).map_err(|e| e.to_string())?;
-    let cols = run_columns(&s)?;
+    let cols = run_columns(&s, false)?;
     let t = col(&cols, "time_s")?;
     let th = col(&cols, "theta_fe_deg")?;
     let w = col(&cols, "omega_fe_deg_per_s")?;
@@ -506,7 +515,7 @@ fn eq11_run(setup: &Setup, ta: f64, keep: bool) -> Result<Eq11Run, String> {
 
 fn mode2_run(setup: &Setup, k: usize, keep: bool) -> Result<Mode2Run, String> {
     let s = setup.mode2(k)?;
-    let cols = run_columns(&s)?;
+    let cols = run_columns(&s, keep)?;
     let (f, cycles) = match &s.spec.schedule {
         ScheduleSpec::Mode2 {
             frequency_hz,

@@ -67,69 +67,99 @@ impl Trace {
     /// difference (torque / radius); per muscle pressure, force, contraction, volume, mass flow
     /// and valve state (+1 charge, 0 block, -1 exhaust).
     pub fn columns(&self, model: &Model, schedule: &Schedule) -> Vec<Column> {
+        self.columns_where(model, schedule, &|_| true)
+    }
+
+    /// The columns of [`Trace::columns`] whose names `keep` accepts, in the same order; the
+    /// muscle observations are computed only when a kept column needs them.
+    pub fn columns_where(
+        &self,
+        model: &Model,
+        schedule: &Schedule,
+        keep: &dyn Fn(&str) -> bool,
+    ) -> Vec<Column> {
         let rows = self.len();
-        let mut cols = vec![Column {
-            name: "time_s".into(),
-            values: self.times.clone(),
-        }];
-        let observations: Vec<_> = (0..rows)
-            .map(|r| {
-                let states = &schedule.switches()[self.segments[r]].states;
-                model.observe(&states[..model.muscle_count()], self.state(r))
-            })
-            .collect();
+        let mut cols = Vec::new();
+        let mut add = |name: String, values: &dyn Fn() -> Vec<f64>| {
+            if keep(&name) {
+                cols.push(Column {
+                    name,
+                    values: values(),
+                });
+            }
+        };
+        add("time_s".into(), &|| self.times.clone());
+        let observed = |name: &str| {
+            !(name == "time_s"
+                || name.starts_with("theta_")
+                || name.starts_with("omega_")
+                || name.starts_with("p_")
+                || name.starts_with("valve_"))
+        };
+        let any_observed = model
+            .dof_names()
+            .iter()
+            .flat_map(|d| [format!("torque_{d}_n_m"), format!("force_difference_{d}_n")])
+            .chain(model.muscles().iter().flat_map(|m| {
+                let n = &m.name;
+                [
+                    format!("force_{n}_n"),
+                    format!("contraction_{n}_percent"),
+                    format!("volume_{n}_ml"),
+                    format!("mdot_{n}_g_per_s"),
+                ]
+            }))
+            .any(|c| observed(&c) && keep(&c));
+        let observations: Vec<_> = if any_observed {
+            (0..rows)
+                .map(|r| {
+                    let states = &schedule.switches()[self.segments[r]].states;
+                    model.observe(&states[..model.muscle_count()], self.state(r))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let obs = &observations;
         for (k, name) in model.dof_names().iter().enumerate() {
             let radius = model.joints()[k].radius;
             let a = model.angle_index(k);
             let w = model.rate_index(k);
-            cols.push(Column {
-                name: format!("theta_{name}_deg"),
-                values: (0..rows).map(|r| self.state(r)[a].to_degrees()).collect(),
+            add(format!("theta_{name}_deg"), &|| {
+                (0..rows).map(|r| self.state(r)[a].to_degrees()).collect()
             });
-            cols.push(Column {
-                name: format!("omega_{name}_deg_per_s"),
-                values: (0..rows).map(|r| self.state(r)[w].to_degrees()).collect(),
+            add(format!("omega_{name}_deg_per_s"), &|| {
+                (0..rows).map(|r| self.state(r)[w].to_degrees()).collect()
             });
-            cols.push(Column {
-                name: format!("torque_{name}_n_m"),
-                values: observations.iter().map(|o| o.torque[k]).collect(),
+            add(format!("torque_{name}_n_m"), &|| {
+                obs.iter().map(|o| o.torque[k]).collect()
             });
-            cols.push(Column {
-                name: format!("force_difference_{name}_n"),
-                values: observations.iter().map(|o| o.torque[k] / radius).collect(),
+            add(format!("force_difference_{name}_n"), &|| {
+                obs.iter().map(|o| o.torque[k] / radius).collect()
             });
         }
         for (i, m) in model.muscles().iter().enumerate() {
             let p = model.pressure_index(i);
             let n = &m.name;
-            cols.push(Column {
-                name: format!("p_{n}_bar_abs"),
-                values: (0..rows).map(|r| self.state(r)[p] / BAR).collect(),
+            add(format!("p_{n}_bar_abs"), &|| {
+                (0..rows).map(|r| self.state(r)[p] / BAR).collect()
             });
-            cols.push(Column {
-                name: format!("force_{n}_n"),
-                values: observations.iter().map(|o| o.force[i]).collect(),
+            add(format!("force_{n}_n"), &|| {
+                obs.iter().map(|o| o.force[i]).collect()
             });
-            cols.push(Column {
-                name: format!("contraction_{n}_percent"),
-                values: observations
-                    .iter()
-                    .map(|o| 100.0 * o.contraction[i])
-                    .collect(),
+            add(format!("contraction_{n}_percent"), &|| {
+                obs.iter().map(|o| 100.0 * o.contraction[i]).collect()
             });
-            cols.push(Column {
-                name: format!("volume_{n}_ml"),
-                values: observations.iter().map(|o| 1e6 * o.volume[i]).collect(),
+            add(format!("volume_{n}_ml"), &|| {
+                obs.iter().map(|o| 1e6 * o.volume[i]).collect()
             });
-            cols.push(Column {
-                name: format!("mdot_{n}_g_per_s"),
-                values: observations.iter().map(|o| 1e3 * o.mass_flow[i]).collect(),
+            add(format!("mdot_{n}_g_per_s"), &|| {
+                obs.iter().map(|o| 1e3 * o.mass_flow[i]).collect()
             });
-            cols.push(Column {
-                name: format!("valve_{n}_state"),
-                values: (0..rows)
+            add(format!("valve_{n}_state"), &|| {
+                (0..rows)
                     .map(|r| schedule.switches()[self.segments[r]].states[i].code() as f64)
-                    .collect(),
+                    .collect()
             });
         }
         cols

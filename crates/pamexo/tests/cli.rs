@@ -72,7 +72,7 @@ fn simulate_a_preset_writes_a_trace_with_units_and_a_summary() {
     let rows: Vec<&str> = lines.collect();
     // mode 1: discharge 1.5 s, hold, charge 1.5 s, settle 1 s; every 1 ms
     let preset = pamexo_scenario::parse(pamexo_scenario::presets::base(), "p").unwrap();
-    let expected = (preset.simulation.end_time * 1e3).round() as usize + 1;
+    let expected = (preset.simulation.end_time * 1e3 + 1e-9).floor() as usize + 1;
     assert_eq!(rows.len(), expected, "0..end every 1 ms");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("s.json")).unwrap()).unwrap();
