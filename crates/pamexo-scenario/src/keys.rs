@@ -173,6 +173,9 @@ fn set_item(
         .parse()
         .map_err(|e| format!("the scenario text is not valid TOML: {e}"))?;
     let path = steps(key)?;
+    // a comment can only follow a value on its own line, not one inside an inline table or array
+    let own_line = own_line(doc.as_table(), &path);
+    let comment = comment.filter(|_| own_line);
     let old = leaf(doc.as_table_mut(), &path).ok_or_else(|| format!("key {key} not found"))?;
     let width = match path.last() {
         Some(Step::Key(k)) => k.len() + 3 + value.to_string().trim().len(),
@@ -195,6 +198,19 @@ fn set_item(
     value.decor_mut().set_suffix(suffix);
     *old = value;
     Ok(doc.to_string())
+}
+
+/// Whether the value at `path` is written as its own `key = value` line (its parents are all
+/// standard tables).
+fn own_line(table: &toml_edit::Table, path: &[Step]) -> bool {
+    match path {
+        [Step::Key(_)] => true,
+        [Step::Key(k), rest @ ..] => match table.get(k) {
+            Some(toml_edit::Item::Table(t)) => own_line(t, rest),
+            _ => false,
+        },
+        _ => false,
+    }
 }
 
 /// The value at `path` under `table`, through tables, inline tables and arrays.

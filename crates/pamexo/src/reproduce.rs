@@ -19,7 +19,7 @@ use std::time::Instant;
 #[derive(Debug, clap::Args)]
 pub struct ReproduceArgs {
     /// A reproduction file (a scenario with a `[reproduction]` table, as `pamexo calibrate`
-    /// writes); default: the shipped `wrist-paper` preset.
+    /// writes) or a preset name; default: the shipped `wrist-paper` preset.
     #[arg(long)]
     pub scenario: Option<String>,
     /// Output directory.
@@ -102,8 +102,8 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
     let setup = match &args.scenario {
         None => Setup::shipped(),
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| Failure::input(format!("{path}: cannot read: {e}")))?;
+            // a file, or a built-in preset by name
+            let (_, text) = pamexo_scenario::load(path).map_err(Failure::input)?;
             Setup::from_text(&text, path).map_err(Failure::input)?
         }
     };
