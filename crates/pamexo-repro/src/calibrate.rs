@@ -581,7 +581,8 @@ pub struct Calibration {
     pub spec: ScenarioSpec,
     /// Every polished start: its sample score and its final score.
     pub starts: Vec<(Score, Score)>,
-    /// Every candidate the search evaluated (sampling, evolution, polished results).
+    /// The candidates the search kept: every sampled and evolved set and the polished results
+    /// (not the knob-grid points and LM steps in between).
     pub history: Vec<Candidate>,
 }
 
@@ -678,7 +679,6 @@ pub fn calibrate_paper(
             // pass 1: the experiment knobs on grids (each moves only its own experiments)
             let (knobs, evaluations_1) = grid_knobs(&objective, &start.values, &counting)
                 .unwrap_or((start.values.clone(), 0));
-            let iterations_1 = 0;
             let after_knobs = objective.evaluate(&knobs);
             let from = if after_knobs.score.better_than(&start.score) {
                 after_knobs
@@ -710,7 +710,7 @@ pub fn calibrate_paper(
             (
                 start.score,
                 best,
-                res.iterations + iterations_1,
+                res.iterations,
                 res.evaluations + evaluations_1,
             )
         })
@@ -731,13 +731,7 @@ pub fn calibrate_paper(
     let residuals = paper_residuals(paper, &m);
     let stats = statistics(&objective, &best.1.values, best.1.score.cost);
     Ok(Calibration {
-        estimates: estimates(
-            params,
-            &initial,
-            &best.1.values,
-            stats.0.as_deref(),
-            stats.2,
-        ),
+        estimates: estimates(params, &initial, &best.1.values, stats.0.as_deref()),
         correlation: stats.1,
         condition_number: stats.2,
         residuals,
@@ -1076,7 +1070,6 @@ fn estimates(
     initial: &[f64],
     values: &[f64],
     se: Option<&[f64]>,
-    _condition: f64,
 ) -> Vec<Estimate> {
     params
         .iter()
@@ -1314,7 +1307,7 @@ pub fn calibrate_trace(
     let stats = statistics(&problem, &values, res.cost);
     let spec = apply(base, params, &values)?;
     Ok(Calibration {
-        estimates: estimates(params, &initial, &values, stats.0.as_deref(), stats.2),
+        estimates: estimates(params, &initial, &values, stats.0.as_deref()),
         correlation: stats.1,
         condition_number: stats.2,
         residuals: trace_residuals(&apply(&tight, params, &values)?, trace)?,

@@ -275,7 +275,7 @@ pub fn tradeoffs(
 /// the rows it meets, and the trade-off of each missed row.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SearchSummary {
-    /// Sets evaluated.
+    /// Sets kept by the search (sampled, evolved, polished results).
     pub evaluated: usize,
     /// Rows within tolerance of the best set.
     pub best_within: usize,
@@ -365,7 +365,7 @@ pub fn front_figure(s: &SearchSummary) -> Figure {
 pub fn search_lines(s: &SearchSummary) -> Vec<String> {
     let mut out = vec![
         format!(
-            "{} parameter sets evaluated by the global calibration; the most rows any of them meets: {} (the calibrated set: {}).",
+            "{} parameter sets kept by the global calibration (every sampled and evolved set, and the polished results); the most rows any of them meets: {} (the calibrated set: {}).",
             s.evaluated, s.most_within, s.best_within
         ),
         format!(
