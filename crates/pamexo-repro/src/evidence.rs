@@ -5,7 +5,7 @@
 //! at least as many other rows; the figures show where it trades.
 
 use crate::calibrate::{paper_residuals, Parameter};
-use crate::experiments::{affected_groups, Measurements, Setup};
+use crate::experiments::{affected_groups, Group, Measurements, Setup};
 use crate::paper::PaperResults;
 use pamexo_report::{Figure, Series, Style};
 use pamexo_scenario::keys;
@@ -62,7 +62,12 @@ pub fn profiles(
                     let value = p.lo + (p.hi - p.lo) * k as f64 / (n - 1).max(1) as f64;
                     let spec = keys::set_f64(base, &p.key, value)?;
                     let mut m = reference.clone();
-                    m.update(&Setup::unchecked(spec), &affected_groups(&p.key), false)?;
+                    // the P_init sweep feeds trends only, not the value rows profiled here
+                    let groups: Vec<Group> = affected_groups(&p.key)
+                        .into_iter()
+                        .filter(|g| *g != Group::PInit)
+                        .collect();
+                    m.update(&Setup::unchecked(spec), &groups, false)?;
                     Ok(ProfilePoint {
                         value,
                         residuals: paper_residuals(paper, &m)
