@@ -2,21 +2,23 @@
 //! (a local fit).
 //!
 //! - Parameters are scenario keys (dotted paths, set through [`pamexo_scenario::keys`]) with
-//!   physical bounds. The default box and the generic start are documented in
-//!   docs/reproduction.md.
-//! - Objective: every row's scaled residual r (|r| <= 1 is within tolerance) enters twice: a
-//!   smooth hinge on |r| - 1 (zero inside the band, so the count within tolerance comes first)
-//!   and a small multiple of r itself (then the residuals). The trend criteria enter as hinges
-//!   on their margins.
-//! - Global search: a seeded Latin hypercube over the box; the best starts are polished by
-//!   Levenberg-Marquardt (`pamexo_ident::lm`) on logistic-transformed parameters with a
-//!   forward-difference Jacobian whose columns re-run only the experiment groups the key moves.
-//!   Starts and columns run on all cores; every result is the same whatever the thread count
-//!   (each task is deterministic and the best is chosen by a total order).
+//!   physical bounds; the default box and the generic start are one table ([`DEFAULT_BOX`]),
+//!   documented in docs/reproduction.md.
+//! - Objective: every row's scaled residual r (|r| <= 1 is within tolerance) enters as a steep
+//!   hinge on |r| - 0.95 under a bounded loss (a smooth count of the misses) and as a small
+//!   bounded multiple of r; the trend criteria enter as hinges on their margins. Candidates are
+//!   ranked by rows within, then trends, then the objective ([`Score`]).
+//! - Global search ([`calibrate_paper`]): a seeded Latin hypercube plus the generic start seeds a
+//!   differential evolution; the best candidates get grids over the experiment knobs and a
+//!   Levenberg-Marquardt polish (`pamexo_ident::lm`) on logistic-transformed parameters, whose
+//!   forward-difference columns re-run only the experiment groups a key moves. Everything runs
+//!   on all cores, and the result is the same whatever the thread count (each task is
+//!   deterministic and the best is chosen by a total order).
 
 use crate::experiments::{affected_groups, Measurements, Setup};
 use crate::outcome::Outcome;
 use crate::paper::PaperResults;
+use crate::rows::{self, TIE_BAR};
 use pamexo_ident::linalg::{spd_inverse, symmetric_eigenvalues};
 use pamexo_ident::lm::{self, LmOptions, Problem};
 use pamexo_scenario::spec::ScenarioSpec;
@@ -73,91 +75,83 @@ impl Parameter {
     }
 }
 
-/// The default box for calibrating the wrist against the paper (docs/reproduction.md): every
-/// free parameter of the physical set and the knobs of each experiment, each within a physical
-/// range.
+/// The default box for calibrating the wrist against the paper and its generic start
+/// (docs/reproduction.md): (key, lower bound, upper bound, start). The box holds every free
+/// parameter of the physical set and the knobs of each experiment, each within a physical range;
+/// the start is a DMSP-10-250-like muscle as measured, mid-range damping, the inertia estimate,
+/// openings of 0.4 mm² (mode 1) and 2 mm² (mode 2) and a 1 s hold. Nothing in it is tuned to the
+/// paper.
+pub const DEFAULT_BOX: &[(&str, f64, f64, f64)] = &[
+    // the muscle: strength (an unknown of the device), geometry
+    ("muscle.force_scale", 0.1, 1.5, 1.0),
+    ("muscle.rest_length_m", 0.10, 0.30, 0.25),
+    ("muscle.rest_braid_angle_deg", 15.0, 30.0, 20.0),
+    ("muscle.rest_diameter_mm", 8.0, 12.0, 10.0),
+    ("muscle.mount_contraction_percent", 0.0, 15.0, 10.0),
+    ("muscle.dead_volume_ml", 0.0, 20.0, 5.0),
+    // the joints
+    ("joints.fe.bearing_damping_n_m_s_per_rad", 0.01, 5.0, 0.5),
+    ("joints.ru.bearing_damping_n_m_s_per_rad", 0.01, 5.0, 0.5),
+    ("joints.fe.inertia_kg_m2", 1.5e-3, 6.0e-3, 3.0e-3),
+    ("joints.ru.inertia_kg_m2", 1.5e-3, 6.0e-3, 3.0e-3),
+    // the mode-1 openings
+    ("valves.charge_effective_area_mm2", 0.02, 2.0, 0.4),
+    ("valves.discharge_effective_area_mm2", 0.02, 2.0, 0.4),
+    // knobs of each experiment
+    ("schedule.hold_time_s", 0.5, 3.0, 1.0),
+    (
+        "reproduction.mode2_0p5hz.charge_effective_area_mm2",
+        0.05,
+        20.0,
+        2.0,
+    ),
+    (
+        "reproduction.mode2_0p5hz.discharge_effective_area_mm2",
+        0.05,
+        20.0,
+        2.0,
+    ),
+    (
+        "reproduction.mode2_5hz.charge_effective_area_mm2",
+        0.05,
+        20.0,
+        2.0,
+    ),
+    (
+        "reproduction.mode2_5hz.discharge_effective_area_mm2",
+        0.05,
+        20.0,
+        2.0,
+    ),
+    (
+        "reproduction.mode2_15hz.charge_effective_area_mm2",
+        0.05,
+        20.0,
+        2.0,
+    ),
+    (
+        "reproduction.mode2_15hz.discharge_effective_area_mm2",
+        0.05,
+        20.0,
+        2.0,
+    ),
+];
+
+/// The parameters of [`DEFAULT_BOX`].
 pub fn default_parameters() -> Vec<Parameter> {
-    let p = |key: &str, lo: f64, hi: f64| Parameter {
-        key: key.into(),
-        lo,
-        hi,
-    };
-    vec![
-        // the muscle: strength (an unknown of the device), geometry
-        p("muscle.force_scale", 0.1, 1.5),
-        p("muscle.rest_length_m", 0.10, 0.30),
-        p("muscle.rest_braid_angle_deg", 15.0, 30.0),
-        p("muscle.rest_diameter_mm", 8.0, 12.0),
-        p("muscle.mount_contraction_percent", 0.0, 15.0),
-        p("muscle.dead_volume_ml", 0.0, 20.0),
-        // the joints
-        p("joints.fe.bearing_damping_n_m_s_per_rad", 0.01, 5.0),
-        p("joints.ru.bearing_damping_n_m_s_per_rad", 0.01, 5.0),
-        p("joints.fe.inertia_kg_m2", 1.5e-3, 6.0e-3),
-        p("joints.ru.inertia_kg_m2", 1.5e-3, 6.0e-3),
-        // the mode-1 openings
-        p("valves.charge_effective_area_mm2", 0.02, 2.0),
-        p("valves.discharge_effective_area_mm2", 0.02, 2.0),
-        // knobs of each experiment
-        p("schedule.hold_time_s", 0.5, 3.0),
-        p(
-            "reproduction.mode2_0p5hz.charge_effective_area_mm2",
-            0.05,
-            20.0,
-        ),
-        p(
-            "reproduction.mode2_0p5hz.discharge_effective_area_mm2",
-            0.05,
-            20.0,
-        ),
-        p(
-            "reproduction.mode2_5hz.charge_effective_area_mm2",
-            0.05,
-            20.0,
-        ),
-        p(
-            "reproduction.mode2_5hz.discharge_effective_area_mm2",
-            0.05,
-            20.0,
-        ),
-        p(
-            "reproduction.mode2_15hz.charge_effective_area_mm2",
-            0.05,
-            20.0,
-        ),
-        p(
-            "reproduction.mode2_15hz.discharge_effective_area_mm2",
-            0.05,
-            20.0,
-        ),
-    ]
+    DEFAULT_BOX
+        .iter()
+        .map(|&(key, lo, hi, _)| Parameter {
+            key: key.into(),
+            lo,
+            hi,
+        })
+        .collect()
 }
 
-/// The generic start of the paper calibration (docs/reproduction.md): a DMSP-10-250-like
-/// muscle as measured, mid-range damping, the inertia estimate, openings of 0.4 mm² (mode 1)
-/// and 2 mm² (mode 2), a 1 s hold. Nothing in it is tuned to the paper.
+/// The generic start of [`DEFAULT_BOX`]: (key, value).
 pub fn generic_start() -> Vec<(&'static str, f64)> {
-    vec![
-        ("muscle.force_scale", 1.0),
-        ("muscle.rest_length_m", 0.25),
-        ("muscle.rest_braid_angle_deg", 20.0),
-        ("muscle.rest_diameter_mm", 10.0),
-        ("muscle.mount_contraction_percent", 10.0),
-        ("muscle.dead_volume_ml", 5.0),
-        ("joints.fe.bearing_damping_n_m_s_per_rad", 0.5),
-        ("joints.ru.bearing_damping_n_m_s_per_rad", 0.5),
-        ("joints.fe.inertia_kg_m2", 3.0e-3),
-        ("joints.ru.inertia_kg_m2", 3.0e-3),
-        ("valves.charge_effective_area_mm2", 0.4),
-        ("valves.discharge_effective_area_mm2", 0.4),
-        ("schedule.hold_time_s", 1.0),
-        ("reproduction.mode2_0p5hz.charge_effective_area_mm2", 2.0),
-        ("reproduction.mode2_0p5hz.discharge_effective_area_mm2", 2.0),
-        ("reproduction.mode2_5hz.charge_effective_area_mm2", 2.0),
-        ("reproduction.mode2_5hz.discharge_effective_area_mm2", 2.0),
-        ("reproduction.mode2_15hz.charge_effective_area_mm2", 2.0),
-        ("reproduction.mode2_15hz.discharge_effective_area_mm2", 2.0),
-    ]
+    DEFAULT_BOX.iter().map(|&(key, _, _, v)| (key, v)).collect()
 }
 
 /// `spec` with every parameter set to its value (one typed update).
@@ -194,14 +188,18 @@ pub struct TargetResidual {
 
 /// Residuals of the paper's value rows for a measurement (NaN where pamexo has no value).
 pub fn paper_residuals(paper: &PaperResults, m: &Measurements) -> Vec<TargetResidual> {
-    let out = Outcome::rows(paper, m);
+    residuals_of(paper, &Outcome::rows(paper, m))
+}
+
+/// The value rows' residuals of computed rows, in the order of [`PaperResults::value_names`].
+fn residuals_of(paper: &PaperResults, out: &Outcome) -> Vec<TargetResidual> {
     let mut res = Vec::new();
     for r in paper.result.iter().filter(|r| !r.is_trend()) {
         let ours = out.values.get(&r.id);
         for (i, &p) in r.values.iter().enumerate() {
             let v = ours.and_then(|o| o.get(i)).copied().unwrap_or(f64::NAN);
             res.push(TargetResidual {
-                name: format!("{}[{i}]", r.id),
+                name: crate::paper::value_name(&r.id, i),
                 target: p,
                 model: v,
                 weighted: r.scaled_residual(p, v),
@@ -218,11 +216,11 @@ fn trend_margins(m: &Measurements) -> Vec<f64> {
         let (f, u) = (&r.fe, &r.ru);
         let d = f.p0 - f.active_end_discharge;
         let c = f.active_end_charge - f.active_end_discharge;
-        // Fig. 19: d >= c - 0.15 (tie at 1.5 s), d > c + 0.15 otherwise
-        out.push(if r.ta == 1.5 {
-            (c - 0.15 - d) / 0.15
+        // Fig. 19: d >= c - tie at 1.5 s, d > c + tie otherwise
+        out.push(if rows::fig19_is_tie(r.ta) {
+            (c - TIE_BAR - d) / TIE_BAR
         } else {
-            (c + 0.15 - d) / 0.15
+            (c + TIE_BAR - d) / TIE_BAR
         });
         // Fig. 18: radial/ulnar pressures within 0.15 bar of flexion/extension ones
         for (a, b) in [
@@ -231,17 +229,11 @@ fn trend_margins(m: &Measurements) -> Vec<f64> {
             (f.blocked_end_discharge, u.blocked_end_discharge),
             (f.blocked_end_charge, u.blocked_end_charge),
         ] {
-            out.push((a - b).abs() / 0.15 - 1.0);
+            out.push((a - b).abs() / TIE_BAR - 1.0);
         }
     }
     // Sect. 7.4: the largest mode-2 torque in 2.7-3.3 N m
-    let t = m
-        .mode2
-        .iter()
-        .flatten()
-        .map(|r| r.max_torque)
-        .fold(0.0f64, f64::max);
-    out.push((t - 3.0).abs() / 0.3 - 1.0);
+    out.push((rows::mode2_max_torque(m) - 3.0).abs() / 0.3 - 1.0);
     out
 }
 
@@ -262,30 +254,17 @@ fn hinge(x: f64) -> f64 {
     0.5 * (x + (x * x + HINGE_SMOOTHING * HINGE_SMOOTHING).sqrt())
 }
 
-/// The loss on each hinge, in least-squares form (the objective is 0.5 Σ v²).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Loss {
-    /// v² = x² / (1 + x²): about x² near 0 and tending to 1 far out, so a row far outside its
-    /// band costs about one "miss" and cannot drag the rest (a smooth count of the misses).
-    Bounded,
-    /// v² = 2 (sqrt(1 + x²) - 1): quadratic near 0, linear far out, so far rows still pull
-    /// (used first, on the experiment knobs, before the bounded pass).
-    SoftL1,
+/// The bounded loss in least-squares form, v² = x² / (1 + x²): about x² near 0 and tending to
+/// 1 far out, so a row far outside its band costs about one "miss" and cannot drag the rest
+/// (the sum over the hinges is a smooth count of the misses).
+fn bounded(x: f64) -> f64 {
+    x / (1.0 + x * x).sqrt()
 }
 
-impl Loss {
-    fn apply(self, x: f64) -> f64 {
-        match self {
-            Loss::Bounded => x / (1.0 + x * x).sqrt(),
-            Loss::SoftL1 => x.signum() * (2.0 * ((1.0 + x * x).sqrt() - 1.0)).sqrt(),
-        }
-    }
-}
-
-/// The least-squares vector of the objective: per row the loss of the hinge on |r| - 1 and a
-/// plain term (at most 0.1 under the bounded loss, so the count comes first); per trend margin
-/// the loss of a hinge.
-fn objective_vector(rows: &[TargetResidual], margins: &[f64], loss: Loss, out: &mut Vec<f64>) {
+/// The least-squares vector of the objective: per row the bounded hinge on |r| - 0.95 and a
+/// bounded plain term (at most 0.1, so the count comes first); per trend margin a bounded
+/// hinge.
+fn objective_vector(rows: &[TargetResidual], margins: &[f64], out: &mut Vec<f64>) {
     out.clear();
     for t in rows {
         let r = if t.weighted.is_finite() {
@@ -293,11 +272,13 @@ fn objective_vector(rows: &[TargetResidual], margins: &[f64], loss: Loss, out: &
         } else {
             MISSING
         };
-        out.push(loss.apply(HINGE_SCALE * hinge(r.abs() - HINGE_START)));
-        out.push(PLAIN_WEIGHT * loss.apply(r / 3.0));
+        out.push(bounded(HINGE_SCALE * hinge(r.abs() - HINGE_START)));
+        out.push(PLAIN_WEIGHT * bounded(r / 3.0));
     }
     for &g in margins {
-        out.push(loss.apply(HINGE_SCALE * hinge(if g.is_finite() { g + 0.05 } else { MISSING })));
+        out.push(bounded(
+            HINGE_SCALE * hinge(if g.is_finite() { g + 0.05 } else { MISSING }),
+        ));
     }
 }
 
@@ -339,7 +320,6 @@ pub struct PaperObjective<'a> {
     paper: &'a PaperResults,
     error: Mutex<Option<String>>,
     groups: Vec<Vec<crate::experiments::Group>>,
-    loss: Loss,
 }
 
 impl<'a> PaperObjective<'a> {
@@ -351,14 +331,7 @@ impl<'a> PaperObjective<'a> {
             paper,
             error: Mutex::new(None),
             groups: params.iter().map(|p| affected_groups(&p.key)).collect(),
-            loss: Loss::Bounded,
         }
-    }
-
-    /// The same objective with another loss.
-    pub fn with_loss(mut self, loss: Loss) -> Self {
-        self.loss = loss;
-        self
     }
 
     fn setup(&self, values: &[f64]) -> Result<Setup, String> {
@@ -371,33 +344,32 @@ impl<'a> PaperObjective<'a> {
         Measurements::run(&self.setup(values)?, false)
     }
 
+    /// The score, the objective vector and the value rows' scaled residuals of a measurement.
+    fn assess(&self, m: &Measurements, vector: &mut Vec<f64>) -> (Score, Vec<TargetResidual>) {
+        let outcome = Outcome::rows(self.paper, m);
+        let rows = residuals_of(self.paper, &outcome);
+        objective_vector(&rows, &trend_margins(m), vector);
+        let score = Score {
+            within: rows.iter().filter(|r| r.weighted.abs() <= 1.0).count(),
+            trends: outcome.trends.values().filter(|t| t.0).count(),
+            cost: 0.5 * vector.iter().map(|v| v * v).sum::<f64>(),
+        };
+        (score, rows)
+    }
+
     /// The score and objective vector of a measurement.
     pub fn score(&self, m: &Measurements, vector: &mut Vec<f64>) -> Score {
-        let rows = paper_residuals(self.paper, m);
-        let trends = Outcome::rows(self.paper, m)
-            .trends
-            .values()
-            .filter(|t| t.0)
-            .count();
-        objective_vector(&rows, &trend_margins(m), self.loss, vector);
-        Score {
-            within: rows.iter().filter(|r| r.weighted.abs() <= 1.0).count(),
-            trends,
-            cost: 0.5 * vector.iter().map(|v| v * v).sum::<f64>(),
-        }
+        self.assess(m, vector).0
     }
 
     /// The score at `values` (a failed simulation scores as nothing within).
     pub fn evaluate(&self, values: &[f64]) -> Candidate {
         let mut v = Vec::new();
         let (score, rows) = match self.measure(values) {
-            Ok(m) => (
-                self.score(&m, &mut v),
-                paper_residuals(self.paper, &m)
-                    .iter()
-                    .map(|t| t.weighted)
-                    .collect(),
-            ),
+            Ok(m) => {
+                let (score, rows) = self.assess(&m, &mut v);
+                (score, rows.iter().map(|t| t.weighted).collect())
+            }
             Err(e) => {
                 self.error.lock().expect("not poisoned").get_or_insert(e);
                 let failed = Score {
@@ -423,8 +395,10 @@ impl<'a> PaperObjective<'a> {
         logit(self.params, values)
     }
 
+    /// Length of the objective vector: two entries per value row, and the trend margins (per
+    /// mode-1 timing one for Fig. 19 and four for Fig. 18, one for the torque range).
     fn n_vector(&self) -> usize {
-        2 * self.paper.value_count() + 4 * 5 + 1
+        2 * self.paper.value_count() + 5 * crate::experiments::TIMINGS.len() + 1
     }
 
     fn fill(&self, m: Result<Measurements, String>, r: &mut [f64]) -> Option<Measurements> {
@@ -584,6 +558,8 @@ pub struct Calibration {
     /// The candidates the search kept: every sampled and evolved set and the polished results
     /// (not the knob-grid points and LM steps in between).
     pub history: Vec<Candidate>,
+    /// What the search shows about the rows the best set misses (paper targets).
+    pub summary: Option<crate::evidence::SearchSummary>,
 }
 
 /// A calibrated parameter.
@@ -730,6 +706,11 @@ pub fn calibrate_paper(
     let m = objective.measure(&best.1.values)?;
     let residuals = paper_residuals(paper, &m);
     let stats = statistics(&objective, &best.1.values, best.1.score.cost);
+    let history: Vec<Candidate> = history
+        .into_iter()
+        .chain(polished.iter().map(|p| p.1.clone()))
+        .collect();
+    let summary = crate::evidence::summarize(paper, &history, &best.1);
     Ok(Calibration {
         estimates: estimates(params, &initial, &best.1.values, stats.0.as_deref()),
         correlation: stats.1,
@@ -742,10 +723,8 @@ pub fn calibrate_paper(
         evaluations,
         spec: apply(base, params, &best.1.values)?,
         starts: polished.iter().map(|p| (p.0, p.1.score)).collect(),
-        history: history
-            .into_iter()
-            .chain(polished.iter().map(|p| p.1.clone()))
-            .collect(),
+        history,
+        summary: Some(summary),
     })
 }
 
@@ -1319,5 +1298,6 @@ pub fn calibrate_trace(
         spec,
         starts: Vec::new(),
         history: Vec::new(),
+        summary: None,
     })
 }

@@ -37,24 +37,24 @@ pub struct Profile {
 
 /// Names of the value rows, in the order of [`paper_residuals`].
 pub fn row_names(paper: &PaperResults) -> Vec<String> {
-    paper
-        .result
-        .iter()
-        .filter(|r| !r.is_trend())
-        .flat_map(|r| (0..r.values.len()).map(move |i| format!("{}[{i}]", r.id)))
-        .collect()
+    paper.value_names()
 }
 
-/// Profiles of every row along each parameter, `n` points across its box, the others held at
-/// their values in `base`. A point only re-runs the experiments its parameter moves.
+/// The scaled residual of every value row at `base`, and its profiles along each parameter,
+/// `n` points across its box, the others held at their values in `base`. A point only re-runs
+/// the experiments its parameter moves.
 pub fn profiles(
     base: &ScenarioSpec,
     params: &[Parameter],
     paper: &PaperResults,
     n: usize,
-) -> Result<Vec<Profile>, String> {
+) -> Result<(Vec<f64>, Vec<Profile>), String> {
     let reference = Measurements::run(&Setup::unchecked(base.clone()), false)?;
-    params
+    let at = paper_residuals(paper, &reference)
+        .iter()
+        .map(|t| t.weighted)
+        .collect();
+    let profiles = params
         .par_iter()
         .map(|p| {
             let points = (0..n)
@@ -82,7 +82,8 @@ pub fn profiles(
                 points,
             })
         })
-        .collect()
+        .collect::<Result<Vec<_>, String>>()?;
+    Ok((at, profiles))
 }
 
 /// What the profiles say about one missed row.

@@ -123,8 +123,8 @@ impl Setup {
         }
         if eq11 {
             let fe = spec.joints.get_mut("fe").ok_or("joints.fe: (missing)")?;
-            fe.wrist_damping_n_m_s_per_rad = 0.06;
-            fe.wrist_stiffness_n_m_per_rad = 3.0;
+            fe.wrist_damping_n_m_s_per_rad = pamexo_scenario::presets::WRIST_DAMPING;
+            fe.wrist_stiffness_n_m_per_rad = pamexo_scenario::presets::WRIST_STIFFNESS;
         }
         compile(spec, &format!("mode 1, t_a = {ta} s")).map_err(|e| e.to_string())
     }

@@ -85,6 +85,11 @@ impl PaperResult {
     }
 }
 
+/// The name of value `index` of row `id`: `id[index]`.
+pub fn value_name(id: &str, index: usize) -> String {
+    format!("{id}[{index}]")
+}
+
 /// The whole results file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct PaperResults {
@@ -128,6 +133,15 @@ impl PaperResults {
             }
         }
         Ok(r)
+    }
+
+    /// The name of every value, `id[index]`, in file order.
+    pub fn value_names(&self) -> Vec<String> {
+        self.result
+            .iter()
+            .filter(|r| !r.is_trend())
+            .flat_map(|r| (0..r.values.len()).map(move |i| value_name(&r.id, i)))
+            .collect()
     }
 
     /// The number of values (not trends).

@@ -155,7 +155,22 @@ pub fn trend(id: &str, m: &Measurements) -> Option<Verdict> {
 }
 
 /// Allowance of the pressure comparisons of the trends, bar.
-const TIE_BAR: f64 = 0.15;
+pub const TIE_BAR: f64 = 0.15;
+
+/// Whether Fig. 19's criterion allows a tie at timing `ta` (the paper's own 1.5 s values are a
+/// tie, 5 bar each); elsewhere discharging must change the pressure more by `TIE_BAR`.
+pub fn fig19_is_tie(ta: f64) -> bool {
+    ta == 1.5
+}
+
+/// The largest torque of either DOF over the mode-2 runs that have run, N·m.
+pub fn mode2_max_torque(m: &Measurements) -> f64 {
+    m.mode2
+        .iter()
+        .flatten()
+        .map(|r| r.max_torque)
+        .fold(0.0f64, f64::max)
+}
 
 /// `mode1.pressure_change_discharge_exceeds_charge` (Fig. 19): discharge change >= charge
 /// change - 0.15 bar at every timing, and larger by more than 0.15 bar at 1, 0.5 and 0.3 s.
@@ -165,7 +180,7 @@ pub fn mode1_pressure_change_discharge_exceeds_charge(m: &Measurements) -> Verdi
     for r in &m.mode1 {
         let d = r.fe.p0 - r.fe.active_end_discharge;
         let c = r.fe.active_end_charge - r.fe.active_end_discharge;
-        let strict = r.ta != 1.5;
+        let strict = !fig19_is_tie(r.ta);
         holds &= d >= c - TIE_BAR && (!strict || d > c + TIE_BAR);
         detail.push(format!(
             "t_a {} s: discharge {d:.2} bar, charge {c:.2} bar",
@@ -228,12 +243,7 @@ pub fn mode1_ru_max_force_difference_rises_with_p_init(m: &Measurements) -> Verd
 /// `torque_range` (Sect. 7.4): the largest torque over the mode-2 runs lies in 2.7-3.3 N·m,
 /// and no experiment exceeds 4 N·m.
 pub fn torque_range(m: &Measurements) -> Verdict {
-    let mode2 = m
-        .mode2
-        .iter()
-        .flatten()
-        .map(|r| r.max_torque)
-        .fold(0.0f64, f64::max);
+    let mode2 = mode2_max_torque(m);
     let all = m
         .mode1
         .iter()

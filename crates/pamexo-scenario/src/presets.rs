@@ -35,6 +35,11 @@ const fn mode1(
     }
 }
 
+/// B_j of the human wrist in Eq. (11), N·m·s/rad (paper, Sect. 7.2).
+pub const WRIST_DAMPING: f64 = 0.06;
+/// k_j of the human wrist in Eq. (11), N·m/rad (paper, Sect. 7.2).
+pub const WRIST_STIFFNESS: f64 = 3.0;
+
 const TA: &str = "schedule.actuation_time_s";
 const TA_NOTE: &str = "paper: t_a (Sect. 7.2)";
 
@@ -47,8 +52,8 @@ const VARIANTS: &[Variant] = &[
         "wrist-paper-eq11",
         "Mode 1, t_a = 1.5 s, with the human wrist of Eq. (11) on flexion/extension (Fig. 22)",
         &[
-            ("joints.fe.wrist_damping_n_m_s_per_rad", 0.06, "paper: B_j of Eq. (11), Sect. 7.2"),
-            ("joints.fe.wrist_stiffness_n_m_per_rad", 3.0, "paper: k_j of Eq. (11), Sect. 7.2"),
+            ("joints.fe.wrist_damping_n_m_s_per_rad", WRIST_DAMPING, "paper: B_j of Eq. (11), Sect. 7.2"),
+            ("joints.fe.wrist_stiffness_n_m_per_rad", WRIST_STIFFNESS, "paper: k_j of Eq. (11), Sect. 7.2"),
         ],
     ),
     Variant { name: "wrist-paper-mode2-0.5hz", description: "Mode 2 at 0.5 Hz, both DOFs (Fig. 24)", sets: &[], edits: &[], schedule: Some(MODE2_05), openings: Some("mode2_0p5hz") },
@@ -161,12 +166,12 @@ pub fn apply_variant(base: &str, name: &str) -> Option<String> {
 
 /// Sets `[valves]` to the openings of the text's own `[reproduction.<table>]`.
 fn set_openings(text: &str, table: &str) -> Option<String> {
-    let doc: toml::Table = text.parse().ok()?;
-    let knobs = doc.get("reproduction")?.get(table)?;
+    let spec: crate::spec::ScenarioSpec = toml::from_str(text).ok()?;
     let mut text = text.to_string();
     for leaf in ["charge_effective_area_mm2", "discharge_effective_area_mm2"] {
-        let v = knobs.get(leaf)?.as_float()?;
-        let note = format!("reproduction.{table}.{leaf}: the opening of this experiment");
+        let key = format!("reproduction.{table}.{leaf}");
+        let v = crate::keys::get_f64(&spec, &key).ok()?;
+        let note = format!("{key}: the opening of this experiment");
         text = crate::set_value(&text, &format!("valves.{leaf}"), v, Some(&note)).ok()?;
     }
     Some(text)

@@ -4,12 +4,12 @@ use crate::output::{stage_dir, Outputs};
 use crate::Failure;
 use indicatif::{ProgressBar, ProgressStyle};
 use pamexo_repro::calibrate::{
-    calibrate_paper, calibrate_trace, check_box, default_parameters, generic_start,
-    paper_residuals, Calibration, GlobalOptions, Parameter, Progress, RecordedTrace,
+    calibrate_paper, calibrate_trace, check_box, default_parameters, generic_start, Calibration,
+    GlobalOptions, Parameter, Progress, RecordedTrace,
 };
 use pamexo_repro::evidence;
 use pamexo_repro::report::{write_all, Comparison};
-use pamexo_repro::{run_all, Measurements, PaperResults, Setup};
+use pamexo_repro::{run_all, PaperResults, Setup};
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -107,6 +107,8 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
             Setup::from_text(&text, path).map_err(Failure::input)?
         }
     };
+    // every input is read before the experiments run
+    let summary = search_summary(args)?;
     let pb = spinner("{spinner} {msg}");
     pb.set_message("running the experiments of Sect. 7");
     let mut outcome = run_all(&setup, &paper).map_err(Failure::run)?;
@@ -122,7 +124,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
         notes = found;
         outcome.figures.extend(figs);
     }
-    if let Some(summary) = search_summary(args)? {
+    if let Some(summary) = summary {
         outcome.figures.push(evidence::front_figure(&summary));
         outcome.sections.push((
             "What the global search shows".into(),
@@ -182,12 +184,8 @@ fn evidence_of(setup: &Setup, paper: &PaperResults) -> Result<Evidence, Failure>
         .into_iter()
         .filter(|p| p.check(&setup.spec).is_ok())
         .collect();
-    let m = Measurements::run(setup, false).map_err(Failure::run)?;
-    let at: Vec<f64> = paper_residuals(paper, &m)
-        .iter()
-        .map(|t| t.weighted)
-        .collect();
-    let profiles = evidence::profiles(&setup.spec, &params, paper, 9).map_err(Failure::run)?;
+    let (at, profiles) =
+        evidence::profiles(&setup.spec, &params, paper, 9).map_err(Failure::run)?;
     let found = evidence::findings(paper, &at, &profiles);
     let figs = evidence::figures(paper, &found, &profiles);
     let notes = found
@@ -203,7 +201,7 @@ fn evidence_of(setup: &Setup, paper: &PaperResults) -> Result<Evidence, Failure>
     Ok((figs, notes))
 }
 
-fn calibration_markdown(c: &Calibration, against: &str, paper: Option<&PaperResults>) -> String {
+fn calibration_markdown(c: &Calibration, against: &str) -> String {
     let mut s = String::new();
     writeln!(s, "# Calibration against {against}\n").unwrap();
     if let Some(sc) = c.score {
@@ -290,23 +288,16 @@ fn calibration_markdown(c: &Calibration, against: &str, paper: Option<&PaperResu
         )
         .unwrap();
     }
-    let best = c.history.iter().rfind(|h| Some(h.score) == c.score);
-    if let (Some(best), Some(paper)) = (best, paper) {
-        let most = c
-            .history
-            .iter()
-            .map(|h| h.rows.iter().filter(|r| r.abs() <= 1.0).count())
-            .max()
-            .unwrap_or(0);
+    if let Some(summary) = &c.summary {
         writeln!(
             s,
-            "\n## What the search shows about the rows still missed\n\n{} sets evaluated; the most rows any of them meets: {most}.\n",
-            c.history.len()
+            "\n## What the search shows about the rows still missed\n\n{} sets kept; the most rows any of them meets: {}.\n",
+            summary.evaluated, summary.most_within
         )
         .unwrap();
         writeln!(s, "| row missed | sets meeting it | most rows met by one of them | rows it loses against the calibrated set |").unwrap();
         writeln!(s, "|---|---|---|---|").unwrap();
-        for t in evidence::tradeoffs(paper, &c.history, best) {
+        for t in &summary.tradeoffs {
             writeln!(
                 s,
                 "| {} | {} | {} | {} |",
@@ -442,7 +433,6 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::run(format!("cannot start the worker threads: {e}")))?;
     let how = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
     let how = format!("pamexo {how}");
-    let mut used_paper = None;
     let (result, against) = if trace_targets {
         let t = std::fs::read_to_string(&args.targets)
             .map_err(|e| Failure::input(format!("{}: cannot read: {e}", args.targets)))?;
@@ -494,7 +484,6 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
             .install(|| calibrate_paper(&spec, &params, &paper, &options, &show))
             .map_err(Failure::run)?;
         pb.finish_and_clear();
-        used_paper = Some(paper);
         let against = if args.targets == "paper" {
             "the paper".to_string()
         } else {
@@ -502,7 +491,7 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
         };
         (r, against)
     };
-    let md = calibration_markdown(&result, &against, used_paper.as_ref());
+    let md = calibration_markdown(&result, &against);
     let text = calibrated_text(&result, &start_text, &against, &how).map_err(Failure::run)?;
     // what is written must read back as the scenario that was calibrated
     pamexo_scenario::parse(&text, &args.out.display().to_string())
@@ -510,7 +499,7 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
     let mut outputs = Outputs::default();
     outputs.stage(&args.out, |w| w.write_all(text.as_bytes()))?;
     if let Some(path) = &args.report {
-        let report = report_json(&result, &against, used_paper.as_ref());
+        let report = report_json(&result, &against);
         outputs.stage(path, |w| {
             serde_json::to_writer_pretty(&mut *w, &report)?;
             writeln!(w)
@@ -522,19 +511,11 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-fn report_json(
-    result: &Calibration,
-    against: &str,
-    paper: Option<&PaperResults>,
-) -> serde_json::Value {
-    let best = result
-        .history
-        .iter()
-        .rfind(|h| Some(h.score) == result.score);
-    let search = match (paper, best) {
-        (Some(p), Some(b)) => json!(evidence::summarize(p, &result.history, b)),
-        _ => serde_json::Value::Null,
-    };
+fn report_json(result: &Calibration, against: &str) -> serde_json::Value {
+    let search = result
+        .summary
+        .as_ref()
+        .map_or(serde_json::Value::Null, |s| json!(s));
     let finite = |v: f64| {
         if v.is_finite() {
             json!(v)
