@@ -11,6 +11,7 @@
 //! | [`chamber`] | pressure dynamics of a muscle chamber | Eqs. (5)-(6) |
 //! | [`muscle`] | contraction, volume and force laws | Eqs. (3), (4), (7) |
 //! | [`joint`] | rotational joint dynamics | Eqs. (8), (11) |
+//! | [`relief`] | pressure relief valve on each muscle | ISO 4414, 5.4.5 |
 //! | [`model`] | compiled, immutable [`Model`] and the right-hand side | all of the above |
 //!
 //! Everything here is SI: Pa (absolute unless a name says gauge), m, m³, kg, s, K, N, N·m, rad.
@@ -23,6 +24,7 @@ pub mod joint;
 pub mod model;
 pub mod muscle;
 pub mod orifice;
+pub mod relief;
 pub mod valve;
 
 pub use error::ModelError;
@@ -33,6 +35,7 @@ pub use model::{
 };
 pub use muscle::{ForceLaw, Geometry, SarosiCoefficients};
 pub use orifice::{FlowLaw, Regularisation};
+pub use relief::ReliefValve;
 pub use valve::{FlowControlValve, ValveState};
 
 /// One bar in pascal.

@@ -21,6 +21,7 @@ use crate::gas::Gas;
 use crate::joint::Joint;
 use crate::muscle::{ForceLaw, Geometry};
 use crate::orifice::{Regularisation, Restriction};
+use crate::relief::{CompiledRelief, ReliefValve};
 use crate::valve::{FlowControlValve, ValveState};
 
 /// Most degrees of freedom a model may have.
@@ -128,6 +129,7 @@ pub struct Model {
     joints: Vec<Joint>,
     muscles: Vec<MuscleSpec>,
     compiled: Vec<CompiledMuscle>,
+    relief: Option<CompiledRelief>,
     rt: f64,
 }
 
@@ -276,6 +278,7 @@ impl Model {
             joints,
             muscles,
             compiled,
+            relief: None,
             rt: gas.gas_constant * environment.temperature,
         })
     }
@@ -296,6 +299,30 @@ impl Model {
         let mut m = self.clone();
         m.environment.supply = supply;
         Ok(m)
+    }
+
+    /// The same model with a relief valve on every muscle (`None`: without), see
+    /// [`crate::relief`].
+    pub fn with_relief(&self, relief: Option<ReliefValve>) -> Result<Model, ModelError> {
+        let mut m = self.clone();
+        m.relief = match relief {
+            Some(r) => {
+                r.check(self.environment.atmosphere)?;
+                Some(CompiledRelief::new(
+                    r,
+                    &self.gas,
+                    self.environment.temperature,
+                    self.regularisation,
+                ))
+            }
+            None => None,
+        };
+        Ok(m)
+    }
+
+    /// The relief valve setting, if the muscles have one.
+    pub fn relief(&self) -> Option<ReliefValve> {
+        self.relief.map(|r| r.valve)
     }
 
     /// R·T of the gas at the model's temperature, J/kg.
@@ -423,7 +450,9 @@ impl Model {
             ValveState::Charge => c.charge.mass_flow(self.environment.supply, pressure),
             ValveState::Block => 0.0,
             ValveState::Exhaust => -c.discharge.mass_flow(pressure, self.environment.atmosphere),
-        };
+        } - self
+            .relief
+            .map_or(0.0, |r| r.outflow(pressure, self.environment.atmosphere));
         let contraction = g.contraction(length);
         let force = m.force_scale
             * m.force_law

@@ -6,7 +6,8 @@ use crate::spec::*;
 use pamexo_model::muscle::TonduLopezParameters;
 use pamexo_model::{
     Environment, FlowControlValve, FlowLaw, ForceLaw, Gas, Geometry, Joint, Model, MuscleSpec,
-    Polytropic, Regularisation, SarosiCoefficients, ValveState, BAR, MAX_DOF, MAX_MUSCLES,
+    Polytropic, Regularisation, ReliefValve, SarosiCoefficients, ValveState, BAR, MAX_DOF,
+    MAX_MUSCLES,
 };
 use pamexo_sim::schedule::Switch;
 use pamexo_sim::{Method, Schedule, Simulation, SolverOptions};
@@ -25,6 +26,9 @@ pub struct Scenario {
     pub simulation: Simulation,
     /// Integrator settings.
     pub solver: SolverOptions,
+    /// Time from the supply shut-off command until the supply line is at atmosphere, s
+    /// (`safety.shutoff_response_ms`).
+    pub shutoff_response: f64,
     /// The spec it was compiled from.
     pub spec: ScenarioSpec,
 }
@@ -386,6 +390,53 @@ fn muscle_geometry(
     Ok(g)
 }
 
+/// `[safety]`: the relief valves go into the model; the shut-off valve's response time is
+/// returned for whoever drives the plant.
+fn safety(
+    c: &Checker,
+    s: &SafetySpec,
+    model: Model,
+    atmosphere_bar: f64,
+) -> Result<(Model, f64), ScenarioError> {
+    let response = c.range(
+        "safety.shutoff_response_ms",
+        s.shutoff_response_ms,
+        (0.0, true),
+        (1000.0, true),
+        "ms",
+    )? * 1e-3;
+    let Some(p) = s.relief_pressure_bar_abs else {
+        return Ok((model, response));
+    };
+    let relief = ReliefValve {
+        cracking: c.range(
+            "safety.relief_pressure_bar_abs",
+            p,
+            (atmosphere_bar, false),
+            (100.0, true),
+            "bar abs (above the atmosphere)",
+        )? * BAR,
+        full_lift: c.range(
+            "safety.relief_full_lift_mbar",
+            s.relief_full_lift_mbar,
+            (0.0, false),
+            (1000.0, true),
+            "mbar",
+        )? * 100.0,
+        area: c.range(
+            "safety.relief_area_mm2",
+            s.relief_area_mm2,
+            (0.0, false),
+            (100.0, true),
+            "mm²",
+        )? * 1e-6,
+    };
+    let model = model
+        .with_relief(Some(relief))
+        .map_err(|e| c.err("safety", "-", e.to_string()))?;
+    Ok((model, response))
+}
+
 /// Checks every key of `spec` and compiles it. `origin` names the file in errors.
 pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioError> {
     let c = Checker { origin };
@@ -697,6 +748,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         muscles,
     )
     .map_err(|e| c.err("(model)", "-", e.to_string()))?;
+    let (model, shutoff_response) = safety(&c, &spec.safety, model, atmosphere)?;
 
     // [initial]
     let init = &spec.initial;
@@ -914,6 +966,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             output_interval,
         },
         solver,
+        shutoff_response,
         spec,
     })
 }

@@ -176,6 +176,16 @@ fn set_item(
     // a comment can only follow a value on its own line, not one inside an inline table or array
     let own_line = own_line(doc.as_table(), &path);
     let comment = comment.filter(|_| own_line);
+    if leaf(doc.as_table_mut(), &path).is_none() {
+        // a key the text leaves at its default: add it to its (existing) table
+        let (Some(Step::Key(last)), Some(parent)) = (path.last(), path.split_last().map(|p| p.1))
+        else {
+            return Err(format!("key {key} not found"));
+        };
+        let table = table_at(doc.as_table_mut(), parent)
+            .ok_or_else(|| format!("key {key} not found (no table for it)"))?;
+        table.insert(last, toml_edit::Item::Value(toml_edit::Value::from(false)));
+    }
     let old = leaf(doc.as_table_mut(), &path).ok_or_else(|| format!("key {key} not found"))?;
     let width = match path.last() {
         Some(Step::Key(k)) => k.len() + 3 + value.to_string().trim().len(),
@@ -210,6 +220,23 @@ fn own_line(table: &toml_edit::Table, path: &[Step]) -> bool {
             _ => false,
         },
         _ => false,
+    }
+}
+
+/// The table (standard or inline) at `path` under `table`, through tables and arrays of tables.
+fn table_at<'a>(
+    table: &'a mut dyn toml_edit::TableLike,
+    path: &[Step],
+) -> Option<&'a mut dyn toml_edit::TableLike> {
+    let Some((Step::Key(k), rest)) = path.split_first() else {
+        return path.is_empty().then_some(table);
+    };
+    let item = table.get_mut(k)?;
+    match (rest.first(), item) {
+        (Some(Step::Index(i)), toml_edit::Item::ArrayOfTables(a)) => {
+            table_at(a.get_mut(*i)?, &rest[1..])
+        }
+        (_, item) => table_at(item.as_table_like_mut()?, rest),
     }
 }
 

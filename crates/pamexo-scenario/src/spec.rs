@@ -35,6 +35,9 @@ pub struct ScenarioSpec {
     /// `[solver]`: integrator.
     #[serde(default)]
     pub solver: SolverSpec,
+    /// `[safety]`: the relief valves and the supply shut-off valve.
+    #[serde(default)]
+    pub safety: SafetySpec,
     /// `[reproduction]`: the device knobs of the paper's experiments, read by
     /// `pamexo reproduce` (ignored by `pamexo simulate`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -495,6 +498,34 @@ pub enum MethodName {
     Dopri5,
     /// Fixed-step RK4.
     Rk4,
+}
+
+/// `[safety]`: the pneumatic safety elements of the circuit (ISO 4414). A relief valve on every
+/// muscle (only when `relief_pressure_bar_abs` is given) and the supply shut-off / dump valve
+/// upstream of all directional valves, which a supervisor commands.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetySpec {
+    /// Cracking pressure of the relief valves, bar abs (absent: no relief valves).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub relief_pressure_bar_abs: Option<f64>,
+    /// Overpressure above cracking at which a relief valve is fully open, mbar.
+    pub relief_full_lift_mbar: f64,
+    /// Effective area of a fully open relief valve, mm².
+    pub relief_area_mm2: f64,
+    /// Time from the shut-off command until the supply line is at atmosphere, ms.
+    pub shutoff_response_ms: f64,
+}
+
+impl Default for SafetySpec {
+    fn default() -> Self {
+        SafetySpec {
+            relief_pressure_bar_abs: None,
+            relief_full_lift_mbar: 3.0,
+            relief_area_mm2: 0.5,
+            shutoff_response_ms: 10.0,
+        }
+    }
 }
 
 /// `[solver]`

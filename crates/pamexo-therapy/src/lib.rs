@@ -9,9 +9,11 @@
 //! stress analysis checked the U-shaped joints for.
 
 pub mod error;
+pub mod ledger;
 pub mod planner;
 pub mod plant;
 pub mod profile;
+pub mod record;
 pub mod session;
 pub mod supervisor;
 
@@ -23,6 +25,7 @@ pub use profile::Profile;
 pub const DEVICE_FORCE_LIMIT_N: f64 = 300.0;
 
 /// How far above the profile's largest pressure a muscle may go before it counts as a breach,
-/// Pa: a muscle charged to its supply rises a little above it when the joint compresses it
-/// (polytropic compression), a physical and harmless overshoot of a few mbar.
-pub const PRESSURE_MARGIN_PA: f64 = 5e3;
+/// Pa (5 mbar): a muscle charged to its supply rises a little above it when the joint
+/// compresses it; the relief valves (cracking at the largest pressure, fully open 3 mbar above)
+/// keep it within this margin.
+pub const PRESSURE_MARGIN_PA: f64 = 500.0;

@@ -303,6 +303,12 @@ pub fn scenario_text(
             Some("patient profile"),
         )?;
     }
+    text = set_value(
+        &text,
+        "safety.relief_pressure_bar_abs",
+        profile.max_pressure / 1e5,
+        Some("patient profile: relief valves at the largest pressure"),
+    )?;
     let p = settings.p_init() / 1e5;
     text = set_value(
         &text,

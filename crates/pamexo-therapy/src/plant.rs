@@ -1,5 +1,11 @@
 //! The plant interface the supervisor and the session runner drive, and a simulated plant with
 //! fault injection. A hardware backend implements [`Plant`] with real valves and sensors.
+//!
+//! The circuit: regulator → supply shut-off / dump valve → the four 5/3 directional valves →
+//! the muscles, each with its relief valve (see `pamexo_model::relief`). The shut-off valve is
+//! the 3/2 valve of ISO 4414 (5.4.6, isolation and dumping): commanded once by the supervisor,
+//! it closes the supply and vents the supply line, so a directional valve stuck in `charge`
+//! connects its muscle to atmosphere instead of to the supply.
 
 use crate::error::TherapyError;
 use pamexo_model::orifice::Restriction;
@@ -20,10 +26,34 @@ pub struct Sensors {
     pub rate: [f64; MAX_DOF],
     /// Muscle pressures, Pa abs.
     pub pressure: [f64; MAX_MUSCLES],
+    /// Supply line pressure downstream of the shut-off valve, Pa abs.
+    pub supply: f64,
 }
 
-/// What a supervisor or controller can do with a plant: set valves, let time pass one period,
-/// read the sensors.
+/// The true state of a simulated plant, for logs and independent checks (a hardware plant has
+/// only its sensors).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Truth {
+    /// Angle per DOF, rad.
+    pub angle: [f64; MAX_DOF],
+    /// Rate per DOF, rad/s.
+    pub rate: [f64; MAX_DOF],
+    /// Muscle pressures, Pa abs.
+    pub pressure: [f64; MAX_MUSCLES],
+    /// Supply line pressure, Pa abs.
+    pub supply: f64,
+    /// Torque of the muscles per DOF (Eq. 8), N·m.
+    pub torque: [f64; MAX_DOF],
+    /// Tensile force per muscle, N.
+    pub force: [f64; MAX_MUSCLES],
+    /// External torque on each DOF (a spasm), N·m.
+    pub external: [f64; MAX_DOF],
+    /// The valves as they really are (stuck ones included).
+    pub valves: [ValveState; MAX_MUSCLES],
+}
+
+/// What a supervisor or controller can do with a plant: set valves and the regulator, shut off
+/// the supply, let time pass, read the sensors.
 pub trait Plant {
     /// The nominal model of the plant (the one the supervisor predicts with).
     fn model(&self) -> &Model;
@@ -31,16 +61,28 @@ pub trait Plant {
     fn apply(&mut self, valves: &[ValveState]);
     /// Sets the supply regulator, Pa abs.
     fn set_supply(&mut self, supply: f64) -> Result<(), TherapyError>;
+    /// Commands the supply shut-off / dump valve: the supply closes and the line vents. It stays
+    /// so until the plant is restarted (an operator's decision).
+    fn shut_off_supply(&mut self);
     /// Lets `dt` seconds pass.
     fn advance(&mut self, dt: f64) -> Result<(), TherapyError>;
     /// The latest sensor sample.
     fn sensors(&self) -> Sensors;
+    /// The true state, where the plant knows it (a simulation); `None` on hardware.
+    fn truth(&self) -> Option<Truth> {
+        None
+    }
+    /// Faults that became active since the last call, (time s, description): a simulated
+    /// plant's injected faults; hardware knows none.
+    fn take_injected(&mut self) -> Vec<(f64, String)> {
+        Vec::new()
+    }
 }
 
 /// A fault to inject into the simulated plant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum FaultKind {
-    /// The valve of a muscle sticks in `charge` (open to supply).
+    /// The valve of a muscle sticks in `charge` (open to the supply line).
     ValveStuckOpen(usize),
     /// The valve of a muscle sticks in `block`.
     ValveStuckClosed(usize),
@@ -54,6 +96,42 @@ pub enum FaultKind {
     AngleSensorNan(usize),
     /// An external torque on a DOF (a spasm), N·m, for a duration, s.
     Spasm(usize, f64, f64),
+    /// The supply shut-off valve fails: it does not close when commanded.
+    ShutoffStuck,
+}
+
+impl FaultKind {
+    /// Snake-case name, as in protocol files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            FaultKind::ValveStuckOpen(_) => "valve_stuck_open",
+            FaultKind::ValveStuckClosed(_) => "valve_stuck_closed",
+            FaultKind::SupplyJump(_) => "supply_jump",
+            FaultKind::Leak(..) => "leak",
+            FaultKind::AngleSensorFrozen(_) => "angle_sensor_frozen",
+            FaultKind::AngleSensorNan(_) => "angle_sensor_nan",
+            FaultKind::Spasm(..) => "spasm",
+            FaultKind::ShutoffStuck => "shutoff_stuck",
+        }
+    }
+
+    /// In words, with the names of `model`'s muscles and DOFs.
+    pub fn describe(&self, model: &Model) -> String {
+        let muscle = |i: usize| model.muscles()[i].name.clone();
+        let dof = |k: usize| model.dof_names()[k].clone();
+        match *self {
+            FaultKind::ValveStuckOpen(i) => format!("valve of {} stuck in charge", muscle(i)),
+            FaultKind::ValveStuckClosed(i) => format!("valve of {} stuck in block", muscle(i)),
+            FaultKind::SupplyJump(p) => format!("regulator output jumps to {:.3} bar abs", p / 1e5),
+            FaultKind::Leak(i, a) => format!("leak of {:.3} mm² on {}", a * 1e6, muscle(i)),
+            FaultKind::AngleSensorFrozen(k) => format!("{} angle sensor frozen", dof(k)),
+            FaultKind::AngleSensorNan(k) => format!("{} angle sensor reads NaN", dof(k)),
+            FaultKind::Spasm(k, t, d) => {
+                format!("spasm: {t:.2} N m on {} for {d:.3} s", dof(k))
+            }
+            FaultKind::ShutoffStuck => "supply shut-off valve stuck open".into(),
+        }
+    }
 }
 
 /// A fault and when it starts.
@@ -65,7 +143,9 @@ pub struct Fault {
     pub kind: FaultKind,
 }
 
-/// The simulated plant: the model integrated by fixed-step RK4, with faults.
+/// The simulated plant: the model integrated by fixed-step RK4, with faults. Faults, the end of
+/// a spasm and the shut-off valve's switching split a period, so nothing depends on the
+/// period's length.
 pub struct SimulatedPlant {
     nominal: Model,
     model: Model,
@@ -78,11 +158,16 @@ pub struct SimulatedPlant {
     frozen: [Option<f64>; MAX_DOF],
     nan: [bool; MAX_DOF],
     seq: [u64; MAX_DOF],
+    regulator: f64,
+    jump: Option<f64>,
+    shutoff_response: f64,
+    shutoff_at: Option<f64>,
+    shutoff_stuck: bool,
+    dumped: bool,
     faults: Vec<Fault>,
     applied_faults: Vec<bool>,
+    injected: Vec<(f64, String)>,
     rk4: Rk4,
-    /// Faults that have become active, with their time (for logs).
-    pub fault_log: Vec<(f64, Fault)>,
 }
 
 struct PlantOde<'a> {
@@ -125,12 +210,23 @@ impl Sink for NoSink {
     fn emit(&mut self, _t: f64, _y: &[f64]) {}
 }
 
+/// Times closer than this count as equal, s.
+const TIME_EPS: f64 = 1e-12;
+
 impl SimulatedPlant {
     /// A plant of `model` starting in state `y0`, integrated with RK4 steps of at most `step` s,
-    /// with `faults`.
-    pub fn new(model: Model, y0: [f64; MAX_STATE], step: f64, faults: Vec<Fault>) -> Self {
+    /// with `faults`; its shut-off valve vents the supply line `shutoff_response` s after the
+    /// command.
+    pub fn new(
+        model: Model,
+        y0: [f64; MAX_STATE],
+        step: f64,
+        faults: Vec<Fault>,
+        shutoff_response: f64,
+    ) -> Self {
         let n = model.state_len();
         SimulatedPlant {
+            regulator: model.environment().supply,
             nominal: model.clone(),
             model,
             y: y0,
@@ -142,14 +238,19 @@ impl SimulatedPlant {
             frozen: [None; MAX_DOF],
             nan: [false; MAX_DOF],
             seq: [0; MAX_DOF],
+            jump: None,
+            shutoff_response,
+            shutoff_at: None,
+            shutoff_stuck: false,
+            dumped: false,
             applied_faults: vec![false; faults.len()],
             faults,
+            injected: Vec::new(),
             rk4: Rk4::new(n, step),
-            fault_log: Vec::new(),
         }
     }
 
-    /// The true state (for tests and logs; a controller only sees [`Plant::sensors`]).
+    /// The true state vector (for tests; a controller only sees [`Plant::sensors`]).
     pub fn state(&self) -> &[f64] {
         &self.y[..self.model.state_len()]
     }
@@ -165,41 +266,117 @@ impl SimulatedPlant {
         v
     }
 
-    fn activate_faults(&mut self) -> Result<(), TherapyError> {
-        for (j, f) in self.faults.clone().iter().enumerate() {
-            if self.applied_faults[j] || f.at > self.t + 1e-12 {
-                continue;
-            }
-            self.applied_faults[j] = true;
-            self.fault_log.push((self.t, *f));
-            match f.kind {
-                FaultKind::ValveStuckOpen(i) => self.stuck[i] = Some(ValveState::Charge),
-                FaultKind::ValveStuckClosed(i) => self.stuck[i] = Some(ValveState::Block),
-                FaultKind::SupplyJump(p) => {
-                    self.model = self
-                        .model
-                        .with_supply(p)
-                        .map_err(|e| TherapyError::Run(e.to_string()))?;
-                }
-                FaultKind::Leak(i, area) => {
-                    self.leak[i] = Some(Restriction::new(
-                        &FlowLaw::Orifice {
-                            effective_area: area,
-                        },
-                        self.model.gas(),
-                        self.model.environment().temperature,
-                        self.model.regularisation(),
-                    ));
-                }
-                FaultKind::AngleSensorFrozen(k) => {
-                    self.frozen[k] = Some(self.y[self.model.angle_index(k)])
-                }
-                FaultKind::AngleSensorNan(k) => self.nan[k] = true,
-                FaultKind::Spasm(k, torque, duration) => {
-                    self.external[k] = (torque, self.t + duration)
-                }
+    /// The supply line's pressure: atmosphere once dumped, else the regulator's output.
+    fn supply_line(&self) -> f64 {
+        if self.dumped {
+            self.model.environment().atmosphere
+        } else {
+            self.jump.unwrap_or(self.regulator)
+        }
+    }
+
+    fn update_supply(&mut self) -> Result<(), TherapyError> {
+        self.model = self
+            .model
+            .with_supply(self.supply_line())
+            .map_err(|e| TherapyError::Run(e.to_string()))?;
+        Ok(())
+    }
+
+    fn external_torque(&self) -> [f64; MAX_DOF] {
+        let mut torque = [0.0; MAX_DOF];
+        for (k, (tq, until)) in self.external.iter().enumerate() {
+            if self.t < *until - TIME_EPS {
+                torque[k] = *tq;
             }
         }
+        torque
+    }
+
+    fn activate(&mut self, f: Fault) -> Result<(), TherapyError> {
+        self.injected
+            .push((self.t, f.kind.describe(&self.nominal)));
+        match f.kind {
+            FaultKind::ValveStuckOpen(i) => self.stuck[i] = Some(ValveState::Charge),
+            FaultKind::ValveStuckClosed(i) => self.stuck[i] = Some(ValveState::Block),
+            FaultKind::SupplyJump(p) => {
+                self.jump = Some(p);
+                self.update_supply()?;
+            }
+            FaultKind::Leak(i, area) => {
+                self.leak[i] = Some(Restriction::new(
+                    &FlowLaw::Orifice {
+                        effective_area: area,
+                    },
+                    self.model.gas(),
+                    self.model.environment().temperature,
+                    self.model.regularisation(),
+                ));
+            }
+            FaultKind::AngleSensorFrozen(k) => {
+                self.frozen[k] = Some(self.y[self.model.angle_index(k)])
+            }
+            FaultKind::AngleSensorNan(k) => self.nan[k] = true,
+            FaultKind::Spasm(k, torque, duration) => self.external[k] = (torque, self.t + duration),
+            FaultKind::ShutoffStuck => self.shutoff_stuck = true,
+        }
+        Ok(())
+    }
+
+    /// Activates what is due at the current time: faults and the shut-off valve.
+    fn due(&mut self) -> Result<(), TherapyError> {
+        for j in 0..self.faults.len() {
+            if !self.applied_faults[j] && self.faults[j].at <= self.t + TIME_EPS {
+                self.applied_faults[j] = true;
+                self.activate(self.faults[j])?;
+            }
+        }
+        if let Some(at) = self.shutoff_at {
+            if !self.dumped && !self.shutoff_stuck && at <= self.t + TIME_EPS {
+                self.dumped = true;
+                self.update_supply()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The next time in (t, end) at which something switches.
+    fn next_break(&self, end: f64) -> f64 {
+        let mut next = end;
+        let mut consider = |x: f64| {
+            if x > self.t + TIME_EPS && x < next {
+                next = x;
+            }
+        };
+        for (j, f) in self.faults.iter().enumerate() {
+            if !self.applied_faults[j] {
+                consider(f.at);
+            }
+        }
+        for (_, until) in &self.external {
+            consider(*until);
+        }
+        if let (Some(at), false) = (self.shutoff_at, self.dumped) {
+            consider(at);
+        }
+        next
+    }
+
+    fn integrate_to(&mut self, t1: f64) -> Result<(), TherapyError> {
+        let ode = PlantOde {
+            model: &self.model,
+            valves: self.effective_valves(),
+            leak: &self.leak,
+            torque: self.external_torque(),
+        };
+        let n = self.model.state_len();
+        let t0 = self.t;
+        self.rk4
+            .integrate(&ode, t0, t1, &mut self.y[..n], &mut NoSink, SegmentEnd::Open)
+            .map_err(|f| {
+                TherapyError::Run(format!("plant integration failed at t = {t0} s: {f:?}"))
+            })?;
+        self.t = t1;
         Ok(())
     }
 }
@@ -216,46 +393,32 @@ impl Plant for SimulatedPlant {
     }
 
     fn set_supply(&mut self, supply: f64) -> Result<(), TherapyError> {
-        self.model = self
-            .model
-            .with_supply(supply)
-            .map_err(|e| TherapyError::Run(e.to_string()))?;
         self.nominal = self
             .nominal
             .with_supply(supply)
             .map_err(|e| TherapyError::Run(e.to_string()))?;
-        Ok(())
+        self.regulator = supply;
+        self.update_supply()
+    }
+
+    fn shut_off_supply(&mut self) {
+        if self.shutoff_at.is_none() {
+            self.shutoff_at = Some(self.t + self.shutoff_response);
+        }
     }
 
     fn advance(&mut self, dt: f64) -> Result<(), TherapyError> {
-        self.activate_faults()?;
-        let mut torque = [0.0; MAX_DOF];
-        for (k, (tq, until)) in self.external.iter().enumerate() {
-            if self.t < *until {
-                torque[k] = *tq;
+        let end = self.t + dt;
+        loop {
+            self.due()?;
+            let next = self.next_break(end);
+            self.integrate_to(next)?;
+            if next >= end {
+                break;
             }
         }
-        let ode = PlantOde {
-            model: &self.model,
-            valves: self.effective_valves(),
-            leak: &self.leak,
-            torque,
-        };
-        let n = self.model.state_len();
-        let t0 = self.t;
-        self.rk4
-            .integrate(
-                &ode,
-                t0,
-                t0 + dt,
-                &mut self.y[..n],
-                &mut NoSink,
-                SegmentEnd::Open,
-            )
-            .map_err(|f| {
-                TherapyError::Run(format!("plant integration failed at t = {t0} s: {f:?}"))
-            })?;
-        self.t = ((t0 + dt) * 1e9).round() / 1e9;
+        self.due()?;
+        self.t = (end * 1e9).round() / 1e9;
         for k in 0..self.model.dofs() {
             if self.frozen[k].is_none() {
                 self.seq[k] += 1;
@@ -272,6 +435,7 @@ impl Plant for SimulatedPlant {
             angle_seq: self.seq,
             rate: [0.0; MAX_DOF],
             pressure: [0.0; MAX_MUSCLES],
+            supply: self.supply_line(),
         };
         for k in 0..m.dofs() {
             s.angle[k] = match (self.nan[k], self.frozen[k]) {
@@ -285,5 +449,33 @@ impl Plant for SimulatedPlant {
             s.pressure[i] = self.y[m.pressure_index(i)];
         }
         s
+    }
+
+    fn truth(&self) -> Option<Truth> {
+        let m = &self.model;
+        let valves = self.effective_valves();
+        let obs = m.observe(&valves[..m.muscle_count()], self.state());
+        let mut t = Truth {
+            angle: [0.0; MAX_DOF],
+            rate: [0.0; MAX_DOF],
+            pressure: [0.0; MAX_MUSCLES],
+            supply: self.supply_line(),
+            torque: obs.torque,
+            force: obs.force,
+            external: self.external_torque(),
+            valves,
+        };
+        for k in 0..m.dofs() {
+            t.angle[k] = self.y[m.angle_index(k)];
+            t.rate[k] = self.y[m.rate_index(k)];
+        }
+        for i in 0..m.muscle_count() {
+            t.pressure[i] = self.y[m.pressure_index(i)];
+        }
+        Some(t)
+    }
+
+    fn take_injected(&mut self) -> Vec<(f64, String)> {
+        std::mem::take(&mut self.injected)
     }
 }

@@ -1,19 +1,34 @@
 //! `pamexo session`: a therapy protocol (exercises: planned requests or explicit mode-1 / mode-2
-//! settings, repetitions, rests; injected faults) run through the [`Supervisor`] against a
+//! settings, repetitions, rests; injected faults) run through the [`Supervisor`] against any
 //! [`Plant`], faster than real time or paced in real time. Each repetition sets the regulator to
 //! its P_init, pre-charges the pair of its DOF, runs the mode's schedule and rests with the
 //! valves blocked. After a trip nothing resumes: the safe state holds until the end.
+//!
+//! Every period also goes through the breach [`Ledger`] (what really happened, independent of
+//! the supervisor) and into a [`Recorder`] as it happens. An interruption (the `stop` flag, set
+//! by a signal handler) trips the supervisor, holds its safe state for up to
+//! [`INTERRUPT_SETTLE_S`] and ends the session.
 
 use crate::error::{parse_toml, read_arg, Check, TherapyError};
 use crate::planner::{plan, scenario_text, Answer, Direction, Request, Settings};
-use crate::plant::{Fault, FaultKind, Plant, SimulatedPlant};
+use crate::ledger::{Breach, Ledger};
+use crate::plant::{Fault, FaultKind, Plant, SimulatedPlant, Truth};
 use crate::profile::Profile;
-use crate::supervisor::{Event, Supervisor, SupervisorConfig};
+use crate::record::{LogEvent, Recorder, Row};
+use crate::supervisor::{Event, Supervisor, SupervisorConfig, PERIOD_RANGE};
 use pamexo_model::{ValveState, MAX_MUSCLES};
 use pamexo_scenario::parse;
 use pamexo_sim::Schedule;
 use serde::Deserialize;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
+
+/// Most supervisor periods a session may run (bounds its run time and its trace: 2,000 s at
+/// 0.1 ms, 20,000 s at 1 ms).
+pub const MAX_PERIODS: f64 = 2e7;
+
+/// Plant time the safe state is held after an interruption before the session ends, s.
+pub const INTERRUPT_SETTLE_S: f64 = 1.0;
 
 /// The shipped example protocol.
 pub const EXAMPLE_PROTOCOL: &str = include_str!("../profiles/protocol-example.toml");
@@ -169,7 +184,14 @@ impl Protocol {
                 other => other,
             })?,
         };
-        let period = c.range("session.period_ms", s.period_ms, 0.0, false, 100.0, "ms")? * 1e-3;
+        let period = c.range(
+            "session.period_ms",
+            s.period_ms,
+            PERIOD_RANGE.0 * 1e3,
+            true,
+            PERIOD_RANGE.1 * 1e3,
+            "ms (the supervisor's allowed periods)",
+        )? * 1e-3;
         let precharge = c.range("session.precharge_s", s.precharge_s, 0.0, true, 60.0, "s")?;
         let settle = c.range("session.settle_s", s.settle_s, 0.0, true, 60.0, "s")?;
         if f.exercise.is_empty() {
@@ -326,12 +348,13 @@ impl Protocol {
                 "leak" => FaultKind::Leak(muscle()?, c.range(&key("leak_area_mm2"), fs.leak_area_mm2.unwrap_or(f64::NAN), 0.0, false, 10.0, "mm²")? * 1e-6),
                 "angle_sensor_frozen" => FaultKind::AngleSensorFrozen(dof()?),
                 "angle_sensor_nan" => FaultKind::AngleSensorNan(dof()?),
+                "shutoff_stuck" => FaultKind::ShutoffStuck,
                 "spasm" => FaultKind::Spasm(dof()?, c.range(&key("torque_n_m"), fs.torque_n_m.unwrap_or(f64::NAN), -20.0, false, 20.0, "N m")?, c.range(&key("duration_s"), fs.duration_s.unwrap_or(f64::NAN), 0.0, false, 60.0, "s")?),
-                other => return Err(c.err(&key("kind"), format!("{other:?}"), "must be one of valve_stuck_open, valve_stuck_closed, supply_jump, leak, angle_sensor_frozen, angle_sensor_nan, spasm")),
+                other => return Err(c.err(&key("kind"), format!("{other:?}"), "must be one of valve_stuck_open, valve_stuck_closed, supply_jump, leak, angle_sensor_frozen, angle_sensor_nan, spasm, shutoff_stuck")),
             };
             faults.push(Fault { at, kind });
         }
-        Ok(Protocol {
+        let protocol = Protocol {
             profile,
             period,
             pacing: s.pacing,
@@ -339,7 +362,39 @@ impl Protocol {
             settle,
             exercises,
             faults,
-        })
+        };
+        let periods = protocol.duration() / period;
+        if periods > MAX_PERIODS {
+            return Err(c.err(
+                "session.period_ms",
+                s.period_ms,
+                format!(
+                    "the protocol runs {:.0} s of plant time, {periods:.2e} periods at this period; at most {MAX_PERIODS:.0e} periods are allowed (shorten the protocol or lengthen the period)",
+                    protocol.duration()
+                ),
+            ));
+        }
+        Ok(protocol)
+    }
+
+    /// Plant time of the whole protocol without a trip, s.
+    pub fn duration(&self) -> f64 {
+        let reps: f64 = self
+            .exercises
+            .iter()
+            .map(|e| {
+                let schedule = match e.settings {
+                    Settings::Mode1 {
+                        actuation, hold, ..
+                    } => 2.0 * actuation + hold,
+                    Settings::Mode2 {
+                        frequency, cycles, ..
+                    } => cycles as f64 / frequency,
+                };
+                e.repetitions as f64 * (self.precharge + schedule + e.rest)
+            })
+            .sum();
+        reps + self.settle
     }
 
     /// Loads a protocol from a file or `example`.
@@ -361,103 +416,99 @@ impl Protocol {
     }
 }
 
-/// One row of the session log (one supervisor period).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Row {
-    /// Time, s.
-    pub time: f64,
-    /// Exercise index (or -1 outside exercises).
-    pub exercise: i32,
-    /// Repetition (1-based, 0 outside).
-    pub repetition: u32,
-    /// True angles, rad.
-    pub angle: [f64; 2],
-    /// True rates, rad/s.
-    pub rate: [f64; 2],
-    /// True pressures, Pa abs.
-    pub pressure: [f64; MAX_MUSCLES],
-    /// Muscle torque per DOF, N·m.
-    pub torque: [f64; 2],
-    /// Commanded valves.
-    pub command: [ValveState; MAX_MUSCLES],
-    /// Applied valves (after the supervisor).
-    pub applied: [ValveState; MAX_MUSCLES],
-    /// Supervisor tripped.
-    pub tripped: bool,
+/// The largest values a session reached (what really happened).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Peaks {
+    /// Largest |muscle torque| on any DOF, N·m.
+    pub torque: f64,
+    /// Range reached per DOF (min, max), rad.
+    pub range: [(f64, f64); 2],
+    /// Largest |rate| per DOF, rad/s.
+    pub speed: [f64; 2],
+    /// Largest muscle pressure, Pa abs.
+    pub pressure: f64,
 }
 
-/// A log entry of the event stream.
-#[derive(Debug, Clone, PartialEq)]
-pub enum LogEvent {
-    /// An exercise repetition started.
-    RepetitionStart {
-        /// Time, s.
-        time: f64,
-        /// Exercise.
-        exercise: usize,
-        /// Repetition.
-        repetition: u32,
-        /// Settings.
-        settings: String,
-    },
-    /// A fault became active in the plant.
-    Fault {
-        /// Time, s.
-        time: f64,
-        /// What.
-        what: String,
-    },
-    /// The supervisor tripped.
-    Trip(Event),
-    /// The session ended.
-    End {
-        /// Time, s.
-        time: f64,
-        /// Whether all exercises ran.
-        completed: bool,
-    },
+impl Peaks {
+    fn add(&mut self, x: &Truth) {
+        for k in 0..2 {
+            self.torque = self.torque.max(x.torque[k].abs());
+            self.range[k].0 = self.range[k].0.min(x.angle[k]);
+            self.range[k].1 = self.range[k].1.max(x.angle[k]);
+            self.speed[k] = self.speed[k].max(x.rate[k].abs());
+        }
+        for p in x.pressure {
+            self.pressure = self.pressure.max(p);
+        }
+    }
 }
 
-/// What a session did.
+/// What a session did (the rows went to the [`Recorder`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SessionLog {
     /// The protocol.
     pub protocol: Protocol,
-    /// Rows, one per period.
-    pub rows: Vec<Row>,
     /// Events in time order.
     pub events: Vec<LogEvent>,
     /// Repetitions done per exercise.
     pub repetitions_done: Vec<u32>,
+    /// Every limit breach, closed or open at the end.
+    pub breaches: Vec<Breach>,
+    /// Peaks.
+    pub peaks: Peaks,
+    /// Plant time at the end, s.
+    pub duration: f64,
+    /// The signal that interrupted the session, if one did.
+    pub interrupted: Option<String>,
+    /// Whether every exercise ran without a trip.
+    pub completed: bool,
 }
 
 impl SessionLog {
-    /// Largest |muscle torque| of the session, N·m.
-    pub fn peak_torque(&self) -> f64 {
-        self.rows
-            .iter()
-            .flat_map(|r| r.torque)
-            .fold(0.0, |m, t: f64| m.max(t.abs()))
-    }
-
-    /// Range reached per DOF (min, max), rad.
-    pub fn range(&self) -> [(f64, f64); 2] {
-        let mut out = [(0.0f64, 0.0f64); 2];
-        for r in &self.rows {
-            for (k, o) in out.iter_mut().enumerate() {
-                o.0 = o.0.min(r.angle[k]);
-                o.1 = o.1.max(r.angle[k]);
-            }
-        }
-        out
-    }
-
     /// The first trip, if any.
     pub fn trip(&self) -> Option<&Event> {
         self.events.iter().find_map(|e| match e {
-            LogEvent::Trip(t) => Some(t),
+            LogEvent::Trip(t) if t.first => Some(t),
             _ => None,
         })
+    }
+
+    /// Breaches not excused by a spasm.
+    pub fn unexcused(&self) -> impl Iterator<Item = &Breach> {
+        self.breaches.iter().filter(|b| !b.excused)
+    }
+
+    /// The last line a session prints: completed, stopped, interrupted, and any breach.
+    pub fn verdict(&self) -> String {
+        let outcome = match (&self.interrupted, self.trip()) {
+            (Some(sig), _) => format!("interrupted by {sig}: safe state commanded"),
+            (None, Some(t)) => format!(
+                "stopped by the supervisor at {:.3} s ({}, {}); not resumed",
+                t.time,
+                t.kind.name(),
+                t.reaction.name()
+            ),
+            (None, None) => "completed".into(),
+        };
+        let bad: Vec<_> = self.unexcused().collect();
+        let excused = self.breaches.len() - bad.len();
+        let excused = if excused > 0 {
+            format!("; {excused} excursion(s) by a spasm's own torque with no muscle torque toward them")
+        } else {
+            String::new()
+        };
+        if bad.is_empty() {
+            format!("{outcome}; no limit breached{excused}")
+        } else {
+            let names: Vec<String> = bad
+                .iter()
+                .map(|b| format!("{} by {:.4} for {:.3} s", b.name, b.peak_excess, b.duration))
+                .collect();
+            format!(
+                "{outcome}; LIMIT BREACHED: {}{excused}",
+                names.join(", ")
+            )
+        }
     }
 }
 
@@ -485,9 +536,19 @@ fn schedule_for(ia: usize, ib: usize, settings: &Settings) -> Result<Schedule, T
     .map_err(|e| TherapyError::Run(e.to_string()))
 }
 
-/// Runs a protocol on the simulated plant (the calibrated wrist-paper plant with the patient's
-/// wrist), starting at rest with every muscle at atmosphere.
-pub fn run(protocol: &Protocol) -> Result<SessionLog, TherapyError> {
+/// The name of signal `n` (what a stop flag holds).
+pub fn signal_name(n: usize) -> String {
+    match n {
+        2 => "SIGINT".into(),
+        15 => "SIGTERM".into(),
+        n => format!("signal {n}"),
+    }
+}
+
+/// The simulated plant and its supervisor for a protocol: the calibrated wrist-paper plant
+/// with the patient's wrist and relief valves at the patient's largest pressure, at rest with
+/// every muscle at atmosphere.
+pub fn simulated(protocol: &Protocol) -> Result<(SimulatedPlant, Supervisor), TherapyError> {
     let first = protocol.exercises[0].settings;
     let text = scenario_text(&protocol.profile, protocol.exercises[0].direction, &first)
         .map_err(TherapyError::Run)?;
@@ -495,146 +556,261 @@ pub fn run(protocol: &Protocol) -> Result<SessionLog, TherapyError> {
     let model = scenario.simulation.model.clone();
     let atm = model.environment().atmosphere;
     let y0 = model.state(&[0.0, 0.0], &[atm; MAX_MUSCLES]);
-    let mut plant = SimulatedPlant::new(model.clone(), y0, 1e-4, protocol.faults.clone());
-    let mut sup = Supervisor::new(
+    let plant = SimulatedPlant::new(
         model.clone(),
+        y0,
+        1e-4,
+        protocol.faults.clone(),
+        scenario.shutoff_response,
+    );
+    let sup = Supervisor::new(
+        model,
         protocol.profile.clone(),
         SupervisorConfig {
             period: protocol.period,
             ..SupervisorConfig::default()
         },
-    );
-    run_on(protocol, &mut plant, &mut sup)
+    )
+    .map_err(TherapyError::Run)?;
+    Ok((plant, sup))
 }
 
-/// Runs a protocol on any plant with any supervisor.
-pub fn run_on(
+/// Runs a protocol on the simulated plant ([`simulated`]).
+pub fn run(
     protocol: &Protocol,
-    plant: &mut SimulatedPlant,
-    sup: &mut Supervisor,
+    recorder: &mut dyn Recorder,
+    stop: &AtomicUsize,
 ) -> Result<SessionLog, TherapyError> {
-    let dt = protocol.period;
-    let n_m = plant.model().muscle_count();
-    let mut log = SessionLog {
-        protocol: protocol.clone(),
-        rows: Vec::new(),
-        events: Vec::new(),
-        repetitions_done: vec![0; protocol.exercises.len()],
-    };
-    let started = Instant::now();
-    let mut t = 0.0;
-    let mut fault_seen = 0;
-    let mut step = |plant: &mut SimulatedPlant,
-                    sup: &mut Supervisor,
-                    log: &mut SessionLog,
-                    command: [ValveState; MAX_MUSCLES],
-                    exercise: i32,
-                    rep: u32,
-                    t: &mut f64|
-     -> Result<bool, TherapyError> {
-        let s = plant.sensors();
-        let was = sup.tripped().is_some();
-        let applied = sup.step(&s, &command[..n_m]);
-        if !was {
-            if let Some(e) = sup.tripped() {
-                log.events.push(LogEvent::Trip(e.clone()));
-            }
+    let (mut plant, mut sup) = simulated(protocol)?;
+    run_on(protocol, &mut plant, &mut sup, recorder, stop)
+}
+
+/// One session in progress.
+struct Runner<'a> {
+    protocol: &'a Protocol,
+    plant: &'a mut dyn Plant,
+    sup: &'a mut Supervisor,
+    rec: &'a mut dyn Recorder,
+    stop: &'a AtomicUsize,
+    ledger: Ledger,
+    log: SessionLog,
+    periods: u64,
+    sup_events: usize,
+    shut_off: bool,
+    started: Instant,
+}
+
+fn io(e: std::io::Error) -> TherapyError {
+    TherapyError::Run(format!("cannot write the session log: {e}"))
+}
+
+impl Runner<'_> {
+    fn time(&self) -> f64 {
+        self.periods as f64 * self.protocol.period
+    }
+
+    fn emit(&mut self, e: LogEvent) -> Result<(), TherapyError> {
+        self.rec.event(&e).map_err(io)?;
+        self.log.events.push(e);
+        Ok(())
+    }
+
+    /// What happened this period: the plant's truth, or (on hardware) the sensors with the
+    /// model's torque.
+    fn truth(&self, s: &crate::plant::Sensors, valves: &[ValveState; MAX_MUSCLES]) -> Truth {
+        if let Some(t) = self.plant.truth() {
+            return t;
         }
-        plant.apply(&applied[..n_m]);
-        let m = plant.model().clone();
-        let y = plant.state().to_vec();
-        let obs = m.observe(&plant.effective_valves()[..n_m], &y);
-        let mut row = Row {
-            time: *t,
+        let m = self.plant.model();
+        let y = m.state(&s.angle, &s.pressure);
+        let mut y = y;
+        for k in 0..m.dofs() {
+            y[m.rate_index(k)] = s.rate[k];
+        }
+        let obs = m.observe(&valves[..m.muscle_count()], &y[..m.state_len()]);
+        Truth {
+            angle: s.angle,
+            rate: s.rate,
+            pressure: s.pressure,
+            supply: s.supply,
+            torque: obs.torque,
+            force: obs.force,
+            external: [0.0; 2],
+            valves: *valves,
+        }
+    }
+
+    /// Checks the stop flag; on the first signal trips the supervisor.
+    fn check_stop(&mut self) -> Result<(), TherapyError> {
+        let sig = self.stop.load(Ordering::SeqCst);
+        if sig == 0 || self.log.interrupted.is_some() {
+            return Ok(());
+        }
+        let name = signal_name(sig);
+        let time = self.time();
+        self.sup
+            .interrupt(time, &format!("{name} received: safe state commanded"));
+        self.log.interrupted = Some(name.clone());
+        self.emit(LogEvent::Interrupted { time, signal: name })
+    }
+
+    /// One supervisor period; returns whether the exercises must stop (a trip or a signal).
+    fn step(
+        &mut self,
+        command: [ValveState; MAX_MUSCLES],
+        exercise: i32,
+        rep: u32,
+    ) -> Result<bool, TherapyError> {
+        self.check_stop()?;
+        let time = self.time();
+        let dt = self.protocol.period;
+        let n_m = self.plant.model().muscle_count();
+        let s = self.plant.sensors();
+        let out = self.sup.step(&s, &command[..n_m]);
+        while self.sup_events < self.sup.events.len() {
+            let e = self.sup.events[self.sup_events].clone();
+            self.sup_events += 1;
+            self.emit(LogEvent::Trip(e))?;
+        }
+        if out.shut_off && !self.shut_off {
+            self.plant.shut_off_supply();
+            self.shut_off = true;
+        }
+        self.plant.apply(&out.valves[..n_m]);
+        let x = self.truth(&s, &out.valves);
+        let (started, ended) = self.ledger.sample(time, dt, &x);
+        for b in started {
+            self.emit(LogEvent::BreachStart(b))?;
+        }
+        for b in ended {
+            self.emit(LogEvent::BreachEnd(b))?;
+        }
+        self.log.peaks.add(&x);
+        let row = Row {
+            time,
             exercise,
             repetition: rep,
-            angle: [0.0; 2],
-            rate: [0.0; 2],
-            pressure: [0.0; MAX_MUSCLES],
-            torque: [0.0; 2],
+            angle: x.angle,
+            rate: x.rate,
+            pressure: x.pressure,
+            supply: x.supply,
+            torque: x.torque,
+            external: x.external,
             command,
-            applied,
-            tripped: sup.tripped().is_some(),
+            applied: out.valves,
+            actual: x.valves,
+            shut_off: self.shut_off,
+            reaction: self.sup.reaction(),
         };
-        for k in 0..m.dofs() {
-            row.angle[k] = y[m.angle_index(k)];
-            row.rate[k] = y[m.rate_index(k)];
-            row.torque[k] = obs.torque[k];
+        self.rec.row(&row).map_err(io)?;
+        self.plant.advance(dt)?;
+        self.periods += 1;
+        for (time, what) in self.plant.take_injected() {
+            self.emit(LogEvent::Fault { time, what })?;
         }
-        for i in 0..n_m {
-            row.pressure[i] = y[m.pressure_index(i)];
-        }
-        log.rows.push(row);
-        plant.advance(dt)?;
-        *t = ((*t + dt) / dt).round() * dt;
-        while fault_seen < plant.fault_log.len() {
-            let (ft, f) = plant.fault_log[fault_seen];
-            log.events.push(LogEvent::Fault {
-                time: ft,
-                what: format!("{:?}", f.kind),
-            });
-            fault_seen += 1;
-        }
-        if protocol.pacing == Pacing::Realtime {
-            let target = Duration::from_secs_f64(*t);
-            if let Some(wait) = target.checked_sub(started.elapsed()) {
+        if self.protocol.pacing == Pacing::Realtime {
+            let target = Duration::from_secs_f64(self.time());
+            if let Some(wait) = target.checked_sub(self.started.elapsed()) {
                 std::thread::sleep(wait);
             }
         }
-        Ok(sup.tripped().is_some())
-    };
-    'exercises: for (j, ex) in protocol.exercises.iter().enumerate() {
-        for rep in 1..=ex.repetitions {
-            let supply = ex.settings.p_init();
-            plant.set_supply(supply)?;
-            sup.set_model(plant.model().clone());
-            log.events.push(LogEvent::RepetitionStart {
-                time: t,
-                exercise: j,
-                repetition: rep,
-                settings: ex.settings.describe(),
-            });
-            let (ia, ib) = pair(plant.model(), ex.direction)?;
-            // pre-charge the pair to P_init
-            let mut pre = [ValveState::Block; MAX_MUSCLES];
-            pre[ia] = ValveState::Charge;
-            pre[ib] = ValveState::Charge;
-            let n_pre = (protocol.precharge / dt).round() as usize;
-            for _ in 0..n_pre {
-                if step(plant, sup, &mut log, pre, j as i32, rep, &mut t)? {
-                    break 'exercises;
-                }
-            }
-            let schedule = schedule_for(ia, ib, &ex.settings)?;
-            let n_run = ((schedule.last_switch_time() + ex.rest) / dt).round() as usize;
-            for s in 0..n_run {
-                let local = s as f64 * dt;
-                let mut cmd = *schedule.states_at(local + 1e-9);
-                for (i, c) in cmd.iter_mut().enumerate() {
-                    if i != ia && i != ib {
-                        *c = ValveState::Block;
+        Ok(self.sup.reaction().is_some() || self.log.interrupted.is_some())
+    }
+
+    /// The exercises in order; stops at the first trip or signal.
+    fn exercises(&mut self) -> Result<(), TherapyError> {
+        let dt = self.protocol.period;
+        for (j, ex) in self.protocol.exercises.iter().enumerate() {
+            for rep in 1..=ex.repetitions {
+                self.plant.set_supply(ex.settings.p_init())?;
+                self.sup.set_model(self.plant.model().clone());
+                self.emit(LogEvent::RepetitionStart {
+                    time: self.time(),
+                    exercise: j,
+                    repetition: rep,
+                    settings: ex.settings.describe(),
+                })?;
+                let (ia, ib) = pair(self.plant.model(), ex.direction)?;
+                // pre-charge the pair to P_init
+                let mut pre = [ValveState::Block; MAX_MUSCLES];
+                pre[ia] = ValveState::Charge;
+                pre[ib] = ValveState::Charge;
+                for _ in 0..(self.protocol.precharge / dt).round() as usize {
+                    if self.step(pre, j as i32, rep)? {
+                        return Ok(());
                     }
                 }
-                if step(plant, sup, &mut log, cmd, j as i32, rep, &mut t)? {
-                    break 'exercises;
+                let schedule = schedule_for(ia, ib, &ex.settings)?;
+                let n_run = ((schedule.last_switch_time() + ex.rest) / dt).round() as usize;
+                for s in 0..n_run {
+                    let mut cmd = *schedule.states_at(s as f64 * dt + 1e-9);
+                    for (i, c) in cmd.iter_mut().enumerate() {
+                        if i != ia && i != ib {
+                            *c = ValveState::Block;
+                        }
+                    }
+                    if self.step(cmd, j as i32, rep)? {
+                        return Ok(());
+                    }
                 }
+                self.log.repetitions_done[j] = rep;
             }
-            log.repetitions_done[j] = rep;
         }
+        Ok(())
     }
-    let completed = sup.tripped().is_none();
-    let n_settle = (protocol.settle / dt).round() as usize;
-    for _ in 0..n_settle {
-        step(
-            plant,
-            sup,
-            &mut log,
-            [ValveState::Block; MAX_MUSCLES],
-            -1,
-            0,
-            &mut t,
-        )?;
+}
+
+/// Runs a protocol on any plant with its supervisor, writing to `recorder` as it goes. `stop`
+/// holds a signal number once the session must end (0 until then).
+pub fn run_on(
+    protocol: &Protocol,
+    plant: &mut dyn Plant,
+    sup: &mut Supervisor,
+    recorder: &mut dyn Recorder,
+    stop: &AtomicUsize,
+) -> Result<SessionLog, TherapyError> {
+    let m = plant.model();
+    let names: Vec<String> = m.muscles().iter().map(|x| x.name.clone()).collect();
+    let ledger = Ledger::new(&protocol.profile, m.dof_names(), &names);
+    let mut r = Runner {
+        protocol,
+        plant,
+        sup,
+        rec: recorder,
+        stop,
+        ledger,
+        log: SessionLog {
+            protocol: protocol.clone(),
+            events: Vec::new(),
+            repetitions_done: vec![0; protocol.exercises.len()],
+            breaches: Vec::new(),
+            peaks: Peaks::default(),
+            duration: 0.0,
+            interrupted: None,
+            completed: false,
+        },
+        periods: 0,
+        sup_events: 0,
+        shut_off: false,
+        started: Instant::now(),
+    };
+    r.exercises()?;
+    r.log.completed = r.sup.tripped().is_none() && r.log.interrupted.is_none();
+    let settle = if r.log.interrupted.is_some() {
+        INTERRUPT_SETTLE_S.min(protocol.settle.max(protocol.period))
+    } else {
+        protocol.settle
+    };
+    for _ in 0..(settle / protocol.period).round() as usize {
+        r.step([ValveState::Block; MAX_MUSCLES], -1, 0)?;
     }
-    log.events.push(LogEvent::End { time: t, completed });
-    Ok(log)
+    for b in r.ledger.finish() {
+        r.emit(LogEvent::BreachEnd(b))?;
+    }
+    r.log.breaches = r.ledger.all().cloned().collect();
+    r.log.duration = r.time();
+    let (time, completed) = (r.time(), r.log.completed);
+    r.emit(LogEvent::End { time, completed })?;
+    r.rec.flush().map_err(io)?;
+    Ok(r.log)
 }

@@ -1,48 +1,124 @@
-//! The safety supervisor: runs at a fixed rate (default 1 kHz) between the schedule or
-//! controller and the valves. Every period it
+//! The safety supervisor: runs at a fixed rate (0.1 to 10 ms, default 1 ms) between the schedule
+//! or controller and the valves. Every period it
 //!
 //! 1. checks sensor health: non-finite readings, stale ones (an angle sensor that delivered no
 //!    new sample since the last period) and readings outside the physically possible range;
-//! 2. checks the plant against its model: the state predicted one period ago from the then
-//!    measured state and the valves then applied must match the measurement; a pressure that
-//!    moves otherwise means a stuck valve, a leak or a supply fault, a rate that moves otherwise
-//!    an external torque (a spasm);
-//! 3. predicts the next period's state under the commanded valves and checks every limit of the
-//!    profile on it (torque, range of motion, speed, pressure, the device's 300 N per muscle), so
-//!    that a limit is not crossed by more than one period's motion.
+//! 2. checks the supply line against the regulator's setpoint;
+//! 3. checks the plant against its model over a window of fixed length in time
+//!    ([`SupervisorConfig::window`], 20 ms): from the measurement at the window's start the
+//!    model is run open loop under the valves really commanded and the measured supply line;
+//!    a pressure that departs from it by more than [`SupervisorConfig::pressure_residual`] (Pa)
+//!    means a stuck valve, a leak or a supply fault, a rate that departs by more than
+//!    [`SupervisorConfig::rate_residual`] (rad/s) an external torque (a spasm). Thresholds and
+//!    window are physical, so detection does not depend on the period;
+//! 4. before a trip, predicts the next period's state under the command and checks every limit
+//!    of the profile on it (torque, range, speed, pressure, 300 N per muscle).
 //!
-//! On any breach it switches every valve to the profile's safe state within the same period,
-//! records an [`Event`] (time, cause, values) and refuses to resume until [`Supervisor::reset`].
+//! On a finding it trips: it commands the supply shut-off / dump valve and takes a safe
+//! reaction chosen by the kind of fault ([`Reaction`]). It keeps checking after the trip and
+//! escalates (hold → vent → vent now) when a later finding asks for more; it never resumes
+//! until [`Supervisor::reset`].
+//!
+//! The staged vent ([`Reaction::Vent`]) keeps the wrist slow and the device's torque balanced
+//! while the muscles empty: a muscle stays blocked while it is the counterweight of the net
+//! muscle torque on a DOF, or while it brakes a joint moving faster than
+//! [`SupervisorConfig::brake_speed_fraction`] of the speed limit; every other muscle exhausts.
+//! A muscle at or above the pressure limit always exhausts.
 
 use crate::plant::Sensors;
 use crate::profile::Profile;
 use crate::DEVICE_FORCE_LIMIT_N;
-use pamexo_model::{Model, ValveState, MAX_MUSCLES, MAX_STATE};
+use pamexo_model::{Model, ValveState, MAX_DOF, MAX_MUSCLES, MAX_STATE};
+
+/// The allowed supervisor periods, s (0.1 to 10 ms).
+pub const PERIOD_RANGE: (f64, f64) = (1e-4, 1e-2);
+
+/// Largest step of the supervisor's model predictions, s.
+pub const PREDICTION_STEP: f64 = 1e-4;
 
 /// Settings of the supervisor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SupervisorConfig {
-    /// Period, s (1 ms: 1 kHz).
+    /// Period, s, within [`PERIOD_RANGE`].
     pub period: f64,
-    /// Largest pressure deviation from the model's one-period prediction, Pa.
+    /// Length of a residual window, s.
+    pub window: f64,
+    /// Largest pressure deviation from the model over a window, Pa.
     pub pressure_residual: f64,
-    /// Largest rate deviation from the model's one-period prediction, rad/s.
+    /// Largest rate deviation from the model over a window, rad/s.
     pub rate_residual: f64,
+    /// Largest deviation of the supply line from the regulator's setpoint, Pa.
+    pub supply_tolerance: f64,
+    /// Time the supply line may take to reach atmosphere after the shut-off command, s.
+    pub shutoff_timeout: f64,
     /// Physically possible pressure readings, Pa abs.
     pub pressure_range: (f64, f64),
     /// Physically possible angle readings, rad (absolute).
     pub angle_range: f64,
+    /// Share of the speed limit above which the staged vent brakes a joint.
+    pub brake_speed_fraction: f64,
+    /// Net muscle torque on a DOF above which the staged vent keeps the counterweight, N·m.
+    pub balance_torque: f64,
 }
 
 impl Default for SupervisorConfig {
     fn default() -> Self {
         SupervisorConfig {
             period: 1e-3,
-            pressure_residual: 50.0,
-            rate_residual: 0.05,
+            window: 20e-3,
+            pressure_residual: 1000.0,
+            rate_residual: 0.02,
+            supply_tolerance: 0.2e5,
+            shutoff_timeout: 50e-3,
             pressure_range: (0.5e5, 12e5),
             angle_range: 90f64.to_radians(),
+            brake_speed_fraction: 0.5,
+            balance_torque: 0.05,
         }
+    }
+}
+
+impl SupervisorConfig {
+    /// Checks the settings; the message names the field, its value and the range.
+    pub fn check(&self) -> Result<(), String> {
+        let (lo, hi) = PERIOD_RANGE;
+        if !(self.period >= lo && self.period <= hi) {
+            return Err(format!(
+                "supervisor period = {} ms: must lie in [{}, {}] ms",
+                self.period * 1e3,
+                lo * 1e3,
+                hi * 1e3
+            ));
+        }
+        for (name, v) in [
+            ("window", self.window),
+            ("pressure_residual", self.pressure_residual),
+            ("rate_residual", self.rate_residual),
+            ("supply_tolerance", self.supply_tolerance),
+            ("shutoff_timeout", self.shutoff_timeout),
+            ("balance_torque", self.balance_torque),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("supervisor {name} = {v}: must be finite and positive"));
+            }
+        }
+        if self.window < self.period {
+            return Err(format!(
+                "supervisor window = {} ms: must be at least the period ({} ms)",
+                self.window * 1e3,
+                self.period * 1e3
+            ));
+        }
+        Ok(())
+    }
+
+    /// The longest time from the onset of a fault whose residual grows at `rate` (Pa/s for a
+    /// pressure, rad/s² for a rate) to its detection, s: the rest of the running window, one
+    /// full window's growth to the threshold, and one period of sampling. `None` when the
+    /// residual cannot reach the threshold within a window (below the detection floor).
+    pub fn detection_bound(&self, threshold: f64, rate: f64) -> Option<f64> {
+        let growth = threshold / rate.abs();
+        (growth <= self.window).then_some(self.window + growth + self.period)
     }
 }
 
@@ -55,10 +131,16 @@ pub enum EventKind {
     SensorStale,
     /// A reading outside the possible range.
     SensorOutOfRange,
-    /// The plant does not follow the model (valve, leak, supply, external torque).
-    ModelMismatch,
+    /// The supply line departs from the regulator's setpoint, or does not vent when shut off.
+    Supply,
+    /// A pressure does not follow the model (stuck valve, leak, supply).
+    PressureMismatch,
+    /// A joint moves as under an external torque (spasm, contact).
+    ExternalTorque,
     /// A limit is (or would be within one period) exceeded.
     Limit,
+    /// The session was interrupted (a signal).
+    Interrupted,
 }
 
 impl EventKind {
@@ -68,16 +150,42 @@ impl EventKind {
             EventKind::SensorNonFinite => "sensor_non_finite",
             EventKind::SensorStale => "sensor_stale",
             EventKind::SensorOutOfRange => "sensor_out_of_range",
-            EventKind::ModelMismatch => "model_mismatch",
+            EventKind::Supply => "supply",
+            EventKind::PressureMismatch => "pressure_mismatch",
+            EventKind::ExternalTorque => "external_torque",
             EventKind::Limit => "limit",
+            EventKind::Interrupted => "interrupted",
         }
     }
 }
 
-/// A trip of the supervisor.
+/// What the supervisor does once tripped, in increasing order of action. The supply is shut
+/// off and dumped in every case.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Reaction {
+    /// Block every valve: the wrist holds where it is.
+    Hold,
+    /// The staged vent: exhaust every muscle except a counterweight or a brake (module docs).
+    Vent,
+    /// Exhaust every muscle at once: nothing may trap air (a spasm, an overpressure).
+    VentNow,
+}
+
+impl Reaction {
+    /// snake_case name for logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Reaction::Hold => "hold",
+            Reaction::Vent => "vent",
+            Reaction::VentNow => "vent_now",
+        }
+    }
+}
+
+/// A trip of the supervisor, or a later finding that escalated its reaction.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Event {
-    /// Time of the sample that tripped, s.
+    /// Time of the sample, s.
     pub time: f64,
     /// Kind.
     pub kind: EventKind,
@@ -85,80 +193,153 @@ pub struct Event {
     pub cause: String,
     /// The values involved (name, value).
     pub values: Vec<(String, f64)>,
+    /// The reaction in force after this event.
+    pub reaction: Reaction,
+    /// True for the first trip, false for a finding after it.
+    pub first: bool,
+}
+
+/// What the supervisor commands for the next period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    /// One state per muscle.
+    pub valves: [ValveState; MAX_MUSCLES],
+    /// Shut off and dump the supply (latched once true).
+    pub shut_off: bool,
+}
+
+/// A finding of one check.
+struct Finding {
+    kind: EventKind,
+    cause: String,
+    values: Vec<(String, f64)>,
+    reaction: Reaction,
+}
+
+/// The open-loop model prediction of a residual window.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    start: f64,
+    time: f64,
+    state: [f64; MAX_STATE],
 }
 
 /// The supervisor.
 pub struct Supervisor {
     model: Model,
+    predict: Model,
     profile: Profile,
     config: SupervisorConfig,
-    tripped: Option<Event>,
+    reaction: Option<Reaction>,
+    shut_off_at: Option<f64>,
+    window: Option<Window>,
     previous: Option<(Sensors, [ValveState; MAX_MUSCLES])>,
-    /// Every trip so far.
+    reported: Vec<(EventKind, String)>,
+    /// Every trip and escalation so far.
     pub events: Vec<Event>,
 }
 
-/// One RK4 step of the model under fixed valves, no allocation.
-fn rk4(model: &Model, valves: &[ValveState], y: &[f64; MAX_STATE], h: f64) -> [f64; MAX_STATE] {
+/// RK4 of the model under fixed valves over `h` s in steps of at most [`PREDICTION_STEP`]
+/// (the plant's own step rule), no allocation.
+fn predict(model: &Model, valves: &[ValveState], y: &[f64; MAX_STATE], h: f64) -> [f64; MAX_STATE] {
     let n = model.state_len();
-    let mut k1 = [0.0; MAX_STATE];
-    let mut k2 = [0.0; MAX_STATE];
-    let mut k3 = [0.0; MAX_STATE];
-    let mut k4 = [0.0; MAX_STATE];
-    let mut ys = [0.0; MAX_STATE];
-    model.rhs(valves, &y[..n], &mut k1[..n]);
-    for i in 0..n {
-        ys[i] = y[i] + 0.5 * h * k1[i];
-    }
-    model.rhs(valves, &ys[..n], &mut k2[..n]);
-    for i in 0..n {
-        ys[i] = y[i] + 0.5 * h * k2[i];
-    }
-    model.rhs(valves, &ys[..n], &mut k3[..n]);
-    for i in 0..n {
-        ys[i] = y[i] + h * k3[i];
-    }
-    model.rhs(valves, &ys[..n], &mut k4[..n]);
-    let mut out = [0.0; MAX_STATE];
-    for i in 0..n {
-        out[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    let steps = ((h / PREDICTION_STEP) - 1e-9).ceil().max(1.0) as usize;
+    let h = h / steps as f64;
+    let mut out = *y;
+    let (mut k1, mut k2, mut k3, mut k4, mut ys) = (
+        [0.0; MAX_STATE],
+        [0.0; MAX_STATE],
+        [0.0; MAX_STATE],
+        [0.0; MAX_STATE],
+        [0.0; MAX_STATE],
+    );
+    for _ in 0..steps {
+        model.rhs(valves, &out[..n], &mut k1[..n]);
+        for i in 0..n {
+            ys[i] = out[i] + 0.5 * h * k1[i];
+        }
+        model.rhs(valves, &ys[..n], &mut k2[..n]);
+        for i in 0..n {
+            ys[i] = out[i] + 0.5 * h * k2[i];
+        }
+        model.rhs(valves, &ys[..n], &mut k3[..n]);
+        for i in 0..n {
+            ys[i] = out[i] + h * k3[i];
+        }
+        model.rhs(valves, &ys[..n], &mut k4[..n]);
+        for i in 0..n {
+            out[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
     }
     out
 }
 
 impl Supervisor {
-    /// A supervisor for `model` (the nominal plant, with the patient's wrist) and `profile`.
-    pub fn new(model: Model, profile: Profile, config: SupervisorConfig) -> Self {
-        Supervisor {
+    /// A supervisor for `model` (the nominal plant, with the patient's wrist) and `profile`;
+    /// the configuration is checked.
+    pub fn new(model: Model, profile: Profile, config: SupervisorConfig) -> Result<Self, String> {
+        config.check()?;
+        Ok(Supervisor {
+            predict: model.clone(),
             model,
             profile,
             config,
-            tripped: None,
+            reaction: None,
+            shut_off_at: None,
+            window: None,
             previous: None,
+            reported: Vec::new(),
             events: Vec::new(),
-        }
+        })
     }
 
-    /// The nominal model (e.g. to change the commanded supply).
+    /// The nominal model, with the regulator's new setpoint as its supply.
     pub fn set_model(&mut self, model: Model) {
         self.model = model;
-        self.previous = None;
+        self.window = None;
     }
 
-    /// The active trip, if any.
+    /// The first trip, if any.
     pub fn tripped(&self) -> Option<&Event> {
-        self.tripped.as_ref()
+        self.events.first()
     }
 
-    /// Clears a trip (an operator's decision); the next period starts without a prediction.
+    /// The reaction in force (`None` while running).
+    pub fn reaction(&self) -> Option<Reaction> {
+        self.reaction
+    }
+
+    /// Clears a trip (an operator's decision, with the plant restarted); the next period starts
+    /// without a prediction.
     pub fn reset(&mut self) {
-        self.tripped = None;
+        self.reaction = None;
+        self.shut_off_at = None;
         self.previous = None;
+        self.window = None;
+        self.reported.clear();
     }
 
     /// The period, s.
     pub fn period(&self) -> f64 {
         self.config.period
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SupervisorConfig {
+        &self.config
+    }
+
+    /// Trips (or escalates) on an interruption: the safe state for `reaction`.
+    pub fn interrupt(&mut self, time: f64, cause: &str) {
+        self.record(
+            time,
+            Finding {
+                kind: EventKind::Interrupted,
+                cause: cause.into(),
+                values: vec![],
+                reaction: self.profile_reaction(),
+            },
+        );
     }
 
     fn state_of(&self, s: &Sensors) -> [f64; MAX_STATE] {
@@ -174,201 +355,425 @@ impl Supervisor {
         y
     }
 
-    fn trip(&mut self, time: f64, kind: EventKind, cause: String, values: Vec<(String, f64)>) {
-        let e = Event {
+    /// The profile's reaction to a fault that does not ask for more.
+    fn profile_reaction(&self) -> Reaction {
+        match self.profile.safe_state {
+            ValveState::Block => Reaction::Hold,
+            _ => Reaction::Vent,
+        }
+    }
+
+    /// Records a finding: the first trip, an escalation, or a new kind of finding after the
+    /// trip (each subject once).
+    fn record(&mut self, time: f64, f: Finding) {
+        let first = self.reaction.is_none();
+        let escalates = self.reaction.is_some_and(|r| f.reaction > r);
+        let subject = (f.kind, f.values.first().map_or(String::new(), |v| v.0.clone()));
+        let new = !self.reported.contains(&subject);
+        if !(first || escalates || new) {
+            return;
+        }
+        self.reported.push(subject);
+        let reaction = self.reaction.map_or(f.reaction, |r| r.max(f.reaction));
+        self.reaction = Some(reaction);
+        self.shut_off_at.get_or_insert(time);
+        self.events.push(Event {
             time,
-            kind,
-            cause,
-            values,
-        };
-        self.events.push(e.clone());
-        self.tripped = Some(e);
+            kind: f.kind,
+            cause: f.cause,
+            values: f.values,
+            reaction,
+            first,
+        });
     }
 
-    fn safe(&self) -> [ValveState; MAX_MUSCLES] {
-        [self.profile.safe_state; MAX_MUSCLES]
-    }
-
-    /// One period: takes the sensors and the commanded valves, returns the valves to apply.
-    pub fn step(&mut self, s: &Sensors, command: &[ValveState]) -> [ValveState; MAX_MUSCLES] {
+    /// One period: takes the sensors and the commanded valves, returns what to apply.
+    pub fn step(&mut self, s: &Sensors, command: &[ValveState]) -> Output {
         let mut cmd = [ValveState::Block; MAX_MUSCLES];
         let n_m = self.model.muscle_count().min(command.len());
         cmd[..n_m].copy_from_slice(&command[..n_m]);
-        if self.tripped.is_some() {
-            self.previous = Some((*s, self.safe()));
-            return self.safe();
+        let findings = [
+            self.check_health(s),
+            self.check_supply(s),
+            self.check_residuals(s),
+        ];
+        for f in findings.into_iter().flatten() {
+            self.record(s.time, f);
         }
-        if let Some(reason) = self.check(s, &cmd) {
-            let (kind, cause, values) = reason;
-            self.trip(s.time, kind, cause, values);
-            self.previous = Some((*s, self.safe()));
-            return self.safe();
+        if self.reaction.is_none() {
+            if let Some(f) = self.check_limits(s, &cmd) {
+                self.record(s.time, f);
+            }
         }
-        self.previous = Some((*s, cmd));
-        cmd
+        let valves = match self.reaction {
+            None => cmd,
+            Some(r) => {
+                if let Some(f) = self.check_hold(s, r) {
+                    self.record(s.time, f);
+                }
+                self.safe_valves(s)
+            }
+        };
+        self.previous = Some((*s, valves));
+        Output {
+            valves,
+            shut_off: self.shut_off_at.is_some(),
+        }
     }
 
-    #[allow(clippy::type_complexity, clippy::needless_range_loop)]
-    fn check(
-        &self,
-        s: &Sensors,
-        cmd: &[ValveState; MAX_MUSCLES],
-    ) -> Option<(EventKind, String, Vec<(String, f64)>)> {
+    fn check_health(&self, s: &Sensors) -> Option<Finding> {
         let m = &self.model;
         let names = m.dof_names();
-        let muscles = m.muscles();
-        // 1. health
+        let reaction = self.profile_reaction();
         for k in 0..m.dofs() {
             if !s.angle[k].is_finite() || !s.rate[k].is_finite() {
-                return Some((
-                    EventKind::SensorNonFinite,
-                    format!("{} angle or rate sensor reads a non-finite value", names[k]),
-                    vec![
+                return Some(Finding {
+                    kind: EventKind::SensorNonFinite,
+                    cause: format!("{} angle or rate sensor reads a non-finite value", names[k]),
+                    values: vec![
                         (format!("theta_{}_rad", names[k]), s.angle[k]),
                         (format!("omega_{}_rad_per_s", names[k]), s.rate[k]),
                     ],
-                ));
+                    reaction,
+                });
             }
             if s.angle[k].abs() > self.config.angle_range {
-                return Some((
-                    EventKind::SensorOutOfRange,
-                    format!(
+                return Some(Finding {
+                    kind: EventKind::SensorOutOfRange,
+                    cause: format!(
                         "{} angle reading outside ±{:.0} degrees",
                         names[k],
                         self.config.angle_range.to_degrees()
                     ),
-                    vec![(format!("theta_{}_deg", names[k]), s.angle[k].to_degrees())],
-                ));
+                    values: vec![(format!("theta_{}_deg", names[k]), s.angle[k].to_degrees())],
+                    reaction,
+                });
             }
             if let Some((prev, _)) = &self.previous {
                 if s.angle_seq[k] == prev.angle_seq[k] {
-                    return Some((
-                        EventKind::SensorStale,
-                        format!(
+                    return Some(Finding {
+                        kind: EventKind::SensorStale,
+                        cause: format!(
                             "{} angle sensor delivered no new sample this period (frozen)",
                             names[k]
                         ),
-                        vec![
+                        values: vec![
                             (format!("theta_{}_deg", names[k]), s.angle[k].to_degrees()),
                             ("sample".into(), s.angle_seq[k] as f64),
                         ],
-                    ));
+                        reaction,
+                    });
                 }
             }
         }
-        for (i, mu) in muscles.iter().enumerate() {
+        for (i, mu) in m.muscles().iter().enumerate() {
             let p = s.pressure[i];
-            if !p.is_finite() {
-                return Some((
-                    EventKind::SensorNonFinite,
-                    format!("pressure sensor of {} reads a non-finite value", mu.name),
-                    vec![(format!("p_{}_pa", mu.name), p)],
-                ));
-            }
-            if p < self.config.pressure_range.0 || p > self.config.pressure_range.1 {
-                return Some((
-                    EventKind::SensorOutOfRange,
-                    format!("pressure of {} outside the possible range", mu.name),
-                    vec![(format!("p_{}_bar_abs", mu.name), p / 1e5)],
-                ));
-            }
-        }
-        let y = self.state_of(s);
-        let n_m = m.muscle_count();
-        // 2. the plant against the model's one-period prediction
-        if let Some((prev, applied)) = &self.previous {
-            let h = s.time - prev.time;
-            if h > 0.0 {
-                let predicted = rk4(m, &applied[..n_m], &self.state_of(prev), h);
-                for (i, mu) in muscles.iter().enumerate() {
-                    let j = m.pressure_index(i);
-                    let r = y[j] - predicted[j];
-                    if r.abs() > self.config.pressure_residual {
-                        return Some((
-                            EventKind::ModelMismatch,
-                            format!("pressure of {} moves {} than its valve ({}) allows: a stuck valve, a leak or a supply fault", mu.name, if r > 0.0 { "higher" } else { "lower" }, applied[i].name()),
-                            vec![(format!("p_{}_bar_abs", mu.name), y[j] / 1e5), ("predicted_bar_abs".into(), predicted[j] / 1e5), ("residual_pa".into(), r)],
-                        ));
-                    }
-                }
-                for k in 0..m.dofs() {
-                    let j = m.rate_index(k);
-                    let r = y[j] - predicted[j];
-                    if r.abs() > self.config.rate_residual {
-                        let torque = r / h * m.joints()[k].inertia;
-                        return Some((
-                            EventKind::ModelMismatch,
-                            format!("{} moves as under an unexpected external torque of about {torque:.2} N m (spasm or contact)", names[k]),
-                            vec![(format!("omega_{}_deg_per_s", names[k]), y[j].to_degrees()), ("predicted_deg_per_s".into(), predicted[j].to_degrees()), ("torque_n_m".into(), torque)],
-                        ));
-                    }
-                }
-            }
-        }
-        // 3. limits, now and predicted one period ahead under the command
-        let next = rk4(m, &cmd[..n_m], &y, self.config.period);
-        for (label, state) in [("now", &y), ("predicted next period", &next)] {
-            let obs = m.observe(&cmd[..n_m], &state[..m.state_len()]);
-            for k in 0..m.dofs() {
-                let (lo, hi) = self.profile.range[k];
-                let a = state[m.angle_index(k)];
-                if a < lo || a > hi {
-                    return Some((
-                        EventKind::Limit,
-                        format!(
-                            "{} angle {label} {:.2} degrees outside the permitted [{:.1}, {:.1}]",
-                            names[k],
-                            a.to_degrees(),
-                            lo.to_degrees(),
-                            hi.to_degrees()
-                        ),
-                        vec![(format!("theta_{}_deg", names[k]), a.to_degrees())],
-                    ));
-                }
-                let w = state[m.rate_index(k)];
-                if w.abs() > self.profile.max_speed {
-                    return Some((
-                        EventKind::Limit,
-                        format!(
-                            "{} speed {label} {:.1} deg/s above {:.1}",
-                            names[k],
-                            w.to_degrees(),
-                            self.profile.max_speed.to_degrees()
-                        ),
-                        vec![(format!("omega_{}_deg_per_s", names[k]), w.to_degrees())],
-                    ));
-                }
-                if obs.torque[k].abs() > self.profile.torque_limit {
-                    return Some((
-                        EventKind::Limit,
-                        format!(
-                            "{} torque {label} {:.3} N m above {:.2}",
-                            names[k], obs.torque[k], self.profile.torque_limit
-                        ),
-                        vec![(format!("torque_{}_n_m", names[k]), obs.torque[k])],
-                    ));
-                }
-            }
-            for (i, mu) in muscles.iter().enumerate() {
-                let p = state[m.pressure_index(i)];
-                if p > self.profile.max_pressure + crate::PRESSURE_MARGIN_PA {
-                    return Some((
-                        EventKind::Limit,
-                        format!(
-                            "pressure of {} {label} {:.3} bar above {:.2} (+{} mbar)",
-                            mu.name,
-                            p / 1e5,
-                            self.profile.max_pressure / 1e5,
-                            crate::PRESSURE_MARGIN_PA / 100.0
-                        ),
-                        vec![(format!("p_{}_bar_abs", mu.name), p / 1e5)],
-                    ));
-                }
-                if obs.force[i] > DEVICE_FORCE_LIMIT_N {
-                    return Some((EventKind::Limit, format!("force of {} {label} {:.0} N above the device's {DEVICE_FORCE_LIMIT_N} N", mu.name, obs.force[i]), vec![(format!("force_{}_n", mu.name), obs.force[i])]));
-                }
+            if !p.is_finite() || p < self.config.pressure_range.0 || p > self.config.pressure_range.1
+            {
+                return Some(Finding {
+                    kind: if p.is_finite() {
+                        EventKind::SensorOutOfRange
+                    } else {
+                        EventKind::SensorNonFinite
+                    },
+                    cause: format!("pressure sensor of {} reads an impossible value", mu.name),
+                    values: vec![(format!("p_{}_bar_abs", mu.name), p / 1e5)],
+                    reaction: Reaction::Vent,
+                });
             }
         }
         None
+    }
+
+    /// The supply line against the setpoint (before the shut-off) or against atmosphere (once
+    /// the shut-off valve should have vented it).
+    fn check_supply(&self, s: &Sensors) -> Option<Finding> {
+        let tol = self.config.supply_tolerance;
+        match self.shut_off_at {
+            None => {
+                let set = self.model.environment().supply;
+                ((s.supply - set).abs() > tol || !s.supply.is_finite()).then(|| Finding {
+                    kind: EventKind::Supply,
+                    cause: format!(
+                        "supply line at {:.3} bar abs, setpoint {:.3} (regulator fault)",
+                        s.supply / 1e5,
+                        set / 1e5
+                    ),
+                    values: vec![
+                        ("supply_bar_abs".into(), s.supply / 1e5),
+                        ("setpoint_bar_abs".into(), set / 1e5),
+                    ],
+                    reaction: Reaction::Vent,
+                })
+            }
+            Some(at) => {
+                let atm = self.model.environment().atmosphere;
+                let late = s.time - at > self.config.shutoff_timeout;
+                (late && s.supply - atm > tol).then(|| Finding {
+                    kind: EventKind::Supply,
+                    cause: format!(
+                        "supply line still at {:.3} bar abs {:.0} ms after the shut-off command (shut-off valve failed); the directional valves vent",
+                        s.supply / 1e5,
+                        (s.time - at) * 1e3
+                    ),
+                    values: vec![("supply_after_shutoff_bar_abs".into(), s.supply / 1e5)],
+                    reaction: Reaction::Vent,
+                })
+            }
+        }
+    }
+
+    /// Step 3 of the module docs: moves the window's prediction to this sample and compares.
+    fn check_residuals(&mut self, s: &Sensors) -> Option<Finding> {
+        let Some((prev, applied)) = self.previous else {
+            return None;
+        };
+        let h = s.time - prev.time;
+        if h <= 0.0 {
+            return None;
+        }
+        let m = &self.model;
+        let n_m = m.muscle_count();
+        // the prediction runs on the measured supply line; a step in it starts a new window
+        if (prev.supply - self.predict.environment().supply).abs() > 100.0 {
+            let supply = prev.supply.max(m.environment().atmosphere);
+            if let Ok(p) = m.with_supply(supply) {
+                self.predict = p;
+            }
+            self.window = None;
+        }
+        let w = match self.window {
+            Some(w) if w.time == prev.time => w,
+            _ => Window {
+                start: prev.time,
+                time: prev.time,
+                state: self.state_of(&prev),
+            },
+        };
+        let predicted = predict(&self.predict, &applied[..n_m], &w.state, h);
+        let y = self.state_of(s);
+        self.window = Some(if s.time - w.start >= self.config.window - 1e-12 {
+            Window {
+                start: s.time,
+                time: s.time,
+                state: y,
+            }
+        } else {
+            Window {
+                start: w.start,
+                time: s.time,
+                state: predicted,
+            }
+        });
+        let m = &self.model;
+        for (i, mu) in m.muscles().iter().enumerate() {
+            let j = m.pressure_index(i);
+            let r = y[j] - predicted[j];
+            if r.abs() > self.config.pressure_residual {
+                return Some(Finding {
+                    kind: EventKind::PressureMismatch,
+                    cause: format!(
+                        "pressure of {} {} than its valve ({}) allows over {:.1} ms: a stuck valve, a leak or a supply fault",
+                        mu.name,
+                        if r > 0.0 { "higher" } else { "lower" },
+                        applied[i].name(),
+                        (s.time - w.start) * 1e3
+                    ),
+                    values: vec![
+                        (format!("p_{}_bar_abs", mu.name), y[j] / 1e5),
+                        ("predicted_bar_abs".into(), predicted[j] / 1e5),
+                        ("residual_pa".into(), r),
+                    ],
+                    reaction: Reaction::Vent,
+                });
+            }
+        }
+        let names = m.dof_names();
+        for k in 0..m.dofs() {
+            let j = m.rate_index(k);
+            let r = y[j] - predicted[j];
+            if r.abs() > self.config.rate_residual {
+                let elapsed = (s.time - w.start).max(h);
+                let torque = r / elapsed * m.joints()[k].inertia;
+                return Some(Finding {
+                    kind: EventKind::ExternalTorque,
+                    cause: format!(
+                        "{} moves as under an external torque of about {torque:.2} N m (spasm or contact)",
+                        names[k]
+                    ),
+                    values: vec![
+                        (format!("omega_{}_deg_per_s", names[k]), y[j].to_degrees()),
+                        ("predicted_deg_per_s".into(), predicted[j].to_degrees()),
+                        ("torque_n_m".into(), torque),
+                    ],
+                    reaction: Reaction::VentNow,
+                });
+            }
+        }
+        None
+    }
+
+    /// Step 4 of the module docs: every limit now and one period ahead under `cmd`.
+    fn check_limits(&self, s: &Sensors, cmd: &[ValveState; MAX_MUSCLES]) -> Option<Finding> {
+        let m = &self.model;
+        let n_m = m.muscle_count();
+        let y = self.state_of(s);
+        let next = predict(&self.predict, &cmd[..n_m], &y, self.config.period);
+        let reaction = self.profile_reaction();
+        for (label, state) in [("now", &y), ("predicted next period", &next)] {
+            if let Some(f) = self.limits_at(label, cmd, state, reaction) {
+                return Some(f);
+            }
+        }
+        None
+    }
+
+    /// After the trip: would the held or vented state break the range or the torque within a
+    /// period? Then escalate to the staged vent (from hold).
+    fn check_hold(&self, s: &Sensors, r: Reaction) -> Option<Finding> {
+        if r != Reaction::Hold {
+            return None;
+        }
+        let m = &self.model;
+        let y = self.state_of(s);
+        let valves = [ValveState::Block; MAX_MUSCLES];
+        let next = predict(&self.predict, &valves[..m.muscle_count()], &y, self.config.period);
+        self.limits_at("predicted while holding", &valves, &next, Reaction::Vent)
+            .filter(|f| !f.cause.contains("speed"))
+    }
+
+    fn limits_at(
+        &self,
+        label: &str,
+        valves: &[ValveState; MAX_MUSCLES],
+        state: &[f64; MAX_STATE],
+        reaction: Reaction,
+    ) -> Option<Finding> {
+        let m = &self.model;
+        let names = m.dof_names();
+        let obs = m.observe(&valves[..m.muscle_count()], &state[..m.state_len()]);
+        let p = &self.profile;
+        let limit = |cause: String, name: String, v: f64, reaction| Finding {
+            kind: EventKind::Limit,
+            cause,
+            values: vec![(name, v)],
+            reaction,
+        };
+        for k in 0..m.dofs() {
+            let (lo, hi) = p.range[k];
+            let a = state[m.angle_index(k)];
+            if a < lo || a > hi {
+                return Some(limit(
+                    format!(
+                        "{} angle {label} {:.2} degrees outside the permitted [{:.1}, {:.1}]",
+                        names[k],
+                        a.to_degrees(),
+                        lo.to_degrees(),
+                        hi.to_degrees()
+                    ),
+                    format!("theta_{}_deg", names[k]),
+                    a.to_degrees(),
+                    reaction,
+                ));
+            }
+            let w = state[m.rate_index(k)];
+            if w.abs() > p.max_speed {
+                return Some(limit(
+                    format!(
+                        "{} speed {label} {:.1} deg/s above {:.1}",
+                        names[k],
+                        w.to_degrees(),
+                        p.max_speed.to_degrees()
+                    ),
+                    format!("omega_{}_deg_per_s", names[k]),
+                    w.to_degrees(),
+                    reaction,
+                ));
+            }
+            if obs.torque[k].abs() > p.torque_limit {
+                return Some(limit(
+                    format!(
+                        "{} torque {label} {:.3} N m above {:.2}",
+                        names[k], obs.torque[k], p.torque_limit
+                    ),
+                    format!("torque_{}_n_m", names[k]),
+                    obs.torque[k],
+                    reaction,
+                ));
+            }
+        }
+        for (i, mu) in m.muscles().iter().enumerate() {
+            let pr = state[m.pressure_index(i)];
+            if pr > p.max_pressure + crate::PRESSURE_MARGIN_PA {
+                return Some(limit(
+                    format!(
+                        "pressure of {} {label} {:.4} bar above {:.2} (+{} mbar)",
+                        mu.name,
+                        pr / 1e5,
+                        p.max_pressure / 1e5,
+                        crate::PRESSURE_MARGIN_PA / 100.0
+                    ),
+                    format!("p_{}_bar_abs", mu.name),
+                    pr / 1e5,
+                    Reaction::VentNow,
+                ));
+            }
+            if obs.force[i] > DEVICE_FORCE_LIMIT_N {
+                return Some(limit(
+                    format!(
+                        "force of {} {label} {:.0} N above the device's {DEVICE_FORCE_LIMIT_N} N",
+                        mu.name, obs.force[i]
+                    ),
+                    format!("force_{}_n", mu.name),
+                    obs.force[i],
+                    Reaction::Vent,
+                ));
+            }
+        }
+        None
+    }
+
+    /// The valves of the reaction in force (module docs: the staged vent).
+    fn safe_valves(&self, s: &Sensors) -> [ValveState; MAX_MUSCLES] {
+        let m = &self.model;
+        let n_m = m.muscle_count();
+        let mut valves = [ValveState::Block; MAX_MUSCLES];
+        match self.reaction {
+            None | Some(Reaction::Hold) => return valves,
+            Some(Reaction::VentNow) => {
+                valves[..n_m].fill(ValveState::Exhaust);
+                return valves;
+            }
+            Some(Reaction::Vent) => {}
+        }
+        let y = self.state_of(s);
+        let exhaust = [ValveState::Exhaust; MAX_MUSCLES];
+        let torque = if y[..m.state_len()].iter().all(|v| v.is_finite()) {
+            m.observe(&exhaust[..n_m], &y[..m.state_len()]).torque
+        } else {
+            [0.0; MAX_DOF]
+        };
+        let p = &self.profile;
+        let brake = self.config.brake_speed_fraction * p.max_speed;
+        for (i, mu) in m.muscles().iter().enumerate() {
+            let mut hold = false;
+            for k in 0..m.dofs() {
+                let a = mu.arms[k];
+                let counterweight = torque[k] * a < 0.0 && torque[k].abs() > self.config.balance_torque;
+                let braking = s.rate[k] * a < 0.0
+                    && s.rate[k].abs() > brake
+                    && torque[k].abs() < 0.8 * p.torque_limit;
+                hold |= counterweight || braking;
+            }
+            if !(s.pressure[i] < p.max_pressure) {
+                hold = false;
+            }
+            valves[i] = if hold {
+                ValveState::Block
+            } else {
+                ValveState::Exhaust
+            };
+        }
+        valves
     }
 }

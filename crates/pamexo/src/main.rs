@@ -16,6 +16,8 @@ use std::process::ExitCode;
 pub const EXIT_BAD_INPUT: u8 = 2;
 /// Exit code of a run that failed (an integrator failure, an I/O error while writing).
 pub const EXIT_FAILURE: u8 = 1;
+/// Exit code of a session in which a limit was breached (not excused by a spasm).
+pub const EXIT_BREACH: u8 = 4;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -80,6 +82,14 @@ impl Failure {
     pub fn run(message: impl std::fmt::Display) -> Self {
         Failure {
             code: EXIT_FAILURE,
+            message: message.to_string(),
+        }
+    }
+
+    /// Any exit code with its message.
+    pub fn code(code: u8, message: impl std::fmt::Display) -> Self {
+        Failure {
+            code,
             message: message.to_string(),
         }
     }

@@ -1,14 +1,17 @@
 //! `pamexo plan` and `pamexo session`.
 
-use crate::output::{stage_dir, Outputs};
+use crate::output::Outputs;
 use crate::Failure;
 use pamexo_therapy::planner::{plan, Answer, Plan, Request};
-use pamexo_therapy::session::{run, LogEvent, Protocol, SessionLog};
+use pamexo_therapy::ledger::Breach;
+use pamexo_therapy::record::{breach_json, FileRecorder, LogEvent};
+use pamexo_therapy::session::{run, Protocol, SessionLog};
 use pamexo_therapy::Profile;
 use serde_json::json;
 use std::fmt::Write as _;
-use std::io::Write;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 
 /// Arguments of `pamexo plan`.
 #[derive(Debug, clap::Args)]
@@ -139,103 +142,62 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
     }
 }
 
-fn states(v: &[pamexo_model::ValveState]) -> String {
-    v.iter()
-        .map(|s| s.code().to_string())
-        .collect::<Vec<_>>()
-        .join(",")
+fn breach_line(b: &Breach) -> String {
+    format!(
+        "{} {:.3}..{:.3} s: peak {:.4} beyond {:.4} for {:.3} s{}",
+        b.name,
+        b.start,
+        b.end,
+        b.peak_excess,
+        b.limit,
+        b.duration,
+        if b.excused {
+            " (a spasm's own torque; no muscle torque toward it)"
+        } else {
+            ""
+        }
+    )
 }
 
-fn write_trace(w: &mut dyn Write, log: &SessionLog) -> std::io::Result<()> {
-    let m = ["fe_ext", "fe_flex", "ru_uln", "ru_rad"];
-    write!(w, "time_s,exercise,repetition,theta_fe_deg,theta_ru_deg,omega_fe_deg_per_s,omega_ru_deg_per_s,torque_fe_n_m,torque_ru_n_m")?;
-    for n in m {
-        write!(w, ",p_{n}_bar_abs")?;
-    }
-    for n in m {
-        write!(w, ",command_{n}_state")?;
-    }
-    for n in m {
-        write!(w, ",valve_{n}_state")?;
-    }
-    writeln!(w, ",tripped")?;
-    for r in &log.rows {
-        write!(
-            w,
-            "{},{},{},{},{},{},{},{},{}",
-            r.time,
-            r.exercise,
-            r.repetition,
-            r.angle[0].to_degrees(),
-            r.angle[1].to_degrees(),
-            r.rate[0].to_degrees(),
-            r.rate[1].to_degrees(),
-            r.torque[0],
-            r.torque[1]
-        )?;
-        for p in r.pressure {
-            write!(w, ",{}", p / 1e5)?;
-        }
-        writeln!(
-            w,
-            ",{},{},{}",
-            states(&r.command),
-            states(&r.applied),
-            r.tripped as u8
-        )?;
-    }
-    Ok(())
-}
-
-fn event_json(e: &LogEvent) -> serde_json::Value {
-    match e {
-        LogEvent::RepetitionStart {
-            time,
-            exercise,
-            repetition,
-            settings,
-        } => {
-            json!({"time_s": time, "event": "repetition_start", "exercise": exercise, "repetition": repetition, "settings": settings})
-        }
-        LogEvent::Fault { time, what } => {
-            json!({"time_s": time, "event": "fault_injected", "fault": what})
-        }
-        LogEvent::Trip(t) => {
-            json!({"time_s": t.time, "event": "trip", "kind": t.kind.name(), "cause": t.cause, "values": t.values.iter().map(|(k, v)| (k.clone(), if v.is_finite() { json!(v) } else { json!(v.to_string()) })).collect::<serde_json::Map<_, _>>(), "safe_state": "all valves"})
-        }
-        LogEvent::End { time, completed } => {
-            json!({"time_s": time, "event": "session_end", "completed": completed})
-        }
-    }
-}
-
-/// Runs `pamexo session`.
-pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
-    crate::output::check_dir_target(&args.out, args.force)?;
-    let protocol = Protocol::load(&args.protocol).map_err(Failure::input)?;
-    let log = run(&protocol).map_err(Failure::run)?;
-    let range = log.range();
-    let trip = log.trip().cloned();
-    let summary = json!({
-        "patient": protocol.profile.name,
-        "exercises": protocol.exercises.iter().zip(&log.repetitions_done).map(|(e, d)| json!({"name": e.name, "settings": e.settings.describe(), "repetitions": e.repetitions, "repetitions_done": d})).collect::<Vec<_>>(),
-        "duration_s": log.rows.last().map_or(0.0, |r| r.time),
-        "peak_torque_n_m": log.peak_torque(),
-        "torque_limit_n_m": protocol.profile.torque_limit,
-        "range_deg": {"fe": [range[0].0.to_degrees(), range[0].1.to_degrees()], "ru": [range[1].0.to_degrees(), range[1].1.to_degrees()]},
+fn summary_json(log: &SessionLog) -> serde_json::Value {
+    let p = &log.protocol.profile;
+    let k = &log.peaks;
+    json!({
+        "patient": p.name,
+        "period_ms": log.protocol.period * 1e3,
+        "exercises": log.protocol.exercises.iter().zip(&log.repetitions_done).map(|(e, d)| json!({"name": e.name, "settings": e.settings.describe(), "repetitions": e.repetitions, "repetitions_done": d})).collect::<Vec<_>>(),
+        "duration_s": log.duration,
+        "peak_torque_n_m": k.torque,
+        "torque_limit_n_m": p.torque_limit,
+        "peak_pressure_bar_abs": k.pressure / 1e5,
+        "max_pressure_bar_abs": p.max_pressure / 1e5,
+        "peak_speed_deg_per_s": {"fe": k.speed[0].to_degrees(), "ru": k.speed[1].to_degrees()},
+        "max_speed_deg_per_s": p.max_speed.to_degrees(),
+        "range_deg": {"fe": [k.range[0].0.to_degrees(), k.range[0].1.to_degrees()], "ru": [k.range[1].0.to_degrees(), k.range[1].1.to_degrees()]},
         "events": log.events.len(),
-        "trip": trip.as_ref().map(|t| json!({"time_s": t.time, "kind": t.kind.name(), "cause": t.cause})),
-        "completed": trip.is_none(),
-    });
+        "trip": log.trip().map(|t| json!({"time_s": t.time, "kind": t.kind.name(), "cause": t.cause, "reaction": t.reaction.name()})),
+        "findings": log.events.iter().filter_map(|e| match e { LogEvent::Trip(t) => Some(json!({"time_s": t.time, "kind": t.kind.name(), "cause": t.cause, "reaction": t.reaction.name(), "first": t.first})), _ => None }).collect::<Vec<_>>(),
+        "breaches": log.breaches.iter().map(breach_json).collect::<Vec<_>>(),
+        "unexcused_breaches": log.unexcused().count(),
+        "interrupted": log.interrupted,
+        "completed": log.completed,
+        "verdict": log.verdict(),
+    })
+}
+
+fn summary_text(log: &SessionLog) -> String {
+    let p = &log.protocol;
+    let k = &log.peaks;
     let mut s = String::new();
     writeln!(
         s,
-        "# Session: {} ({} exercises)\n",
-        protocol.profile.name,
-        protocol.exercises.len()
+        "# Session: {} ({} exercises, period {} ms)\n",
+        p.profile.name,
+        p.exercises.len(),
+        p.period * 1e3
     )
     .unwrap();
-    for (e, d) in protocol.exercises.iter().zip(&log.repetitions_done) {
+    for (e, d) in p.exercises.iter().zip(&log.repetitions_done) {
         writeln!(
             s,
             "- {}: {} — {d} of {} repetitions",
@@ -247,58 +209,80 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
     }
     writeln!(
         s,
-        "\npeak torque {:.3} N m (limit {:.2}); range fe {:.1} .. {:.1} deg, ru {:.1} .. {:.1} deg",
-        log.peak_torque(),
-        protocol.profile.torque_limit,
-        range[0].0.to_degrees(),
-        range[0].1.to_degrees(),
-        range[1].0.to_degrees(),
-        range[1].1.to_degrees()
+        "\npeak torque {:.3} N m (limit {:.2}); peak pressure {:.4} bar abs (limit {:.2}); peak speed fe {:.1}, ru {:.1} deg/s (limit {:.0}); range fe {:.1} .. {:.1} deg, ru {:.1} .. {:.1} deg",
+        k.torque,
+        p.profile.torque_limit,
+        k.pressure / 1e5,
+        p.profile.max_pressure / 1e5,
+        k.speed[0].to_degrees(),
+        k.speed[1].to_degrees(),
+        p.profile.max_speed.to_degrees(),
+        k.range[0].0.to_degrees(),
+        k.range[0].1.to_degrees(),
+        k.range[1].0.to_degrees(),
+        k.range[1].1.to_degrees()
     )
     .unwrap();
     for e in &log.events {
         match e {
             LogEvent::Fault { time, what } => {
-                writeln!(s, "- {time:.3} s: fault injected: {what}").unwrap()
+                writeln!(s, "- {time:.4} s: fault injected: {what}").unwrap()
             }
             LogEvent::Trip(t) => writeln!(
                 s,
-                "- {:.3} s: SAFE STATE ({}): {}",
+                "- {:.4} s: {} ({}): {} -> {}",
                 t.time,
+                if t.first { "SAFE STATE" } else { "after the trip" },
                 t.kind.name(),
-                t.cause
+                t.cause,
+                t.reaction.name()
             )
             .unwrap(),
+            LogEvent::Interrupted { time, signal } => {
+                writeln!(s, "- {time:.4} s: {signal}: safe state commanded").unwrap()
+            }
             _ => {}
         }
     }
-    writeln!(
-        s,
-        "{}",
-        if trip.is_none() {
-            "completed"
-        } else {
-            "stopped by the supervisor; not resumed (reset needed)"
-        }
-    )
-    .unwrap();
-    stage_dir(&args.out, args.force, |dir| {
-        let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join("trace.csv"))?);
-        write_trace(&mut f, &log)?;
-        f.flush()?;
-        let mut ev = String::new();
-        for e in &log.events {
-            ev.push_str(&event_json(e).to_string());
-            ev.push('\n');
-        }
-        std::fs::write(dir.join("events.jsonl"), ev)?;
-        std::fs::write(
-            dir.join("summary.json"),
-            serde_json::to_string_pretty(&summary)? + "\n",
-        )?;
-        std::fs::write(dir.join("summary.md"), &s)?;
-        Ok(())
-    })?;
-    print!("{s}");
+    for b in &log.breaches {
+        writeln!(s, "- BREACH {}", breach_line(b)).unwrap();
+    }
+    writeln!(s, "{}", log.verdict()).unwrap();
+    s
+}
+
+/// Runs `pamexo session`: the trace and the events are written while the session runs; SIGINT
+/// and SIGTERM command the safe state, the logs are flushed and the exit code is 128 + signal.
+pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
+    crate::output::check_dir_target(&args.out, args.force)?;
+    let protocol = Protocol::load(&args.protocol).map_err(Failure::input)?;
+    let stop = Arc::new(AtomicUsize::new(0));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register_usize(sig, Arc::clone(&stop), sig as usize)
+            .map_err(|e| Failure::run(format!("cannot install the signal handler: {e}")))?;
+    }
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| Failure::run(format!("{}: cannot create: {e}", args.out.display())))?;
+    let mut rec = FileRecorder::create(&args.out)
+        .map_err(|e| Failure::run(format!("{}: {e}", args.out.display())))?;
+    let log = run(&protocol, &mut rec, &stop).map_err(Failure::run)?;
+    let text = summary_text(&log);
+    let write = |name: &str, body: String| {
+        std::fs::write(args.out.join(name), body)
+            .map_err(|e| Failure::run(format!("{}: {e}", args.out.join(name).display())))
+    };
+    write(
+        "summary.json",
+        serde_json::to_string_pretty(&summary_json(&log)).expect("JSON") + "\n",
+    )?;
+    write("summary.md", text.clone())?;
+    print!("{text}");
+    if let Some(sig) = &log.interrupted {
+        let code = 128 + stop.load(Ordering::SeqCst).min(127) as u8;
+        return Err(Failure::code(code, format!("session interrupted by {sig}")));
+    }
+    if log.unexcused().next().is_some() {
+        return Err(Failure::code(crate::EXIT_BREACH, log.verdict()));
+    }
     Ok(())
 }
