@@ -184,10 +184,9 @@ impl Ledger {
 
 /// The spasm exception at one sample of DOF `k` for an excursion of sign `dir`: (as the start of
 /// a breach: an external torque toward it and no muscle torque toward it; as its continuation:
-/// no muscle torque toward it, and the external torque still pushing or the joint coming back).
+/// no muscle torque toward it).
 fn excused(x: &Truth, k: usize, dir: f64) -> (bool, bool) {
     let device_clear = x.torque[k] * dir <= EXCUSE_TORQUE;
     let pushed = x.external[k] * dir > 0.0;
-    let returning = x.rate[k] * dir < 0.0;
-    (pushed && device_clear, device_clear && (pushed || returning))
+    (pushed && device_clear, device_clear)
 }

@@ -5,12 +5,15 @@
 //!    new sample since the last period) and readings outside the physically possible range;
 //! 2. checks the supply line against the regulator's setpoint;
 //! 3. checks the plant against its model over a window of fixed length in time
-//!    ([`SupervisorConfig::window`], 20 ms): from the measurement at the window's start the
-//!    model is run open loop under the valves really commanded and the measured supply line;
-//!    a pressure that departs from it by more than [`SupervisorConfig::pressure_residual`] (Pa)
-//!    means a stuck valve, a leak or a supply fault, a rate that departs by more than
-//!    [`SupervisorConfig::rate_residual`] (rad/s) an external torque (a spasm). Thresholds and
-//!    window are physical, so detection does not depend on the period;
+//!    ([`SupervisorConfig::window`], 20 ms). Pressures: from the measurement at the window's
+//!    start the model is run open loop under the valves really commanded and the measured
+//!    supply line; a pressure that departs from it by more than
+//!    [`SupervisorConfig::pressure_residual`] (Pa) means a stuck valve, a leak or a supply
+//!    fault. Joints: each period the rate is predicted from the previous measurement (measured
+//!    pressures included, so a pressure fault does not look like a torque) and the rate
+//!    residuals are summed over the window; a sum beyond [`SupervisorConfig::rate_residual`]
+//!    (rad/s) means an external torque (a spasm), about sum × inertia / elapsed time.
+//!    Thresholds and window are physical, so detection does not depend on the period;
 //! 4. before a trip, predicts the next period's state under the command and checks every limit
 //!    of the profile on it (torque, range, speed, pressure, 300 N per muscle).
 //!
@@ -216,12 +219,13 @@ struct Finding {
     reaction: Reaction,
 }
 
-/// The open-loop model prediction of a residual window.
+/// The open-loop model prediction of a residual window and the summed rate residuals.
 #[derive(Debug, Clone, Copy)]
 struct Window {
     start: f64,
     time: f64,
     state: [f64; MAX_STATE],
+    rate_sum: [f64; MAX_DOF],
 }
 
 /// The supervisor.
@@ -392,12 +396,14 @@ impl Supervisor {
         let mut cmd = [ValveState::Block; MAX_MUSCLES];
         let n_m = self.model.muscle_count().min(command.len());
         cmd[..n_m].copy_from_slice(&command[..n_m]);
-        let findings = [
-            self.check_health(s),
-            self.check_supply(s),
-            self.check_residuals(s),
-        ];
-        for f in findings.into_iter().flatten() {
+        let mut findings: Vec<Finding> = [self.check_health(s), self.check_supply(s)]
+            .into_iter()
+            .flatten()
+            .collect();
+        findings.extend(self.check_residuals(s));
+        // the most demanding reaction first, so the trip itself takes it
+        findings.sort_by_key(|f| std::cmp::Reverse(f.reaction));
+        for f in findings {
             self.record(s.time, f);
         }
         if self.reaction.is_none() {
@@ -524,13 +530,13 @@ impl Supervisor {
     }
 
     /// Step 3 of the module docs: moves the window's prediction to this sample and compares.
-    fn check_residuals(&mut self, s: &Sensors) -> Option<Finding> {
+    fn check_residuals(&mut self, s: &Sensors) -> Vec<Finding> {
         let Some((prev, applied)) = self.previous else {
-            return None;
+            return Vec::new();
         };
         let h = s.time - prev.time;
         if h <= 0.0 {
-            return None;
+            return Vec::new();
         }
         let m = &self.model;
         let n_m = m.muscle_count();
@@ -542,42 +548,67 @@ impl Supervisor {
             }
             self.window = None;
         }
+        let anchor = self.state_of(&prev);
         let w = match self.window {
             Some(w) if w.time == prev.time => w,
             _ => Window {
                 start: prev.time,
                 time: prev.time,
-                state: self.state_of(&prev),
+                state: anchor,
+                rate_sum: [0.0; MAX_DOF],
             },
         };
         let predicted = predict(&self.predict, &applied[..n_m], &w.state, h);
+        let one_period = predict(&self.predict, &applied[..n_m], &anchor, h);
         let y = self.state_of(s);
-        self.window = Some(if s.time - w.start >= self.config.window - 1e-12 {
+        let mut rate_sum = w.rate_sum;
+        for (k, sum) in rate_sum.iter_mut().enumerate().take(m.dofs()) {
+            let j = m.rate_index(k);
+            *sum += y[j] - one_period[j];
+        }
+        let elapsed = s.time - w.start;
+        let findings = self.residual_findings(&y, &predicted, &applied, rate_sum, elapsed);
+        self.window = Some(if elapsed >= self.config.window - 1e-12 {
             Window {
                 start: s.time,
                 time: s.time,
                 state: y,
+                rate_sum: [0.0; MAX_DOF],
             }
         } else {
             Window {
                 start: w.start,
                 time: s.time,
                 state: predicted,
+                rate_sum,
             }
         });
+        findings
+    }
+
+    /// The findings of the residuals of one window (pressure first, then the joints).
+    fn residual_findings(
+        &self,
+        y: &[f64; MAX_STATE],
+        predicted: &[f64; MAX_STATE],
+        applied: &[ValveState; MAX_MUSCLES],
+        rate_sum: [f64; MAX_DOF],
+        elapsed: f64,
+    ) -> Vec<Finding> {
         let m = &self.model;
+        let mut out = Vec::new();
         for (i, mu) in m.muscles().iter().enumerate() {
             let j = m.pressure_index(i);
             let r = y[j] - predicted[j];
             if r.abs() > self.config.pressure_residual {
-                return Some(Finding {
+                out.push(Finding {
                     kind: EventKind::PressureMismatch,
                     cause: format!(
                         "pressure of {} {} than its valve ({}) allows over {:.1} ms: a stuck valve, a leak or a supply fault",
                         mu.name,
                         if r > 0.0 { "higher" } else { "lower" },
                         applied[i].name(),
-                        (s.time - w.start) * 1e3
+                        elapsed * 1e3
                     ),
                     values: vec![
                         (format!("p_{}_bar_abs", mu.name), y[j] / 1e5),
@@ -586,31 +617,29 @@ impl Supervisor {
                     ],
                     reaction: Reaction::Vent,
                 });
+                break;
             }
         }
         let names = m.dof_names();
-        for k in 0..m.dofs() {
-            let j = m.rate_index(k);
-            let r = y[j] - predicted[j];
+        for (k, r) in rate_sum.iter().enumerate().take(m.dofs()) {
             if r.abs() > self.config.rate_residual {
-                let elapsed = (s.time - w.start).max(h);
-                let torque = r / elapsed * m.joints()[k].inertia;
-                return Some(Finding {
+                let torque = r / elapsed.max(1e-9) * m.joints()[k].inertia;
+                out.push(Finding {
                     kind: EventKind::ExternalTorque,
                     cause: format!(
                         "{} moves as under an external torque of about {torque:.2} N m (spasm or contact)",
                         names[k]
                     ),
                     values: vec![
-                        (format!("omega_{}_deg_per_s", names[k]), y[j].to_degrees()),
-                        ("predicted_deg_per_s".into(), predicted[j].to_degrees()),
+                        (format!("rate_residual_{}_deg_per_s", names[k]), r.to_degrees()),
                         ("torque_n_m".into(), torque),
                     ],
                     reaction: Reaction::VentNow,
                 });
+                break;
             }
         }
-        None
+        out
     }
 
     /// Step 4 of the module docs: every limit now and one period ahead under `cmd`.

@@ -1,0 +1,271 @@
+//! Fault campaigns through the supervised session, checked by the independent checker of
+//! `common` on the written trace and events: the exhaustive single-fault campaign (every fault
+//! kind × muscle or DOF × profile × safe state × phase) and a seeded randomised campaign over
+//! profiles, exercises, fault combinations and periods across the allowed range.
+
+mod common;
+
+use common::{check, protocol, run_to, Verdict};
+use pamexo_therapy::planner::{plan, Answer, Direction, Request, Settings};
+use pamexo_therapy::plant::{Fault, FaultKind};
+use pamexo_therapy::session::Exercise;
+use pamexo_therapy::supervisor::SupervisorConfig;
+use pamexo_therapy::Profile;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The test profiles: the three built-ins and a passive wrist without stiffness, each with
+/// both safe states.
+fn profiles() -> Vec<Profile> {
+    let mut out = Vec::new();
+    for name in ["passive", "stiff", "healthy", "passive-k0"] {
+        let base = pamexo_therapy::profile::builtin(name.trim_end_matches("-k0")).unwrap();
+        let text = if name.ends_with("-k0") {
+            base.replace(
+                "wrist_stiffness_n_m_per_rad = 3.0",
+                "wrist_stiffness_n_m_per_rad = 0.0",
+            )
+            .replace("name = \"passive\"", "name = \"passive-k0\"")
+        } else {
+            base.to_string()
+        };
+        for safe in ["exhaust", "block"] {
+            let t = text
+                .replace("safe_state = \"exhaust\"", "safe_state = \"SAFE\"")
+                .replace("safe_state = \"block\"", "safe_state = \"SAFE\"")
+                .replace("SAFE", safe);
+            out.push(Profile::parse(&t, name).unwrap());
+        }
+    }
+    out
+}
+
+fn exercise(direction: Direction, settings: Settings) -> Exercise {
+    Exercise {
+        name: "test".into(),
+        direction,
+        settings,
+        repetitions: 1,
+        rest: 0.3,
+    }
+}
+
+/// The top plan of 5 degrees in `direction` for `profile`.
+fn planned(profile: &Profile, direction: Direction) -> Settings {
+    let text = format!(
+        "[request]\ndirection = \"{}\"\nangle_deg = 5.0\ntolerance_deg = 1.0\n",
+        direction.name()
+    );
+    match plan(profile, &Request::parse(&text, "r").unwrap(), 1).unwrap() {
+        Answer::Plans(p) => p[0].settings,
+        Answer::Infeasible { reason, .. } => panic!("{}: {reason}", profile.name),
+    }
+}
+
+/// Longest time from a fault's exposure to the trip for magnitudes above the detection floor:
+/// the rest of a window, one window of growth, one period of sampling and one of margin.
+fn bound(period: f64) -> f64 {
+    let c = SupervisorConfig::default();
+    2.0 * c.window + 2.0 * period + 1e-9
+}
+
+/// When the fault became observable in the trace (None: never in this run).
+fn exposure(fault: &Fault, dir: &std::path::Path, supply: f64) -> Option<f64> {
+    let trace = common::read_trace(dir);
+    let after = trace.iter().filter(|s| s.time >= fault.at - 1e-9);
+    match fault.kind {
+        FaultKind::ValveStuckOpen(m) | FaultKind::ValveStuckClosed(m) => {
+            let mut after = after;
+            after
+                .find(|s| {
+                    let p = s.pressure[m];
+                    s.command[m] != s.actual[m]
+                        && match (s.actual[m], s.command[m]) {
+                            (1, _) => (p - supply).abs() > 0.1,
+                            (0, 1) => supply - p > 0.1,
+                            (0, -1) => p - 1.0 > 0.1,
+                            _ => false,
+                        }
+                })
+                .map(|s| s.time)
+        }
+        FaultKind::Leak(m, _) => {
+            let mut after = after;
+            after.find(|s| s.pressure[m] > 1.1).map(|s| s.time)
+        }
+        FaultKind::ShutoffStuck => None,
+        _ => Some(fault.at),
+    }
+}
+
+struct Case {
+    profile: Profile,
+    direction: Direction,
+    settings: Settings,
+    period: f64,
+    faults: Vec<Fault>,
+    label: String,
+}
+
+struct Outcome {
+    label: String,
+    verdict: Verdict,
+    latency: Vec<(String, Option<f64>, Option<f64>)>,
+}
+
+fn run_case(c: &Case) -> Outcome {
+    let dir = tempfile::tempdir().unwrap();
+    let p = protocol(
+        &c.profile,
+        c.period,
+        vec![exercise(c.direction, c.settings)],
+        c.faults.clone(),
+    );
+    let _ = run_to(&p, dir.path());
+    let verdict = check(dir.path(), &c.profile);
+    let supply = c.settings.p_init() / 1e5;
+    let latency = c
+        .faults
+        .iter()
+        .map(|f| {
+            let exposed = exposure(f, dir.path(), supply);
+            let latency = match (exposed, verdict.trip) {
+                (Some(e), Some(t)) if t >= e - 1e-9 => Some(t - e),
+                (Some(e), Some(t)) => Some(t - e), // tripped before: negative
+                _ => None,
+            };
+            (f.kind.name().to_string(), exposed, latency)
+        })
+        .collect();
+    Outcome {
+        label: c.label.clone(),
+        verdict,
+        latency,
+    }
+}
+
+fn run_all(cases: &[Case]) -> Vec<Outcome> {
+    let chunks: Vec<&[Case]> = cases.chunks(cases.len().div_ceil(2).max(1)).collect();
+    std::thread::scope(|s| {
+        let handles: Vec<_> = chunks
+            .iter()
+            .map(|chunk| s.spawn(move || chunk.iter().map(run_case).collect::<Vec<_>>()))
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    })
+}
+
+/// The done criteria on one outcome; returns what failed.
+fn failures(o: &Outcome, period: f64, fault_free: bool) -> Vec<String> {
+    let v = &o.verdict;
+    let mut bad = Vec::new();
+    if v.torque_excess > 0.0 {
+        bad.push(format!("torque beyond the limit by {:.4} N m", v.torque_excess));
+    }
+    if v.pressure_excess > 0.005 {
+        bad.push(format!("pressure beyond the limit by {:.2} mbar", v.pressure_excess * 1e3));
+    }
+    if v.range_excess > 0.0 {
+        bad.push(format!("range left by {:.3} deg (not by a spasm)", v.range_excess));
+    }
+    if fault_free && v.trip.is_some() {
+        bad.push(format!("a fault-free protocol tripped at {:?}", v.trip));
+    }
+    for (kind, exposed, latency) in &o.latency {
+        if let (Some(_), Some(l)) = (exposed, latency) {
+            if *l > bound(period) {
+                bad.push(format!("{kind}: detected {:.1} ms after exposure", l * 1e3));
+            }
+        }
+        if let (Some(e), None) = (exposed, latency) {
+            bad.push(format!("{kind}: exposed at {e:.4} s, never detected"));
+        }
+    }
+    // what the checker found beyond a limit, the program reported
+    if v.torque_excess > 0.0 && !v.reported_breaches.iter().any(|b| b.starts_with("torque")) {
+        bad.push("a torque breach the program did not report".into());
+    }
+    bad
+}
+
+fn single_faults(settings: &Settings, dof: usize) -> Vec<FaultKind> {
+    let p = settings.p_init();
+    let mut out = Vec::new();
+    for m in 0..4 {
+        out.push(FaultKind::ValveStuckOpen(m));
+        out.push(FaultKind::ValveStuckClosed(m));
+        out.push(FaultKind::Leak(m, 0.2e-6));
+    }
+    out.push(FaultKind::SupplyJump((p + 1e5).min(8e5)));
+    out.push(FaultKind::SupplyJump(p - 1.5e5));
+    for k in 0..2 {
+        out.push(FaultKind::AngleSensorFrozen(k));
+        out.push(FaultKind::AngleSensorNan(k));
+    }
+    for tq in [-8.0, -2.0, 2.0, 8.0] {
+        out.push(FaultKind::Spasm(dof, tq, 0.3));
+        out.push(FaultKind::Spasm(1 - dof, tq, 0.3));
+    }
+    out.push(FaultKind::ShutoffStuck);
+    out
+}
+
+#[test]
+fn exhaustive_single_fault_campaign_keeps_every_limit() {
+    let mut cases = Vec::new();
+    for profile in profiles() {
+        for direction in [Direction::Flexion, Direction::Ulnar] {
+            let settings = planned(&profile, direction);
+            let dof = if direction == Direction::Flexion { 0 } else { 1 };
+            let actuation = match settings {
+                Settings::Mode1 { actuation, .. } => actuation,
+                _ => 0.3,
+            };
+            // phases: the antagonist exhausting; the hold (every valve blocked)
+            for (phase, at) in [("exhaust", 1.0 + 0.5 * actuation), ("hold", 1.0 + actuation + 0.2)] {
+                for kind in single_faults(&settings, dof) {
+                    cases.push(Case {
+                        label: format!(
+                            "{} {} {} {} at {phase}",
+                            profile.name,
+                            profile.safe_state.name(),
+                            direction.name(),
+                            kind.name()
+                        ),
+                        profile: profile.clone(),
+                        direction,
+                        settings,
+                        period: 1e-3,
+                        faults: vec![Fault { at, kind }],
+                    });
+                }
+            }
+        }
+    }
+    let outcomes = run_all(&cases);
+    let mut bad = Vec::new();
+    for o in &outcomes {
+        for f in failures(o, 1e-3, false) {
+            bad.push(format!("{}: {f}", o.label));
+        }
+    }
+    let detected = outcomes
+        .iter()
+        .flat_map(|o| &o.latency)
+        .filter(|l| l.2.is_some())
+        .count();
+    let undetectable = outcomes
+        .iter()
+        .flat_map(|o| &o.latency)
+        .filter(|l| l.1.is_none())
+        .count();
+    eprintln!(
+        "exhaustive campaign: {} runs, {detected} faults detected, {undetectable} never exposed (undetectable by nature in that run)",
+        outcomes.len()
+    );
+    assert!(outcomes.len() >= 300);
+    assert!(bad.is_empty(), "{} failures:\n{}", bad.len(), bad.join("\n"));
+}

@@ -1,0 +1,182 @@
+//! An independent limit checker for supervised sessions: it reads only the written
+//! `trace.csv` and `events.jsonl` (and the limits of the profile the test chose), never the
+//! program's own verdict or ledger.
+
+#![allow(dead_code)]
+
+use pamexo_therapy::plant::Fault;
+use pamexo_therapy::record::FileRecorder;
+use pamexo_therapy::session::{run, Exercise, Pacing, Protocol, SessionLog};
+use pamexo_therapy::Profile;
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::atomic::AtomicUsize;
+
+/// Muscle torque toward an excursion that still counts as none, N m.
+pub const NO_TORQUE: f64 = 0.01;
+
+pub fn protocol(
+    profile: &Profile,
+    period: f64,
+    exercises: Vec<Exercise>,
+    faults: Vec<Fault>,
+) -> Protocol {
+    Protocol {
+        profile: profile.clone(),
+        period,
+        pacing: Pacing::Fast,
+        precharge: 1.0,
+        settle: 1.0,
+        exercises,
+        faults,
+    }
+}
+
+/// Runs a protocol on the simulated plant, writing into `dir`.
+pub fn run_to(protocol: &Protocol, dir: &Path) -> SessionLog {
+    let mut rec = FileRecorder::create(dir).unwrap();
+    run(protocol, &mut rec, &AtomicUsize::new(0)).unwrap()
+}
+
+/// One parsed trace row (degrees and bar as written).
+pub struct Sample {
+    pub time: f64,
+    pub angle: [f64; 2],
+    pub rate: [f64; 2],
+    pub torque: [f64; 2],
+    pub external: [f64; 2],
+    pub pressure: [f64; 4],
+    pub command: [i8; 4],
+    pub actual: [i8; 4],
+}
+
+pub fn read_trace(dir: &Path) -> Vec<Sample> {
+    let text = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col: HashMap<&str, usize> = header.iter().enumerate().map(|(i, h)| (*h, i)).collect();
+    let m = ["fe_ext", "fe_flex", "ru_uln", "ru_rad"];
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let x = |name: &str| -> f64 { f[col[name]].parse().unwrap() };
+            let code = |name: String| -> i8 { f[col[name.as_str()]].parse().unwrap() };
+            Sample {
+                time: x("time_s"),
+                angle: [x("theta_fe_deg"), x("theta_ru_deg")],
+                rate: [x("omega_fe_deg_per_s"), x("omega_ru_deg_per_s")],
+                torque: [x("torque_fe_n_m"), x("torque_ru_n_m")],
+                external: [x("external_fe_n_m"), x("external_ru_n_m")],
+                pressure: m.map(|n| x(&format!("p_{n}_bar_abs"))),
+                command: m.map(|n| code(format!("command_{n}_state"))),
+                actual: m.map(|n| code(format!("actual_{n}_state"))),
+            }
+        })
+        .collect()
+}
+
+pub fn read_events(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("events.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// What the checker found in one run.
+#[derive(Debug, Default, Clone)]
+pub struct Verdict {
+    /// Largest |torque| beyond min(4 N m, the patient's limit), N m (<= 0: inside).
+    pub torque_excess: f64,
+    /// Largest pressure beyond the patient's maximum, bar.
+    pub pressure_excess: f64,
+    /// Largest departure from the range not excused by a spasm, deg.
+    pub range_excess: f64,
+    /// Largest departure from the range excused by a spasm, deg.
+    pub excused_range: f64,
+    /// Largest speed beyond the limit, deg/s, before any trip / after the first trip.
+    pub speed_excess_running: f64,
+    pub speed_excess_after_trip: f64,
+    /// Time of the first trip, s.
+    pub trip: Option<f64>,
+    /// Injection times of the faults (from the events).
+    pub injected: Vec<f64>,
+    /// Breaches the program reported (breach_start events).
+    pub reported_breaches: Vec<String>,
+    /// Whether the session completed.
+    pub completed: bool,
+}
+
+/// Checks every limit of `profile` on the written trace and events of `dir`.
+pub fn check(dir: &Path, profile: &Profile) -> Verdict {
+    let trace = read_trace(dir);
+    let events = read_events(dir);
+    let mut v = Verdict {
+        torque_excess: f64::NEG_INFINITY,
+        pressure_excess: f64::NEG_INFINITY,
+        ..Verdict::default()
+    };
+    for e in &events {
+        match e["event"].as_str().unwrap() {
+            "trip" => v.trip = v.trip.or(e["time_s"].as_f64()),
+            "fault_injected" => v.injected.push(e["time_s"].as_f64().unwrap()),
+            "breach_start" => v
+                .reported_breaches
+                .push(e["limit"].as_str().unwrap().to_string()),
+            "session_end" => v.completed = e["completed"].as_bool().unwrap(),
+            _ => {}
+        }
+    }
+    let torque_limit = profile.torque_limit.min(4.0);
+    let p_max = profile.max_pressure / 1e5;
+    let v_max = profile.max_speed.to_degrees();
+    // an excursion is excused when an external torque toward it started it and the muscles
+    // never push toward it
+    let mut excusing = [false; 2];
+    let mut outside = [false; 2];
+    for s in &trace {
+        v.torque_excess = v
+            .torque_excess
+            .max(s.torque[0].abs().max(s.torque[1].abs()) - torque_limit);
+        for p in s.pressure {
+            v.pressure_excess = v.pressure_excess.max(p - p_max);
+        }
+        for k in 0..2 {
+            let (lo, hi) = (
+                profile.range[k].0.to_degrees(),
+                profile.range[k].1.to_degrees(),
+            );
+            let a = s.angle[k];
+            let (excess, dir) = if a < lo { (lo - a, -1.0) } else { (a - hi, 1.0) };
+            if excess > 0.0 {
+                let device_clear = s.torque[k] * dir <= NO_TORQUE;
+                let pushed = s.external[k] * dir > 0.0;
+                excusing[k] = if outside[k] {
+                    excusing[k] && device_clear
+                } else {
+                    pushed && device_clear
+                };
+                outside[k] = true;
+                if excusing[k] {
+                    v.excused_range = v.excused_range.max(excess);
+                } else {
+                    v.range_excess = v.range_excess.max(excess);
+                }
+            } else {
+                excusing[k] = false;
+                outside[k] = false;
+            }
+            let w = s.rate[k].abs() - v_max;
+            let spasm = s.external[k] != 0.0;
+            if !spasm {
+                match v.trip {
+                    Some(t) if s.time >= t => {
+                        v.speed_excess_after_trip = v.speed_excess_after_trip.max(w)
+                    }
+                    _ => v.speed_excess_running = v.speed_excess_running.max(w),
+                }
+            }
+        }
+    }
+    v
+}
