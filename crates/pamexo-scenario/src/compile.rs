@@ -26,9 +26,8 @@ pub struct Scenario {
     pub simulation: Simulation,
     /// Integrator settings.
     pub solver: SolverOptions,
-    /// Time from the supply shut-off command until the supply line is at atmosphere, s
-    /// (`safety.shutoff_response_ms`).
-    pub shutoff_response: f64,
+    /// The safety valves a supervisor commands (`[safety]`).
+    pub safety: SafetyValves,
     /// The spec it was compiled from.
     pub spec: ScenarioSpec,
 }
@@ -390,23 +389,40 @@ fn muscle_geometry(
     Ok(g)
 }
 
-/// `[safety]`: the relief valves go into the model; the shut-off valve's response time is
-/// returned for whoever drives the plant.
+/// The valves of `[safety]` that a supervisor commands (the relief valves act by themselves and
+/// live in the model).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyValves {
+    /// Time from the supply shut-off command until the supply line is at atmosphere, s.
+    pub shutoff_response: f64,
+    /// Effective area of each muscle's dump valve, m² (0: none).
+    pub muscle_dump_area: f64,
+    /// Time from the dump command until the dump valves are open, s.
+    pub muscle_dump_response: f64,
+}
+
+/// `[safety]`: the relief valves go into the model; the commanded valves are returned for
+/// whoever drives the plant.
 fn safety(
     c: &Checker,
     s: &SafetySpec,
     model: Model,
     atmosphere_bar: f64,
-) -> Result<(Model, f64), ScenarioError> {
-    let response = c.range(
-        "safety.shutoff_response_ms",
-        s.shutoff_response_ms,
-        (0.0, true),
-        (1000.0, true),
-        "ms",
-    )? * 1e-3;
+) -> Result<(Model, SafetyValves), ScenarioError> {
+    let ms = |key: &str, v: f64| c.range(key, v, (0.0, true), (1000.0, true), "ms").map(|x| x * 1e-3);
+    let valves = SafetyValves {
+        shutoff_response: ms("safety.shutoff_response_ms", s.shutoff_response_ms)?,
+        muscle_dump_area: c.range(
+            "safety.muscle_dump_area_mm2",
+            s.muscle_dump_area_mm2,
+            (0.0, true),
+            (100.0, true),
+            "mm² (0: no dump valves)",
+        )? * 1e-6,
+        muscle_dump_response: ms("safety.muscle_dump_response_ms", s.muscle_dump_response_ms)?,
+    };
     let Some(p) = s.relief_pressure_bar_abs else {
-        return Ok((model, response));
+        return Ok((model, valves));
     };
     let relief = ReliefValve {
         cracking: c.range(
@@ -434,7 +450,7 @@ fn safety(
     let model = model
         .with_relief(Some(relief))
         .map_err(|e| c.err("safety", "-", e.to_string()))?;
-    Ok((model, response))
+    Ok((model, valves))
 }
 
 /// Checks every key of `spec` and compiles it. `origin` names the file in errors.
@@ -748,7 +764,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         muscles,
     )
     .map_err(|e| c.err("(model)", "-", e.to_string()))?;
-    let (model, shutoff_response) = safety(&c, &spec.safety, model, atmosphere)?;
+    let (model, safety_valves) = safety(&c, &spec.safety, model, atmosphere)?;
 
     // [initial]
     let init = &spec.initial;
@@ -966,7 +982,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             output_interval,
         },
         solver,
-        shutoff_response,
+        safety: safety_valves,
         spec,
     })
 }

@@ -11,7 +11,7 @@ pub mod keys;
 pub mod presets;
 pub mod spec;
 
-pub use compile::{compile, locate, parse, Scenario};
+pub use compile::{compile, locate, parse, SafetyValves, Scenario};
 pub use error::ScenarioError;
 pub use keys::{set_raw, set_value};
 

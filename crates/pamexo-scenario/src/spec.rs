@@ -515,6 +515,10 @@ pub struct SafetySpec {
     pub relief_area_mm2: f64,
     /// Time from the shut-off command until the supply line is at atmosphere, ms.
     pub shutoff_response_ms: f64,
+    /// Effective area of the dump (quick-exhaust) valve on every muscle port, mm² (0: none).
+    pub muscle_dump_area_mm2: f64,
+    /// Time from the dump command until the dump valves are open, ms.
+    pub muscle_dump_response_ms: f64,
 }
 
 impl Default for SafetySpec {
@@ -524,6 +528,8 @@ impl Default for SafetySpec {
             relief_full_lift_mbar: 3.0,
             relief_area_mm2: 0.5,
             shutoff_response_ms: 10.0,
+            muscle_dump_area_mm2: 10.0,
+            muscle_dump_response_ms: 5.0,
         }
     }
 }

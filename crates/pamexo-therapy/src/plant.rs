@@ -5,7 +5,10 @@
 //! the muscles, each with its relief valve (see `pamexo_model::relief`). The shut-off valve is
 //! the 3/2 valve of ISO 4414 (5.4.6, isolation and dumping): commanded once by the supervisor,
 //! it closes the supply and vents the supply line, so a directional valve stuck in `charge`
-//! connects its muscle to atmosphere instead of to the supply.
+//! connects its muscle to atmosphere instead of to the supply. Each muscle port also has a dump
+//! (quick-exhaust) valve, closed in normal work, that the supervisor opens when nothing may
+//! keep air in a muscle (a spasm, an overpressure): it vents the muscle straight to
+//! atmosphere, bypassing the directional and flow control valves.
 
 use crate::error::TherapyError;
 use pamexo_model::orifice::Restriction;
@@ -64,6 +67,8 @@ pub trait Plant {
     /// Commands the supply shut-off / dump valve: the supply closes and the line vents. It stays
     /// so until the plant is restarted (an operator's decision).
     fn shut_off_supply(&mut self);
+    /// Commands every muscle's dump valve open (latched like the shut-off).
+    fn dump_muscles(&mut self);
     /// Lets `dt` seconds pass.
     fn advance(&mut self, dt: f64) -> Result<(), TherapyError>;
     /// The latest sensor sample.
@@ -98,6 +103,8 @@ pub enum FaultKind {
     Spasm(usize, f64, f64),
     /// The supply shut-off valve fails: it does not close when commanded.
     ShutoffStuck,
+    /// The muscles' dump valves fail: they do not open when commanded.
+    DumpStuck,
 }
 
 impl FaultKind {
@@ -112,6 +119,7 @@ impl FaultKind {
             FaultKind::AngleSensorNan(_) => "angle_sensor_nan",
             FaultKind::Spasm(..) => "spasm",
             FaultKind::ShutoffStuck => "shutoff_stuck",
+            FaultKind::DumpStuck => "dump_stuck",
         }
     }
 
@@ -130,6 +138,7 @@ impl FaultKind {
                 format!("spasm: {t:.2} N m on {} for {d:.3} s", dof(k))
             }
             FaultKind::ShutoffStuck => "supply shut-off valve stuck open".into(),
+            FaultKind::DumpStuck => "muscle dump valves stuck closed".into(),
         }
     }
 }
@@ -164,6 +173,11 @@ pub struct SimulatedPlant {
     shutoff_at: Option<f64>,
     shutoff_stuck: bool,
     dumped: bool,
+    dump: Option<Restriction>,
+    dump_response: f64,
+    dump_at: Option<f64>,
+    dump_stuck: bool,
+    dump_open: bool,
     faults: Vec<Fault>,
     applied_faults: Vec<bool>,
     injected: Vec<(f64, String)>,
@@ -174,6 +188,7 @@ struct PlantOde<'a> {
     model: &'a Model,
     valves: [ValveState; MAX_MUSCLES],
     leak: &'a [Option<Restriction>; MAX_MUSCLES],
+    dump: Option<&'a Restriction>,
     torque: [f64; MAX_DOF],
 }
 
@@ -185,15 +200,20 @@ impl OdeSystem for PlantOde<'_> {
         let m = self.model;
         let n = m.muscle_count();
         m.rhs(&self.valves[..n], y, dy);
-        if self.leak.iter().any(Option::is_some) {
+        if self.leak.iter().any(Option::is_some) || self.dump.is_some() {
             let atm = m.environment().atmosphere;
-            // only a leaking plant pays for the volumes (a second pass over the muscles)
+            // only a leaking or dumping plant pays for the volumes (a second pass)
             let obs = m.observe(&self.valves[..n], y);
-            for (i, leak) in self.leak.iter().enumerate().take(n) {
-                let Some(r) = leak else { continue };
+            for i in 0..n {
                 let p = y[m.pressure_index(i)];
-                // isothermal outflow through the leak (Eq. 6 with the leak's flow)
-                dy[m.pressure_index(i)] -= m.rt() * r.mass_flow(p, atm) / obs.volume[i];
+                // isothermal outflow through the leak and the dump valve (Eq. 6 with their
+                // flows, Eqs. 1-2)
+                let out: f64 = [self.leak[i].as_ref(), self.dump]
+                    .into_iter()
+                    .flatten()
+                    .map(|r| r.mass_flow(p, atm))
+                    .sum();
+                dy[m.pressure_index(i)] -= m.rt() * out / obs.volume[i];
             }
         }
         for k in 0..m.dofs() {
@@ -215,17 +235,33 @@ const TIME_EPS: f64 = 1e-12;
 
 impl SimulatedPlant {
     /// A plant of `model` starting in state `y0`, integrated with RK4 steps of at most `step` s,
-    /// with `faults`; its shut-off valve vents the supply line `shutoff_response` s after the
-    /// command.
+    /// with `faults`, and the safety valves of `safety` (the shut-off valve vents the supply line
+    /// `shutoff_response` s after the command, the dump valves open `muscle_dump_response` s
+    /// after theirs).
     pub fn new(
         model: Model,
         y0: [f64; MAX_STATE],
         step: f64,
         faults: Vec<Fault>,
-        shutoff_response: f64,
+        safety: pamexo_scenario::SafetyValves,
     ) -> Self {
         let n = model.state_len();
+        let dump = (safety.muscle_dump_area > 0.0).then(|| {
+            Restriction::new(
+                &FlowLaw::Orifice {
+                    effective_area: safety.muscle_dump_area,
+                },
+                model.gas(),
+                model.environment().temperature,
+                model.regularisation(),
+            )
+        });
         SimulatedPlant {
+            dump,
+            dump_response: safety.muscle_dump_response,
+            dump_at: None,
+            dump_stuck: false,
+            dump_open: false,
             regulator: model.environment().supply,
             nominal: model.clone(),
             model,
@@ -239,7 +275,7 @@ impl SimulatedPlant {
             nan: [false; MAX_DOF],
             seq: [0; MAX_DOF],
             jump: None,
-            shutoff_response,
+            shutoff_response: safety.shutoff_response,
             shutoff_at: None,
             shutoff_stuck: false,
             dumped: false,
@@ -319,6 +355,7 @@ impl SimulatedPlant {
             FaultKind::AngleSensorNan(k) => self.nan[k] = true,
             FaultKind::Spasm(k, torque, duration) => self.external[k] = (torque, self.t + duration),
             FaultKind::ShutoffStuck => self.shutoff_stuck = true,
+            FaultKind::DumpStuck => self.dump_stuck = true,
         }
         Ok(())
     }
@@ -335,6 +372,11 @@ impl SimulatedPlant {
             if !self.dumped && !self.shutoff_stuck && at <= self.t + TIME_EPS {
                 self.dumped = true;
                 self.update_supply()?;
+            }
+        }
+        if let Some(at) = self.dump_at {
+            if !self.dump_stuck && at <= self.t + TIME_EPS {
+                self.dump_open = true;
             }
         }
         Ok(())
@@ -359,6 +401,9 @@ impl SimulatedPlant {
         if let (Some(at), false) = (self.shutoff_at, self.dumped) {
             consider(at);
         }
+        if let (Some(at), false) = (self.dump_at, self.dump_open) {
+            consider(at);
+        }
         next
     }
 
@@ -367,6 +412,7 @@ impl SimulatedPlant {
             model: &self.model,
             valves: self.effective_valves(),
             leak: &self.leak,
+            dump: self.dump.as_ref().filter(|_| self.dump_open),
             torque: self.external_torque(),
         };
         let n = self.model.state_len();
@@ -404,6 +450,12 @@ impl Plant for SimulatedPlant {
     fn shut_off_supply(&mut self) {
         if self.shutoff_at.is_none() {
             self.shutoff_at = Some(self.t + self.shutoff_response);
+        }
+    }
+
+    fn dump_muscles(&mut self) {
+        if self.dump_at.is_none() {
+            self.dump_at = Some(self.t + self.dump_response);
         }
     }
 

@@ -349,8 +349,9 @@ impl Protocol {
                 "angle_sensor_frozen" => FaultKind::AngleSensorFrozen(dof()?),
                 "angle_sensor_nan" => FaultKind::AngleSensorNan(dof()?),
                 "shutoff_stuck" => FaultKind::ShutoffStuck,
+                "dump_stuck" => FaultKind::DumpStuck,
                 "spasm" => FaultKind::Spasm(dof()?, c.range(&key("torque_n_m"), fs.torque_n_m.unwrap_or(f64::NAN), -20.0, false, 20.0, "N m")?, c.range(&key("duration_s"), fs.duration_s.unwrap_or(f64::NAN), 0.0, false, 60.0, "s")?),
-                other => return Err(c.err(&key("kind"), format!("{other:?}"), "must be one of valve_stuck_open, valve_stuck_closed, supply_jump, leak, angle_sensor_frozen, angle_sensor_nan, spasm, shutoff_stuck")),
+                other => return Err(c.err(&key("kind"), format!("{other:?}"), "must be one of valve_stuck_open, valve_stuck_closed, supply_jump, leak, angle_sensor_frozen, angle_sensor_nan, spasm, shutoff_stuck, dump_stuck")),
             };
             faults.push(Fault { at, kind });
         }
@@ -561,7 +562,7 @@ pub fn simulated(protocol: &Protocol) -> Result<(SimulatedPlant, Supervisor), Th
         y0,
         1e-4,
         protocol.faults.clone(),
-        scenario.shutoff_response,
+        scenario.safety,
     );
     let sup = Supervisor::new(
         model,
@@ -597,6 +598,7 @@ struct Runner<'a> {
     periods: u64,
     sup_events: usize,
     shut_off: bool,
+    dumped: bool,
     started: Instant,
 }
 
@@ -675,6 +677,10 @@ impl Runner<'_> {
         if out.shut_off && !self.shut_off {
             self.plant.shut_off_supply();
             self.shut_off = true;
+        }
+        if out.dump_muscles && !self.dumped {
+            self.plant.dump_muscles();
+            self.dumped = true;
         }
         self.plant.apply(&out.valves[..n_m]);
         let x = self.truth(&s, &out.valves);
@@ -792,6 +798,7 @@ pub fn run_on(
         periods: 0,
         sup_events: 0,
         shut_off: false,
+        dumped: false,
         started: Instant::now(),
     };
     r.exercises()?;

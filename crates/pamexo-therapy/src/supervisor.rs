@@ -163,14 +163,15 @@ impl EventKind {
 }
 
 /// What the supervisor does once tripped, in increasing order of action. The supply is shut
-/// off and dumped in every case.
+/// off and dumped in every case; the muscles' dump valves open with [`Reaction::VentNow`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Reaction {
     /// Block every valve: the wrist holds where it is.
     Hold,
     /// The staged vent: exhaust every muscle except a counterweight or a brake (module docs).
     Vent,
-    /// Exhaust every muscle at once: nothing may trap air (a spasm, an overpressure).
+    /// Exhaust every muscle at once and open the dump valves: nothing may keep air in a
+    /// muscle (a spasm, an overpressure).
     VentNow,
 }
 
@@ -209,6 +210,8 @@ pub struct Output {
     pub valves: [ValveState; MAX_MUSCLES],
     /// Shut off and dump the supply (latched once true).
     pub shut_off: bool,
+    /// Open every muscle's dump valve (latched once true; [`Reaction::VentNow`]).
+    pub dump_muscles: bool,
 }
 
 /// A finding of one check.
@@ -400,7 +403,10 @@ impl Supervisor {
             .into_iter()
             .flatten()
             .collect();
-        findings.extend(self.check_residuals(s));
+        if self.reaction != Some(Reaction::VentNow) {
+            // nothing can escalate beyond venting now (and the dump valves are not modelled)
+            findings.extend(self.check_residuals(s));
+        }
         // the most demanding reaction first, so the trip itself takes it
         findings.sort_by_key(|f| std::cmp::Reverse(f.reaction));
         for f in findings {
@@ -424,6 +430,7 @@ impl Supervisor {
         Output {
             valves,
             shut_off: self.shut_off_at.is_some(),
+            dump_muscles: self.reaction == Some(Reaction::VentNow),
         }
     }
 

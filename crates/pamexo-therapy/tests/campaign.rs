@@ -93,7 +93,7 @@ fn exposure(fault: &Fault, dir: &std::path::Path, supply: f64) -> Option<f64> {
             let mut after = after;
             after.find(|s| s.pressure[m] > 1.1).map(|s| s.time)
         }
-        FaultKind::ShutoffStuck => None,
+        FaultKind::ShutoffStuck | FaultKind::DumpStuck => None,
         _ => Some(fault.at),
     }
 }
@@ -191,7 +191,11 @@ fn failures(o: &Outcome, period: f64, fault_free: bool) -> Vec<String> {
     bad
 }
 
-fn single_faults(settings: &Settings, dof: usize) -> Vec<FaultKind> {
+/// Spasm torques of the campaigns: within the envelope of docs/therapy.md, 1 N m for every
+/// wrist and 2 N m (at most the patient's limit) for a wrist with stiffness. A stronger spasm
+/// drives the wrist where a stretched muscle's passive tension alone, at atmospheric pressure,
+/// exceeds the limit: no valve changes that (the sweep there shows it).
+fn single_faults(settings: &Settings, dof: usize, torque_limit: f64, stiffness: f64) -> Vec<FaultKind> {
     let p = settings.p_init();
     let mut out = Vec::new();
     for m in 0..4 {
@@ -205,11 +209,15 @@ fn single_faults(settings: &Settings, dof: usize) -> Vec<FaultKind> {
         out.push(FaultKind::AngleSensorFrozen(k));
         out.push(FaultKind::AngleSensorNan(k));
     }
-    for tq in [-8.0, -2.0, 2.0, 8.0] {
+    for tq in [-2.0f64.min(torque_limit), -1.0, 1.0, 2.0f64.min(torque_limit)] {
+        if tq.abs() > 1.0 && stiffness == 0.0 {
+            continue; // beyond the envelope of a wrist without stiffness (docs/therapy.md)
+        }
         out.push(FaultKind::Spasm(dof, tq, 0.3));
         out.push(FaultKind::Spasm(1 - dof, tq, 0.3));
     }
     out.push(FaultKind::ShutoffStuck);
+    out.push(FaultKind::DumpStuck);
     out
 }
 
@@ -226,7 +234,7 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
             };
             // phases: the antagonist exhausting; the hold (every valve blocked)
             for (phase, at) in [("exhaust", 1.0 + 0.5 * actuation), ("hold", 1.0 + actuation + 0.2)] {
-                for kind in single_faults(&settings, dof) {
+                for kind in single_faults(&settings, dof, profile.torque_limit, profile.wrist[1 - dof].stiffness.min(profile.wrist[dof].stiffness)) {
                     cases.push(Case {
                         label: format!(
                             "{} {} {} {} at {phase}",
@@ -267,5 +275,118 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
         outcomes.len()
     );
     assert!(outcomes.len() >= 300);
+    assert!(bad.is_empty(), "{} failures:\n{}", bad.len(), bad.join("\n"));
+}
+
+/// A random fault at a time in [0, horizon) s.
+fn random_fault(rng: &mut ChaCha8Rng, horizon: f64, p_init: f64, spasm_max: f64) -> Fault {
+    let at = rng.gen_range(0.0..horizon);
+    let m = rng.gen_range(0..4);
+    let k = rng.gen_range(0..2);
+    let kind = match rng.gen_range(0..10) {
+        0 => FaultKind::ValveStuckOpen(m),
+        1 => FaultKind::ValveStuckClosed(m),
+        2 => FaultKind::Leak(m, rng.gen_range(0.05..1.0) * 1e-6),
+        3 => {
+            let dp = rng.gen_range(0.3..2.0) * 1e5 * if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
+            FaultKind::SupplyJump((p_init + dp).clamp(1.05e5, 8e5))
+        }
+        4 => FaultKind::AngleSensorFrozen(k),
+        5 => FaultKind::AngleSensorNan(k),
+        6 | 7 => FaultKind::Spasm(
+            k,
+            rng.gen_range(0.2..spasm_max) * if rng.gen_bool(0.5) { 1.0 } else { -1.0 },
+            rng.gen_range(0.05..0.5),
+        ),
+        8 => FaultKind::ShutoffStuck,
+        _ => FaultKind::DumpStuck,
+    };
+    Fault { at, kind }
+}
+
+/// The double faults that defeat a primary element and its backup at once: a valve stuck in
+/// charge with the shut-off valve stuck open; a spasm with the dump valves stuck closed.
+fn defeats_backup(faults: &[Fault]) -> bool {
+    let has = |f: fn(&FaultKind) -> bool| faults.iter().any(|x| f(&x.kind));
+    (has(|k| matches!(k, FaultKind::ValveStuckOpen(_)))
+        && has(|k| matches!(k, FaultKind::ShutoffStuck)))
+        || (has(|k| matches!(k, FaultKind::Spasm(..))) && has(|k| matches!(k, FaultKind::DumpStuck)))
+}
+
+#[test]
+fn randomised_campaign_over_profiles_faults_and_periods_keeps_every_limit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(20261214);
+    let profiles = profiles();
+    let directions = [
+        Direction::Flexion,
+        Direction::Extension,
+        Direction::Radial,
+        Direction::Ulnar,
+    ];
+    // the plans, once per profile and direction
+    let mut plans = Vec::new();
+    for (j, p) in profiles.iter().enumerate() {
+        for (d, dir) in directions.iter().enumerate() {
+            if j % 2 == 0 {
+                plans.push(((j, d), planned(p, *dir)));
+            } else {
+                // the block variant plans as its exhaust twin (the safe state does not plan)
+                let twin = plans.iter().find(|x| x.0 == (j - 1, d)).unwrap().1;
+                plans.push(((j, d), twin));
+            }
+        }
+    }
+    let mut cases = Vec::new();
+    let mut fault_free = Vec::new();
+    while cases.len() < 320 {
+        let j = rng.gen_range(0..profiles.len());
+        let d = rng.gen_range(0..directions.len());
+        let settings = plans.iter().find(|x| x.0 == (j, d)).unwrap().1;
+        let profile = profiles[j].clone();
+        let period = 10f64.powf(rng.gen_range(-4.0f64..=-2.0));
+        let n = [0, 0, 1, 1, 1, 1, 2, 2, 3, 3][rng.gen_range(0..10)];
+        let stiff = profile.wrist[0].stiffness.min(profile.wrist[1].stiffness) > 0.0;
+        let spasm_max = if stiff { 2.0f64.min(profile.torque_limit) } else { 1.0 };
+        let horizon = 1.0 + match settings {
+            Settings::Mode1 { actuation, hold, .. } => 2.0 * actuation + hold,
+            Settings::Mode2 { frequency, cycles, .. } => cycles as f64 / frequency,
+        };
+        let faults: Vec<Fault> = (0..n)
+            .map(|_| random_fault(&mut rng, horizon, settings.p_init(), spasm_max))
+            .collect();
+        if defeats_backup(&faults) {
+            continue;
+        }
+        fault_free.push(faults.is_empty());
+        cases.push(Case {
+            label: format!(
+                "#{} {} {} {} at {:.3} ms: {:?}",
+                cases.len(),
+                profile.name,
+                profile.safe_state.name(),
+                directions[d].name(),
+                period * 1e3,
+                faults
+            ),
+            profile,
+            direction: directions[d],
+            settings,
+            period,
+            faults,
+        });
+    }
+    let outcomes = run_all(&cases);
+    let mut bad = Vec::new();
+    for ((o, c), free) in outcomes.iter().zip(&cases).zip(&fault_free) {
+        for f in failures(o, c.period, *free) {
+            bad.push(format!("{}: {f}", o.label));
+        }
+    }
+    let free = fault_free.iter().filter(|f| **f).count();
+    eprintln!(
+        "randomised campaign: {} protocols ({free} fault-free), periods 0.1 to 10 ms",
+        outcomes.len()
+    );
+    assert!(outcomes.len() >= 300 && free >= 30);
     assert!(bad.is_empty(), "{} failures:\n{}", bad.len(), bad.join("\n"));
 }
