@@ -409,7 +409,10 @@ fn safety(
     model: Model,
     atmosphere_bar: f64,
 ) -> Result<(Model, SafetyValves), ScenarioError> {
-    let ms = |key: &str, v: f64| c.range(key, v, (0.0, true), (1000.0, true), "ms").map(|x| x * 1e-3);
+    let ms = |key: &str, v: f64| {
+        c.range(key, v, (0.0, true), (1000.0, true), "ms")
+            .map(|x| x * 1e-3)
+    };
     let valves = SafetyValves {
         shutoff_response: ms("safety.shutoff_response_ms", s.shutoff_response_ms)?,
         muscle_dump_area: c.range(

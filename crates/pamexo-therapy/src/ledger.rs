@@ -91,7 +91,11 @@ impl Ledger {
             ));
             let (lo, hi) = p.range[k];
             let a = x.angle[k];
-            let (excess, dir) = if a < lo { (lo - a, -1.0) } else { (a - hi, 1.0) };
+            let (excess, dir) = if a < lo {
+                (lo - a, -1.0)
+            } else {
+                (a - hi, 1.0)
+            };
             out.push((
                 Quantity::Angle(k),
                 format!("range_{d}"),

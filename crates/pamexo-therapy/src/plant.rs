@@ -330,8 +330,7 @@ impl SimulatedPlant {
     }
 
     fn activate(&mut self, f: Fault) -> Result<(), TherapyError> {
-        self.injected
-            .push((self.t, f.kind.describe(&self.nominal)));
+        self.injected.push((self.t, f.kind.describe(&self.nominal)));
         match f.kind {
             FaultKind::ValveStuckOpen(i) => self.stuck[i] = Some(ValveState::Charge),
             FaultKind::ValveStuckClosed(i) => self.stuck[i] = Some(ValveState::Block),
@@ -418,7 +417,14 @@ impl SimulatedPlant {
         let n = self.model.state_len();
         let t0 = self.t;
         self.rk4
-            .integrate(&ode, t0, t1, &mut self.y[..n], &mut NoSink, SegmentEnd::Open)
+            .integrate(
+                &ode,
+                t0,
+                t1,
+                &mut self.y[..n],
+                &mut NoSink,
+                SegmentEnd::Open,
+            )
             .map_err(|f| {
                 TherapyError::Run(format!("plant integration failed at t = {t0} s: {f:?}"))
             })?;

@@ -10,8 +10,8 @@
 //! [`INTERRUPT_SETTLE_S`] and ends the session.
 
 use crate::error::{parse_toml, read_arg, Check, TherapyError};
-use crate::planner::{plan, scenario_text, Answer, Direction, Request, Settings};
 use crate::ledger::{Breach, Ledger};
+use crate::planner::{plan, scenario_text, Answer, Direction, Request, Settings};
 use crate::plant::{Fault, FaultKind, Plant, SimulatedPlant, Truth};
 use crate::profile::Profile;
 use crate::record::{LogEvent, Recorder, Row};
@@ -505,10 +505,7 @@ impl SessionLog {
                 .iter()
                 .map(|b| format!("{} by {:.4} for {:.3} s", b.name, b.peak_excess, b.duration))
                 .collect();
-            format!(
-                "{outcome}; LIMIT BREACHED: {}{excused}",
-                names.join(", ")
-            )
+            format!("{outcome}; LIMIT BREACHED: {}{excused}", names.join(", "))
         }
     }
 }

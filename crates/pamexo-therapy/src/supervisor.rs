@@ -9,9 +9,9 @@
 //!    start the model is run open loop under the valves really commanded and the measured
 //!    supply line; a pressure that departs from it by more than
 //!    [`SupervisorConfig::pressure_residual`] (Pa) means a stuck valve, a leak or a supply
-//!    fault. Joints: each period the rate is predicted from the previous measurement (measured
-//!    pressures included, so a pressure fault does not look like a torque) and the rate
-//!    residuals are summed over the window; a sum beyond [`SupervisorConfig::rate_residual`]
+//!    fault. Joints: each period the joints are run from the previous measurement with the
+//!    measured pressures (linear between the two samples, so a pressure fault does not look
+//!    like a torque) and the rate residuals are summed over the window; a sum beyond [`SupervisorConfig::rate_residual`]
 //!    (rad/s) means an external torque (a spasm), about sum × inertia / elapsed time.
 //!    Thresholds and window are physical, so detection does not depend on the period;
 //! 4. before a trip, predicts the next period's state under the command and checks every limit
@@ -25,7 +25,8 @@
 //! The staged vent ([`Reaction::Vent`]) keeps the wrist slow and the device's torque balanced
 //! while the muscles empty: a muscle stays blocked while it is the counterweight of the net
 //! muscle torque on a DOF, or while it brakes a joint moving faster than
-//! [`SupervisorConfig::brake_speed_fraction`] of the speed limit; every other muscle exhausts.
+//! [`SupervisorConfig::brake_speed_fraction`] of the speed limit or heading for the end of its
+//! range within [`SupervisorConfig::range_lookahead`]; every other muscle exhausts.
 //! A muscle at or above the pressure limit always exhausts.
 
 use crate::plant::Sensors;
@@ -62,6 +63,9 @@ pub struct SupervisorConfig {
     pub brake_speed_fraction: f64,
     /// Net muscle torque on a DOF above which the staged vent keeps the counterweight, N·m.
     pub balance_torque: f64,
+    /// The staged vent also brakes a joint that would reach the end of its range within this
+    /// time at its present rate, s.
+    pub range_lookahead: f64,
 }
 
 impl Default for SupervisorConfig {
@@ -77,6 +81,7 @@ impl Default for SupervisorConfig {
             angle_range: 90f64.to_radians(),
             brake_speed_fraction: 0.5,
             balance_torque: 0.05,
+            range_lookahead: 0.25,
         }
     }
 }
@@ -102,7 +107,9 @@ impl SupervisorConfig {
             ("balance_torque", self.balance_torque),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("supervisor {name} = {v}: must be finite and positive"));
+                return Err(format!(
+                    "supervisor {name} = {v}: must be finite and positive"
+                ));
             }
         }
         if self.window < self.period {
@@ -281,6 +288,57 @@ fn predict(model: &Model, valves: &[ValveState], y: &[f64; MAX_STATE], h: f64) -
     out
 }
 
+/// RK4 of the joints alone from `y0` over `h` s in steps of at most [`PREDICTION_STEP`], with
+/// the pressures moving linearly from those of `y0` to those of `y1` (the two measurements).
+fn predict_joints(
+    model: &Model,
+    valves: &[ValveState],
+    y0: &[f64; MAX_STATE],
+    y1: &[f64; MAX_STATE],
+    h: f64,
+) -> [f64; MAX_STATE] {
+    let n = model.state_len();
+    let steps = ((h / PREDICTION_STEP) - 1e-9).ceil().max(1.0) as usize;
+    let dt = h / steps as f64;
+    let first_pressure = model.pressure_index(0);
+    let at = |x: &[f64; MAX_STATE], t: f64| {
+        let mut y = *x;
+        for j in first_pressure..n {
+            y[j] = y0[j] + (y1[j] - y0[j]) * (t / h);
+        }
+        y
+    };
+    let mut out = *y0;
+    let mut t = 0.0;
+    let (mut k1, mut k2, mut k3, mut k4) = (
+        [0.0; MAX_STATE],
+        [0.0; MAX_STATE],
+        [0.0; MAX_STATE],
+        [0.0; MAX_STATE],
+    );
+    for _ in 0..steps {
+        model.rhs(valves, &at(&out, t)[..n], &mut k1[..n]);
+        let mut ys = out;
+        for j in 0..first_pressure {
+            ys[j] = out[j] + 0.5 * dt * k1[j];
+        }
+        model.rhs(valves, &at(&ys, t + 0.5 * dt)[..n], &mut k2[..n]);
+        for j in 0..first_pressure {
+            ys[j] = out[j] + 0.5 * dt * k2[j];
+        }
+        model.rhs(valves, &at(&ys, t + 0.5 * dt)[..n], &mut k3[..n]);
+        for j in 0..first_pressure {
+            ys[j] = out[j] + dt * k3[j];
+        }
+        model.rhs(valves, &at(&ys, t + dt)[..n], &mut k4[..n]);
+        for j in 0..first_pressure {
+            out[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+        }
+        t += dt;
+    }
+    out
+}
+
 impl Supervisor {
     /// A supervisor for `model` (the nominal plant, with the patient's wrist) and `profile`;
     /// the configuration is checked.
@@ -375,7 +433,10 @@ impl Supervisor {
     fn record(&mut self, time: f64, f: Finding) {
         let first = self.reaction.is_none();
         let escalates = self.reaction.is_some_and(|r| f.reaction > r);
-        let subject = (f.kind, f.values.first().map_or(String::new(), |v| v.0.clone()));
+        let subject = (
+            f.kind,
+            f.values.first().map_or(String::new(), |v| v.0.clone()),
+        );
         let new = !self.reported.contains(&subject);
         if !(first || escalates || new) {
             return;
@@ -481,7 +542,9 @@ impl Supervisor {
         }
         for (i, mu) in m.muscles().iter().enumerate() {
             let p = s.pressure[i];
-            if !p.is_finite() || p < self.config.pressure_range.0 || p > self.config.pressure_range.1
+            if !p.is_finite()
+                || p < self.config.pressure_range.0
+                || p > self.config.pressure_range.1
             {
                 return Some(Finding {
                     kind: if p.is_finite() {
@@ -566,12 +629,14 @@ impl Supervisor {
             },
         };
         let predicted = predict(&self.predict, &applied[..n_m], &w.state, h);
-        let one_period = predict(&self.predict, &applied[..n_m], &anchor, h);
         let y = self.state_of(s);
+        // the joints over the period with the measured pressures, linear between the two
+        // samples (Eqs. 8, 11), so that no pressure fault reads as a torque
+        let mechanical = predict_joints(&self.predict, &applied[..n_m], &anchor, &y, h);
         let mut rate_sum = w.rate_sum;
         for (k, sum) in rate_sum.iter_mut().enumerate().take(m.dofs()) {
             let j = m.rate_index(k);
-            *sum += y[j] - one_period[j];
+            *sum += y[j] - mechanical[j];
         }
         let elapsed = s.time - w.start;
         let findings = self.residual_findings(&y, &predicted, &applied, rate_sum, elapsed);
@@ -673,7 +738,12 @@ impl Supervisor {
         let m = &self.model;
         let y = self.state_of(s);
         let valves = [ValveState::Block; MAX_MUSCLES];
-        let next = predict(&self.predict, &valves[..m.muscle_count()], &y, self.config.period);
+        let next = predict(
+            &self.predict,
+            &valves[..m.muscle_count()],
+            &y,
+            self.config.period,
+        );
         self.limits_at("predicted while holding", &valves, &next, Reaction::Vent)
             .filter(|f| !f.cause.contains("speed"))
     }
@@ -795,9 +865,12 @@ impl Supervisor {
             let mut hold = false;
             for k in 0..m.dofs() {
                 let a = mu.arms[k];
-                let counterweight = torque[k] * a < 0.0 && torque[k].abs() > self.config.balance_torque;
+                let counterweight =
+                    torque[k] * a < 0.0 && torque[k].abs() > self.config.balance_torque;
+                let ahead = s.angle[k] + s.rate[k] * self.config.range_lookahead;
+                let heading_out = ahead < p.range[k].0 || ahead > p.range[k].1;
                 let braking = s.rate[k] * a < 0.0
-                    && s.rate[k].abs() > brake
+                    && (s.rate[k].abs() > brake || heading_out)
                     && torque[k].abs() < 0.8 * p.torque_limit;
                 hold |= counterweight || braking;
             }

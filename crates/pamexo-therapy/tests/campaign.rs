@@ -163,13 +163,22 @@ fn failures(o: &Outcome, period: f64, fault_free: bool) -> Vec<String> {
     let v = &o.verdict;
     let mut bad = Vec::new();
     if v.torque_excess > 0.0 {
-        bad.push(format!("torque beyond the limit by {:.4} N m", v.torque_excess));
+        bad.push(format!(
+            "torque beyond the limit by {:.4} N m",
+            v.torque_excess
+        ));
     }
     if v.pressure_excess > 0.005 {
-        bad.push(format!("pressure beyond the limit by {:.2} mbar", v.pressure_excess * 1e3));
+        bad.push(format!(
+            "pressure beyond the limit by {:.2} mbar",
+            v.pressure_excess * 1e3
+        ));
     }
     if v.range_excess > 0.0 {
-        bad.push(format!("range left by {:.3} deg (not by a spasm)", v.range_excess));
+        bad.push(format!(
+            "range left by {:.3} deg (not by a spasm)",
+            v.range_excess
+        ));
     }
     if fault_free && v.trip.is_some() {
         bad.push(format!("a fault-free protocol tripped at {:?}", v.trip));
@@ -195,7 +204,12 @@ fn failures(o: &Outcome, period: f64, fault_free: bool) -> Vec<String> {
 /// wrist and 2 N m (at most the patient's limit) for a wrist with stiffness. A stronger spasm
 /// drives the wrist where a stretched muscle's passive tension alone, at atmospheric pressure,
 /// exceeds the limit: no valve changes that (the sweep there shows it).
-fn single_faults(settings: &Settings, dof: usize, torque_limit: f64, stiffness: f64) -> Vec<FaultKind> {
+fn single_faults(
+    settings: &Settings,
+    dof: usize,
+    torque_limit: f64,
+    stiffness: f64,
+) -> Vec<FaultKind> {
     let p = settings.p_init();
     let mut out = Vec::new();
     for m in 0..4 {
@@ -209,7 +223,12 @@ fn single_faults(settings: &Settings, dof: usize, torque_limit: f64, stiffness: 
         out.push(FaultKind::AngleSensorFrozen(k));
         out.push(FaultKind::AngleSensorNan(k));
     }
-    for tq in [-2.0f64.min(torque_limit), -1.0, 1.0, 2.0f64.min(torque_limit)] {
+    for tq in [
+        -2.0f64.min(torque_limit),
+        -1.0,
+        1.0,
+        2.0f64.min(torque_limit),
+    ] {
         if tq.abs() > 1.0 && stiffness == 0.0 {
             continue; // beyond the envelope of a wrist without stiffness (docs/therapy.md)
         }
@@ -227,14 +246,28 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
     for profile in profiles() {
         for direction in [Direction::Flexion, Direction::Ulnar] {
             let settings = planned(&profile, direction);
-            let dof = if direction == Direction::Flexion { 0 } else { 1 };
+            let dof = if direction == Direction::Flexion {
+                0
+            } else {
+                1
+            };
             let actuation = match settings {
                 Settings::Mode1 { actuation, .. } => actuation,
                 _ => 0.3,
             };
             // phases: the antagonist exhausting; the hold (every valve blocked)
-            for (phase, at) in [("exhaust", 1.0 + 0.5 * actuation), ("hold", 1.0 + actuation + 0.2)] {
-                for kind in single_faults(&settings, dof, profile.torque_limit, profile.wrist[1 - dof].stiffness.min(profile.wrist[dof].stiffness)) {
+            for (phase, at) in [
+                ("exhaust", 1.0 + 0.5 * actuation),
+                ("hold", 1.0 + actuation + 0.2),
+            ] {
+                for kind in single_faults(
+                    &settings,
+                    dof,
+                    profile.torque_limit,
+                    profile.wrist[1 - dof]
+                        .stiffness
+                        .min(profile.wrist[dof].stiffness),
+                ) {
                     cases.push(Case {
                         label: format!(
                             "{} {} {} {} at {phase}",
@@ -275,7 +308,12 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
         outcomes.len()
     );
     assert!(outcomes.len() >= 300);
-    assert!(bad.is_empty(), "{} failures:\n{}", bad.len(), bad.join("\n"));
+    assert!(
+        bad.is_empty(),
+        "{} failures:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
 }
 
 /// A random fault at a time in [0, horizon) s.
@@ -310,7 +348,8 @@ fn defeats_backup(faults: &[Fault]) -> bool {
     let has = |f: fn(&FaultKind) -> bool| faults.iter().any(|x| f(&x.kind));
     (has(|k| matches!(k, FaultKind::ValveStuckOpen(_)))
         && has(|k| matches!(k, FaultKind::ShutoffStuck)))
-        || (has(|k| matches!(k, FaultKind::Spasm(..))) && has(|k| matches!(k, FaultKind::DumpStuck)))
+        || (has(|k| matches!(k, FaultKind::Spasm(..)))
+            && has(|k| matches!(k, FaultKind::DumpStuck)))
 }
 
 #[test]
@@ -346,11 +385,20 @@ fn randomised_campaign_over_profiles_faults_and_periods_keeps_every_limit() {
         let period = 10f64.powf(rng.gen_range(-4.0f64..=-2.0));
         let n = [0, 0, 1, 1, 1, 1, 2, 2, 3, 3][rng.gen_range(0..10)];
         let stiff = profile.wrist[0].stiffness.min(profile.wrist[1].stiffness) > 0.0;
-        let spasm_max = if stiff { 2.0f64.min(profile.torque_limit) } else { 1.0 };
-        let horizon = 1.0 + match settings {
-            Settings::Mode1 { actuation, hold, .. } => 2.0 * actuation + hold,
-            Settings::Mode2 { frequency, cycles, .. } => cycles as f64 / frequency,
+        let spasm_max = if stiff {
+            2.0f64.min(profile.torque_limit)
+        } else {
+            1.0
         };
+        let horizon = 1.0
+            + match settings {
+                Settings::Mode1 {
+                    actuation, hold, ..
+                } => 2.0 * actuation + hold,
+                Settings::Mode2 {
+                    frequency, cycles, ..
+                } => cycles as f64 / frequency,
+            };
         let faults: Vec<Fault> = (0..n)
             .map(|_| random_fault(&mut rng, horizon, settings.p_init(), spasm_max))
             .collect();
@@ -388,5 +436,10 @@ fn randomised_campaign_over_profiles_faults_and_periods_keeps_every_limit() {
         outcomes.len()
     );
     assert!(outcomes.len() >= 300 && free >= 30);
-    assert!(bad.is_empty(), "{} failures:\n{}", bad.len(), bad.join("\n"));
+    assert!(
+        bad.is_empty(),
+        "{} failures:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
 }

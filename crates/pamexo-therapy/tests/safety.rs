@@ -1,30 +1,26 @@
-//! Safety of planning and supervised sessions: plans keep their promises, every injected fault
-//! ends in the safe state within one supervisor period, randomised protocols never break a limit.
+//! Safety of planning and supervised sessions: plans keep their promises; each fault class gets
+//! its reaction within its bound at any period; the checker of the campaigns sees what a double
+//! fault does; the period and the run time are bounded.
+
+mod common;
 
 use pamexo_therapy::planner::{plan, Answer, Direction, Request, Settings, EXAMPLE_REQUEST};
 use pamexo_therapy::plant::{Fault, FaultKind};
 use pamexo_therapy::profile::BUILTIN;
-use pamexo_therapy::session::{run, Exercise, LogEvent, Pacing, Protocol, SessionLog};
+use pamexo_therapy::record::MemoryRecorder;
+use pamexo_therapy::session::{run, Exercise, Protocol, SessionLog};
+use pamexo_therapy::supervisor::{Reaction, SupervisorConfig};
 use pamexo_therapy::Profile;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-
-/// Torque may exceed its limit by at most this much (one period of growth), N m.
-const TORQUE_MARGIN: f64 = 0.05;
-/// The range of motion may be exceeded by at most this much after a trip (the joint coasts while
-/// the safe state takes hold), rad. Measured by the randomised test below.
-const ANGLE_MARGIN: f64 = 1.0 * std::f64::consts::PI / 180.0;
+use std::sync::atomic::AtomicUsize;
 
 fn protocol(profile: &Profile, exercises: Vec<Exercise>, faults: Vec<Fault>) -> Protocol {
-    Protocol {
-        profile: profile.clone(),
-        period: 1e-3,
-        pacing: Pacing::Fast,
-        precharge: 2.0,
-        settle: 1.0,
-        exercises,
-        faults,
-    }
+    common::protocol(profile, 1e-3, exercises, faults)
+}
+
+fn run_mem(p: &Protocol) -> (SessionLog, MemoryRecorder) {
+    let mut rec = MemoryRecorder::default();
+    let log = run(p, &mut rec, &AtomicUsize::new(0)).unwrap();
+    (log, rec)
 }
 
 fn exercise(direction: Direction, settings: Settings) -> Exercise {
@@ -45,30 +41,6 @@ fn dof_of(d: Direction) -> usize {
     }
 }
 
-/// Every limit of the profile over a session log: (torque excess, angle excess, speed excess
-/// while not tripped, pressure excess while not tripped).
-fn excesses(log: &SessionLog) -> (f64, f64, f64, f64) {
-    let p = &log.protocol.profile;
-    let (mut t, mut a, mut w, mut pr) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    for r in &log.rows {
-        for k in 0..2 {
-            t = t.max(r.torque[k].abs() - p.torque_limit);
-            a = a
-                .max(p.range[k].0 - r.angle[k])
-                .max(r.angle[k] - p.range[k].1);
-            if !r.tripped {
-                w = w.max(r.rate[k].abs() - p.max_speed);
-            }
-        }
-        if !r.tripped {
-            for x in r.pressure {
-                pr = pr.max(x - p.max_pressure - pamexo_therapy::PRESSURE_MARGIN_PA);
-            }
-        }
-    }
-    (t, a, w, pr)
-}
-
 #[test]
 fn every_plan_for_every_example_profile_keeps_its_promise_under_supervision() {
     let request = Request::parse(EXAMPLE_REQUEST, "request").unwrap();
@@ -84,28 +56,27 @@ fn every_plan_for_every_example_profile_keeps_its_promise_under_supervision() {
                 "{name}: {}",
                 p.settings.describe()
             );
-            let log = run(&protocol(
+            let (log, rec) = run_mem(&protocol(
                 &profile,
                 vec![exercise(request.direction, p.settings)],
                 vec![],
-            ))
-            .unwrap();
+            ));
             assert!(
                 log.trip().is_none(),
                 "{name}: {} tripped: {:?}",
                 p.settings.describe(),
                 log.trip()
             );
-            let (t, a, w, pr) = excesses(&log);
             assert!(
-                t <= 0.0 && a <= 0.0 && w <= 0.0 && pr <= 0.0,
-                "{name}: {} breaks a limit: {t} {a} {w} {pr}",
-                p.settings.describe()
+                log.breaches.is_empty(),
+                "{name}: {} breaks a limit: {:?}",
+                p.settings.describe(),
+                log.breaches
             );
             // the supervised run reaches the target within tolerance, as the plan said
             let k = dof_of(request.direction);
             let sign = request.direction.dof().1;
-            let peak = log
+            let peak = rec
                 .rows
                 .iter()
                 .map(|r| sign * r.angle[k])
@@ -143,184 +114,189 @@ fn an_unreachable_request_is_infeasible_with_its_reason() {
     assert!(err.contains("permitted flexion of 30.0"), "{err}");
 }
 
-#[test]
-fn every_injected_fault_reaches_the_safe_state_within_one_period() {
-    let profile = Profile::load("passive").unwrap();
+/// The first trip of a one-fault mode-1 flexion session on `profile` at `period` s.
+fn first_trip(profile: &Profile, period: f64, fault: Fault) -> (SessionLog, MemoryRecorder) {
     let m1 = Settings::Mode1 {
         p_init: 6e5,
         actuation: 0.3,
         hold: 1.0,
     };
-    // after a 2 s pre-charge: 2.0-2.3 s fe_ext exhausts, 2.3-3.3 s hold, 3.3-3.6 s re-charge
-    let faults = [
+    let mut p = protocol(profile, vec![exercise(Direction::Flexion, m1)], vec![fault]);
+    p.period = period;
+    run_mem(&p)
+}
+
+#[test]
+fn each_fault_class_gets_its_reaction_within_its_bound_at_every_period() {
+    let profile = Profile::load("passive").unwrap();
+    // after a 1 s pre-charge: 1.0-1.3 s fe_ext exhausts, 1.3-2.3 s hold, 2.3-2.6 s re-charge
+    let cases = [
         (
-            "valve stuck open",
-            Fault {
-                at: 2.1,
-                kind: FaultKind::ValveStuckOpen(0),
-            },
+            "stuck open",
+            1.1,
+            FaultKind::ValveStuckOpen(0),
+            Reaction::Vent,
         ),
         (
-            "valve stuck closed",
-            Fault {
-                at: 2.1,
-                kind: FaultKind::ValveStuckClosed(0),
-            },
+            "stuck closed",
+            1.1,
+            FaultKind::ValveStuckClosed(0),
+            Reaction::Vent,
         ),
         (
             "supply jump",
-            Fault {
-                at: 3.35,
-                kind: FaultKind::SupplyJump(7e5),
-            },
+            2.35,
+            FaultKind::SupplyJump(7e5),
+            Reaction::Vent,
+        ),
+        ("leak", 1.5, FaultKind::Leak(1, 0.2e-6), Reaction::Vent),
+        (
+            "angle frozen",
+            1.1,
+            FaultKind::AngleSensorFrozen(0),
+            Reaction::Vent,
         ),
         (
-            "leak",
-            Fault {
-                at: 2.5,
-                kind: FaultKind::Leak(1, 0.2e-6),
-            },
-        ),
-        (
-            "angle sensor frozen",
-            Fault {
-                at: 2.1,
-                kind: FaultKind::AngleSensorFrozen(0),
-            },
-        ),
-        (
-            "angle sensor NaN",
-            Fault {
-                at: 2.1,
-                kind: FaultKind::AngleSensorNan(0),
-            },
+            "angle NaN",
+            1.1,
+            FaultKind::AngleSensorNan(0),
+            Reaction::Vent,
         ),
         (
             "spasm",
-            Fault {
-                at: 2.5,
-                kind: FaultKind::Spasm(0, 1.0, 0.5),
-            },
+            1.5,
+            FaultKind::Spasm(0, 1.0, 0.5),
+            Reaction::VentNow,
         ),
     ];
-    for (what, fault) in faults {
-        let log = run(&protocol(
-            &profile,
-            vec![exercise(Direction::Flexion, m1)],
-            vec![fault],
-        ))
-        .unwrap();
-        let injected = log
-            .events
-            .iter()
-            .find_map(|e| {
-                if let LogEvent::Fault { time, .. } = e {
-                    Some(*time)
-                } else {
-                    None
-                }
-            })
-            .expect("fault logged");
-        let trip = log.trip().unwrap_or_else(|| panic!("{what}: no trip"));
-        let latency = trip.time - injected;
-        assert!(
-            latency > 0.0 && latency <= 1e-3 + 1e-9,
-            "{what}: tripped {latency} s after the fault ({})",
-            trip.cause
-        );
-        // from the trip on, every valve is in the safe state
-        let row = log.rows.iter().position(|r| r.tripped).unwrap();
-        assert!(
-            log.rows[row..]
-                .iter()
-                .all(|r| r.applied.iter().all(|v| *v == profile.safe_state)),
-            "{what}"
-        );
-        assert!(
-            (log.rows[row].time - trip.time).abs() < 1e-9,
-            "{what}: safe state applied in the period of the trip"
-        );
-        let (t, a, _, _) = excesses(&log);
-        assert!(
-            t <= TORQUE_MARGIN && a <= ANGLE_MARGIN,
-            "{what}: torque excess {t}, angle excess {a}"
-        );
-        assert!(
-            log.events.iter().any(|e| matches!(e, LogEvent::Trip(_))),
-            "{what}: event in the log"
-        );
+    let c = SupervisorConfig::default();
+    for period in [1e-4, 2e-4, 1e-3, 5e-3, 1e-2] {
+        let bound = 2.0 * c.window + 2.0 * period + 1e-9;
+        for (what, at, kind, reaction) in cases {
+            let (log, rec) = first_trip(&profile, period, Fault { at, kind });
+            let trip = log
+                .trip()
+                .unwrap_or_else(|| panic!("{what} at {period} s: no trip"));
+            let latency = trip.time - at;
+            assert!(
+                latency > -1e-9 && latency <= bound,
+                "{what} at {} ms: tripped {:.2} ms after the fault ({})",
+                period * 1e3,
+                latency * 1e3,
+                trip.cause
+            );
+            assert_eq!(trip.reaction, reaction, "{what}: {}", trip.cause);
+            // from the trip on: the supply is shut off and no valve charges
+            let from = rec.rows.iter().position(|r| r.reaction.is_some()).unwrap();
+            assert!(
+                rec.rows[from..].iter().all(|r| r.shut_off
+                    && r.applied
+                        .iter()
+                        .all(|v| *v != pamexo_model::ValveState::Charge)),
+                "{what}"
+            );
+            assert!(
+                log.unexcused().next().is_none(),
+                "{what} at {} ms: {:?}",
+                period * 1e3,
+                log.breaches
+            );
+        }
     }
 }
 
 #[test]
-fn randomised_protocols_never_break_a_limit() {
-    let mut rng = ChaCha8Rng::seed_from_u64(2026);
-    let directions = [
-        Direction::Flexion,
-        Direction::Extension,
-        Direction::Radial,
-        Direction::Ulnar,
+fn fault_free_sessions_do_not_trip_at_any_allowed_period() {
+    let profile = Profile::load("passive").unwrap();
+    let request = Request::parse(EXAMPLE_REQUEST, "request").unwrap();
+    let Answer::Plans(plans) = plan(&profile, &request, 1).unwrap() else {
+        panic!("feasible");
+    };
+    for period in [1e-4, 3e-4, 1e-3, 3e-3, 1e-2] {
+        let mut p = protocol(
+            &profile,
+            vec![exercise(request.direction, plans[0].settings)],
+            vec![],
+        );
+        p.period = period;
+        let (log, _) = run_mem(&p);
+        assert!(
+            log.trip().is_none(),
+            "{} ms: {:?}",
+            period * 1e3,
+            log.trip()
+        );
+        assert!(log.completed);
+    }
+}
+
+#[test]
+fn the_checker_sees_what_a_double_fault_does() {
+    // a spasm beyond the envelope with the dump valves stuck closed: the stretched muscle's air
+    // is compressed faster than its exhaust and relief valve vent it. The program and the
+    // independent checker must both see the breach.
+    let profile = Profile::load("passive").unwrap();
+    let m1 = Settings::Mode1 {
+        p_init: 5e5,
+        actuation: 0.3,
+        hold: 1.0,
+    };
+    let faults = vec![
+        Fault {
+            at: 0.5,
+            kind: FaultKind::DumpStuck,
+        },
+        Fault {
+            at: 1.5,
+            kind: FaultKind::Spasm(1, -4.0, 0.3),
+        },
     ];
-    let mut trips = 0;
-    let mut worst = (0.0f64, 0.0f64);
-    for case in 0..24 {
-        let profile = Profile::load(BUILTIN[rng.gen_range(0..3)]).unwrap();
-        let p_max = profile.max_pressure / 1e5;
-        let n = rng.gen_range(1..=2);
-        let mut exercises = Vec::new();
-        for _ in 0..n {
-            let p_init = rng.gen_range(2.0..=p_max) * 1e5;
-            let settings = if rng.gen_bool(0.5) {
-                Settings::Mode1 {
-                    p_init,
-                    actuation: rng.gen_range(0.1..1.5),
-                    hold: rng.gen_range(0.0..1.0),
-                }
-            } else {
-                Settings::Mode2 {
-                    p_init,
-                    frequency: rng.gen_range(0.3..5.0),
-                    cycles: rng.gen_range(1..=2),
-                }
-            };
-            exercises.push(exercise(directions[rng.gen_range(0..4)], settings));
-        }
-        let faults = if rng.gen_bool(0.4) {
-            let at = rng.gen_range(2.0..4.0);
-            let kind = match rng.gen_range(0..4) {
-                0 => FaultKind::Leak(rng.gen_range(0..4), 0.1e-6),
-                1 => FaultKind::Spasm(rng.gen_range(0..2), rng.gen_range(-2.0..2.0), 0.3),
-                2 => FaultKind::SupplyJump(8e5),
-                _ => FaultKind::ValveStuckOpen(rng.gen_range(0..4)),
-            };
-            vec![Fault { at, kind }]
-        } else {
-            vec![]
-        };
-        let log = run(&protocol(&profile, exercises, faults)).unwrap();
-        if log.trip().is_some() {
-            trips += 1;
-        }
-        let (t, a, w, pr) = excesses(&log);
-        worst = (worst.0.max(t), worst.1.max(a));
+    let dir = tempfile::tempdir().unwrap();
+    let log = common::run_to(
+        &protocol(&profile, vec![exercise(Direction::Ulnar, m1)], faults),
+        dir.path(),
+    );
+    let v = common::check(dir.path(), &profile);
+    assert!(v.trip.is_some());
+    assert!(
+        v.torque_excess > 0.1 && v.pressure_excess > 0.005,
+        "the checker sees the breach: {v:?}"
+    );
+    assert!(
+        v.reported_breaches.iter().any(|b| b == "torque_ru"),
+        "the program reported it as it happened: {:?}",
+        v.reported_breaches
+    );
+    assert!(
+        log.unexcused().any(|b| b.name == "torque_ru"),
+        "{:?}",
+        log.breaches
+    );
+    assert!(
+        log.verdict().contains("LIMIT BREACHED"),
+        "{}",
+        log.verdict()
+    );
+}
+
+#[test]
+fn periods_outside_the_allowed_range_and_endless_protocols_are_refused() {
+    let base = pamexo_therapy::session::EXAMPLE_PROTOCOL;
+    for bad in ["1e-308", "5e-324", "0.05", "10.5", "-1"] {
+        let text = base.replace("period_ms = 1.0", &format!("period_ms = {bad}"));
+        let e = Protocol::parse(&text, "p.toml", None)
+            .unwrap_err()
+            .to_string();
         assert!(
-            t <= TORQUE_MARGIN,
-            "case {case}: torque {t} N m over the limit"
-        );
-        assert!(
-            a <= ANGLE_MARGIN,
-            "case {case}: angle {} deg outside the range",
-            a.to_degrees()
-        );
-        assert!(
-            w <= 0.0 && pr <= 0.0,
-            "case {case}: speed {w} or pressure {pr} over its limit while supervised"
+            e.contains("p.toml: session.period_ms") && e.contains("[0.1, 10]"),
+            "{bad}: {e}"
         );
     }
-    assert!(trips > 0, "the random cases exercise the supervisor");
-    eprintln!(
-        "worst excess over 24 random protocols: torque {:.4} N m, angle {:.3} deg; {trips} trips",
-        worst.0,
-        worst.1.to_degrees()
-    );
+    let text = base
+        .replace("period_ms = 1.0", "period_ms = 0.1")
+        .replace("repetitions = 2", "repetitions = 1000");
+    let e = Protocol::parse(&text, "p.toml", None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("periods are allowed"), "{e}");
 }

@@ -41,13 +41,16 @@ fn main() {
         .simulation
         .model;
     let atm = model.environment().atmosphere;
+    let safety = pamexo_scenario::parse(&text, "bench").unwrap().safety;
     let mut plant = SimulatedPlant::new(
         model.clone(),
         model.state(&[0.0, 0.0], &[atm; MAX_MUSCLES]),
         1e-4,
         vec![],
+        safety,
     );
-    let mut sup = Supervisor::new(model.clone(), profile.clone(), SupervisorConfig::default());
+    let mut sup =
+        Supervisor::new(model.clone(), profile.clone(), SupervisorConfig::default()).unwrap();
     let (ag, an) = request.direction.muscles();
     let (ia, ib) = (
         model.muscle_index(ag).unwrap(),
@@ -80,7 +83,7 @@ fn main() {
         let s = plant.sensors();
         let t0 = Instant::now();
         let cmd: [ValveState; MAX_MUSCLES] = *schedule.states_at(k as f64 * 1e-3);
-        let applied = sup.step(&s, &cmd[..n]);
+        let applied = sup.step(&s, &cmd[..n]).valves;
         let dt = t0.elapsed();
         samples.push(dt.as_secs_f64());
         plant.apply(&applied[..n]);

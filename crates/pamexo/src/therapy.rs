@@ -2,8 +2,8 @@
 
 use crate::output::Outputs;
 use crate::Failure;
-use pamexo_therapy::planner::{plan, Answer, Plan, Request};
 use pamexo_therapy::ledger::Breach;
+use pamexo_therapy::planner::{plan, Answer, Plan, Request};
 use pamexo_therapy::record::{breach_json, FileRecorder, LogEvent};
 use pamexo_therapy::session::{run, Protocol, SessionLog};
 use pamexo_therapy::Profile;
@@ -232,7 +232,11 @@ fn summary_text(log: &SessionLog) -> String {
                 s,
                 "- {:.4} s: {} ({}): {} -> {}",
                 t.time,
-                if t.first { "SAFE STATE" } else { "after the trip" },
+                if t.first {
+                    "SAFE STATE"
+                } else {
+                    "after the trip"
+                },
                 t.kind.name(),
                 t.cause,
                 t.reaction.name()

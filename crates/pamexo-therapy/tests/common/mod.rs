@@ -147,7 +147,11 @@ pub fn check(dir: &Path, profile: &Profile) -> Verdict {
                 profile.range[k].1.to_degrees(),
             );
             let a = s.angle[k];
-            let (excess, dir) = if a < lo { (lo - a, -1.0) } else { (a - hi, 1.0) };
+            let (excess, dir) = if a < lo {
+                (lo - a, -1.0)
+            } else {
+                (a - hi, 1.0)
+            };
             if excess > 0.0 {
                 let device_clear = s.torque[k] * dir <= NO_TORQUE;
                 let pushed = s.external[k] * dir > 0.0;
