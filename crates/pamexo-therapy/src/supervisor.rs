@@ -20,7 +20,10 @@
 //! On a finding it trips: it commands the supply shut-off / dump valve and takes a safe
 //! reaction chosen by the kind of fault ([`Reaction`]). It keeps checking after the trip and
 //! escalates (hold → vent → vent now) when a later finding asks for more; it never resumes
-//! until [`Supervisor::reset`].
+//! until [`Supervisor::reset`]. Once a sensor has failed, the model comparison (step 3) leaves
+//! out what depends on it for good (it would compare the plant with a broken sensor): a failed
+//! angle sensor keeps its last good angle and its DOF and muscles are no longer compared; a
+//! failed pressure sensor stops the comparison.
 //!
 //! The staged vent ([`Reaction::Vent`]) keeps the wrist slow and the device's torque balanced
 //! while the muscles empty: a muscle stays blocked while it is the counterweight of the net
@@ -173,7 +176,8 @@ impl EventKind {
 /// off and dumped in every case; the muscles' dump valves open with [`Reaction::VentNow`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Reaction {
-    /// Block every valve: the wrist holds where it is.
+    /// Block every valve (a muscle at the pressure limit exhausts): the wrist holds where it
+    /// is.
     Hold,
     /// The staged vent: exhaust every muscle except a counterweight or a brake (module docs).
     Vent,
@@ -249,6 +253,9 @@ pub struct Supervisor {
     window: Option<Window>,
     previous: Option<(Sensors, [ValveState; MAX_MUSCLES])>,
     reported: Vec<(EventKind, String)>,
+    sensor_failed: bool,
+    angle_failed: [Option<f64>; MAX_DOF],
+    last_angle: [f64; MAX_DOF],
     /// Every trip and escalation so far.
     pub events: Vec<Event>,
 }
@@ -354,6 +361,9 @@ impl Supervisor {
             window: None,
             previous: None,
             reported: Vec::new(),
+            sensor_failed: false,
+            angle_failed: [None; MAX_DOF],
+            last_angle: [0.0; MAX_DOF],
             events: Vec::new(),
         })
     }
@@ -382,6 +392,8 @@ impl Supervisor {
         self.previous = None;
         self.window = None;
         self.reported.clear();
+        self.sensor_failed = false;
+        self.angle_failed = [None; MAX_DOF];
     }
 
     /// The period, s.
@@ -407,12 +419,18 @@ impl Supervisor {
         );
     }
 
+    /// The measured state; a DOF whose angle sensor failed keeps its last good angle (and a
+    /// zero rate where the rate is not finite), so the other DOF stays checkable.
     fn state_of(&self, s: &Sensors) -> [f64; MAX_STATE] {
         let m = &self.model;
         let mut y = [0.0; MAX_STATE];
         for k in 0..m.dofs() {
-            y[m.angle_index(k)] = s.angle[k];
-            y[m.rate_index(k)] = s.rate[k];
+            y[m.angle_index(k)] = self.angle_failed[k].unwrap_or(s.angle[k]);
+            y[m.rate_index(k)] = if s.rate[k].is_finite() {
+                s.rate[k]
+            } else {
+                0.0
+            };
         }
         for i in 0..m.muscle_count() {
             y[m.pressure_index(i)] = s.pressure[i];
@@ -460,12 +478,15 @@ impl Supervisor {
         let mut cmd = [ValveState::Block; MAX_MUSCLES];
         let n_m = self.model.muscle_count().min(command.len());
         cmd[..n_m].copy_from_slice(&command[..n_m]);
-        let mut findings: Vec<Finding> = [self.check_health(s), self.check_supply(s)]
+        let health = self.check_health(s);
+        self.note_failed_sensors(s, health.is_some());
+        let mut findings: Vec<Finding> = [health, self.check_supply(s)]
             .into_iter()
             .flatten()
             .collect();
-        if self.reaction != Some(Reaction::VentNow) {
-            // nothing can escalate beyond venting now (and the dump valves are not modelled)
+        // nothing can escalate beyond venting now (and the dump valves are not modelled); after
+        // a sensor fault the model would be compared with a broken sensor
+        if self.reaction != Some(Reaction::VentNow) && !self.sensor_failed {
             findings.extend(self.check_residuals(s));
         }
         // the most demanding reaction first, so the trip itself takes it
@@ -493,6 +514,30 @@ impl Supervisor {
             shut_off: self.shut_off_at.is_some(),
             dump_muscles: self.reaction == Some(Reaction::VentNow),
         }
+    }
+
+    /// Marks the angle sensors that failed this period (kept failed) and, when a failure is
+    /// not an angle sensor's, the whole sensor set.
+    fn note_failed_sensors(&mut self, s: &Sensors, failed: bool) {
+        if !failed {
+            self.last_angle = s.angle;
+            return;
+        }
+        let mut any_angle = false;
+        for k in 0..self.model.dofs() {
+            let stale = self
+                .previous
+                .is_some_and(|(p, _)| p.angle_seq[k] == s.angle_seq[k]);
+            let bad = !s.angle[k].is_finite()
+                || !s.rate[k].is_finite()
+                || s.angle[k].abs() > self.config.angle_range
+                || stale;
+            if bad && self.angle_failed[k].is_none() {
+                self.angle_failed[k] = Some(self.last_angle[k]);
+            }
+            any_angle |= bad;
+        }
+        self.sensor_failed |= !any_angle;
     }
 
     fn check_health(&self, s: &Sensors) -> Option<Finding> {
@@ -669,7 +714,11 @@ impl Supervisor {
     ) -> Vec<Finding> {
         let m = &self.model;
         let mut out = Vec::new();
+        let failed = |k: usize| self.angle_failed[k].is_some();
         for (i, mu) in m.muscles().iter().enumerate() {
+            if (0..m.dofs()).any(|k| mu.arms[k] != 0.0 && failed(k)) {
+                continue;
+            }
             let j = m.pressure_index(i);
             let r = y[j] - predicted[j];
             if r.abs() > self.config.pressure_residual {
@@ -694,6 +743,9 @@ impl Supervisor {
         }
         let names = m.dof_names();
         for (k, r) in rate_sum.iter().enumerate().take(m.dofs()) {
+            if failed(k) {
+                continue;
+            }
             if r.abs() > self.config.rate_residual {
                 let torque = r / elapsed.max(1e-9) * m.joints()[k].inertia;
                 out.push(Finding {
@@ -845,7 +897,16 @@ impl Supervisor {
         let n_m = m.muscle_count();
         let mut valves = [ValveState::Block; MAX_MUSCLES];
         match self.reaction {
-            None | Some(Reaction::Hold) => return valves,
+            None => return valves,
+            Some(Reaction::Hold) => {
+                // a muscle at the pressure limit never holds its air
+                for (i, v) in valves.iter_mut().enumerate().take(n_m) {
+                    if !(s.pressure[i] < self.profile.max_pressure) {
+                        *v = ValveState::Exhaust;
+                    }
+                }
+                return valves;
+            }
             Some(Reaction::VentNow) => {
                 valves[..n_m].fill(ValveState::Exhaust);
                 return valves;

@@ -89,10 +89,12 @@ fn exposure(fault: &Fault, dir: &std::path::Path, supply: f64) -> Option<f64> {
                 })
                 .map(|s| s.time)
         }
-        FaultKind::Leak(m, _) => {
+        FaultKind::Leak(m, area) if area >= 0.05e-6 => {
             let mut after = after;
             after.find(|s| s.pressure[m] > 1.1).map(|s| s.time)
         }
+        // below the floor of docs/therapy.md (0.02 to 0.05 mm² at 6 bar): not detectable
+        FaultKind::Leak(..) => None,
         FaultKind::ShutoffStuck | FaultKind::DumpStuck => None,
         _ => Some(fault.at),
     }
@@ -204,6 +206,52 @@ fn failures(o: &Outcome, period: f64, fault_free: bool) -> Vec<String> {
 /// wrist and 2 N m (at most the patient's limit) for a wrist with stiffness. A stronger spasm
 /// drives the wrist where a stretched muscle's passive tension alone, at atmospheric pressure,
 /// exceeds the limit: no valve changes that (the sweep there shows it).
+/// One line of measured figures of a campaign (for docs/therapy.md).
+fn figures(outcomes: &[Outcome]) -> String {
+    let max = |f: &dyn Fn(&Verdict) -> f64| {
+        outcomes
+            .iter()
+            .map(|o| f(&o.verdict))
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let mut per_kind: std::collections::BTreeMap<String, (usize, f64)> = Default::default();
+    for (kind, _, l) in outcomes.iter().flat_map(|o| &o.latency) {
+        if let Some(l) = l {
+            let e = per_kind.entry(kind.clone()).or_insert((0, 0.0));
+            e.0 += 1;
+            e.1 = e.1.max(*l);
+        }
+    }
+    let kinds: Vec<String> = per_kind
+        .iter()
+        .map(|(k, (n, l))| format!("{k} {n} max {:.1} ms", l * 1e3))
+        .collect();
+    let no_spasm = outcomes
+        .iter()
+        .filter(|o| !o.label.to_lowercase().contains("spasm"))
+        .map(|o| o.verdict.speed_excess_after_trip)
+        .fold(0.0f64, f64::max);
+    let fastest = outcomes
+        .iter()
+        .filter(|o| !o.label.to_lowercase().contains("spasm"))
+        .max_by(|a, b| {
+            a.verdict
+                .speed_excess_after_trip
+                .total_cmp(&b.verdict.speed_excess_after_trip)
+        })
+        .map_or(String::new(), |o| o.label.clone());
+    format!(
+        "speed beyond its limit after a trip in runs without a spasm {no_spasm:.1} deg/s [{fastest}]; closest torque to its limit {:+.4} N m; pressure {:+.2} mbar; range not excused {:.3} deg, excused by spasms up to {:.1} deg; speed beyond its limit before a trip {:.1} deg/s, after {:.1} deg/s (spasms aside); detected: {}",
+        max(&|v| v.torque_excess),
+        max(&|v| v.pressure_excess) * 1e3,
+        max(&|v| v.range_excess),
+        max(&|v| v.excused_range),
+        max(&|v| v.speed_excess_running),
+        max(&|v| v.speed_excess_after_trip),
+        kinds.join(", ")
+    )
+}
+
 fn single_faults(
     settings: &Settings,
     dof: usize,
@@ -216,6 +264,8 @@ fn single_faults(
         out.push(FaultKind::ValveStuckOpen(m));
         out.push(FaultKind::ValveStuckClosed(m));
         out.push(FaultKind::Leak(m, 0.2e-6));
+        // below the detection floor: never detected, and it must break nothing
+        out.push(FaultKind::Leak(m, 0.01e-6));
     }
     out.push(FaultKind::SupplyJump((p + 1e5).min(8e5)));
     out.push(FaultKind::SupplyJump(p - 1.5e5));
@@ -307,6 +357,7 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
         "exhaustive campaign: {} runs, {detected} faults detected, {undetectable} never exposed (undetectable by nature in that run)",
         outcomes.len()
     );
+    eprintln!("exhaustive campaign figures: {}", figures(&outcomes));
     assert!(outcomes.len() >= 300);
     assert!(
         bad.is_empty(),
@@ -435,6 +486,7 @@ fn randomised_campaign_over_profiles_faults_and_periods_keeps_every_limit() {
         "randomised campaign: {} protocols ({free} fault-free), periods 0.1 to 10 ms",
         outcomes.len()
     );
+    eprintln!("randomised campaign figures: {}", figures(&outcomes));
     assert!(outcomes.len() >= 300 && free >= 30);
     assert!(
         bad.is_empty(),

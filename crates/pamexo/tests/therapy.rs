@@ -30,7 +30,13 @@ fn plan_and_session_run_on_the_shipped_examples_with_no_input() {
         .iter()
         .find(|e| e["event"] == "trip")
         .expect("the example's leak trips the supervisor");
-    assert_eq!(trip["kind"], "model_mismatch");
+    assert_eq!(trip["kind"], "pressure_mismatch");
+    assert_eq!(trip["reaction"], "vent");
+    let text = String::from_utf8(out.stdout.clone()).unwrap();
+    assert!(
+        text.trim_end().ends_with("no limit breached"),
+        "the last line says whether a limit was breached: {text}"
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(s.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["completed"], false);
@@ -123,5 +129,62 @@ fn bad_profiles_and_protocols_name_the_key_and_range() {
             );
         }
         assert!(!dir.path().join("s").exists());
+    }
+}
+
+/// Starts a real-time session, sends `signal` after half a second, waits for the exit.
+fn interrupted(signal: i32) -> (std::process::Output, tempfile::TempDir) {
+    let dir = tempfile::tempdir().unwrap();
+    let protocol = include_str!("../../pamexo-therapy/profiles/protocol-example.toml")
+        .replace("pacing = \"fast\"", "pacing = \"realtime\"");
+    std::fs::write(dir.path().join("rt.toml"), protocol).unwrap();
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
+        .args(["session", "rt.toml", "--out", "s"])
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    // SAFETY: kill(2) on the child's own pid with a valid signal number
+    let rc = unsafe { libc::kill(child.id() as libc::pid_t, signal) };
+    assert_eq!(rc, 0);
+    (child.wait_with_output().unwrap(), dir)
+}
+
+#[test]
+fn sigint_and_sigterm_command_the_safe_state_flush_the_logs_and_exit_128_plus_the_signal() {
+    for (name, signal, code) in [("INT", libc::SIGINT, 130), ("TERM", libc::SIGTERM, 143)] {
+        let (out, dir) = interrupted(signal);
+        assert_eq!(out.status.code(), Some(code), "{}", stderr(&out));
+        let s = dir.path().join("s");
+        let events: Vec<serde_json::Value> = std::fs::read_to_string(s.join("events.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert!(events
+            .iter()
+            .any(|e| e["event"] == "interrupted" && e["signal"] == format!("SIG{name}")));
+        let trip = events.iter().find(|e| e["event"] == "trip").unwrap();
+        assert_eq!(trip["kind"], "interrupted");
+        assert_eq!(events.last().unwrap()["event"], "session_end");
+        // the trace holds the run up to the signal and the held safe state after it
+        let trace = std::fs::read_to_string(s.join("trace.csv")).unwrap();
+        let last = trace.lines().last().unwrap();
+        assert!(last.ends_with(",1,vent"), "{last}");
+        assert!(trace.lines().count() > 500);
+        // no hidden temporary file anywhere
+        for d in [dir.path(), s.as_path()] {
+            for e in std::fs::read_dir(d).unwrap() {
+                let name = e.unwrap().file_name().to_string_lossy().into_owned();
+                assert!(
+                    !name.starts_with('.'),
+                    "hidden file {name} left in {}",
+                    d.display()
+                );
+            }
+        }
+        assert!(s.join("summary.json").exists());
     }
 }
