@@ -176,8 +176,10 @@ fn set_item(
     // a comment can only follow a value on its own line, not one inside an inline table or array
     let own_line = own_line(doc.as_table(), &path);
     let comment = comment.filter(|_| own_line);
-    if leaf(doc.as_table_mut(), &path).is_none() {
-        // a key the text leaves at its default: add it to its (existing) table
+    let inserted = leaf(doc.as_table_mut(), &path).is_none();
+    if inserted {
+        // a key the text leaves at its default: add it to its (existing) table, if the
+        // scenario schema knows it (checked below)
         let (Some(Step::Key(last)), Some(parent)) = (path.last(), path.split_last().map(|p| p.1))
         else {
             return Err(format!("key {key} not found"));
@@ -207,7 +209,11 @@ fn set_item(
     value.decor_mut().set_prefix(prefix.to_string());
     value.decor_mut().set_suffix(suffix);
     *old = value;
-    Ok(doc.to_string())
+    let out = doc.to_string();
+    if inserted && toml::from_str::<crate::spec::ScenarioSpec>(&out).is_err() {
+        return Err(format!("key {key} not found"));
+    }
+    Ok(out)
 }
 
 /// Whether the value at `path` is written as its own `key = value` line (its parents are all
@@ -325,6 +331,15 @@ mod tests {
             .unwrap();
         assert_eq!(line.split('#').nth(1), old.split('#').nth(1));
         assert!(set_value(text, "valves.nothing", 1.0, None).is_err());
+        // a key the file leaves at its default is added to its table
+        let t = set_value(text, "safety.relief_pressure_bar_abs", 6.0, None).unwrap();
+        let relief = crate::parse(&t, "t")
+            .unwrap()
+            .simulation
+            .model
+            .relief()
+            .unwrap();
+        assert_eq!(relief.cracking, 6e5);
         let t = set_value(text, "initial.angles_deg.fe", 2.0, None).unwrap();
         assert_eq!(
             crate::parse(&t, "t").unwrap().spec.initial.angles_deg["fe"],

@@ -192,7 +192,7 @@ impl Recorder for FileRecorder {
             r.reaction.map_or("", Reaction::name)
         )?;
         self.rows += 1;
-        if self.rows % FLUSH_ROWS == 0 {
+        if self.rows.is_multiple_of(FLUSH_ROWS) {
             w.flush()?;
         }
         Ok(())

@@ -43,6 +43,10 @@ pub const PERIOD_RANGE: (f64, f64) = (1e-4, 1e-2);
 /// Largest step of the supervisor's model predictions, s.
 pub const PREDICTION_STEP: f64 = 1e-4;
 
+/// Largest step of the joints-only prediction, s: the joints' own frequencies are below
+/// 100 rad/s, so 1 ms keeps RK4's error far below the rate threshold.
+pub const JOINT_STEP: f64 = 1e-3;
+
 /// Settings of the supervisor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SupervisorConfig {
@@ -295,7 +299,7 @@ fn predict(model: &Model, valves: &[ValveState], y: &[f64; MAX_STATE], h: f64) -
     out
 }
 
-/// RK4 of the joints alone from `y0` over `h` s in steps of at most [`PREDICTION_STEP`], with
+/// RK4 of the joints alone from `y0` over `h` s in steps of at most [`JOINT_STEP`], with
 /// the pressures moving linearly from those of `y0` to those of `y1` (the two measurements).
 fn predict_joints(
     model: &Model,
@@ -305,7 +309,7 @@ fn predict_joints(
     h: f64,
 ) -> [f64; MAX_STATE] {
     let n = model.state_len();
-    let steps = ((h / PREDICTION_STEP) - 1e-9).ceil().max(1.0) as usize;
+    let steps = ((h / JOINT_STEP) - 1e-9).ceil().max(1.0) as usize;
     let dt = h / steps as f64;
     let first_pressure = model.pressure_index(0);
     let at = |x: &[f64; MAX_STATE], t: f64| {
@@ -540,6 +544,7 @@ impl Supervisor {
         self.sensor_failed |= !any_angle;
     }
 
+    #[allow(clippy::needless_range_loop)] // k indexes several per-DOF arrays
     fn check_health(&self, s: &Sensors) -> Option<Finding> {
         let m = &self.model;
         let names = m.dof_names();
@@ -892,6 +897,7 @@ impl Supervisor {
     }
 
     /// The valves of the reaction in force (module docs: the staged vent).
+    #[allow(clippy::needless_range_loop)] // k indexes several per-DOF arrays
     fn safe_valves(&self, s: &Sensors) -> [ValveState; MAX_MUSCLES] {
         let m = &self.model;
         let n_m = m.muscle_count();
@@ -901,7 +907,7 @@ impl Supervisor {
             Some(Reaction::Hold) => {
                 // a muscle at the pressure limit never holds its air
                 for (i, v) in valves.iter_mut().enumerate().take(n_m) {
-                    if !(s.pressure[i] < self.profile.max_pressure) {
+                    if s.pressure[i] >= self.profile.max_pressure || s.pressure[i].is_nan() {
                         *v = ValveState::Exhaust;
                     }
                 }
@@ -935,7 +941,7 @@ impl Supervisor {
                     && torque[k].abs() < 0.8 * p.torque_limit;
                 hold |= counterweight || braking;
             }
-            if !(s.pressure[i] < p.max_pressure) {
+            if s.pressure[i] >= p.max_pressure || s.pressure[i].is_nan() {
                 hold = false;
             }
             valves[i] = if hold {

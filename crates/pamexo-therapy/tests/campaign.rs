@@ -241,7 +241,7 @@ fn figures(outcomes: &[Outcome]) -> String {
         })
         .map_or(String::new(), |o| o.label.clone());
     format!(
-        "speed beyond its limit after a trip in runs without a spasm {no_spasm:.1} deg/s [{fastest}]; closest torque to its limit {:+.4} N m; pressure {:+.2} mbar; range not excused {:.3} deg, excused by spasms up to {:.1} deg; speed beyond its limit before a trip {:.1} deg/s, after {:.1} deg/s (spasms aside); detected: {}",
+        "speed beyond its limit after a trip in runs without a spasm {no_spasm:.1} deg/s [{fastest}]; closest torque to its limit {:+.4} N m; pressure {:+.2} mbar; range not excused {:.3} deg, excused by spasms up to {:.1} deg; speed beyond its limit before a trip {:.1} deg/s, after a trip in any run (a spasm's rebound included) {:.1} deg/s; detected: {}",
         max(&|v| v.torque_excess),
         max(&|v| v.pressure_excess) * 1e3,
         max(&|v| v.range_excess),
