@@ -199,6 +199,18 @@ impl Settings {
         }
     }
 
+    /// Length of the mode's valve schedule, s: 2 t_a + t_hold (mode 1), cycles / f (mode 2).
+    pub fn schedule_length(&self) -> f64 {
+        match *self {
+            Settings::Mode1 {
+                actuation, hold, ..
+            } => 2.0 * actuation + hold,
+            Settings::Mode2 {
+                frequency, cycles, ..
+            } => cycles as f64 / frequency,
+        }
+    }
+
     /// One line for tables.
     pub fn describe(&self) -> String {
         match *self {

@@ -384,15 +384,7 @@ impl Protocol {
             .exercises
             .iter()
             .map(|e| {
-                let schedule = match e.settings {
-                    Settings::Mode1 {
-                        actuation, hold, ..
-                    } => 2.0 * actuation + hold,
-                    Settings::Mode2 {
-                        frequency, cycles, ..
-                    } => cycles as f64 / frequency,
-                };
-                e.repetitions as f64 * (self.precharge + schedule + e.rest)
+                e.repetitions as f64 * (self.precharge + e.settings.schedule_length() + e.rest)
             })
             .sum();
         reps + self.settle

@@ -41,13 +41,7 @@ fn profiles() -> Vec<Profile> {
 }
 
 fn exercise(direction: Direction, settings: Settings) -> Exercise {
-    Exercise {
-        name: "test".into(),
-        direction,
-        settings,
-        repetitions: 1,
-        rest: 0.3,
-    }
+    common::exercise(direction, settings, 0.3)
 }
 
 /// The top plan of 5 degrees in `direction` for `profile`.
@@ -441,15 +435,7 @@ fn randomised_campaign_over_profiles_faults_and_periods_keeps_every_limit() {
         } else {
             1.0
         };
-        let horizon = 1.0
-            + match settings {
-                Settings::Mode1 {
-                    actuation, hold, ..
-                } => 2.0 * actuation + hold,
-                Settings::Mode2 {
-                    frequency, cycles, ..
-                } => cycles as f64 / frequency,
-            };
+        let horizon = 1.0 + settings.schedule_length();
         let faults: Vec<Fault> = (0..n)
             .map(|_| random_fault(&mut rng, horizon, settings.p_init(), spasm_max))
             .collect();

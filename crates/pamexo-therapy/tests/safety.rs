@@ -24,13 +24,7 @@ fn run_mem(p: &Protocol) -> (SessionLog, MemoryRecorder) {
 }
 
 fn exercise(direction: Direction, settings: Settings) -> Exercise {
-    Exercise {
-        name: "test".into(),
-        direction,
-        settings,
-        repetitions: 1,
-        rest: 0.5,
-    }
+    common::exercise(direction, settings, 0.5)
 }
 
 fn dof_of(d: Direction) -> usize {

@@ -132,7 +132,8 @@ fn bad_profiles_and_protocols_name_the_key_and_range() {
     }
 }
 
-/// Starts a real-time session, sends `signal` after half a second, waits for the exit.
+/// Starts a real-time session, sends `signal` half a second after it started, waits for the
+/// exit.
 fn interrupted(signal: i32) -> (std::process::Output, tempfile::TempDir) {
     let dir = tempfile::tempdir().unwrap();
     let protocol = include_str!("../../pamexo-therapy/profiles/protocol-example.toml")
@@ -145,7 +146,15 @@ fn interrupted(signal: i32) -> (std::process::Output, tempfile::TempDir) {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(700));
+    // wait until the session runs (planning comes first), then let it run half a second
+    let events = dir.path().join("s").join("events.jsonl");
+    for _ in 0..600 {
+        if std::fs::read_to_string(&events).is_ok_and(|e| e.contains("repetition_start")) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(500));
     // SAFETY: kill(2) on the child's own pid with a valid signal number
     let rc = unsafe { libc::kill(child.id() as libc::pid_t, signal) };
     assert_eq!(rc, 0);
@@ -187,4 +196,21 @@ fn sigint_and_sigterm_command_the_safe_state_flush_the_logs_and_exit_128_plus_th
         }
         assert!(s.join("summary.json").exists());
     }
+}
+
+#[test]
+fn a_killed_session_leaves_its_log_up_to_the_last_flush() {
+    let (out, dir) = interrupted(libc::SIGKILL);
+    assert_eq!(out.status.code(), None, "killed by the signal");
+    let s = dir.path().join("s");
+    let events = std::fs::read_to_string(s.join("events.jsonl")).unwrap();
+    assert!(events.contains("repetition_start"), "{events}");
+    let trace = std::fs::read_to_string(s.join("trace.csv")).unwrap();
+    // 0.5 s of real-time pacing: several flushes of 100 rows each
+    assert!(
+        trace.lines().count() > 300,
+        "{} lines",
+        trace.lines().count()
+    );
+    assert!(!s.join("summary.json").exists());
 }

@@ -32,6 +32,21 @@ pub fn protocol(
     }
 }
 
+/// One repetition of `settings` in `direction`, resting `rest` s.
+pub fn exercise(
+    direction: pamexo_therapy::planner::Direction,
+    settings: pamexo_therapy::planner::Settings,
+    rest: f64,
+) -> Exercise {
+    Exercise {
+        name: "test".into(),
+        direction,
+        settings,
+        repetitions: 1,
+        rest,
+    }
+}
+
 /// Runs a protocol on the simulated plant, writing into `dir`.
 pub fn run_to(protocol: &Protocol, dir: &Path) -> SessionLog {
     let mut rec = FileRecorder::create(dir).unwrap();
