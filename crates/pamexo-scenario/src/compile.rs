@@ -140,6 +140,17 @@ struct Checker<'a> {
     origin: &'a str,
 }
 
+/// A number as a reader wants it in a message: `1e-14` and `1e308`, not 14 zeros or 309
+/// digits; ordinary magnitudes as written (`0.25`, `1500`).
+pub fn readable(v: f64) -> String {
+    let a = v.abs();
+    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&a) {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    }
+}
+
 impl Checker<'_> {
     fn err(
         &self,
@@ -174,14 +185,14 @@ impl Checker<'_> {
             let hi_s = if hi.0.is_infinite() {
                 "inf".to_string()
             } else {
-                hi.0.to_string()
+                readable(hi.0)
             };
             Err(self.err(
                 key,
-                v,
+                readable(v),
                 format!(
                     "must lie in {l}{}, {hi_s}{h}{}",
-                    lo.0,
+                    readable(lo.0),
                     if unit.is_empty() {
                         String::new()
                     } else {
@@ -389,6 +400,12 @@ fn muscle_geometry(
     Ok(g)
 }
 
+/// Most rows of a trace (about 600 MB of CSV).
+pub const MAX_OUTPUT_ROWS: f64 = 5e6;
+
+/// Most fixed steps of an RK4 run (a bound on its run time: minutes, not hours).
+pub const MAX_FIXED_STEPS: f64 = 1e9;
+
 /// The valves of `[safety]` that a supervisor commands (the relief valves act by themselves and
 /// live in the model).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -462,10 +479,12 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
 
     // [environment]
     let e = &spec.environment;
-    let atmosphere = c.positive(
+    let atmosphere = c.range(
         "environment.atmosphere_bar_abs",
         e.atmosphere_bar_abs,
-        "bar abs (a pressure below vacuum is impossible)",
+        (0.0, false),
+        (10.0, true),
+        "bar abs (above vacuum; 1.013 at sea level)",
     )?;
     let supply = c.range(
         "environment.supply_bar_abs",
@@ -572,20 +591,34 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         joints.push((
             d.clone(),
             Joint {
-                inertia: c.positive(&k("inertia_kg_m2"), j.inertia_kg_m2, "kg·m²")?,
-                damping: c.non_negative(
+                // physical bounds of a joint of the body's size: a mass moment of inertia from
+                // a finger's to a leg's, damping and stiffness far beyond any wrist's (Eq. 11)
+                inertia: c.range(
+                    &k("inertia_kg_m2"),
+                    j.inertia_kg_m2,
+                    (1e-7, true),
+                    (10.0, true),
+                    "kg·m²",
+                )?,
+                damping: c.range(
                     &k("bearing_damping_n_m_s_per_rad"),
                     j.bearing_damping_n_m_s_per_rad,
+                    (0.0, true),
+                    (100.0, true),
                     "N·m·s/rad",
                 )?,
-                wrist_damping: c.non_negative(
+                wrist_damping: c.range(
                     &k("wrist_damping_n_m_s_per_rad"),
                     j.wrist_damping_n_m_s_per_rad,
+                    (0.0, true),
+                    (100.0, true),
                     "N·m·s/rad",
                 )?,
-                wrist_stiffness: c.non_negative(
+                wrist_stiffness: c.range(
                     &k("wrist_stiffness_n_m_per_rad"),
                     j.wrist_stiffness_n_m_per_rad,
+                    (0.0, true),
+                    (1000.0, true),
                     "N·m/rad",
                 )?,
                 radius: c.range(&k("radius_m"), j.radius_m, (0.0, false), (1.0, true), "m")?,
@@ -935,11 +968,14 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         (end_time * 1e3, true),
         "ms (at most the run's length)",
     )? * 1e-3;
-    if end_time / output_interval > 2e7 {
+    let rows = end_time / output_interval;
+    if rows > MAX_OUTPUT_ROWS {
         return Err(c.err(
             "simulation.output_interval_ms",
-            sim.output_interval_ms,
-            "gives more than 2e7 output rows; choose a larger interval",
+            readable(sim.output_interval_ms),
+            format!(
+                "gives {rows:.3e} output rows over {end_time} s; at most {MAX_OUTPUT_ROWS:.0e} are allowed (about 600 MB of CSV): choose a larger interval"
+            ),
         ));
     }
 
@@ -947,15 +983,26 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
     let s = &spec.solver;
     let method = match s.method {
         MethodName::Dopri5 => Method::Dopri5,
-        MethodName::Rk4 => Method::Rk4 {
-            step: c.range(
+        MethodName::Rk4 => {
+            let step = c.range(
                 "solver.fixed_step_ms",
                 s.fixed_step_ms,
                 (0.0, false),
                 (1000.0, true),
                 "ms",
-            )? * 1e-3,
-        },
+            )? * 1e-3;
+            let steps = end_time / step;
+            if steps > MAX_FIXED_STEPS {
+                return Err(c.err(
+                    "solver.fixed_step_ms",
+                    readable(s.fixed_step_ms),
+                    format!(
+                        "gives {steps:.3e} steps over {end_time} s; at most {MAX_FIXED_STEPS:.0e} are allowed: choose a larger step"
+                    ),
+                ));
+            }
+            Method::Rk4 { step }
+        }
     };
     let solver = SolverOptions {
         method,

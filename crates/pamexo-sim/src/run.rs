@@ -189,7 +189,9 @@ pub fn simulate(sim: &Simulation, options: &SolverOptions) -> Result<Trace, SimE
                     "fixed step {step} s must be finite and > 0"
                 )));
             }
-            Stepper::Fixed(Box::new(Rk4::new(n, step)))
+            let mut r = Rk4::new(n, step);
+            r.max_steps = options.max_steps;
+            Stepper::Fixed(Box::new(r))
         }
     };
 

@@ -13,7 +13,9 @@ pub struct Outputs {
 }
 
 impl Outputs {
-    /// Checks that `path` may be written (refusing to replace an existing file unless `force`).
+    /// Checks that `path` may be written: refusing to replace an existing file unless `force`,
+    /// and anything but a regular file (a directory, a device, a pipe, a symbolic link) even
+    /// with it.
     pub fn check_target(path: &Path, force: bool) -> Result<(), Failure> {
         if path.is_dir() {
             return Err(Failure::input(format!(
@@ -21,11 +23,34 @@ impl Outputs {
                 path.display()
             )));
         }
-        if path.exists() && !force {
-            return Err(Failure::input(format!(
-                "{}: exists; pass --force to replace it",
-                path.display()
-            )));
+        if let Ok(meta) = std::fs::symlink_metadata(path) {
+            if !meta.file_type().is_file() {
+                return Err(Failure::input(format!(
+                    "{}: exists and is not a regular file (a link, a device or a pipe); pamexo replaces only regular files",
+                    path.display()
+                )));
+            }
+            if !force {
+                return Err(Failure::input(format!(
+                    "{}: exists; pass --force to replace it",
+                    path.display()
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks every output of a command (flag, path) with [`Outputs::check_target`] and that no
+    /// two of them resolve to the same file.
+    pub fn check_targets(targets: &[(&str, &Path)], force: bool) -> Result<(), Failure> {
+        for (i, (flag, path)) in targets.iter().enumerate() {
+            Self::check_target(path, force)?;
+            if let Some((other, _)) = targets[..i].iter().find(|(_, p)| same_file(p, path)) {
+                return Err(Failure::input(format!(
+                    "{flag} {} and {other} name the same file; give them different paths",
+                    path.display()
+                )));
+            }
         }
         Ok(())
     }
@@ -79,6 +104,24 @@ impl Outputs {
             })?;
         }
         Ok(())
+    }
+}
+
+/// Whether two output paths resolve to the same file (through `.`, `..` and links of their
+/// directories).
+fn same_file(a: &Path, b: &Path) -> bool {
+    let canon = |p: &Path| {
+        let dir = p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        dir.canonicalize()
+            .ok()
+            .map(|d| d.join(p.file_name().unwrap_or_default()))
+    };
+    match (canon(a), canon(b)) {
+        (Some(x), Some(y)) => x == y,
+        _ => a == b,
     }
 }
 

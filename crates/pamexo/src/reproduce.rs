@@ -388,17 +388,11 @@ fn round(v: f64) -> f64 {
 
 /// Runs `pamexo calibrate`.
 pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
-    Outputs::check_target(&args.out, args.force)?;
+    let mut targets = vec![("--out", args.out.as_path())];
     if let Some(r) = &args.report {
-        Outputs::check_target(r, args.force)?;
-        if same_file(r, &args.out) {
-            return Err(Failure::input(format!(
-                "--report {} and --out {} name the same file",
-                r.display(),
-                args.out.display()
-            )));
-        }
+        targets.push(("--report", r.as_path()));
     }
+    Outputs::check_targets(&targets, args.force)?;
     let (scenario, text) = pamexo_scenario::load(&args.scenario).map_err(Failure::input)?;
     let mut params: Vec<Parameter> = args
         .params
@@ -541,17 +535,4 @@ fn report_json(result: &Calibration, against: &str) -> serde_json::Value {
         "residuals": result.residuals.iter().map(|r| json!({"target": r.name, "value": r.target, "model": finite(r.model), "scaled": finite(r.weighted)})).collect::<Vec<_>>(),
         "search": search,
     })
-}
-
-fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
-    let canon = |p: &std::path::Path| {
-        let dir = p
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(std::path::Path::new("."));
-        dir.canonicalize()
-            .ok()
-            .map(|d| d.join(p.file_name().unwrap_or_default()))
-    };
-    canon(a).is_some() && canon(a) == canon(b)
 }

@@ -27,13 +27,11 @@ pub struct Args {
 
 /// Runs the command.
 pub fn run(args: &Args) -> Result<(), Failure> {
-    Outputs::check_target(&args.out, args.force)?;
+    let mut targets = vec![("--out", args.out.as_path())];
     if let Some(s) = &args.summary {
-        Outputs::check_target(s, args.force)?;
-        if s == &args.out {
-            return Err(Failure::input("--summary and --out name the same file"));
-        }
+        targets.push(("--summary", s.as_path()));
     }
+    Outputs::check_targets(&targets, args.force)?;
     let (scenario, _) = pamexo_scenario::load(&args.scenario).map_err(Failure::input)?;
     let sim = &scenario.simulation;
     let started = Instant::now();

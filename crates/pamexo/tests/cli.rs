@@ -162,7 +162,7 @@ fn an_existing_output_is_kept_unless_forced() {
 
 /// Each bad input: (file, old line, new line, text the error must contain).
 const BAD: &[(&str, &str, &str, &[&str])] = &[
-    ("neg-inertia.toml", "inertia_kg_m2 = ", "inertia_kg_m2 = -0.1", &["joints.fe.inertia_kg_m2", "-0.1", "must lie in (0, inf)"]),
+    ("neg-inertia.toml", "inertia_kg_m2 = ", "inertia_kg_m2 = -0.1", &["joints.fe.inertia_kg_m2", "-0.1", "must lie in [1e-7, 10]"]),
     ("vacuum.toml", "pressure_bar_abs = ", "pressure_bar_abs = -0.5", &["initial.pressure_bar_abs", "-0.5", "below vacuum"]),
     ("supply.toml", "supply_bar_abs = ", "supply_bar_abs = 0.5", &["environment.supply_bar_abs", "0.5", "must not be below the atmosphere"]),
     ("zero-conductance.toml", "discharge_effective_area_mm2 = ", "discharge_effective_area_mm2 = 0.0", &["valves.discharge_effective_area_mm2", "= 0", "zero conductance"]),
@@ -172,6 +172,9 @@ const BAD: &[(&str, &str, &str, &[&str])] = &[
     ("wrong-type.toml", "rest_diameter_mm = ", "rest_diameter_mm = \"wide\"", &["muscle.rest_diameter_mm", "invalid type"]),
     ("scale.toml", "force_scale = ", "force_scale = 0.0", &["muscle.force_scale", "must lie in (0, 100]"]),
     ("unknown-muscle.toml", "active = [\"fe_ext\", \"ru_uln\"]", "active = [\"fe_ext\", \"biceps\"]", &["schedule.active[1]", "biceps", "fe_ext, fe_flex, ru_uln, ru_rad"]),
+    ("tiny-step.toml", "method = \"dopri5\"", "method = \"rk4\"\nfixed_step_ms = 1e-6", &["solver.fixed_step_ms", "1e-6", "at most 1e9"]),
+    ("tinier-step.toml", "method = \"dopri5\"", "method = \"rk4\"\nfixed_step_ms = 1e-300", &["solver.fixed_step_ms", "at most 1e9"]),
+    ("rows.toml", "output_interval_ms = 1.0", "output_interval_ms = 0.001", &["simulation.output_interval_ms", "0.001", "at most 5e6"]),
     (
         "backwards.toml",
         "[schedule]",
@@ -261,4 +264,50 @@ fn output_files_are_ordinary_readable_files() {
         .mode()
         & 0o777;
     assert_eq!(mode, 0o755);
+}
+
+#[test]
+fn two_outputs_naming_one_file_and_special_files_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = pamexo(
+        &[
+            "simulate",
+            "wrist-paper",
+            "--out",
+            "t.csv",
+            "--summary",
+            "./t.csv",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("name the same file"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(!dir.path().join("t.csv").exists());
+    #[cfg(unix)]
+    {
+        std::fs::write(dir.path().join("precious.csv"), "precious").unwrap();
+        std::os::unix::fs::symlink("precious.csv", dir.path().join("link.csv")).unwrap();
+        let out = pamexo(
+            &["simulate", "wrist-paper", "--out", "link.csv", "--force"],
+            dir.path(),
+        );
+        assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+        assert!(
+            stderr(&out).contains("not a regular file"),
+            "{}",
+            stderr(&out)
+        );
+        assert!(std::fs::symlink_metadata(dir.path().join("link.csv"))
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(
+            std::fs::read_to_string(dir.path().join("precious.csv")).unwrap(),
+            "precious"
+        );
+    }
 }

@@ -15,6 +15,9 @@ use super::{wants, OdeSystem, SegmentEnd, Sink, Stats};
 pub struct Rk4 {
     /// Nominal step, s.
     pub step: f64,
+    /// Most steps in one call of [`Rk4::integrate`] (a segment); more is refused before the
+    /// first step.
+    pub max_steps: usize,
     k: [Vec<f64>; 4],
     f_end: Vec<f64>,
     y_stage: Vec<f64>,
@@ -30,6 +33,7 @@ impl Rk4 {
         let v = || vec![0.0; n];
         Rk4 {
             step,
+            max_steps: usize::MAX,
             k: [v(), v(), v(), v()],
             f_end: v(),
             y_stage: v(),
@@ -84,7 +88,11 @@ impl Rk4 {
             }
             return Ok(());
         }
-        let steps = ((span / self.step) - 1e-9).ceil().max(1.0) as usize;
+        let wanted = ((span / self.step) - 1e-9).ceil().max(1.0);
+        if !(wanted <= self.max_steps as f64) {
+            return Err(StepFailure::TooManySteps { time: t0 });
+        }
+        let steps = wanted as usize;
         let h = span / steps as f64;
         sys.rhs(t0, y, &mut self.k[0]);
         self.stats.rhs_evaluations += 1;
