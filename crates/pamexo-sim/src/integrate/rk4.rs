@@ -89,7 +89,7 @@ impl Rk4 {
             return Ok(());
         }
         let wanted = ((span / self.step) - 1e-9).ceil().max(1.0);
-        if !(wanted <= self.max_steps as f64) {
+        if wanted.is_nan() || wanted > self.max_steps as f64 {
             return Err(StepFailure::TooManySteps { time: t0 });
         }
         let steps = wanted as usize;
