@@ -983,6 +983,8 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
     let s = &spec.solver;
     let method = match s.method {
         MethodName::Dopri5 => Method::Dopri5,
+        MethodName::Rodas4 => Method::Rodas4,
+        MethodName::Auto => Method::Auto,
         MethodName::Rk4 => {
             let step = c.range(
                 "solver.fixed_step_ms",

@@ -498,6 +498,10 @@ pub enum MethodName {
     Dopri5,
     /// Fixed-step RK4.
     Rk4,
+    /// The stiff RODAS4.
+    Rodas4,
+    /// DOPRI5, RODAS4 where a segment turns stiff.
+    Auto,
 }
 
 /// `[safety]`: the pneumatic safety elements of the circuit (ISO 4414). A relief valve on every

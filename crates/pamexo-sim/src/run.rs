@@ -3,6 +3,7 @@
 use crate::error::SimError;
 use crate::integrate::dopri5::{Dopri5, StepFailure};
 use crate::integrate::rk4::Rk4;
+use crate::integrate::rodas4::Rodas4;
 use crate::integrate::{Method, OdeSystem, SegmentEnd, Sink, Stats, Tolerances};
 use crate::schedule::Schedule;
 use crate::trace::Trace;
@@ -169,16 +170,22 @@ pub fn simulate(sim: &Simulation, options: &SolverOptions) -> Result<Trace, SimE
     enum Stepper {
         Adaptive(Box<Dopri5>),
         Fixed(Box<Rk4>),
+        Stiff(Box<Rodas4>),
+        Auto(Box<Dopri5>, Box<Rodas4>),
     }
+    let tolerances = Tolerances {
+        rtol: options.rtol,
+        atol: atol.clone(),
+    };
+    let rodas = || {
+        let mut r = Rodas4::new(n, tolerances.clone());
+        r.max_step = options.max_step;
+        r.max_steps = options.max_steps;
+        Box::new(r)
+    };
     let mut stepper = match options.method {
         Method::Dopri5 => {
-            let mut d = Dopri5::new(
-                n,
-                Tolerances {
-                    rtol: options.rtol,
-                    atol,
-                },
-            );
+            let mut d = Dopri5::new(n, tolerances.clone());
             d.max_step = options.max_step;
             d.max_steps = options.max_steps;
             Stepper::Adaptive(Box::new(d))
@@ -192,6 +199,14 @@ pub fn simulate(sim: &Simulation, options: &SolverOptions) -> Result<Trace, SimE
             let mut r = Rk4::new(n, step);
             r.max_steps = options.max_steps;
             Stepper::Fixed(Box::new(r))
+        }
+        Method::Rodas4 => Stepper::Stiff(rodas()),
+        Method::Auto => {
+            let mut d = Dopri5::new(n, tolerances.clone());
+            d.max_step = options.max_step;
+            d.max_steps = options.max_steps;
+            d.detect_stiffness = true;
+            Stepper::Auto(Box::new(d), rodas())
         }
     };
 
@@ -226,6 +241,17 @@ pub fn simulate(sim: &Simulation, options: &SolverOptions) -> Result<Trace, SimE
         let result = match &mut stepper {
             Stepper::Adaptive(d) => d.integrate(&system, t0, t1, &mut y[..n], &mut sink, end),
             Stepper::Fixed(r) => r.integrate(&system, t0, t1, &mut y[..n], &mut sink, end),
+            Stepper::Stiff(r) => r.integrate(&system, t0, t1, &mut y[..n], &mut sink, end),
+            Stepper::Auto(d, r) => {
+                match d.integrate(&system, t0, t1, &mut y[..n], &mut sink, end) {
+                    // the explicit method stopped at `time` with y there and the sink served
+                    // up to it: RODAS4 finishes the segment
+                    Err(StepFailure::Stiff { time }) | Err(StepFailure::TooManySteps { time }) => {
+                        r.integrate(&system, time, t1, &mut y[..n], &mut sink, end)
+                    }
+                    other => other,
+                }
+            }
         };
         result.map_err(|f| failure(model, f, &y[..n], options.max_steps))?;
         if end == SegmentEnd::Closed {
@@ -235,6 +261,8 @@ pub fn simulate(sim: &Simulation, options: &SolverOptions) -> Result<Trace, SimE
     let stats: Stats = match &stepper {
         Stepper::Adaptive(d) => d.stats,
         Stepper::Fixed(r) => r.stats,
+        Stepper::Stiff(r) => r.stats,
+        Stepper::Auto(d, r) => d.stats.plus(r.stats),
     };
     trace.stats = stats;
     Ok(trace)
@@ -246,11 +274,13 @@ fn failure(model: &Model, f: StepFailure, y: &[f64], max_steps: usize) -> SimErr
         StepFailure::StepSizeTooSmall { time, step } => {
             SimError::StepSizeTooSmall { time, step, state }
         }
-        StepFailure::TooManySteps { time } => SimError::TooManySteps {
-            time,
-            max_steps,
-            state,
-        },
+        StepFailure::TooManySteps { time } | StepFailure::Stiff { time } => {
+            SimError::TooManySteps {
+                time,
+                max_steps,
+                state,
+            }
+        }
         StepFailure::NonFinite { time, slot } => SimError::NonFinite {
             time,
             slot: slot_name(model, slot),

@@ -8,6 +8,7 @@ use pamexo_model::{
 };
 use pamexo_sim::integrate::dopri5::Dopri5;
 use pamexo_sim::integrate::rk4::Rk4;
+use pamexo_sim::integrate::rodas4::Rodas4;
 use pamexo_sim::integrate::{SegmentEnd, Tolerances};
 use pamexo_sim::schedule::Switch;
 use pamexo_sim::{simulate, Method, OdeSystem, Schedule, Simulation, Sink, SolverOptions};
@@ -374,7 +375,7 @@ fn isothermal_choked_discharge_of_a_fixed_volume_is_exponential() {
     let lambda = gas.gas_constant * t / volume * gas.sonic_constant() * area / t.sqrt();
     let t_end = (6.0f64 / 2.0).ln() / lambda; // ends at 2 bar, still choked
     let exact = |s: f64| 6e5 * (-lambda * s).exp();
-    for method in [Method::Dopri5, Method::Rk4 { step: 1e-4 }] {
+    for method in [Method::Dopri5, Method::Rk4 { step: 1e-4 }, Method::Rodas4] {
         let mut grid = Grid {
             dt: t_end / 50.0,
             next: 0,
@@ -396,6 +397,17 @@ fn isothermal_choked_discharge_of_a_fixed_volume_is_exponential() {
             }
             Method::Rk4 { step } => {
                 let mut r = Rk4::new(1, step);
+                r.integrate(&system, 0.0, t_end, &mut y, &mut grid, SegmentEnd::Closed)
+                    .unwrap();
+            }
+            _ => {
+                let mut r = Rodas4::new(
+                    1,
+                    Tolerances {
+                        rtol: 1e-10,
+                        atol: vec![1e-6],
+                    },
+                );
                 r.integrate(&system, 0.0, t_end, &mut y, &mut grid, SegmentEnd::Closed)
                     .unwrap();
             }
@@ -426,12 +438,12 @@ impl OdeSystem for Oscillator {
 }
 
 #[test]
-fn a_damped_oscillator_through_both_integrators_and_many_segments() {
+fn a_damped_oscillator_through_every_integrator_and_many_segments() {
     let (w, zeta) = (20.0, 0.1);
     let wd = w * (1.0f64 - zeta * zeta).sqrt();
     let exact = |t: f64| (-zeta * w * t).exp() * ((wd * t).cos() + zeta * w / wd * (wd * t).sin());
     let sys = Oscillator { w, zeta };
-    for method in [Method::Dopri5, Method::Rk4 { step: 1e-4 }] {
+    for method in [Method::Dopri5, Method::Rk4 { step: 1e-4 }, Method::Rodas4] {
         let mut grid = Grid {
             dt: 1e-3,
             next: 0,
@@ -451,6 +463,13 @@ fn a_damped_oscillator_through_both_integrators_and_many_segments() {
             },
         );
         let mut r = Rk4::new(2, 1e-4);
+        let mut ro = Rodas4::new(
+            2,
+            Tolerances {
+                rtol: 1e-10,
+                atol: vec![1e-12, 1e-12],
+            },
+        );
         for win in cuts.windows(2) {
             let end = if win[1] == 1.0 {
                 SegmentEnd::Closed
@@ -462,6 +481,9 @@ fn a_damped_oscillator_through_both_integrators_and_many_segments() {
                     .integrate(&sys, win[0], win[1], &mut y, &mut grid, end)
                     .unwrap(),
                 Method::Rk4 { .. } => r
+                    .integrate(&sys, win[0], win[1], &mut y, &mut grid, end)
+                    .unwrap(),
+                _ => ro
                     .integrate(&sys, win[0], win[1], &mut y, &mut grid, end)
                     .unwrap(),
             }

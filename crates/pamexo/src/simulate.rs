@@ -134,10 +134,11 @@ fn summary_json(
         })
         .collect();
     let solver = &scenario.solver;
+    let adaptive = |name: &str| json!({"name": name, "rtol": solver.rtol, "atol_angle_rad": solver.atol_angle, "atol_rate_rad_per_s": solver.atol_rate, "atol_pressure_pa": solver.atol_pressure});
     let method = match solver.method {
-        Method::Dopri5 => {
-            json!({"name": "dopri5", "rtol": solver.rtol, "atol_angle_rad": solver.atol_angle, "atol_rate_rad_per_s": solver.atol_rate, "atol_pressure_pa": solver.atol_pressure})
-        }
+        Method::Dopri5 => adaptive("dopri5"),
+        Method::Rodas4 => adaptive("rodas4"),
+        Method::Auto => adaptive("auto"),
         Method::Rk4 { step } => json!({"name": "rk4", "fixed_step_s": step}),
     };
     json!({

@@ -311,3 +311,43 @@ fn two_outputs_naming_one_file_and_special_files_are_refused() {
         );
     }
 }
+
+#[test]
+fn the_stiff_and_automatic_methods_integrate_the_exact_law_and_agree_with_dopri5() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = preset("wrist-paper-mode2-0.5hz", dir.path())
+        .replace("regularisation = \"linear\"", "regularisation = \"off\"");
+    let mut angles = Vec::new();
+    for method in ["dopri5", "auto", "rodas4"] {
+        let file = format!("{method}.toml");
+        std::fs::write(
+            dir.path().join(&file),
+            text.replace("method = \"dopri5\"", &format!("method = \"{method}\"")),
+        )
+        .unwrap();
+        let out = pamexo(
+            &["simulate", &file, "--out", &format!("{method}.csv")],
+            dir.path(),
+        );
+        assert!(out.status.success(), "{method}: {}", stderr(&out));
+        let csv = std::fs::read_to_string(dir.path().join(format!("{method}.csv"))).unwrap();
+        let theta: Vec<f64> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+            .collect();
+        angles.push(theta);
+    }
+    let range = angles[0].iter().cloned().fold(f64::MIN, f64::max)
+        - angles[0].iter().cloned().fold(f64::MAX, f64::min);
+    assert!(range > 1.0);
+    for (m, a) in ["auto", "rodas4"].iter().zip(&angles[1..]) {
+        assert_eq!(a.len(), angles[0].len());
+        let worst = a
+            .iter()
+            .zip(&angles[0])
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(worst / range < 1e-5, "{m}: {worst} deg of {range}");
+    }
+}

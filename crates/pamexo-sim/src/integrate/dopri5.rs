@@ -67,6 +67,12 @@ pub enum StepFailure {
         /// Time reached, s.
         time: f64,
     },
+    /// The problem turned stiff (Hairer's test: h·|λ| > 3.25 on 15 accepted steps), reported
+    /// only when stiffness detection is on.
+    Stiff {
+        /// Time reached, s.
+        time: f64,
+    },
     /// A non-finite value appeared that no step reduction could remove.
     NonFinite {
         /// Time reached, s.
@@ -84,6 +90,9 @@ pub struct Dopri5 {
     pub max_step: f64,
     /// Step budget per segment.
     pub max_steps: usize,
+    /// Stop with [`StepFailure::Stiff`] when the problem turns stiff (for the automatic
+    /// choice of method).
+    pub detect_stiffness: bool,
     k: [Vec<f64>; 7],
     y_stage: Vec<f64>,
     y_new: Vec<f64>,
@@ -102,6 +111,7 @@ impl Dopri5 {
             tol,
             max_step: f64::INFINITY,
             max_steps: 1_000_000,
+            detect_stiffness: false,
             k: [v(), v(), v(), v(), v(), v(), v()],
             y_stage: v(),
             y_new: v(),
@@ -184,6 +194,7 @@ impl Dopri5 {
         let mut fac_old: f64 = 1e-4;
         let mut rejected_last = false;
         let mut steps = 0usize;
+        let (mut stiff_steps, mut calm_steps) = (0usize, 0usize);
         loop {
             if steps >= self.max_steps {
                 return Err(StepFailure::TooManySteps { time: t });
@@ -218,6 +229,18 @@ impl Dopri5 {
             if err <= 1.0 {
                 // accepted
                 self.stats.accepted_steps += 1;
+                if self.detect_stiffness && self.stiff_step(h, n) {
+                    stiff_steps += 1;
+                    calm_steps = 0;
+                    if stiff_steps >= 15 {
+                        return Err(StepFailure::Stiff { time: t });
+                    }
+                } else {
+                    calm_steps += 1;
+                    if calm_steps >= 6 {
+                        stiff_steps = 0;
+                    }
+                }
                 let t_new = if last { t1 } else { t + h };
                 let step_end = if last { end } else { SegmentEnd::Open };
                 if wants(sink, t_new, step_end).is_some() {
@@ -261,6 +284,18 @@ impl Dopri5 {
                 rejected_last = true;
             }
         }
+    }
+
+    /// Hairer's stiffness test on the step just computed: h·|λ| > 3.25 with |λ| estimated from
+    /// the last two stages, |f(y_new) - f(Y6)| / |y_new - Y6| (Hairer, Nørsett and Wanner I,
+    /// Sect. IV.2, code DOPRI5).
+    fn stiff_step(&self, h: f64, n: usize) -> bool {
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..n {
+            num += (self.k[6][i] - self.k[5][i]).powi(2);
+            den += (self.y_new[i] - self.y_stage[i]).powi(2);
+        }
+        den > 0.0 && h * (num / den).sqrt() > 3.25
     }
 
     /// Computes the stages k2..k7 and the fifth-order solution `y_new` of a step of size `h`.

@@ -4,12 +4,16 @@
 //!   extension; adaptive and error-controlled (the default).
 //! * [`rk4`]: classical fixed-step Runge-Kutta 4 with cubic Hermite output, for real-time use:
 //!   the same work every step.
+//! * [`rodas4`]: the L-stable Rosenbrock method RODAS4 for stiff segments (the exact flow law).
+//! * [`Method::Auto`]: DOPRI5 with Hairer's stiffness test; a segment that turns stiff is
+//!   finished by RODAS4, and the next segment starts explicit again.
 //!
 //! Both integrate one segment `[t0, t1]` of a piecewise-constant problem at a time and land
 //! exactly on `t1`; both write into preallocated workspaces, so a step allocates nothing.
 
 pub mod dopri5;
 pub mod rk4;
+pub mod rodas4;
 
 /// An ODE system `dy/dt = f(t, y)`.
 pub trait OdeSystem {
@@ -41,6 +45,10 @@ pub enum Method {
         /// Step size, s (> 0).
         step: f64,
     },
+    /// The stiff method RODAS4 throughout.
+    Rodas4,
+    /// DOPRI5, switching to RODAS4 for the rest of a segment that turns stiff.
+    Auto,
 }
 
 /// Counters of one run.
@@ -54,6 +62,18 @@ pub struct Stats {
     pub rhs_evaluations: usize,
     /// Schedule segments integrated.
     pub segments: usize,
+}
+
+impl Stats {
+    /// The counters of two integrators added up.
+    pub fn plus(self, o: Stats) -> Stats {
+        Stats {
+            accepted_steps: self.accepted_steps + o.accepted_steps,
+            rejected_steps: self.rejected_steps + o.rejected_steps,
+            rhs_evaluations: self.rhs_evaluations + o.rhs_evaluations,
+            segments: self.segments.max(o.segments),
+        }
+    }
 }
 
 /// Tolerances of an adaptive method: per-slot scale `atol_i + rtol · |y_i|`.
