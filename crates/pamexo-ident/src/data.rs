@@ -16,6 +16,10 @@ pub const BUILTIN_NAME: &str = "dmsp-10-250";
 /// The built-in measured map's CSV text.
 pub const BUILTIN_CSV: &str = include_str!("../../../data/dmsp-10-250-force-map.csv");
 
+/// Largest contraction a point may have: McKibben muscles reach 25 to 35 % (Tondu 2012); more
+/// is a unit mistake (a length column in the wrong unit).
+pub const MAX_CONTRACTION: f64 = 0.4;
+
 /// Default atmosphere for absolute-pressure data, kPa (standard atmosphere).
 pub const DEFAULT_ATMOSPHERE_KPA: f64 = 101.325;
 
@@ -74,6 +78,8 @@ pub struct ForceMap {
     pub nominal_length: Option<f64>,
     /// Where it came from.
     pub source: String,
+    /// What the reader ignored (unknown columns), for the user.
+    pub notices: Vec<String>,
 }
 
 #[derive(Clone, Copy)]
@@ -98,7 +104,10 @@ impl ForceMap {
         Self::parse(&text, &file, nominal_length)
     }
 
-    /// Parses CSV text; `file` names it in errors.
+    /// Parses CSV text; `file` names it in errors. Read with the `csv` crate: a UTF-8
+    /// byte-order mark is skipped, the delimiter is `,` or `;` (whichever the header uses),
+    /// cells may be quoted, and columns pamexo does not know are ignored with a notice
+    /// ([`ForceMap::notices`]).
     pub fn parse(text: &str, file: &str, nominal_length: Option<f64>) -> Result<Self, DataError> {
         let at = |line: usize, column: &str, message: String| DataError::At {
             file: file.to_string(),
@@ -106,51 +115,90 @@ impl ForceMap {
             column: column.to_string(),
             message,
         };
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut meta_length = None;
         let mut atmosphere_kpa = DEFAULT_ATMOSPHERE_KPA;
-        let mut header: Option<(usize, Vec<String>)> = None;
-        let mut rows: Vec<(usize, &str)> = Vec::new();
+        let mut header_line = None;
         for (i, raw) in text.lines().enumerate() {
             let n = i + 1;
             let line = raw.trim();
             if line.is_empty() {
                 continue;
             }
-            if let Some(comment) = line.strip_prefix('#') {
-                if let Some((k, v)) = comment.split_once('=') {
-                    let (k, v) = (k.trim(), v.trim());
-                    let parse = |v: &str| -> Result<f64, DataError> {
-                        v.parse::<f64>()
-                            .ok()
-                            .filter(|x| x.is_finite() && *x > 0.0)
-                            .ok_or_else(|| {
-                                at(
-                                    n,
-                                    k,
-                                    format!("metadata value {v:?} is not a positive number"),
-                                )
-                            })
-                    };
-                    match k {
-                        "nominal_length_m" => meta_length = Some(parse(v)?),
-                        "atmosphere_kpa" => atmosphere_kpa = parse(v)?,
-                        _ => {}
-                    }
-                }
+            let Some(comment) = line.strip_prefix('#') else {
+                header_line.get_or_insert((n, line.to_string()));
                 continue;
-            }
-            if header.is_none() {
-                header = Some((n, line.split(',').map(|c| c.trim().to_string()).collect()));
-            } else {
-                rows.push((n, line));
+            };
+            if let Some((k, v)) = comment.split_once('=') {
+                let (k, v) = (k.trim(), v.trim());
+                let parse = |v: &str| -> Result<f64, DataError> {
+                    v.parse::<f64>()
+                        .ok()
+                        .filter(|x| x.is_finite() && *x > 0.0)
+                        .ok_or_else(|| {
+                            at(
+                                n,
+                                k,
+                                format!("metadata value {v:?} is not a positive number"),
+                            )
+                        })
+                };
+                match k {
+                    "nominal_length_m" => meta_length = Some(parse(v)?),
+                    "atmosphere_kpa" => atmosphere_kpa = parse(v)?,
+                    _ => {}
+                }
             }
         }
-        let (hline, names) = header.ok_or_else(|| DataError::Set {
+        let (hline, first) = header_line.ok_or_else(|| DataError::Set {
             file: file.to_string(),
             message:
                 "no header line: expected columns such as pressure_kpa,contraction_percent,force_n"
                     .into(),
         })?;
+        let delimiter = if first.contains(';') && !first.contains(',') {
+            b';'
+        } else {
+            b','
+        };
+        let mut reader = csv::ReaderBuilder::new()
+            .delimiter(delimiter)
+            .comment(Some(b'#'))
+            .trim(csv::Trim::All)
+            .flexible(true)
+            .has_headers(true)
+            .from_reader(text.as_bytes());
+        // the 1-based line of a record from its byte offset (the csv crate's own line count
+        // skips blank lines)
+        let line_of = |byte: u64| {
+            // a record's position may be the blank line before it: count to its first cell
+            let bytes = text.as_bytes();
+            let mut b = (byte as usize).min(bytes.len());
+            while b < bytes.len() && bytes[b].is_ascii_whitespace() {
+                b += 1;
+            }
+            bytes[..b].iter().filter(|c| **c == b'\n').count() + 1
+        };
+        let csv_error = |e: csv::Error| {
+            let line = e.position().map_or(hline, |p| line_of(p.byte()));
+            at(line, "row", format!("not valid CSV: {e}"))
+        };
+        let names: Vec<String> = reader
+            .headers()
+            .map_err(csv_error)?
+            .iter()
+            .map(str::to_string)
+            .collect();
+        let mut rows: Vec<(usize, Vec<String>)> = Vec::new();
+        for record in reader.records() {
+            let record = record.map_err(csv_error)?;
+            let line = record.position().map_or(0, |p| line_of(p.byte()));
+            if record.iter().all(str::is_empty) {
+                continue;
+            }
+            rows.push((line, record.iter().map(str::to_string).collect()));
+        }
+        let mut notices = Vec::new();
         let mut seen = BTreeSet::new();
         let (mut pcol, mut ccol, mut fcol) = (None, None, None);
         for (j, name) in names.iter().enumerate() {
@@ -193,7 +241,7 @@ impl ForceMap {
             } else if name == "force_n" {
                 fcol = Some(j);
             } else {
-                return Err(at(hline, name, "unknown column; expected one of pressure_kpa, pressure_bar, pressure_pa (gauge; or with _abs), contraction, contraction_percent, length_m, length_mm, force_n".into()));
+                notices.push(format!("{file}:{hline}: column {name:?} ignored (pamexo reads pressure_kpa, pressure_bar, pressure_pa (gauge; or with _abs), contraction, contraction_percent, length_m, length_mm, force_n)"));
             }
         }
         let missing = |what: &str| DataError::At {
@@ -218,8 +266,8 @@ impl ForceMap {
             });
         }
         let mut points = Vec::with_capacity(rows.len());
-        for (n, line) in rows {
-            let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        for (n, cells) in &rows {
+            let n = *n;
             if cells.len() != names.len() {
                 return Err(at(
                     n,
@@ -274,6 +322,9 @@ impl ForceMap {
             if !(0.0..1.0).contains(&contraction) {
                 return Err(at(n, &names[cj], format!("{} gives contraction {contraction:.4}, outside [0, 1) (0 = nominal length)", cells[cj])));
             }
+            if contraction > MAX_CONTRACTION {
+                return Err(at(n, &names[cj], format!("{} gives contraction {:.1} %, beyond what a McKibben muscle reaches (at most {:.0} %): is the unit of the column right?", cells[cj], contraction * 100.0, MAX_CONTRACTION * 100.0)));
+            }
             let force = num(fj)?;
             if force < 0.0 {
                 return Err(at(
@@ -302,6 +353,7 @@ impl ForceMap {
             points,
             nominal_length: length,
             source: file.to_string(),
+            notices,
         })
     }
 
@@ -371,13 +423,39 @@ mod tests {
         assert!(e
             .to_string()
             .starts_with("d.csv:2: force_n: -2 is negative"));
-        let e =
-            ForceMap::parse("pressure_kpa,contraction,force_n,temp\n", "d.csv", None).unwrap_err();
-        assert!(e.to_string().contains("temp: unknown column"));
+        let e = ForceMap::parse("pressure_kpa,contraction,force_n\n", "d.csv", None).unwrap_err();
+        assert!(e.to_string().contains("no data rows"), "{e}");
         let e = ForceMap::parse("pressure_kpa,force_n\n1,2\n", "d.csv", None).unwrap_err();
         assert!(e.to_string().contains("missing a contraction"));
         let e =
             ForceMap::parse("pressure_kpa,length_m,force_n\n1,0.2,2\n", "d.csv", None).unwrap_err();
         assert!(e.to_string().contains("nominal length"));
+        // metres in a millimetre column: contraction near 100 %, a unit mistake
+        let e = ForceMap::parse(
+            "# nominal_length_m = 0.25\npressure_bar,length_mm,force_n\n2,0.2,10\n",
+            "d.csv",
+            None,
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("is the unit of the column right"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn spreadsheet_csv_reads_with_a_bom_semicolons_quotes_and_extra_columns() {
+        let text = "\u{feff}# nominal_length_m = 0.25\n\"pressure_bar\";\"contraction_percent\";\"force_n\";\"temp_c\"\n2;5;10;21\n\n3;10;20;22\n";
+        let m = ForceMap::parse(text, "excel.csv", None).unwrap();
+        assert_eq!(m.points.len(), 2);
+        assert_eq!(m.points[1].pressure, 3e5);
+        assert!((m.points[1].contraction - 0.1).abs() < 1e-12);
+        assert_eq!(m.points[1].line, 5);
+        assert_eq!(m.notices.len(), 1);
+        assert!(
+            m.notices[0].contains("\"temp_c\" ignored"),
+            "{:?}",
+            m.notices
+        );
     }
 }

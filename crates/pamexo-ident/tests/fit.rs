@@ -68,6 +68,7 @@ fn synthetic(theta: &[f64], sigma: f64, rng: &mut ChaCha8Rng) -> ForceMap {
         points,
         nominal_length: None,
         source: "synthetic".into(),
+        notices: Vec::new(),
     }
 }
 

@@ -77,6 +77,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         ForceMap::read(Path::new(&args.data), args.nominal_length_m)
     }
     .map_err(Failure::input)?;
+    for notice in &map.notices {
+        eprintln!("notice: {notice}");
+    }
     let options = FitOptions {
         starts: args.starts,
         seed: args.seed,

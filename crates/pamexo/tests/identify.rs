@@ -80,7 +80,8 @@ fn fit_toml_pastes_into_a_scenario() {
 /// (file name, CSV text, expected fragments of the error)
 const BAD: &[(&str, &str, &[&str])] = &[
     ("missing.csv", "pressure_kpa,force_n\n100,5\n", &["missing.csv:1", "missing a contraction"]),
-    ("unknown.csv", "pressure_kpa,contraction,force_n,temperature_c\n", &["unknown.csv:1", "temperature_c: unknown column"]),
+    ("unknown.csv", "pressure_kpa,contraction,force_N\n100,0.1,5\n", &["unknown.csv:1", "missing the force_n column"]),
+    ("metres.csv", "# nominal_length_m = 0.25\npressure_bar,length_mm,force_n\n2,0.2,10\n", &["metres.csv:3", "length_mm", "is the unit of the column right"]),
     ("cell.csv", "pressure_kpa,contraction,force_n\n100,0.1,5\n200,abc,5\n", &["cell.csv:3", "contraction", "\"abc\" is not a number"]),
     ("nan.csv", "pressure_kpa,contraction,force_n\n100,0.1,NaN\n", &["nan.csv:2", "force_n", "not finite"]),
     ("inf.csv", "pressure_kpa,contraction,force_n\ninf,0.1,3\n", &["inf.csv:2", "pressure_kpa", "not finite"]),
