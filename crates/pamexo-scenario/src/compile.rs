@@ -37,6 +37,23 @@ pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
     let deserializer = toml::Deserializer::new(text);
     let spec: ScenarioSpec = serde_path_to_error::deserialize(deserializer).map_err(|e| {
         let key = e.path().to_string();
+        let message = e.into_inner().to_string().trim().to_string();
+        // a schedule error names its key inside the table: report the full key at its line
+        if let Some((inner, rest)) = message
+            .split_once(crate::spec::SCHEDULE_KEY_PREFIX)
+            .and_then(|(_, r)| r.split_once("`: "))
+        {
+            let key = format!("schedule.{inner}");
+            let origin = match locate(text, &key) {
+                Some(line) => format!("{origin}:{line}"),
+                None => origin.to_string(),
+            };
+            return ScenarioError::Parse {
+                origin,
+                key,
+                message: rest.trim().to_string(),
+            };
+        }
         ScenarioError::Parse {
             origin: origin.to_string(),
             key: if key.is_empty() || key == "." {
@@ -44,7 +61,7 @@ pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
             } else {
                 key
             },
-            message: e.into_inner().to_string().trim().to_string(),
+            message,
         }
     })?;
     compile(spec, origin).map_err(|e| match e {
@@ -881,6 +898,15 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         } => {
             let a = muscle_indices(&c, "schedule.first", first, &names)?;
             let b = muscle_indices(&c, "schedule.second", second, &names)?;
+            for (key, group) in [("schedule.first", &a), ("schedule.second", &b)] {
+                if group.is_empty() {
+                    return Err(c.err(
+                        key,
+                        "[]",
+                        "must name at least one muscle (mode 2 swaps two groups)",
+                    ));
+                }
+            }
             if let Some(x) = a.iter().find(|i| b.contains(i)) {
                 return Err(c.err(
                     "schedule.second",
@@ -906,7 +932,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             let mut previous = 0.0;
             for (j, entry) in entries.iter().enumerate() {
                 let key = format!("schedule.entries[{j}].time_s");
-                let t = c.range(&key, entry.time_s, (0.0, true), (f64::INFINITY, false), "s")?;
+                let t = c.range(&key, entry.time_s, (0.0, true), (1e6, true), "s")?;
                 if t < previous {
                     return Err(c.err(
                         key,
@@ -933,7 +959,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             }
             Schedule::new(switches).map_err(|e| schedule_err("schedule.entries", e))?
         }
-        ScheduleSpec::Blocked => Schedule::all_blocked(),
+        ScheduleSpec::Blocked {} => Schedule::all_blocked(),
     };
     if delay > 0.0 {
         let shifted = schedule

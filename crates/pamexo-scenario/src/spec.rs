@@ -435,8 +435,9 @@ pub struct TimelineEntry {
     pub valves: BTreeMap<String, ValveStateName>,
 }
 
-/// `[schedule]`
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+/// `[schedule]`. Read by [`ScheduleSpec::deserialize`] through the variant named by `kind`, so a
+/// wrong key or type inside names its key (serde's internally tagged enums lose the path).
+#[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum ScheduleSpec {
     /// Mode 1.
@@ -464,8 +465,97 @@ pub enum ScheduleSpec {
         /// Entries in time order.
         entries: Vec<TimelineEntry>,
     },
-    /// Every valve blocked.
-    Blocked,
+    /// Every valve blocked (no other key).
+    Blocked {},
+}
+
+mod schedule_fields {
+    //! The keys of each schedule kind, read with their paths.
+    use super::TimelineEntry;
+    use serde::Deserialize;
+
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct Mode1 {
+        pub active: Vec<String>,
+        pub actuation_time_s: f64,
+        pub hold_time_s: f64,
+    }
+
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct Mode2 {
+        pub first: Vec<String>,
+        pub second: Vec<String>,
+        pub frequency_hz: f64,
+        pub cycles: u32,
+    }
+
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct Timeline {
+        pub entries: Vec<TimelineEntry>,
+    }
+
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct Blocked {}
+}
+
+/// Prefix of a schedule error that names the key inside `[schedule]` (read by
+/// [`crate::parse`] to report the full key and its line).
+pub const SCHEDULE_KEY_PREFIX: &str = "at key `";
+
+fn fields<T: serde::de::DeserializeOwned>(rest: toml::Value) -> Result<T, String> {
+    serde_path_to_error::deserialize(rest).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner().to_string();
+        if path.is_empty() || path == "." {
+            inner
+        } else {
+            format!("{SCHEDULE_KEY_PREFIX}{path}`: {inner}")
+        }
+    })
+}
+
+impl<'de> Deserialize<'de> for ScheduleSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let toml::Value::Table(mut table) = toml::Value::deserialize(d)? else {
+            return Err(D::Error::custom("`schedule` must be a table"));
+        };
+        let kinds = "one of \"mode1\", \"mode2\", \"timeline\", \"blocked\"";
+        let kind = match table.remove("kind") {
+            Some(toml::Value::String(k)) => k,
+            Some(other) => {
+                return Err(D::Error::custom(format!(
+                    "{SCHEDULE_KEY_PREFIX}kind`: {other} is not {kinds}"
+                )))
+            }
+            None => return Err(D::Error::custom(format!("missing key `kind`: {kinds}"))),
+        };
+        let rest = toml::Value::Table(table);
+        let spec = match kind.as_str() {
+            "mode1" => fields::<schedule_fields::Mode1>(rest).map(|m| ScheduleSpec::Mode1 {
+                active: m.active,
+                actuation_time_s: m.actuation_time_s,
+                hold_time_s: m.hold_time_s,
+            }),
+            "mode2" => fields::<schedule_fields::Mode2>(rest).map(|m| ScheduleSpec::Mode2 {
+                first: m.first,
+                second: m.second,
+                frequency_hz: m.frequency_hz,
+                cycles: m.cycles,
+            }),
+            "timeline" => fields::<schedule_fields::Timeline>(rest)
+                .map(|m| ScheduleSpec::Timeline { entries: m.entries }),
+            "blocked" => fields::<schedule_fields::Blocked>(rest).map(|_| ScheduleSpec::Blocked {}),
+            other => Err(format!(
+                "{SCHEDULE_KEY_PREFIX}kind`: {other:?} is not {kinds}"
+            )),
+        };
+        spec.map_err(D::Error::custom)
+    }
 }
 
 /// `[simulation]`

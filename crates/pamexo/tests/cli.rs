@@ -175,6 +175,13 @@ const BAD: &[(&str, &str, &str, &[&str])] = &[
     ("tiny-step.toml", "method = \"dopri5\"", "method = \"rk4\"\nfixed_step_ms = 1e-6", &["solver.fixed_step_ms", "1e-6", "at most 1e9"]),
     ("tinier-step.toml", "method = \"dopri5\"", "method = \"rk4\"\nfixed_step_ms = 1e-300", &["solver.fixed_step_ms", "at most 1e9"]),
     ("rows.toml", "output_interval_ms = 1.0", "output_interval_ms = 0.001", &["simulation.output_interval_ms", "0.001", "at most 5e6"]),
+    ("schedule-type.toml", "actuation_time_s = ", "actuation_time_s = \"fast\"", &["schedule.actuation_time_s", "invalid type"]),
+    (
+        "blocked-extra.toml",
+        "[schedule]",
+        "[schedule]\nkind = \"blocked\"\nactive = [\"fe_ext\"]",
+        &["schedule.active", "unknown field"],
+    ),
     (
         "backwards.toml",
         "[schedule]",
