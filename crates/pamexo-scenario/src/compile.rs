@@ -295,7 +295,13 @@ fn flow_laws(
             FlowLawName::Orifice => {
                 let (v, key) = pick(area, area_name);
                 let v = c.required(&key, v, "for law = \"orifice\"")?;
-                let v = c.positive(&key, v, "mm² (a zero conductance never moves air)")?;
+                let v = c.range(
+                    &key,
+                    v,
+                    (0.0, false),
+                    (1000.0, true),
+                    "mm² (a zero conductance never moves air; 1000 mm² is a 36 mm bore)",
+                )?;
                 Ok(FlowLaw::Orifice {
                     effective_area: v * 1e-6,
                 })
@@ -303,7 +309,13 @@ fn flow_laws(
             FlowLawName::Iso6358 => {
                 let (v, key) = pick(cond, cond_name);
                 let v = c.required(&key, v, "for law = \"iso6358\"")?;
-                let v = c.positive(&key, v, "l/(s·bar) (a zero conductance never moves air)")?;
+                let v = c.range(
+                    &key,
+                    v,
+                    (0.0, false),
+                    (1000.0, true),
+                    "l/(s·bar) (a zero conductance never moves air)",
+                )?;
                 let (b, key_b) = pick(ratio, ratio_name);
                 let b = c.required(&key_b, b, "for law = \"iso6358\"")?;
                 let b = c.range(&key_b, b, (0.0, true), (1.0, false), "")?;
@@ -715,6 +727,22 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             })
         }
     };
+    // physical consistency: the law must give a finite force over the working range
+    for p_bar in [0.0, 1.0, 3.0, 6.0, 10.0] {
+        for eps in [0.0, 0.1, 0.2, 0.3, 0.4] {
+            let f = force_law.force(&geometry, eps, p_bar * BAR);
+            if !f.is_finite() {
+                return Err(c.err(
+                    "muscle.force_law",
+                    format!("{:?}", m.force_law),
+                    format!(
+                        "its coefficients give a non-finite force ({f}) at {p_bar} bar gauge and {:.0} % contraction; the law must be finite over 0-10 bar and 0-40 %",
+                        eps * 100.0
+                    ),
+                ));
+            }
+        }
+    }
 
     if let Some(r) = &spec.reproduction {
         for (table, _, o) in r.mode2() {
