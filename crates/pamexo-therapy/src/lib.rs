@@ -29,3 +29,8 @@ pub const DEVICE_FORCE_LIMIT_N: f64 = 300.0;
 /// compresses it; the relief valves (cracking at the largest pressure, fully open 3 mbar above)
 /// keep it within this margin.
 pub const PRESSURE_MARGIN_PA: f64 = 500.0;
+
+/// Share of the torque limit kept free (2 %): plans stay within 98 % of the limit and the
+/// supervisor trips above 99 %, so the last 1 % absorbs what a fault the model does not see
+/// (a leak below the detection floor) adds within one period.
+pub const TORQUE_GUARD: f64 = 0.02;

@@ -445,10 +445,14 @@ pub fn predict(
 /// The limits a prediction breaks, in words (empty: none).
 pub fn breaches(profile: &Profile, p: &Prediction) -> Vec<String> {
     let mut out = Vec::new();
-    if p.peak_torque > profile.torque_limit {
+    let torque_cap = (1.0 - crate::TORQUE_GUARD) * profile.torque_limit;
+    if p.peak_torque > torque_cap {
         out.push(format!(
-            "torque {:.2} N m > limit {:.2} N m",
-            p.peak_torque, profile.torque_limit
+            "torque {:.3} N m > {:.3} N m ({:.0} % of the limit {:.2} N m)",
+            p.peak_torque,
+            torque_cap,
+            100.0 * (1.0 - crate::TORQUE_GUARD),
+            profile.torque_limit
         ));
     }
     for (k, name) in [(0, ("flexion", "extension")), (1, ("radial", "ulnar"))] {

@@ -853,11 +853,16 @@ impl Supervisor {
                     reaction,
                 ));
             }
-            if obs.torque[k].abs() > p.torque_limit {
+            let trip_torque = (1.0 - 0.5 * crate::TORQUE_GUARD) * p.torque_limit;
+            if obs.torque[k].abs() > trip_torque {
                 return Some(limit(
                     format!(
-                        "{} torque {label} {:.3} N m above {:.2}",
-                        names[k], obs.torque[k], p.torque_limit
+                        "{} torque {label} {:.3} N m above {:.3} ({:.0} % of the limit {:.2})",
+                        names[k],
+                        obs.torque[k],
+                        trip_torque,
+                        100.0 * (1.0 - 0.5 * crate::TORQUE_GUARD),
+                        p.torque_limit
                     ),
                     format!("torque_{}_n_m", names[k]),
                     obs.torque[k],

@@ -14,21 +14,21 @@ use pamexo_therapy::Profile;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// The test profiles: the three built-ins and a passive wrist without stiffness, each with
-/// both safe states.
+/// The test profiles: the three built-ins, a passive wrist without stiffness and a passive
+/// wrist with a low torque limit (0.63 N m), each with both safe states.
 fn profiles() -> Vec<Profile> {
     let mut out = Vec::new();
-    for name in ["passive", "stiff", "healthy", "passive-k0"] {
-        let base = pamexo_therapy::profile::builtin(name.trim_end_matches("-k0")).unwrap();
-        let text = if name.ends_with("-k0") {
-            base.replace(
+    for name in ["passive", "stiff", "healthy", "passive-k0", "passive-low"] {
+        let base = pamexo_therapy::profile::builtin(name.split('-').next().unwrap()).unwrap();
+        let text = match name {
+            "passive-k0" => base.replace(
                 "wrist_stiffness_n_m_per_rad = 3.0",
                 "wrist_stiffness_n_m_per_rad = 0.0",
-            )
-            .replace("name = \"passive\"", "name = \"passive-k0\"")
-        } else {
-            base.to_string()
-        };
+            ),
+            "passive-low" => base.replace("torque_limit_n_m = 4.0 ", "torque_limit_n_m = 0.63 "),
+            _ => base.to_string(),
+        }
+        .replace("name = \"passive\"", &format!("name = \"{name}\""));
         for safe in ["exhaust", "block"] {
             let t = text
                 .replace("safe_state = \"exhaust\"", "safe_state = \"SAFE\"")
@@ -197,7 +197,7 @@ fn failures(o: &Outcome, period: f64, fault_free: bool) -> Vec<String> {
 }
 
 /// Spasm torques of the campaigns: within the envelope of docs/therapy.md, 1 N m for every
-/// wrist and 2 N m (at most the patient's limit) for a wrist with stiffness. A stronger spasm
+/// wrist and 2 N m for a wrist with stiffness, at most the patient's torque limit. A stronger spasm
 /// drives the wrist where a stretched muscle's passive tension alone, at atmospheric pressure,
 /// exceeds the limit: no valve changes that (the sweep there shows it).
 /// One line of measured figures of a campaign (for docs/therapy.md).
@@ -430,11 +430,7 @@ fn randomised_campaign_over_profiles_faults_and_periods_keeps_every_limit() {
         let period = 10f64.powf(rng.gen_range(-4.0f64..=-2.0));
         let n = [0, 0, 1, 1, 1, 1, 2, 2, 3, 3][rng.gen_range(0..10)];
         let stiff = profile.wrist[0].stiffness.min(profile.wrist[1].stiffness) > 0.0;
-        let spasm_max = if stiff {
-            2.0f64.min(profile.torque_limit)
-        } else {
-            1.0
-        };
+        let spasm_max = if stiff { 2.0f64 } else { 1.0 }.min(profile.torque_limit);
         let horizon = 1.0 + settings.schedule_length();
         let faults: Vec<Fault> = (0..n)
             .map(|_| random_fault(&mut rng, horizon, settings.p_init(), spasm_max))
