@@ -5,7 +5,7 @@
 
 #![allow(clippy::needless_range_loop)] // the stage loops read like the Butcher tableau
 
-use super::{wants, OdeSystem, SegmentEnd, Sink, Stats, Tolerances};
+use super::{empty_segment, wants, OdeSystem, SegmentEnd, Sink, Stats, Tolerances};
 
 const C2: f64 = 1.0 / 5.0;
 const C3: f64 = 3.0 / 10.0;
@@ -179,12 +179,7 @@ impl Dopri5 {
         self.stats.segments += 1;
         let span = t1 - t0;
         if span <= 0.0 {
-            if end == SegmentEnd::Closed {
-                while let Some(tn) = wants(sink, t1, end) {
-                    let _ = tn;
-                    sink.emit(t1, y);
-                }
-            }
+            empty_segment(sink, t1, y, end);
             return Ok(());
         }
         sys.rhs(t0, y, &mut self.k[0]);

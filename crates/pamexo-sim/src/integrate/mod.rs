@@ -109,3 +109,34 @@ pub(crate) fn wants(sink: &dyn Sink, t_end: f64, end: SegmentEnd) -> Option<f64>
     };
     inside.then_some(tn)
 }
+
+/// A segment of zero length: the sink gets `y` at `t1` when the segment closes the run.
+pub(crate) fn empty_segment(sink: &mut dyn Sink, t1: f64, y: &[f64], end: SegmentEnd) {
+    if end == SegmentEnd::Closed {
+        while wants(sink, t1, end).is_some() {
+            sink.emit(t1, y);
+        }
+    }
+}
+
+/// Cubic Hermite interpolation at `theta` in [0, 1] of a step of size `h` from (`y0`, `f0`) to
+/// (`y1`, `f1`), into `out`.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn hermite(
+    out: &mut [f64],
+    theta: f64,
+    h: f64,
+    y0: &[f64],
+    f0: &[f64],
+    y1: &[f64],
+    f1: &[f64],
+) {
+    let h00 = (1.0 + 2.0 * theta) * (1.0 - theta) * (1.0 - theta);
+    let h10 = theta * (1.0 - theta) * (1.0 - theta);
+    let h01 = theta * theta * (3.0 - 2.0 * theta);
+    let h11 = theta * theta * (theta - 1.0);
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = h00 * y0[i] + h10 * h * f0[i] + h01 * y1[i] + h11 * h * f1[i];
+    }
+}

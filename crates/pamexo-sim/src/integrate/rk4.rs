@@ -8,7 +8,7 @@
 #![allow(clippy::needless_range_loop)] // the stage loops read like the Butcher tableau
 
 use super::dopri5::StepFailure;
-use super::{wants, OdeSystem, SegmentEnd, Sink, Stats};
+use super::{empty_segment, hermite, wants, OdeSystem, SegmentEnd, Sink, Stats};
 
 /// The fixed-step RK4 integrator with its workspace.
 #[derive(Debug, Clone)]
@@ -81,11 +81,7 @@ impl Rk4 {
         self.stats.segments += 1;
         let span = t1 - t0;
         if span <= 0.0 {
-            if end == SegmentEnd::Closed {
-                while wants(sink, t1, end).is_some() {
-                    sink.emit(t1, y);
-                }
-            }
+            empty_segment(sink, t1, y, end);
             return Ok(());
         }
         let wanted = ((span / self.step) - 1e-9).ceil().max(1.0);
@@ -110,17 +106,15 @@ impl Rk4 {
             let step_end = if last { end } else { SegmentEnd::Open };
             while let Some(tn) = wants(sink, t_new, step_end) {
                 let th = ((tn - t) / h).clamp(0.0, 1.0);
-                // cubic Hermite basis
-                let h00 = (1.0 + 2.0 * th) * (1.0 - th) * (1.0 - th);
-                let h10 = th * (1.0 - th) * (1.0 - th);
-                let h01 = th * th * (3.0 - 2.0 * th);
-                let h11 = th * th * (th - 1.0);
-                for i in 0..n {
-                    self.out[i] = h00 * y[i]
-                        + h10 * h * self.k[0][i]
-                        + h01 * self.y_new[i]
-                        + h11 * h * self.f_end[i];
-                }
+                hermite(
+                    &mut self.out[..n],
+                    th,
+                    h,
+                    y,
+                    &self.k[0],
+                    &self.y_new,
+                    &self.f_end,
+                );
                 sink.emit(tn, &self.out);
             }
             y[..n].copy_from_slice(&self.y_new[..n]);

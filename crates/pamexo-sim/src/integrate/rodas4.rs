@@ -14,7 +14,7 @@
 
 #![allow(clippy::needless_range_loop)] // the stage loops read like the method's tableau
 
-use super::{wants, OdeSystem, SegmentEnd, Sink, Stats, Tolerances};
+use super::{empty_segment, hermite, wants, OdeSystem, SegmentEnd, Sink, Stats, Tolerances};
 use crate::integrate::dopri5::StepFailure;
 
 const GAMMA: f64 = 0.25;
@@ -280,11 +280,7 @@ impl Rodas4 {
         self.stats.segments += 1;
         let span = t1 - t0;
         if span <= 0.0 {
-            if end == SegmentEnd::Closed {
-                while wants(sink, t1, end).is_some() {
-                    sink.emit(t1, y);
-                }
-            }
+            empty_segment(sink, t1, y, end);
             return Ok(());
         }
         sys.rhs(t0, y, &mut self.f0);
@@ -321,7 +317,16 @@ impl Rodas4 {
                 self.stats.rhs_evaluations += 1;
                 let step_end = if last { end } else { SegmentEnd::Open };
                 while let Some(tn) = wants(sink, t_new, step_end) {
-                    self.hermite(((tn - t) / h).clamp(0.0, 1.0), h, y, n);
+                    let theta = ((tn - t) / h).clamp(0.0, 1.0);
+                    hermite(
+                        &mut self.out[..n],
+                        theta,
+                        h,
+                        y,
+                        &self.f0,
+                        &self.y_new,
+                        &self.f1,
+                    );
                     sink.emit(tn, &self.out);
                 }
                 y[..n].copy_from_slice(&self.y_new[..n]);
@@ -349,20 +354,6 @@ impl Rodas4 {
                 };
                 h *= fac;
             }
-        }
-    }
-
-    /// Cubic Hermite interpolation at `theta` of the step of size `h` from `y` (f0) to
-    /// `y_new` (f1), into `self.out`.
-    #[inline]
-    fn hermite(&mut self, theta: f64, h: f64, y: &[f64], n: usize) {
-        let h00 = (1.0 + 2.0 * theta) * (1.0 - theta) * (1.0 - theta);
-        let h10 = theta * (1.0 - theta) * (1.0 - theta);
-        let h01 = theta * theta * (3.0 - 2.0 * theta);
-        let h11 = theta * theta * (theta - 1.0);
-        for i in 0..n {
-            self.out[i] =
-                h00 * y[i] + h10 * h * self.f0[i] + h01 * self.y_new[i] + h11 * h * self.f1[i];
         }
     }
 }
