@@ -3,6 +3,7 @@
 //! A thin layer over the library crates: argument parsing, file output and exit codes
 //! (0 success, 1 failure of a run, 2 bad input or usage).
 
+mod cleanup;
 mod identify;
 mod output;
 mod reproduce;
@@ -107,6 +108,12 @@ fn main() -> ExitCode {
             };
         }
     };
+    if !matches!(cli.command, Command::Session(_)) {
+        if let Err(e) = cleanup::install() {
+            eprintln!("error: cannot install the signal handler: {e}");
+            return ExitCode::from(EXIT_FAILURE);
+        }
+    }
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Identify(args) => identify::run(&args),

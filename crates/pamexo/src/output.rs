@@ -84,11 +84,16 @@ impl Outputs {
             })?;
         {
             let mut w = std::io::BufWriter::new(tmp.as_file_mut());
-            write(&mut w)
-                .and_then(|_| w.flush())
-                .map_err(|e| Failure::run(format!("{}: write failed: {e}", path.display())))?;
+            write(&mut w).and_then(|_| w.flush()).map_err(|e| {
+                Failure::run(format!(
+                    "{}: write failed: {}",
+                    path.display(),
+                    io_message(path, &e)
+                ))
+            })?;
         }
         readable(tmp.path(), 0o644);
+        crate::cleanup::register(tmp.path());
         self.staged.push((tmp, path.to_path_buf()));
         Ok(())
     }
@@ -96,6 +101,7 @@ impl Outputs {
     /// Renames every staged file into place.
     pub fn commit(self) -> Result<(), Failure> {
         for (tmp, path) in self.staged {
+            crate::cleanup::unregister(tmp.path());
             tmp.persist(&path).map_err(|e| {
                 Failure::run(format!(
                     "{}: cannot move the result into place: {e}",
@@ -148,15 +154,26 @@ pub fn check_dir_target(dir: &Path, force: bool) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Builds a directory of results in a temporary sibling and moves it into place only when
-/// `fill` succeeded: a failure leaves nothing behind.
+/// Builds a directory of results in a temporary sibling and swaps it into place only when
+/// `fill` succeeded: a failure leaves nothing behind, and the old folder is replaced as a whole
+/// (renamed aside, the new one renamed in, the old one removed). With `force` an existing
+/// folder is replaced only when everything in it is a regular file that the new results also
+/// hold (what pamexo wrote there before); anything else in it is refused, never deleted. A
+/// target that is a symbolic link to a folder is resolved, so the swap happens beside the real
+/// folder (on its own disk) and the link stays.
 pub fn stage_dir(
     dir: &Path,
     force: bool,
     fill: impl FnOnce(&Path) -> std::io::Result<()>,
 ) -> Result<(), Failure> {
     check_dir_target(dir, force)?;
-    let parent = match dir.parent() {
+    let target = if dir.is_dir() {
+        dir.canonicalize()
+            .map_err(|e| Failure::input(format!("{}: cannot resolve: {e}", dir.display())))?
+    } else {
+        dir.to_path_buf()
+    };
+    let parent = match target.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
@@ -176,30 +193,89 @@ pub fn stage_dir(
                 parent.display()
             ))
         })?;
-    fill(tmp.path()).map_err(|e| Failure::run(format!("{}: {e}", dir.display())))?;
-    readable(tmp.path(), 0o755);
-    if !dir.exists() {
-        let staged = tmp.keep();
-        std::fs::rename(&staged, dir).map_err(|e| {
-            let _ = std::fs::remove_dir_all(&staged);
-            Failure::run(format!(
-                "{}: cannot move the results into place: {e}",
-                dir.display()
-            ))
-        })?;
-    } else {
-        for entry in std::fs::read_dir(tmp.path()).map_err(|e| Failure::run(e.to_string()))? {
-            let entry = entry.map_err(|e| Failure::run(e.to_string()))?;
-            std::fs::rename(entry.path(), dir.join(entry.file_name())).map_err(|e| {
+    crate::cleanup::register(tmp.path());
+    let filled = fill(tmp.path()).map_err(|e| Failure::run(io_message(dir, &e)));
+    let result = filled.and_then(|()| {
+        readable(tmp.path(), 0o755);
+        if target.exists() {
+            only_ours(&target, tmp.path())?;
+            swap_in(tmp.path(), &target)
+        } else {
+            std::fs::rename(tmp.path(), &target).map_err(|e| {
                 Failure::run(format!(
-                    "{}: cannot move {:?} into place: {e}",
+                    "{}: cannot move the results into place: {}",
                     dir.display(),
-                    entry.file_name()
+                    io_message(dir, &e)
                 ))
-            })?;
+            })
+        }
+    });
+    crate::cleanup::unregister(tmp.path());
+    result
+}
+
+/// Refuses to replace `existing` unless every entry is a regular file that `staged` also has.
+fn only_ours(existing: &Path, staged: &Path) -> Result<(), Failure> {
+    let read = |d: &Path| -> Result<Vec<std::fs::DirEntry>, Failure> {
+        std::fs::read_dir(d)
+            .and_then(|it| it.collect::<Result<Vec<_>, _>>())
+            .map_err(|e| Failure::run(format!("{}: cannot read: {e}", d.display())))
+    };
+    let ours: Vec<std::ffi::OsString> = read(staged)?.iter().map(|e| e.file_name()).collect();
+    for entry in read(existing)? {
+        let regular = entry.file_type().map(|t| t.is_file()).unwrap_or(false);
+        if !regular || !ours.contains(&entry.file_name()) {
+            return Err(Failure::input(format!(
+                "{}: holds {:?}, which these results would not replace; --force replaces a folder only when it holds nothing but pamexo's results of this kind: move it or choose another folder",
+                existing.display(),
+                entry.file_name()
+            )));
         }
     }
     Ok(())
+}
+
+/// Swaps `staged` in for `target`: the old folder is renamed aside, the new one renamed in,
+/// the old one removed; if the second rename fails the old folder is put back.
+fn swap_in(staged: &Path, target: &Path) -> Result<(), Failure> {
+    let aside = tempfile::Builder::new()
+        .prefix(".pamexo-old-")
+        .tempdir_in(target.parent().unwrap_or(Path::new(".")))
+        .map_err(|e| Failure::run(format!("{}: {e}", target.display())))?
+        .keep();
+    let _ = std::fs::remove_dir(&aside);
+    std::fs::rename(target, &aside).map_err(|e| {
+        Failure::run(format!(
+            "{}: cannot move the old results aside: {}",
+            target.display(),
+            io_message(target, &e)
+        ))
+    })?;
+    if let Err(e) = std::fs::rename(staged, target) {
+        let _ = std::fs::rename(&aside, target);
+        return Err(Failure::run(format!(
+            "{}: cannot move the results into place (the old ones are back): {}",
+            target.display(),
+            io_message(target, &e)
+        )));
+    }
+    let _ = std::fs::remove_dir_all(&aside);
+    Ok(())
+}
+
+/// An I/O error in words a user can act on: a full disk and a move across disks get their own.
+pub fn io_message(path: &Path, e: &std::io::Error) -> String {
+    match e.raw_os_error() {
+        Some(28) => format!(
+            "the disk holding {} is full; nothing was replaced",
+            path.display()
+        ),
+        Some(18) => format!(
+            "{} is on another disk than its temporary copy; nothing was replaced",
+            path.display()
+        ),
+        _ => e.to_string(),
+    }
 }
 
 /// Temporary files and directories are created private (0600 / 0700); results are ordinary

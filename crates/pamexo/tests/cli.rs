@@ -358,3 +358,87 @@ fn the_stiff_and_automatic_methods_integrate_the_exact_law_and_agree_with_dopri5
         assert!(worst / range < 1e-5, "{m}: {worst} deg of {range}");
     }
 }
+
+#[test]
+fn force_swaps_a_results_folder_whole_and_never_replaces_what_pamexo_did_not_write() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = pamexo(&["identify", "--out", "fit"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let files = |d: &Path| {
+        let mut v: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let first = files(&dir.path().join("fit"));
+    // a second run with --force replaces pamexo's own results
+    let out = pamexo(&["identify", "--out", "fit", "--force"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(files(&dir.path().join("fit")), first);
+    // a file pamexo did not write is refused, and nothing changes
+    std::fs::write(dir.path().join("fit").join("notes.txt"), "mine").unwrap();
+    let out = pamexo(&["identify", "--out", "fit", "--force"], dir.path());
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("\"notes.txt\""), "{}", stderr(&out));
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("fit").join("notes.txt")).unwrap(),
+        "mine"
+    );
+    // no temporary or set-aside folder is left beside it
+    assert!(
+        files(dir.path()).iter().all(|f| !f.starts_with('.')),
+        "{:?}",
+        files(dir.path())
+    );
+    // a symbolic link to a results folder stays a link; the real folder gets the results
+    #[cfg(unix)]
+    {
+        std::fs::remove_file(dir.path().join("fit").join("notes.txt")).unwrap();
+        std::os::unix::fs::symlink("fit", dir.path().join("link")).unwrap();
+        let out = pamexo(&["identify", "--out", "link", "--force"], dir.path());
+        assert!(out.status.success(), "{}", stderr(&out));
+        assert!(std::fs::symlink_metadata(dir.path().join("link"))
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(files(&dir.path().join("fit")), first);
+    }
+    // a session refuses a folder with foreign files too
+    let out = pamexo(&["session", "--out", "fit", "--force"], dir.path());
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("which a session would not write"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+#[cfg(unix)]
+#[test]
+fn an_interrupted_command_exits_with_128_plus_the_signal_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
+        .args(["calibrate", "--out", "c.toml", "--threads", "1"])
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // SAFETY: kill(2) on the child's own pid with a valid signal number
+    assert_eq!(
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) },
+        0
+    );
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(143), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("no result was replaced"),
+        "{}",
+        stderr(&out)
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "{left:?}");
+}
