@@ -1,12 +1,20 @@
-//! `cargo bench --bench engine`: one mode-1 run (t_a = 1.5 s and 0.3 s) and one mode-2 run
-//! (5 Hz, 2 s) of the `wrist-paper` preset, timed for pamexo (DOPRI5) beside two outside
-//! baselines of the same equations and parameters run from this same command:
-//! SUNDIALS CVODE (BDF, C, `benches/baselines/cvode_wrist.c`) and SciPy `solve_ivp` (LSODA,
-//! `benches/baselines/scipy_wrist.py`). Each run's error is measured against a
-//! tight-tolerance pamexo solution (rtol 1e-12), cross-checked against CVODE at rtol 1e-12.
+//! `cargo bench --bench engine`: a work-precision benchmark. Mode 1 (t_a = 1.5 s), mode 2 at
+//! 0.5, 5 and 15 Hz, and the stiff case (mode 2 at 0.5 Hz on the exact flow law), each at rtol
+//! 1e-4 to 1e-10, for pamexo (DOPRI5 and `auto`) beside two outside baselines of the same
+//! equations and parameters run from this same command: SUNDIALS CVODE (BDF, C,
+//! `benches/baselines/cvode_wrist.c`) and SciPy `solve_ivp` (LSODA,
+//! `benches/baselines/scipy_wrist.py`). Each run's error is measured against a tight-tolerance
+//! pamexo solution (rtol 1e-12), cross-checked against CVODE at rtol 1e-12.
+//!
+//! The solvers run interleaved, round after round (the order rotates each round), so a load
+//! change on the machine hits all of them; each is timed in every round and the table gives
+//! the median over rounds and the spread (lowest to highest round). Speed is compared at equal
+//! *accuracy*: pamexo DOPRI5's time at a baseline's angle error, interpolated log-log between
+//! its own rtol points.
 //!
 //! Needs `gcc`, Debian's `libsundials-dev` and `pip install scipy`; a missing baseline is
-//! reported and skipped. `PAMEXO_BENCH_QUICK=1` shortens the repetitions.
+//! reported and skipped. `PAMEXO_BENCH_QUICK=1` shortens the repetitions; `PAMEXO_PYTHON`
+//! names the Python with SciPy (default `python3`).
 
 use pamexo_model::{FlowLaw, ForceLaw, Model, Regularisation};
 use pamexo_scenario::Scenario;
@@ -16,16 +24,25 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-const CASES: &[(&str, &str)] = &[
-    ("mode 1, t_a = 1.5 s", "wrist-paper"),
-    ("mode 1, t_a = 0.3 s", "wrist-paper-ta0.3"),
-    ("mode 2, 5 Hz, 2 s", "wrist-paper-mode2-5hz"),
+/// (label, preset, exact flow law).
+const CASES: &[(&str, &str, bool)] = &[
+    ("mode 1, t_a = 1.5 s", "wrist-paper", false),
+    ("mode 2, 0.5 Hz", "wrist-paper-mode2-0.5hz", false),
+    ("mode 2, 5 Hz", "wrist-paper-mode2-5hz", false),
+    ("mode 2, 15 Hz", "wrist-paper-mode2-15hz", false),
+    ("mode 2, 0.5 Hz, exact law", "wrist-paper-mode2-0.5hz", true),
 ];
+
+const RTOLS: [f64; 4] = [1e-4, 1e-6, 1e-8, 1e-10];
 
 /// Tolerances scaled with rtol: angles 1e-2 rtol rad, rates rtol rad/s, pressures rtol bar.
 fn options(rtol: f64) -> SolverOptions {
+    options_with(rtol, Method::Dopri5)
+}
+
+fn options_with(rtol: f64, method: Method) -> SolverOptions {
     SolverOptions {
-        method: Method::Dopri5,
+        method,
         rtol,
         atol_angle: 1e-2 * rtol,
         atol_rate: rtol,
@@ -78,11 +95,14 @@ fn params(sim: &Simulation, o: &SolverOptions, reps: usize) -> String {
             panic!("the baselines implement the Sarosi law only");
         };
         let gm = &mu.geometry;
+        // the force-law scale s folds into the Sarosi coefficients: s · max(F, 0) =
+        // max((s a P + s b) e^(c eps) + s d P eps + s e P + s f, 0) for s > 0
+        let k = mu.force_scale;
         writeln!(
             s,
             "muscle {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e}",
             gm.rest_length, gm.thread_length, gm.turns, gm.dead_volume, mu.mount_contraction,
-            mu.arms[0], mu.arms[1], mu.count, cc, cd, c.a, c.b, c.c, c.d, c.e, c.f
+            mu.arms[0], mu.arms[1], mu.count, cc, cd, k * c.a, k * c.b, c.c, k * c.d, k * c.e, k * c.f
         )
         .unwrap();
     }
@@ -140,7 +160,7 @@ fn time_pamexo(sim: &Simulation, o: &SolverOptions, reference: &Trace, budget: f
     let mut samples = Vec::new();
     let started = Instant::now();
     let mut last = None;
-    while samples.len() < 5 || (started.elapsed().as_secs_f64() < budget && samples.len() < 2000) {
+    while samples.len() < 3 || (started.elapsed().as_secs_f64() < budget && samples.len() < 2000) {
         let t0 = Instant::now();
         let trace = simulate(sim, o).expect("pamexo run");
         samples.push(t0.elapsed().as_secs_f64());
@@ -229,8 +249,8 @@ fn build_cvode(dir: &Path) -> Result<PathBuf, String> {
     }
 }
 
-fn scipy_available() -> Result<(), String> {
-    let out = Command::new("python3")
+fn scipy_available(python: &str) -> Result<(), String> {
+    let out = Command::new(python)
         .args(["-c", "import scipy, numpy; print(scipy.__version__)"])
         .output()
         .map_err(|e| format!("python3: {e}"))?;
@@ -241,79 +261,240 @@ fn scipy_available() -> Result<(), String> {
     }
 }
 
+/// The scenario of a case: the preset, with the exact flow law when asked (a typed key).
+fn case_scenario(preset: &str, exact: bool) -> Scenario {
+    let (scenario, _) = pamexo_scenario::load(preset).expect("preset");
+    if !exact {
+        return scenario;
+    }
+    let spec = pamexo_scenario::keys::set(
+        &scenario.spec,
+        "valves.regularisation",
+        toml::Value::String("off".into()),
+    )
+    .expect("key");
+    pamexo_scenario::compile(spec, preset).expect("exact-law scenario")
+}
+
+/// One solver's results at one rtol: a timing per round.
+struct Series {
+    solver: &'static str,
+    rtol: f64,
+    rounds: Vec<Timing>,
+}
+
+impl Series {
+    fn median(&self) -> f64 {
+        let mut t: Vec<f64> = self.rounds.iter().map(|r| r.seconds).collect();
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    }
+    fn spread(&self) -> (f64, f64) {
+        let t = self.rounds.iter().map(|r| r.seconds);
+        (
+            t.clone().fold(f64::INFINITY, f64::min),
+            t.fold(0.0, f64::max),
+        )
+    }
+}
+
+/// pamexo DOPRI5's time at angle error `err`, interpolated log-log between its rtol points, as
+/// (time, exact): beyond its least accurate point the time of that point (pamexo is then more
+/// accurate for that time, so the ratio is a lower bound); `None` below its most accurate one.
+fn time_at_error(points: &[(f64, f64)], err: f64) -> Option<(f64, bool)> {
+    let mut p: Vec<(f64, f64)> = points
+        .iter()
+        .copied()
+        .filter(|(e, t)| *e > 0.0 && *t > 0.0)
+        .collect();
+    p.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (least_err, least_t) = *p.last()?;
+    if err > least_err {
+        return Some((least_t, false));
+    }
+    p.windows(2).find_map(|w| {
+        let ((e0, t0), (e1, t1)) = (w[0], w[1]);
+        (err >= e0 && err <= e1).then(|| {
+            let f = (err.ln() - e0.ln()) / (e1.ln() - e0.ln()).max(1e-300);
+            ((t0.ln() + f * (t1.ln() - t0.ln())).exp(), true)
+        })
+    })
+}
+
+/// Runs one baseline executable (or script) on a case at one rtol; `None` when it failed.
+#[allow(clippy::too_many_arguments)]
+fn baseline(
+    dir: &Path,
+    name: &str,
+    preset: &str,
+    sim: &Simulation,
+    o: &SolverOptions,
+    reps: usize,
+    reference: &Trace,
+    command: &mut Command,
+) -> Option<Timing> {
+    let p = dir.join(format!("{preset}-{name}-{:e}.txt", o.rtol));
+    std::fs::write(&p, params(sim, o, reps)).unwrap();
+    let out = dir.join(format!("{preset}-{name}-{:e}-out.txt", o.rtol));
+    match run_baseline(command.arg(&p).arg(&out), &out, &sim.model, Some(reference)) {
+        Ok((t, _)) => Some(t),
+        Err(e) => {
+            println!("  {name} at rtol {:e} failed: {e}", o.rtol);
+            None
+        }
+    }
+}
+
 fn main() {
     let quick = std::env::var_os("PAMEXO_BENCH_QUICK").is_some();
+    let rounds = if quick { 2 } else { 5 };
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("engine-bench");
     std::fs::create_dir_all(&dir).unwrap();
     let cvode = build_cvode(&dir);
-    let scipy = scipy_available();
+    let python = std::env::var("PAMEXO_PYTHON").unwrap_or_else(|_| "python3".into());
+    let scipy = scipy_available(&python);
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/baselines/scipy_wrist.py");
-    println!("pamexo engine benchmark (one core, median of repeated runs); errors against a pamexo rtol = 1e-12 reference");
+    println!("pamexo work-precision benchmark: one core per run, {rounds} interleaved rounds, median and spread over rounds; errors against a pamexo rtol = 1e-12 reference");
     if let Err(e) = &cvode {
         println!("CVODE baseline skipped: {e}");
     }
     if let Err(e) = &scipy {
         println!("SciPy baseline skipped: {e}");
     }
-    println!(
-        "{:<22} {:>7} {:<16} {:>12} {:>8} {:>8} {:>12} {:>12} {:>12}",
-        "case", "rtol", "solver", "time", "steps", "rhs", "err deg", "err bar", "x pamexo"
-    );
-    for (label, preset) in CASES {
-        let scenario: Scenario = pamexo_scenario::load(preset).expect("preset").0;
+    for (label, preset, exact) in CASES {
+        let scenario = case_scenario(preset, *exact);
         let sim = &scenario.simulation;
         let reference = simulate(sim, &options(1e-12)).expect("reference run");
-        // cross-check of the reference with CVODE at the same tight tolerance
+        println!("\n## {label}");
         if let Ok(exe) = &cvode {
-            let p = dir.join(format!("{preset}-ref.txt"));
-            std::fs::write(&p, params(sim, &options(1e-12), 1)).unwrap();
-            let out = dir.join(format!("{preset}-ref-cvode.txt"));
-            match run_baseline(Command::new(exe).arg(&p).arg(&out), &out, &sim.model, Some(&reference)) {
-                Ok((t, _)) => println!("{label:<22} reference check: CVODE at 1e-12 differs from pamexo at 1e-12 by {:.2e} deg, {:.2e} bar", t.error.0, t.error.1),
-                Err(e) => println!("{label:<22} reference check failed: {e}"),
+            if let Some(t) = baseline(
+                &dir,
+                "cvode-ref",
+                preset,
+                sim,
+                &options(1e-12),
+                1,
+                &reference,
+                &mut Command::new(exe),
+            ) {
+                println!("reference check: CVODE at 1e-12 differs from pamexo at 1e-12 by {:.2e} deg, {:.2e} bar", t.error.0, t.error.1);
             }
         }
-        for rtol in [1e-6, 1e-8] {
-            let o = options(rtol);
-            let ours = time_pamexo(sim, &o, &reference, if quick { 0.2 } else { 2.0 });
-            let print = |name: &str, t: &Timing| {
-                println!(
-                    "{label:<22} {rtol:>7.0e} {name:<16} {:>9.3} ms {:>8} {:>8} {:>12.2e} {:>12.2e} {:>12.1}",
-                    t.seconds * 1e3, t.steps, t.rhs, t.error.0, t.error.1, t.seconds / ours.seconds
-                )
+        let mut series: Vec<Series> = Vec::new();
+        for rtol in RTOLS {
+            for solver in [
+                "pamexo dopri5",
+                "pamexo auto",
+                "CVODE BDF (C)",
+                "SciPy LSODA",
+            ] {
+                series.push(Series {
+                    solver,
+                    rtol,
+                    rounds: Vec::new(),
+                });
+            }
+        }
+        for round in 0..rounds {
+            for rtol in RTOLS {
+                // the order of the solvers rotates with the round
+                for j in 0..4 {
+                    let k = (j + round) % 4;
+                    let Some(s) = series.iter_mut().find(|s| {
+                        s.rtol == rtol
+                            && s.solver
+                                == [
+                                    "pamexo dopri5",
+                                    "pamexo auto",
+                                    "CVODE BDF (C)",
+                                    "SciPy LSODA",
+                                ][k]
+                    }) else {
+                        continue;
+                    };
+                    let timing = match k {
+                        0 => Some(time_pamexo(
+                            sim,
+                            &options(rtol),
+                            &reference,
+                            if quick { 0.05 } else { 0.3 },
+                        )),
+                        1 => Some(time_pamexo(
+                            sim,
+                            &options_with(rtol, Method::Auto),
+                            &reference,
+                            if quick { 0.05 } else { 0.3 },
+                        )),
+                        2 => cvode.as_ref().ok().and_then(|exe| {
+                            baseline(
+                                &dir,
+                                "cvode",
+                                preset,
+                                sim,
+                                &options(rtol),
+                                if quick { 3 } else { 11 },
+                                &reference,
+                                &mut Command::new(exe),
+                            )
+                        }),
+                        _ => {
+                            // SciPy is slow: one run per round, at most three rounds, not on
+                            // the exact law (LSODA stalls on it) and not below rtol 1e-8
+                            if scipy.is_err() || round >= 3 || *exact || rtol < 1e-8 {
+                                None
+                            } else {
+                                baseline(
+                                    &dir,
+                                    "scipy",
+                                    preset,
+                                    sim,
+                                    &options(rtol),
+                                    1,
+                                    &reference,
+                                    Command::new(&python)
+                                        .env("OPENBLAS_NUM_THREADS", "1")
+                                        .arg(&script),
+                                )
+                            }
+                        }
+                    };
+                    if let Some(t) = timing {
+                        s.rounds.push(t);
+                    }
+                }
+            }
+        }
+        let ours: Vec<(f64, f64)> = series
+            .iter()
+            .filter(|s| s.solver == "pamexo dopri5" && !s.rounds.is_empty())
+            .map(|s| (s.rounds[0].error.0, s.median()))
+            .collect();
+        println!("| rtol | solver | median time | spread (rounds) | steps | rhs | err (deg) | err (bar) | time / pamexo DOPRI5 at equal angle error |");
+        println!("|---|---|---|---|---|---|---|---|---|");
+        for s in series.iter().filter(|s| !s.rounds.is_empty()) {
+            let t = &s.rounds[0];
+            let (lo, hi) = s.spread();
+            let ratio = match time_at_error(&ours, t.error.0) {
+                Some((tp, true)) => format!("{:.1}", s.median() / tp),
+                Some((tp, false)) => format!(
+                    ">= {:.1} (less accurate than pamexo at 1e-4)",
+                    s.median() / tp
+                ),
+                None => "n/a (more accurate than pamexo at 1e-10)".into(),
             };
-            print("pamexo dopri5", &ours);
-            let p = dir.join(format!("{preset}-{rtol:e}.txt"));
-            if let Ok(exe) = &cvode {
-                std::fs::write(&p, params(sim, &o, if quick { 5 } else { 51 })).unwrap();
-                let out = dir.join(format!("{preset}-{rtol:e}-cvode.txt"));
-                match run_baseline(
-                    Command::new(exe).arg(&p).arg(&out),
-                    &out,
-                    &sim.model,
-                    Some(&reference),
-                ) {
-                    Ok((t, _)) => print("CVODE BDF (C)", &t),
-                    Err(e) => println!("{label:<22} CVODE failed: {e}"),
-                }
-            }
-            if scipy.is_ok() {
-                std::fs::write(&p, params(sim, &o, if quick { 1 } else { 3 })).unwrap();
-                let out = dir.join(format!("{preset}-{rtol:e}-scipy.txt"));
-                match run_baseline(
-                    Command::new("python3")
-                        .env("OPENBLAS_NUM_THREADS", "1")
-                        .arg(&script)
-                        .arg(&p)
-                        .arg(&out),
-                    &out,
-                    &sim.model,
-                    Some(&reference),
-                ) {
-                    Ok((t, _)) => print("SciPy LSODA", &t),
-                    Err(e) => println!("{label:<22} SciPy failed: {e}"),
-                }
-            }
+            println!(
+                "| {:.0e} | {} | {:.3} ms | {:.3} .. {:.3} ms | {} | {} | {:.2e} | {:.2e} | {} |",
+                s.rtol,
+                s.solver,
+                s.median() * 1e3,
+                lo * 1e3,
+                hi * 1e3,
+                t.steps,
+                t.rhs,
+                t.error.0,
+                t.error.1,
+                ratio
+            );
         }
     }
 }
