@@ -6,8 +6,8 @@
 //! 2. checks the supply line against the regulator's setpoint;
 //! 3. checks the plant against its model over a window of fixed length in time
 //!    ([`SupervisorConfig::window`], 20 ms). Pressures: from the measurement at the window's
-//!    start the model is run open loop under the valves really commanded and the measured
-//!    supply line; a pressure that departs from it by more than
+//!    start the chamber equations run open loop under the valves really commanded, the measured
+//!    supply line and the measured joint motion; a pressure that departs from it by more than
 //!    [`SupervisorConfig::pressure_residual`] (Pa) means a stuck valve, a leak or a supply
 //!    fault. Joints: each period the joints are run from the previous measurement with the
 //!    measured pressures (linear between the two samples, so a pressure fault does not look
@@ -299,27 +299,32 @@ fn predict(model: &Model, valves: &[ValveState], y: &[f64; MAX_STATE], h: f64) -
     out
 }
 
-/// RK4 of the joints alone from `y0` over `h` s in steps of at most [`JOINT_STEP`], with
-/// the pressures moving linearly from those of `y0` to those of `y1` (the two measurements).
-fn predict_joints(
+/// RK4 over `h` s of the slots in `advance` alone, from `start`, in steps of at most `step`;
+/// every other slot moves linearly from its value in `y0` to that in `y1` (the two
+/// measurements). The joints run this way with the measured pressures, the pressures with the
+/// measured joints, so each residual answers for its own element.
+#[allow(clippy::too_many_arguments)]
+fn predict_part(
     model: &Model,
     valves: &[ValveState],
+    start: &[f64; MAX_STATE],
     y0: &[f64; MAX_STATE],
     y1: &[f64; MAX_STATE],
     h: f64,
+    step: f64,
+    advance: std::ops::Range<usize>,
 ) -> [f64; MAX_STATE] {
     let n = model.state_len();
-    let steps = ((h / JOINT_STEP) - 1e-9).ceil().max(1.0) as usize;
+    let steps = ((h / step) - 1e-9).ceil().max(1.0) as usize;
     let dt = h / steps as f64;
-    let first_pressure = model.pressure_index(0);
     let at = |x: &[f64; MAX_STATE], t: f64| {
         let mut y = *x;
-        for j in first_pressure..n {
+        for j in (0..n).filter(|j| !advance.contains(j)) {
             y[j] = y0[j] + (y1[j] - y0[j]) * (t / h);
         }
         y
     };
-    let mut out = *y0;
+    let mut out = *start;
     let mut t = 0.0;
     let (mut k1, mut k2, mut k3, mut k4) = (
         [0.0; MAX_STATE],
@@ -330,24 +335,28 @@ fn predict_joints(
     for _ in 0..steps {
         model.rhs(valves, &at(&out, t)[..n], &mut k1[..n]);
         let mut ys = out;
-        for j in 0..first_pressure {
+        for j in advance.clone() {
             ys[j] = out[j] + 0.5 * dt * k1[j];
         }
         model.rhs(valves, &at(&ys, t + 0.5 * dt)[..n], &mut k2[..n]);
-        for j in 0..first_pressure {
+        for j in advance.clone() {
             ys[j] = out[j] + 0.5 * dt * k2[j];
         }
         model.rhs(valves, &at(&ys, t + 0.5 * dt)[..n], &mut k3[..n]);
-        for j in 0..first_pressure {
+        for j in advance.clone() {
             ys[j] = out[j] + dt * k3[j];
         }
         model.rhs(valves, &at(&ys, t + dt)[..n], &mut k4[..n]);
-        for j in 0..first_pressure {
+        for j in advance.clone() {
             out[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
         }
         t += dt;
     }
-    out
+    let mut done = at(&out, h);
+    for j in advance {
+        done[j] = out[j];
+    }
+    done
 }
 
 impl Supervisor {
@@ -678,11 +687,32 @@ impl Supervisor {
                 rate_sum: [0.0; MAX_DOF],
             },
         };
-        let predicted = predict(&self.predict, &applied[..n_m], &w.state, h);
         let y = self.state_of(s);
-        // the joints over the period with the measured pressures, linear between the two
-        // samples (Eqs. 8, 11), so that no pressure fault reads as a torque
-        let mechanical = predict_joints(&self.predict, &applied[..n_m], &anchor, &y, h);
+        let (joints, pressures) = (0..m.pressure_index(0), m.pressure_index(0)..m.state_len());
+        // the pressures over the period with the measured joints (Eqs. 5-7), open loop from the
+        // window's start; the joints with the measured pressures (Eqs. 8, 11) from the previous
+        // sample: a joint fault never reads as a pressure fault, nor the other way round
+        let p = &self.predict;
+        let predicted = predict_part(
+            p,
+            &applied[..n_m],
+            &w.state,
+            &anchor,
+            &y,
+            h,
+            PREDICTION_STEP,
+            pressures,
+        );
+        let mechanical = predict_part(
+            p,
+            &applied[..n_m],
+            &anchor,
+            &anchor,
+            &y,
+            h,
+            JOINT_STEP,
+            joints,
+        );
         let mut rate_sum = w.rate_sum;
         for (k, sum) in rate_sum.iter_mut().enumerate().take(m.dofs()) {
             let j = m.rate_index(k);
