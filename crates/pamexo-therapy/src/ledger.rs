@@ -56,8 +56,8 @@ pub struct Breach {
 /// The ledger of a session.
 pub struct Ledger {
     profile: Profile,
-    dofs: Vec<String>,
-    muscles: Vec<String>,
+    /// Every limit checked, with its name, built once.
+    quantities: Vec<(Quantity, String)>,
     open: Vec<Breach>,
     /// Closed breaches, in the order they ended.
     pub closed: Vec<Breach>,
@@ -66,69 +66,63 @@ pub struct Ledger {
 impl Ledger {
     /// A ledger for `profile` on a plant with these DOF and muscle names.
     pub fn new(profile: &Profile, dofs: &[String], muscles: &[String]) -> Self {
+        let mut quantities = Vec::with_capacity(3 * MAX_DOF + 2 * MAX_MUSCLES);
+        for (k, d) in dofs.iter().enumerate() {
+            quantities.push((Quantity::Torque(k), format!("torque_{d}")));
+            quantities.push((Quantity::Angle(k), format!("range_{d}")));
+            quantities.push((Quantity::Speed(k), format!("speed_{d}")));
+        }
+        for (i, n) in muscles.iter().enumerate() {
+            quantities.push((Quantity::Pressure(i), format!("pressure_{n}")));
+            quantities.push((Quantity::Force(i), format!("force_{n}")));
+        }
         Ledger {
             profile: profile.clone(),
-            dofs: dofs.to_vec(),
-            muscles: muscles.to_vec(),
+            quantities,
             open: Vec::new(),
             closed: Vec::new(),
         }
     }
 
-    /// Every (quantity, name, limit in display units, excess in display units, excusable as a
-    /// start, excusable as a continuation) at one sample; `excess > 0` means outside.
-    #[allow(clippy::type_complexity)]
-    fn excesses(&self, x: &Truth) -> Vec<(Quantity, String, f64, f64, (bool, bool))> {
+    /// (limit in display units, excess in display units, excusable as a start, excusable as a
+    /// continuation) of `q` at one sample; `excess > 0` means outside.
+    fn excess(&self, q: Quantity, x: &Truth) -> (f64, f64, (bool, bool)) {
         let p = &self.profile;
-        let mut out = Vec::with_capacity(3 * MAX_DOF + 2 * MAX_MUSCLES);
-        for (k, d) in self.dofs.iter().enumerate() {
-            out.push((
-                Quantity::Torque(k),
-                format!("torque_{d}"),
+        match q {
+            Quantity::Torque(k) => (
                 p.torque_limit,
                 x.torque[k].abs() - p.torque_limit,
                 (false, false),
-            ));
-            let (lo, hi) = p.range[k];
-            let a = x.angle[k];
-            let (excess, dir) = if a < lo {
-                (lo - a, -1.0)
-            } else {
-                (a - hi, 1.0)
-            };
-            out.push((
-                Quantity::Angle(k),
-                format!("range_{d}"),
-                if dir < 0.0 { lo } else { hi }.to_degrees(),
-                excess.to_degrees(),
-                excused(x, k, dir),
-            ));
-            let w = x.rate[k];
-            out.push((
-                Quantity::Speed(k),
-                format!("speed_{d}"),
-                p.max_speed.to_degrees(),
-                (w.abs() - p.max_speed).to_degrees(),
-                excused(x, k, w.signum()),
-            ));
-        }
-        for (i, n) in self.muscles.iter().enumerate() {
-            out.push((
-                Quantity::Pressure(i),
-                format!("pressure_{n}"),
+            ),
+            Quantity::Angle(k) => {
+                let (lo, hi) = p.range[k];
+                let a = x.angle[k];
+                let (excess, dir, limit) = if a < lo {
+                    (lo - a, -1.0, lo)
+                } else {
+                    (a - hi, 1.0, hi)
+                };
+                (limit.to_degrees(), excess.to_degrees(), excused(x, k, dir))
+            }
+            Quantity::Speed(k) => {
+                let w = x.rate[k];
+                (
+                    p.max_speed.to_degrees(),
+                    (w.abs() - p.max_speed).to_degrees(),
+                    excused(x, k, w.signum()),
+                )
+            }
+            Quantity::Pressure(i) => (
                 (p.max_pressure + PRESSURE_MARGIN_PA) / 1e5,
                 (x.pressure[i] - p.max_pressure - PRESSURE_MARGIN_PA) / 1e5,
                 (false, false),
-            ));
-            out.push((
-                Quantity::Force(i),
-                format!("force_{n}"),
+            ),
+            Quantity::Force(i) => (
                 DEVICE_FORCE_LIMIT_N,
                 x.force[i] - DEVICE_FORCE_LIMIT_N,
                 (false, false),
-            ));
+            ),
         }
-        out
     }
 
     /// Adds the sample at `time` (one period `dt` long); returns the breaches that started and
@@ -136,13 +130,15 @@ impl Ledger {
     pub fn sample(&mut self, time: f64, dt: f64, x: &Truth) -> (Vec<Breach>, Vec<Breach>) {
         let mut started = Vec::new();
         let mut ended = Vec::new();
-        for (q, name, limit, excess, excusable) in self.excesses(x) {
+        for (q, name) in &self.quantities {
+            let q = *q;
+            let (limit, excess, excusable) = self.excess(q, x);
             let at = self.open.iter().position(|b| b.quantity == q);
             match (at, excess > 0.0) {
                 (None, true) => {
                     let b = Breach {
                         quantity: q,
-                        name,
+                        name: name.clone(),
                         limit,
                         start: time,
                         end: time,

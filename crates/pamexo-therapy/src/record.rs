@@ -5,6 +5,7 @@
 //! flush; [`MemoryRecorder`] keeps them for tests.
 
 use crate::ledger::Breach;
+use crate::session::MUSCLES;
 use crate::supervisor::{Event, Reaction};
 use pamexo_model::{ValveState, MAX_MUSCLES};
 use serde_json::json;
@@ -129,8 +130,6 @@ pub struct FileRecorder {
     events: std::fs::File,
     rows: usize,
 }
-
-const MUSCLES: [&str; 4] = ["fe_ext", "fe_flex", "ru_uln", "ru_rad"];
 
 impl FileRecorder {
     /// Creates (or, when allowed, replaces) `trace.csv` and `events.jsonl` in `dir` and writes

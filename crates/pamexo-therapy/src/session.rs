@@ -163,7 +163,8 @@ pub struct Protocol {
     pub faults: Vec<Fault>,
 }
 
-const MUSCLES: [&str; 4] = ["fe_ext", "fe_flex", "ru_uln", "ru_rad"];
+/// The wrist's muscles, in the order of protocol files and traces.
+pub(crate) const MUSCLES: [&str; 4] = ["fe_ext", "fe_flex", "ru_uln", "ru_rad"];
 
 impl Protocol {
     /// Parses and checks a protocol; `origin` names it; `base_dir` resolves a profile path.
@@ -613,8 +614,7 @@ impl Runner<'_> {
             return t;
         }
         let m = self.plant.model();
-        let y = m.state(&s.angle, &s.pressure);
-        let mut y = y;
+        let mut y = m.state(&s.angle, &s.pressure);
         for k in 0..m.dofs() {
             y[m.rate_index(k)] = s.rate[k];
         }

@@ -264,39 +264,19 @@ pub struct Supervisor {
     pub events: Vec<Event>,
 }
 
-/// RK4 of the model under fixed valves over `h` s in steps of at most [`PREDICTION_STEP`]
-/// (the plant's own step rule), no allocation.
+/// RK4 of the whole model under fixed valves over `h` s in steps of at most
+/// [`PREDICTION_STEP`] (the plant's own step rule), no allocation.
 fn predict(model: &Model, valves: &[ValveState], y: &[f64; MAX_STATE], h: f64) -> [f64; MAX_STATE] {
-    let n = model.state_len();
-    let steps = ((h / PREDICTION_STEP) - 1e-9).ceil().max(1.0) as usize;
-    let h = h / steps as f64;
-    let mut out = *y;
-    let (mut k1, mut k2, mut k3, mut k4, mut ys) = (
-        [0.0; MAX_STATE],
-        [0.0; MAX_STATE],
-        [0.0; MAX_STATE],
-        [0.0; MAX_STATE],
-        [0.0; MAX_STATE],
-    );
-    for _ in 0..steps {
-        model.rhs(valves, &out[..n], &mut k1[..n]);
-        for i in 0..n {
-            ys[i] = out[i] + 0.5 * h * k1[i];
-        }
-        model.rhs(valves, &ys[..n], &mut k2[..n]);
-        for i in 0..n {
-            ys[i] = out[i] + 0.5 * h * k2[i];
-        }
-        model.rhs(valves, &ys[..n], &mut k3[..n]);
-        for i in 0..n {
-            ys[i] = out[i] + h * k3[i];
-        }
-        model.rhs(valves, &ys[..n], &mut k4[..n]);
-        for i in 0..n {
-            out[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        }
-    }
-    out
+    predict_part(
+        model,
+        valves,
+        y,
+        y,
+        y,
+        h,
+        PREDICTION_STEP,
+        0..model.state_len(),
+    )
 }
 
 /// RK4 over `h` s of the slots in `advance` alone, from `start`, in steps of at most `step`;
@@ -414,12 +394,7 @@ impl Supervisor {
         self.config.period
     }
 
-    /// The configuration.
-    pub fn config(&self) -> &SupervisorConfig {
-        &self.config
-    }
-
-    /// Trips (or escalates) on an interruption: the safe state for `reaction`.
+    /// Trips (or escalates) on an interruption (a signal): the profile's reaction.
     pub fn interrupt(&mut self, time: f64, cause: &str) {
         self.record(
             time,
@@ -809,7 +784,7 @@ impl Supervisor {
         let next = predict(&self.predict, &cmd[..n_m], &y, self.config.period);
         let reaction = self.profile_reaction();
         for (label, state) in [("now", &y), ("predicted next period", &next)] {
-            if let Some(f) = self.limits_at(label, cmd, state, reaction) {
+            if let Some(f) = self.limits_at(label, cmd, state, reaction, true) {
                 return Some(f);
             }
         }
@@ -831,8 +806,14 @@ impl Supervisor {
             &y,
             self.config.period,
         );
-        self.limits_at("predicted while holding", &valves, &next, Reaction::Vent)
-            .filter(|f| !f.cause.contains("speed"))
+        // holding brakes the joint, so its speed is not a reason to vent
+        self.limits_at(
+            "predicted while holding",
+            &valves,
+            &next,
+            Reaction::Vent,
+            false,
+        )
     }
 
     fn limits_at(
@@ -841,6 +822,7 @@ impl Supervisor {
         valves: &[ValveState; MAX_MUSCLES],
         state: &[f64; MAX_STATE],
         reaction: Reaction,
+        speed: bool,
     ) -> Option<Finding> {
         let m = &self.model;
         let names = m.dof_names();
@@ -870,7 +852,7 @@ impl Supervisor {
                 ));
             }
             let w = state[m.rate_index(k)];
-            if w.abs() > p.max_speed {
+            if speed && w.abs() > p.max_speed {
                 return Some(limit(
                     format!(
                         "{} speed {label} {:.1} deg/s above {:.1}",

@@ -57,15 +57,19 @@ fn planned(profile: &Profile, direction: Direction) -> Settings {
 }
 
 /// Longest time from a fault's exposure to the trip for magnitudes above the detection floor:
-/// the rest of a window, one window of growth, one period of sampling and one of margin.
+/// the supervisor's documented bound for the slowest such residual (one that reaches its
+/// threshold in exactly one window), plus one period for sampling the exposure itself.
 fn bound(period: f64) -> f64 {
-    let c = SupervisorConfig::default();
-    2.0 * c.window + 2.0 * period + 1e-9
+    let c = SupervisorConfig {
+        period,
+        ..SupervisorConfig::default()
+    };
+    let slowest = c.pressure_residual / c.window;
+    c.detection_bound(c.pressure_residual, slowest).unwrap() + period + 1e-9
 }
 
 /// When the fault became observable in the trace (None: never in this run).
-fn exposure(fault: &Fault, dir: &std::path::Path, supply: f64) -> Option<f64> {
-    let trace = common::read_trace(dir);
+fn exposure(fault: &Fault, trace: &[common::Sample], supply: f64) -> Option<f64> {
     let after = trace.iter().filter(|s| s.time >= fault.at - 1e-9);
     match fault.kind {
         FaultKind::ValveStuckOpen(m) | FaultKind::ValveStuckClosed(m) => {
@@ -119,12 +123,13 @@ fn run_case(c: &Case) -> Outcome {
     );
     let _ = run_to(&p, dir.path());
     let verdict = check(dir.path(), &c.profile);
+    let trace = common::read_trace(dir.path());
     let supply = c.settings.p_init() / 1e5;
     let latency = c
         .faults
         .iter()
         .map(|f| {
-            let exposed = exposure(f, dir.path(), supply);
+            let exposed = exposure(f, &trace, supply);
             let latency = match (exposed, verdict.trip) {
                 (Some(e), Some(t)) if t >= e - 1e-9 => Some(t - e),
                 (Some(e), Some(t)) => Some(t - e), // tripped before: negative

@@ -198,7 +198,7 @@ pub fn stage_dir(
     let result = filled.and_then(|()| {
         readable(tmp.path(), 0o755);
         if target.exists() {
-            only_ours(&target, tmp.path())?;
+            holds_only(&target, &entry_names(tmp.path())?, "these results")?;
             swap_in(tmp.path(), &target)
         } else {
             std::fs::rename(tmp.path(), &target).map_err(|e| {
@@ -214,21 +214,28 @@ pub fn stage_dir(
     result
 }
 
-/// Refuses to replace `existing` unless every entry is a regular file that `staged` also has.
-fn only_ours(existing: &Path, staged: &Path) -> Result<(), Failure> {
-    let read = |d: &Path| -> Result<Vec<std::fs::DirEntry>, Failure> {
-        std::fs::read_dir(d)
-            .and_then(|it| it.collect::<Result<Vec<_>, _>>())
-            .map_err(|e| Failure::run(format!("{}: cannot read: {e}", d.display())))
-    };
-    let ours: Vec<std::ffi::OsString> = read(staged)?.iter().map(|e| e.file_name()).collect();
-    for entry in read(existing)? {
-        let regular = entry.file_type().map(|t| t.is_file()).unwrap_or(false);
-        if !regular || !ours.contains(&entry.file_name()) {
+/// The names of the entries of folder `d`.
+fn entry_names(d: &Path) -> Result<Vec<std::ffi::OsString>, Failure> {
+    std::fs::read_dir(d)
+        .and_then(|it| it.map(|e| e.map(|e| e.file_name())).collect())
+        .map_err(|e| Failure::run(format!("{}: cannot read: {e}", d.display())))
+}
+
+/// Refuses `dir` unless every entry in it is a regular file named in `ours` (what `writer`, the
+/// command, writes there): `--force` never replaces what pamexo did not write. A missing folder
+/// passes.
+pub fn holds_only(dir: &Path, ours: &[std::ffi::OsString], writer: &str) -> Result<(), Failure> {
+    if !dir.is_dir() {
+        return Ok(());
+    }
+    for name in entry_names(dir)? {
+        let regular = std::fs::symlink_metadata(dir.join(&name))
+            .map(|m| m.file_type().is_file())
+            .unwrap_or(false);
+        if !regular || !ours.contains(&name) {
             return Err(Failure::input(format!(
-                "{}: holds {:?}, which these results would not replace; --force replaces a folder only when it holds nothing but pamexo's results of this kind: move it or choose another folder",
-                existing.display(),
-                entry.file_name()
+                "{}: holds {name:?}, which {writer} would not write; --force replaces only a folder that holds nothing but pamexo's results of this kind: move it or choose another folder",
+                dir.display()
             )));
         }
     }

@@ -258,26 +258,6 @@ fn summary_text(log: &SessionLog) -> String {
 /// The files a session writes.
 const SESSION_FILES: [&str; 4] = ["trace.csv", "events.jsonl", "summary.json", "summary.md"];
 
-/// With `--force` a session writes into a folder only when it holds nothing but a session's
-/// files: anything else there is refused, never overwritten.
-fn refuse_foreign(dir: &std::path::Path) -> Result<(), Failure> {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return Ok(());
-    };
-    for entry in entries.flatten() {
-        let name = entry.file_name();
-        let regular = entry.file_type().map(|t| t.is_file()).unwrap_or(false);
-        if !regular || !SESSION_FILES.iter().any(|f| name == *f) {
-            return Err(Failure::input(format!(
-                "{}: holds {name:?}, which a session would not write; --force writes only into a folder that holds nothing but a session's files ({})",
-                dir.display(),
-                SESSION_FILES.join(", ")
-            )));
-        }
-    }
-    Ok(())
-}
-
 /// Runs `pamexo session`: the trace and the events are written while the session runs; SIGINT
 /// and SIGTERM command the safe state, the logs are flushed and the exit code is 128 + signal.
 pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
@@ -288,7 +268,8 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
         signal_hook::flag::register_usize(sig, Arc::clone(&stop), sig as usize)
             .map_err(|e| Failure::run(format!("cannot install the signal handler: {e}")))?;
     }
-    refuse_foreign(&args.out)?;
+    let ours: Vec<std::ffi::OsString> = SESSION_FILES.iter().map(|f| (*f).into()).collect();
+    crate::output::holds_only(&args.out, &ours, "a session")?;
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Failure::run(format!("{}: cannot create: {e}", args.out.display())))?;
     let mut rec = FileRecorder::create(&args.out)

@@ -5,7 +5,9 @@
 
 #![allow(clippy::needless_range_loop)] // the stage loops read like the Butcher tableau
 
-use super::{empty_segment, wants, OdeSystem, SegmentEnd, Sink, Stats, Tolerances};
+use super::{
+    empty_segment, next_step, non_finite, wants, OdeSystem, SegmentEnd, Sink, Stats, Tolerances,
+};
 
 const C2: f64 = 1.0 / 5.0;
 const C3: f64 = 3.0 / 10.0;
@@ -191,17 +193,8 @@ impl Dopri5 {
         let mut steps = 0usize;
         let (mut stiff_steps, mut calm_steps) = (0usize, 0usize);
         loop {
-            if steps >= self.max_steps {
-                return Err(StepFailure::TooManySteps { time: t });
-            }
-            steps += 1;
-            let last = t + 1.01 * h >= t1;
-            if last {
-                h = t1 - t;
-            }
-            if h <= 1e-14 * t.abs().max(1.0) {
-                return Err(StepFailure::StepSizeTooSmall { time: t, step: h });
-            }
+            let (h_try, last) = next_step(t, h, t1, &mut steps, self.max_steps)?;
+            h = h_try;
             self.stage(sys, t, h, y, n);
             // error estimate
             let mut err = 0.0;
@@ -263,12 +256,8 @@ impl Dopri5 {
                 h = h_new;
             } else {
                 self.stats.rejected_steps += 1;
-                if !err.is_finite() && h <= 1e-10 * span {
-                    let slot = self.y_new[..n]
-                        .iter()
-                        .position(|v| !v.is_finite())
-                        .unwrap_or(0);
-                    return Err(StepFailure::NonFinite { time: t, slot });
+                if let Some(failure) = non_finite(err, h, span, t, &self.y_new[..n]) {
+                    return Err(failure);
                 }
                 let shrink = if err.is_finite() {
                     FAC_DOWN.min(fac11 / SAFETY)

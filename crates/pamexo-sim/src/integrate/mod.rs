@@ -140,3 +140,40 @@ pub(crate) fn hermite(
         *o = h00 * y0[i] + h10 * h * f0[i] + h01 * y1[i] + h11 * h * f1[i];
     }
 }
+
+/// The adaptive methods' step bookkeeping before a trial step from `t` of size `h`: the budget
+/// (`steps` counts the trials), the last step landing exactly on `t1`, the smallest step the
+/// time's precision allows. Returns the step to try and whether it is the segment's last.
+pub(crate) fn next_step(
+    t: f64,
+    h: f64,
+    t1: f64,
+    steps: &mut usize,
+    max_steps: usize,
+) -> Result<(f64, bool), dopri5::StepFailure> {
+    if *steps >= max_steps {
+        return Err(dopri5::StepFailure::TooManySteps { time: t });
+    }
+    *steps += 1;
+    let last = t + 1.01 * h >= t1;
+    let h = if last { t1 - t } else { h };
+    if h <= 1e-14 * t.abs().max(1.0) {
+        return Err(dopri5::StepFailure::StepSizeTooSmall { time: t, step: h });
+    }
+    Ok((h, last))
+}
+
+/// The failure of a rejected trial whose error is not finite once the step has shrunk to
+/// `1e-10` of the segment: the first non-finite slot of `y_new`.
+pub(crate) fn non_finite(
+    err: f64,
+    h: f64,
+    span: f64,
+    t: f64,
+    y_new: &[f64],
+) -> Option<dopri5::StepFailure> {
+    (!err.is_finite() && h <= 1e-10 * span).then(|| dopri5::StepFailure::NonFinite {
+        time: t,
+        slot: y_new.iter().position(|v| !v.is_finite()).unwrap_or(0),
+    })
+}

@@ -14,7 +14,10 @@
 
 #![allow(clippy::needless_range_loop)] // the stage loops read like the method's tableau
 
-use super::{empty_segment, hermite, wants, OdeSystem, SegmentEnd, Sink, Stats, Tolerances};
+use super::{
+    empty_segment, hermite, next_step, non_finite, wants, OdeSystem, SegmentEnd, Sink, Stats,
+    Tolerances,
+};
 use crate::integrate::dopri5::StepFailure;
 
 const GAMMA: f64 = 0.25;
@@ -290,17 +293,8 @@ impl Rodas4 {
         let mut steps = 0usize;
         let mut fresh_jacobian = false;
         loop {
-            if steps >= self.max_steps {
-                return Err(StepFailure::TooManySteps { time: t });
-            }
-            steps += 1;
-            let last = t + 1.01 * h >= t1;
-            if last {
-                h = t1 - t;
-            }
-            if h <= 1e-14 * t.abs().max(1.0) {
-                return Err(StepFailure::StepSizeTooSmall { time: t, step: h });
-            }
+            let (h_try, last) = next_step(t, h, t1, &mut steps, self.max_steps)?;
+            h = h_try;
             if !fresh_jacobian {
                 self.jacobian(sys, t, y, n);
                 fresh_jacobian = true;
@@ -340,12 +334,8 @@ impl Rodas4 {
                 h = (h * fac).min(self.max_step);
             } else {
                 self.stats.rejected_steps += 1;
-                if !err.is_finite() && h <= 1e-10 * span {
-                    let slot = self.y_new[..n]
-                        .iter()
-                        .position(|v| !v.is_finite())
-                        .unwrap_or(0);
-                    return Err(StepFailure::NonFinite { time: t, slot });
+                if let Some(failure) = non_finite(err, h, span, t, &self.y_new[..n]) {
+                    return Err(failure);
                 }
                 let fac = if err.is_finite() {
                     (SAFETY * err.powf(-0.25)).clamp(FAC_MIN, 1.0)
