@@ -493,6 +493,28 @@ impl Model {
     }
 
     /// Everything derived from state `y` under `valves`, for traces and controllers.
+    /// The joint torques (N·m) at state `y`: the muscle forces (Eqs. 3, 7) times their moment
+    /// arms, summed per DOF (Eq. 8, or the coupled sum), without the flows. The same numbers as
+    /// [`Model::observe`]'s `torque`, for what needs only those.
+    pub fn torques(&self, y: &[f64]) -> [f64; MAX_DOF] {
+        let mut torque = [0.0; MAX_DOF];
+        for (i, m) in self.muscles.iter().enumerate() {
+            let g = &m.geometry;
+            let (length, _) = self.muscle_length(i, y);
+            let pressure = y[2 * self.joints.len() + i];
+            let force = m.force_scale
+                * m.force_law.force(
+                    g,
+                    g.contraction(length),
+                    pressure - self.environment.atmosphere,
+                );
+            for (k, tk) in torque.iter_mut().enumerate().take(self.joints.len()) {
+                *tk += m.count * m.arms[k] * force;
+            }
+        }
+        torque
+    }
+
     pub fn observe(&self, valves: &[ValveState], y: &[f64]) -> Observation {
         let mut o = Observation::default();
         let n_dof = self.joints.len();

@@ -8,9 +8,9 @@
 //! # Regularisation near equilibrium
 //! As r -> 1 both subsonic branches have an infinite slope d m_dot / d r, which makes the ODE
 //! non-Lipschitz and stalls adaptive solvers as a chamber approaches its source pressure.
-//! [`Regularisation::Linear`] replaces phi above a ratio r_lin (default 0.999) by the straight line
+//! [`Regularisation::Linear`] replaces phi above a ratio r_lin (default 0.9999) by the straight line
 //! that matches phi(r_lin) and is zero at r = 1: phi(r) = phi(r_lin) (1 - r) / (1 - r_lin).
-//! It is continuous, changes the flow only within 0.1 % of equilibrium and can be switched off.
+//! It is continuous, changes the flow only within 0.01 % of equilibrium and can be switched off.
 
 use crate::gas::Gas;
 
@@ -53,7 +53,7 @@ pub enum Regularisation {
 
 impl Default for Regularisation {
     fn default() -> Self {
-        Regularisation::Linear { ratio: 0.999 }
+        Regularisation::Linear { ratio: 0.9999 }
     }
 }
 
@@ -257,17 +257,18 @@ mod tests {
         let exact = orifice(Regularisation::Off);
         let reg = orifice(Regularisation::default());
         // identical below r_lin
-        for r in [0.1, 0.5, 0.9, 0.998] {
+        for r in [0.1, 0.5, 0.9, 0.9998] {
             assert_eq!(exact.mass_flow(1e5, 1e5 * r), reg.mass_flow(1e5, 1e5 * r));
         }
-        // continuous at r_lin
-        let at = 0.999;
+        // continuous at r_lin: across +-1e-12 the exact law itself changes by about
+        // 1e-12 / (1 - r_lin) = 1e-8 of its value (its slope is steep there)
+        let at = 0.9999;
         let a = reg.mass_flow(1e5, 1e5 * (at - 1e-12));
         let b = reg.mass_flow(1e5, 1e5 * (at + 1e-12));
-        assert!((a - b).abs() < 1e-8 * a);
+        assert!((a - b).abs() < 1e-7 * a, "{a} vs {b}");
         // above r_lin it is below the exact law (the exact one is concave there) and never
         // more than the exact flow at r_lin
-        for r in [0.9991, 0.9995, 0.9999] {
+        for r in [0.99991, 0.99995, 0.99999] {
             let e = exact.mass_flow(1e5, 1e5 * r);
             let g = reg.mass_flow(1e5, 1e5 * r);
             assert!(g <= e && g > 0.0, "r = {r}: {g} vs {e}");

@@ -86,7 +86,7 @@ mod tests {
             },
             &Gas::default(),
             293.15,
-            Regularisation::Linear { ratio: 0.999 },
+            Regularisation::default(),
         )
     }
 

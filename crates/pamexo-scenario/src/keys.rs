@@ -184,6 +184,10 @@ fn set_item(
         else {
             return Err(format!("key {key} not found"));
         };
+        if table_at(doc.as_table_mut(), parent).is_none() {
+            // a table the text leaves out entirely: add it (the schema check below decides)
+            create_tables(doc.as_table_mut(), parent);
+        }
         let table = table_at(doc.as_table_mut(), parent)
             .ok_or_else(|| format!("key {key} not found (no table for it)"))?;
         table.insert(last, toml_edit::Item::Value(toml_edit::Value::from(false)));
@@ -210,8 +214,17 @@ fn set_item(
     value.decor_mut().set_suffix(suffix);
     *old = value;
     let out = doc.to_string();
-    if inserted && toml::from_str::<crate::spec::ScenarioSpec>(&out).is_err() {
-        return Err(format!("key {key} not found"));
+    if inserted {
+        let checked: Result<crate::spec::ScenarioSpec, _> =
+            serde_path_to_error::deserialize(toml::Deserializer::new(&out));
+        if let Err(e) = checked {
+            let message = e.inner().message().trim().to_string();
+            return Err(if message.starts_with("unknown field") {
+                format!("key {key}: no such key in the scenario format (docs/scenario.md lists every key)")
+            } else {
+                format!("key {key}: {message}")
+            });
+        }
     }
     Ok(out)
 }
@@ -226,6 +239,19 @@ fn own_line(table: &toml_edit::Table, path: &[Step]) -> bool {
             _ => false,
         },
         _ => false,
+    }
+}
+
+/// Adds the standard tables of `path` (table keys only) that `table` lacks.
+fn create_tables(table: &mut dyn toml_edit::TableLike, path: &[Step]) {
+    let Some((Step::Key(k), rest)) = path.split_first() else {
+        return;
+    };
+    let item = table
+        .entry(k)
+        .or_insert(toml_edit::Item::Table(toml_edit::Table::new()));
+    if let Some(t) = item.as_table_like_mut() {
+        create_tables(t, rest);
     }
 }
 
@@ -345,6 +371,27 @@ mod tests {
             crate::parse(&t, "t").unwrap().spec.initial.angles_deg["fe"],
             2.0
         );
+    }
+
+    #[test]
+    fn set_raw_adds_a_table_the_text_leaves_out_and_names_a_wrong_key() {
+        // the base without its [safety] table
+        let base = crate::presets::base();
+        let start = base.find("\n[safety]").unwrap();
+        let end = start + 1 + base[start + 1..].find("\n[").unwrap();
+        let text = format!("{}{}", &base[..start], &base[end..]);
+        assert!(!text.contains("[safety]"));
+        let t = set_raw(&text, "safety.shutoff_response_ms", "20", None).unwrap();
+        assert!(t.contains("[safety]"), "{t}");
+        let s = crate::parse(&t, "t").unwrap();
+        assert_eq!(s.safety.shutoff_response, 0.02);
+        let e = set_raw(&text, "safety.colour", "1", None).unwrap_err();
+        assert!(
+            e.contains("safety.colour") && e.contains("no such key"),
+            "{e}"
+        );
+        let e = set_raw(&text, "safety.shutoff_response_ms", "\"slow\"", None).unwrap_err();
+        assert!(e.contains("safety.shutoff_response_ms"), "{e}");
     }
 
     #[test]

@@ -396,7 +396,7 @@ fn linear() -> RegularisationName {
     RegularisationName::Linear
 }
 fn ratio() -> f64 {
-    0.999
+    0.9999
 }
 
 /// `[initial]`

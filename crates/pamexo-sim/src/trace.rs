@@ -96,11 +96,15 @@ impl Trace {
                 || name.starts_with("p_")
                 || name.starts_with("valve_"))
         };
-        let any_observed = model
+        let wants_torque = model
             .dof_names()
             .iter()
             .flat_map(|d| [format!("torque_{d}_n_m"), format!("force_difference_{d}_n")])
-            .chain(model.muscles().iter().flat_map(|m| {
+            .any(|c| keep(&c));
+        let any_observed = model
+            .muscles()
+            .iter()
+            .flat_map(|m| {
                 let n = &m.name;
                 [
                     format!("force_{n}_n"),
@@ -108,7 +112,7 @@ impl Trace {
                     format!("volume_{n}_ml"),
                     format!("mdot_{n}_g_per_s"),
                 ]
-            }))
+            })
             .any(|c| observed(&c) && keep(&c));
         let observations: Vec<_> = if any_observed {
             (0..rows)
@@ -121,6 +125,15 @@ impl Trace {
             Vec::new()
         };
         let obs = &observations;
+        // torques alone need no flows: the cheaper path when no muscle column is kept
+        let torques: Vec<[f64; pamexo_model::MAX_DOF]> = if any_observed {
+            observations.iter().map(|o| o.torque).collect()
+        } else if wants_torque {
+            (0..rows).map(|r| model.torques(self.state(r))).collect()
+        } else {
+            Vec::new()
+        };
+        let torques = &torques;
         for (k, name) in model.dof_names().iter().enumerate() {
             let radius = model.joints()[k].radius;
             let a = model.angle_index(k);
@@ -132,10 +145,10 @@ impl Trace {
                 (0..rows).map(|r| self.state(r)[w].to_degrees()).collect()
             });
             add(format!("torque_{name}_n_m"), &|| {
-                obs.iter().map(|o| o.torque[k]).collect()
+                torques.iter().map(|q| q[k]).collect()
             });
             add(format!("force_difference_{name}_n"), &|| {
-                obs.iter().map(|o| o.torque[k] / radius).collect()
+                torques.iter().map(|q| q[k] / radius).collect()
             });
         }
         for (i, m) in model.muscles().iter().enumerate() {

@@ -177,8 +177,11 @@ fn no_pressure_leaves_atmosphere_to_supply_when_only_charging_and_venting() {
     let m = pair_model();
     for (f, p0) in [(0.5, 6e5), (5.0, 6e5), (15.0, 3.5e5), (2.0, 1e5)] {
         let schedule = Schedule::mode2(&[0], &[1], f, 3).unwrap();
-        // exact bounds at tight tolerances; at the default ones, within the tolerance rtol · P_supply
-        for (options, slack) in [(tight(), 1e-6), (SolverOptions::default(), 1e-6 * 6e5)] {
+        // within the local error tolerance rtol · P_supply (6e-5 Pa at the tight tolerances)
+        for (options, slack) in [
+            (tight(), 1e-10 * 6e5),
+            (SolverOptions::default(), 1e-6 * 6e5),
+        ] {
             let trace = run(&m, schedule.clone(), p0, 3.0 / f + 0.5, &options);
             for r in 0..trace.len() {
                 for p in &trace.state(r)[2..4] {
@@ -308,7 +311,8 @@ fn the_regularisation_changes_the_results_only_slightly() {
                 .max((a.state(r)[3] - b.state(r)[3]).abs()),
         );
     }
-    // bound stated in docs/decisions.md: under 0.01 degree and 0.01 bar
+    // a coarse bound on a generic pair (the 1e-4-of-range bound on every preset is tested in
+    // pamexo-repro, tests/integrability.rs)
     assert!(
         dtheta.to_degrees() < 0.01,
         "angle difference {} deg",
@@ -512,5 +516,20 @@ fn fixed_step_rk4_agrees_with_the_adaptive_run() {
     for r in 0..a.len() {
         assert!((a.state(r)[0] - b.state(r)[0]).abs().to_degrees() < 1e-3);
         assert!((a.state(r)[2] - b.state(r)[2]).abs() < 50.0);
+    }
+}
+
+#[test]
+fn torque_columns_alone_equal_the_full_observation() {
+    let model = pair_model();
+    let schedule = Schedule::mode1(&[0], 1.0, 0.5).unwrap();
+    let trace = run(&model, schedule.clone(), 6e5, 3.0, &tight());
+    let full = trace.columns(&model, &schedule);
+    let alone = trace.columns_where(&model, &schedule, &|n| n.starts_with("torque_"));
+    assert!(!alone.is_empty());
+    for c in &alone {
+        let f = full.iter().find(|f| f.name == c.name).unwrap();
+        assert_eq!(f.values, c.values, "{}", c.name);
+        assert!(c.values.iter().any(|v| v.abs() > 1e-3), "{}", c.name);
     }
 }

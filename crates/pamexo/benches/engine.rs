@@ -3,8 +3,10 @@
 //! 1e-4 to 1e-10, for pamexo (DOPRI5 and `auto`) beside two outside baselines of the same
 //! equations and parameters run from this same command: SUNDIALS CVODE (BDF, C,
 //! `benches/baselines/cvode_wrist.c`) and SciPy `solve_ivp` (LSODA,
-//! `benches/baselines/scipy_wrist.py`). Each run's error is measured against a tight-tolerance
-//! pamexo solution (rtol 1e-12), cross-checked against CVODE at rtol 1e-12.
+//! `benches/baselines/scipy_wrist.py`). pamexo DOPRI5 also runs at rtol 1e-2, 1e-3, 1e-11 and
+//! 1e-12 so that every baseline's error falls inside its work-precision curve. Each run's error
+//! is measured against a tight-tolerance pamexo solution (rtol 1e-13), cross-checked against
+//! CVODE at rtol 1e-12.
 //!
 //! The solvers run interleaved, round after round (the order rotates each round), so a load
 //! change on the machine hits all of them; each is timed in every round and the table gives
@@ -33,7 +35,13 @@ const CASES: &[(&str, &str, bool)] = &[
     ("mode 2, 0.5 Hz, exact law", "wrist-paper-mode2-0.5hz", true),
 ];
 
+/// The tolerances of the table (every solver).
 const RTOLS: [f64; 4] = [1e-4, 1e-6, 1e-8, 1e-10];
+/// pamexo DOPRI5's tolerances: the table's and more on either side, so that the speed at equal
+/// accuracy is interpolated rather than bounded.
+const OUR_RTOLS: [f64; 8] = [1e-2, 1e-3, 1e-4, 1e-6, 1e-8, 1e-10, 1e-11, 1e-12];
+/// The reference solution's tolerance.
+const REFERENCE_RTOL: f64 = 1e-13;
 
 /// Tolerances scaled with rtol: angles 1e-2 rtol rad, rates rtol rad/s, pressures rtol bar.
 fn options(rtol: f64) -> SolverOptions {
@@ -47,6 +55,8 @@ fn options_with(rtol: f64, method: Method) -> SolverOptions {
         atol_angle: 1e-2 * rtol,
         atol_rate: rtol,
         atol_pressure: 1e5 * rtol,
+        // the exact law at the tightest tolerances needs more steps than a scenario's default
+        max_steps: 100_000_000,
         ..SolverOptions::default()
     }
 }
@@ -354,7 +364,7 @@ fn main() {
     let python = std::env::var("PAMEXO_PYTHON").unwrap_or_else(|_| "python3".into());
     let scipy = scipy_available(&python);
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/baselines/scipy_wrist.py");
-    println!("pamexo work-precision benchmark: one core per run, {rounds} interleaved rounds, median and spread over rounds; errors against a pamexo rtol = 1e-12 reference");
+    println!("pamexo work-precision benchmark: one core per run, {rounds} interleaved rounds, median and spread over rounds; errors against a pamexo rtol = {REFERENCE_RTOL:e} reference");
     if let Err(e) = &cvode {
         println!("CVODE baseline skipped: {e}");
     }
@@ -364,7 +374,7 @@ fn main() {
     for (label, preset, exact) in CASES {
         let scenario = case_scenario(preset, *exact);
         let sim = &scenario.simulation;
-        let reference = simulate(sim, &options(1e-12)).expect("reference run");
+        let reference = simulate(sim, &options(REFERENCE_RTOL)).expect("reference run");
         println!("\n## {label}");
         if let Ok(exe) = &cvode {
             if let Some(t) = baseline(
@@ -377,26 +387,28 @@ fn main() {
                 &reference,
                 &mut Command::new(exe),
             ) {
-                println!("reference check: CVODE at 1e-12 differs from pamexo at 1e-12 by {:.2e} deg, {:.2e} bar", t.error.0, t.error.1);
+                println!("reference check: CVODE at 1e-12 differs from pamexo at {REFERENCE_RTOL:e} by {:.2e} deg, {:.2e} bar", t.error.0, t.error.1);
             }
         }
         let mut series: Vec<Series> = Vec::new();
-        for rtol in RTOLS {
+        for rtol in OUR_RTOLS {
             for solver in [
                 "pamexo dopri5",
                 "pamexo auto",
                 "CVODE BDF (C)",
                 "SciPy LSODA",
             ] {
-                series.push(Series {
-                    solver,
-                    rtol,
-                    rounds: Vec::new(),
-                });
+                if solver == "pamexo dopri5" || RTOLS.contains(&rtol) {
+                    series.push(Series {
+                        solver,
+                        rtol,
+                        rounds: Vec::new(),
+                    });
+                }
             }
         }
         for round in 0..rounds {
-            for rtol in RTOLS {
+            for rtol in OUR_RTOLS {
                 // the order of the solvers rotates with the round
                 for j in 0..4 {
                     let k = (j + round) % 4;
@@ -477,10 +489,14 @@ fn main() {
             let ratio = match time_at_error(&ours, t.error.0) {
                 Some((tp, true)) => format!("{:.1}", s.median() / tp),
                 Some((tp, false)) => format!(
-                    ">= {:.1} (less accurate than pamexo at 1e-4)",
-                    s.median() / tp
+                    ">= {:.1} (less accurate than pamexo at {:e})",
+                    s.median() / tp,
+                    OUR_RTOLS[0]
                 ),
-                None => "n/a (more accurate than pamexo at 1e-10)".into(),
+                None => format!(
+                    "n/a (more accurate than pamexo at {:e})",
+                    OUR_RTOLS[OUR_RTOLS.len() - 1]
+                ),
             };
             println!(
                 "| {:.0e} | {} | {:.3} ms | {:.3} .. {:.3} ms | {} | {} | {:.2e} | {:.2e} | {} |",

@@ -8,6 +8,7 @@ mod identify;
 mod output;
 mod reproduce;
 mod simulate;
+mod sweep;
 mod therapy;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +36,8 @@ struct Cli {
 enum Command {
     /// Simulate a scenario file or a built-in preset; write a CSV trace and a JSON summary.
     Simulate(simulate::Args),
+    /// Run a sweep file: a design over scenario keys, metrics per run, on every core.
+    Sweep(sweep::Args),
     /// Fit muscle force laws (Sarosi, Chou-Hannaford, Tondu-Lopez) to a measured force map.
     Identify(identify::Args),
     /// Reproduce the paper's Sect. 7: every experiment, figure and number, beside the paper's.
@@ -108,7 +111,8 @@ fn main() -> ExitCode {
             };
         }
     };
-    if !matches!(cli.command, Command::Session(_)) {
+    // a session and a sweep handle their own signals (the safe state; the finished rows)
+    if !matches!(cli.command, Command::Session(_) | Command::Sweep(_)) {
         if let Err(e) = cleanup::install() {
             eprintln!("error: cannot install the signal handler: {e}");
             return ExitCode::from(EXIT_FAILURE);
@@ -116,6 +120,7 @@ fn main() -> ExitCode {
     }
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
+        Command::Sweep(args) => sweep::run(&args),
         Command::Identify(args) => identify::run(&args),
         Command::Reproduce(args) => reproduce::reproduce(&args),
         Command::Plan(args) => therapy::plan_command(&args),

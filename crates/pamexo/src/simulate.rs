@@ -1,10 +1,10 @@
-//! `pamexo simulate`: scenario or preset -> CSV trace and JSON summary.
+//! `pamexo simulate`: scenario or preset (with `--set` keys) -> trace (CSV or Parquet) and JSON
+//! summary.
 
 use crate::output::Outputs;
 use crate::Failure;
-use pamexo_sim::{simulate, Column, Method};
-use serde_json::json;
-use std::io::Write;
+use pamexo_sim::simulate;
+use pamexo_sweep::{summary, table, Format};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -13,51 +13,85 @@ use std::time::Instant;
 pub struct Args {
     /// A scenario file (TOML), or the name of a built-in preset (see `pamexo presets`).
     pub scenario: String,
-    /// Where to write the CSV trace.
-    #[arg(long)]
-    pub out: PathBuf,
+    /// Where to write the trace: `.csv`, or `.parquet` for Apache Parquet.
+    #[arg(long, required_unless_present = "no_trace")]
+    pub out: Option<PathBuf>,
     /// Where to write the JSON summary (extremes and final value of each column, integrator
     /// statistics).
     #[arg(long)]
     pub summary: Option<PathBuf>,
+    /// Set a scenario key before the run, `key=value` with the value in TOML
+    /// (`joints.fe.wrist_stiffness_n_m_per_rad=3`, `solver.method="auto"`). Repeatable; any
+    /// documented key, including keys left at their default.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Write no trace (with --summary, or only to check and time the run).
+    #[arg(long)]
+    pub no_trace: bool,
     /// Replace output files that already exist.
     #[arg(long)]
     pub force: bool,
 }
 
+/// The scenario `arg` with every `--set` applied to its text (comments kept) and compiled.
+pub fn load_with_sets(arg: &str, sets: &[String]) -> Result<pamexo_scenario::Scenario, Failure> {
+    let (scenario, text) = pamexo_scenario::load(arg).map_err(Failure::input)?;
+    if sets.is_empty() {
+        return Ok(scenario);
+    }
+    let mut text = text;
+    for s in sets {
+        let (key, literal) = s.split_once('=').ok_or_else(|| {
+            Failure::input(format!(
+                "--set {s:?}: expected key=value, e.g. muscle.force_scale=0.8"
+            ))
+        })?;
+        text = pamexo_scenario::set_raw(&text, key.trim(), literal.trim(), None)
+            .map_err(|e| Failure::input(format!("--set {s:?}: {e}")))?;
+    }
+    let origin = format!("{arg} with --set {}", sets.join(" --set "));
+    pamexo_scenario::parse(&text, &origin).map_err(Failure::input)
+}
+
 /// Runs the command.
 pub fn run(args: &Args) -> Result<(), Failure> {
-    let mut targets = vec![("--out", args.out.as_path())];
+    let out = if args.no_trace {
+        None
+    } else {
+        args.out.as_deref()
+    };
+    if args.no_trace && args.out.is_some() {
+        return Err(Failure::input("--out and --no-trace: give one of them"));
+    }
+    let format = out
+        .map(|p| Format::from_path(p).map_err(Failure::input))
+        .transpose()?;
+    let mut targets = Vec::new();
+    if let Some(o) = out {
+        targets.push(("--out", o));
+    }
     if let Some(s) = &args.summary {
         targets.push(("--summary", s.as_path()));
     }
     Outputs::check_targets(&targets, args.force)?;
-    let (scenario, _) = pamexo_scenario::load(&args.scenario).map_err(Failure::input)?;
+    let scenario = load_with_sets(&args.scenario, &args.sets)?;
     let sim = &scenario.simulation;
     let started = Instant::now();
     let trace = simulate(sim, &scenario.solver)
         .map_err(|e| Failure::run(format!("{}: {e}", args.scenario)))?;
     let elapsed = started.elapsed();
     let columns = trace.columns(&sim.model, &sim.schedule);
-    for col in &columns {
-        if let Some(r) = col.values.iter().position(|v| !v.is_finite()) {
-            return Err(Failure::run(format!(
-                "{}: column {} is not finite at t = {} s (row {r}); please report this as a bug",
-                args.scenario, col.name, trace.times[r]
-            )));
-        }
-    }
-    let mut warnings = Vec::new();
-    if trace.volume_guard_active(&sim.model, &sim.schedule) {
-        warnings.push(format!(
-            "a muscle's chamber volume fell below {} of its rest volume (over-stretched beyond its thread length); the volume guard held it there",
-            pamexo_model::model::MIN_VOLUME_FRACTION
-        ));
-    }
+    summary::check_finite(&args.scenario, &trace, &columns).map_err(Failure::run)?;
+    let warnings = summary::warnings(&scenario, &trace);
     let mut outputs = Outputs::default();
-    outputs.stage(&args.out, |w| write_csv(w, &columns))?;
+    if let (Some(path), Some(format)) = (out, format) {
+        outputs.stage(path, |w| match format {
+            Format::Csv => table::write_trace_csv(w, &columns),
+            Format::Parquet => table::write_trace_parquet(w, &columns),
+        })?;
+    }
     if let Some(path) = &args.summary {
-        let summary = summary_json(&scenario, &trace, &columns, &warnings);
+        let summary = summary::summary(&scenario, &trace, &columns, &warnings);
         outputs.stage(path, |w| {
             serde_json::to_writer_pretty(&mut *w, &summary)?;
             writeln!(w)
@@ -65,11 +99,14 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
     outputs.commit()?;
     eprintln!(
-        "{}: {} rows x {} columns to {} ({} steps, {} rejected, {} rhs evaluations, {:.2} ms)",
+        "{}: {} rows x {} columns {} ({} steps, {} rejected, {} rhs evaluations, {:.2} ms)",
         scenario.name,
         trace.len(),
         columns.len(),
-        args.out.display(),
+        out.map_or("computed, no trace written".to_string(), |p| format!(
+            "to {}",
+            p.display()
+        )),
         trace.stats.accepted_steps,
         trace.stats.rejected_steps,
         trace.stats.rhs_evaluations,
@@ -79,85 +116,4 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         eprintln!("warning: {w}");
     }
     Ok(())
-}
-
-fn write_csv(w: &mut dyn Write, columns: &[Column]) -> std::io::Result<()> {
-    let header: Vec<&str> = columns.iter().map(|c| c.name.as_str()).collect();
-    writeln!(w, "{}", header.join(","))?;
-    let rows = columns.first().map_or(0, |c| c.values.len());
-    let mut line = String::new();
-    for r in 0..rows {
-        line.clear();
-        for (j, c) in columns.iter().enumerate() {
-            if j > 0 {
-                line.push(',');
-            }
-            let v = c.values[r];
-            if c.name.starts_with("valve_") {
-                line.push_str(&format!("{}", v as i64));
-            } else {
-                line.push_str(&format!("{v}"));
-            }
-        }
-        writeln!(w, "{line}")?;
-    }
-    Ok(())
-}
-
-fn summary_json(
-    scenario: &pamexo_scenario::Scenario,
-    trace: &pamexo_sim::Trace,
-    columns: &[Column],
-    warnings: &[String],
-) -> serde_json::Value {
-    let cols: Vec<_> = columns
-        .iter()
-        .skip(1)
-        .map(|c| {
-            let (mut imin, mut imax) = (0, 0);
-            for (i, v) in c.values.iter().enumerate() {
-                if *v < c.values[imin] {
-                    imin = i;
-                }
-                if *v > c.values[imax] {
-                    imax = i;
-                }
-            }
-            json!({
-                "name": c.name,
-                "min": c.values[imin],
-                "min_time_s": trace.times[imin],
-                "max": c.values[imax],
-                "max_time_s": trace.times[imax],
-                "final": c.values[c.values.len() - 1],
-            })
-        })
-        .collect();
-    let solver = &scenario.solver;
-    let adaptive = |name: &str| json!({"name": name, "rtol": solver.rtol, "atol_angle_rad": solver.atol_angle, "atol_rate_rad_per_s": solver.atol_rate, "atol_pressure_pa": solver.atol_pressure});
-    let method = match solver.method {
-        Method::Dopri5 => adaptive("dopri5"),
-        Method::Rodas4 => adaptive("rodas4"),
-        Method::Auto => adaptive("auto"),
-        Method::Rk4 { step } => json!({"name": "rk4", "fixed_step_s": step}),
-    };
-    json!({
-        "scenario": scenario.name,
-        "description": scenario.description,
-        "end_time_s": scenario.simulation.end_time,
-        "output_interval_s": scenario.simulation.output_interval,
-        "rows": trace.len(),
-        "columns": cols,
-        "integrator": {
-            "method": method,
-            "accepted_steps": trace.stats.accepted_steps,
-            "rejected_steps": trace.stats.rejected_steps,
-            "rhs_evaluations": trace.stats.rhs_evaluations,
-            "segments": trace.stats.segments,
-        },
-        "switches": scenario.simulation.schedule.switches().iter().map(|s| {
-            json!({"time_s": s.time, "valves": scenario.simulation.model.muscles().iter().enumerate().map(|(i, m)| (m.name.clone(), json!(s.states[i].name()))).collect::<serde_json::Map<_, _>>()})
-        }).collect::<Vec<_>>(),
-        "warnings": warnings,
-    })
 }

@@ -1,0 +1,323 @@
+//! Per-run metrics: numbers read off a run's trace (or off the paper's experiments) that a sweep
+//! table holds, one column each. A metric is named by a short text, which is also its column:
+//!
+//! | text | value |
+//! |---|---|
+//! | `min:<column>`, `max:<column>`, `mean:<column>`, `final:<column>` | over the trace |
+//! | `range:<column>` | max - min (the reached range of an angle) |
+//! | `peak_abs:<column>` | the largest magnitude (peak torque) |
+//! | `segment_end:<column>[k]` | the value at the last output time of valve segment k (0 = the initial one) |
+//! | `paper:<row id>[i]` | pamexo's value of the paper's row, input i (a reproduction file's experiments) |
+//! | `trend:<trend id>` | 1 when the paper's trend holds, else 0 |
+//!
+//! Trace columns are those of `pamexo simulate` (`theta_fe_deg`, `torque_fe_n_m`,
+//! `p_fe_ext_bar_abs`, ...); only the columns that a metric needs are computed.
+
+use pamexo_repro::{rows, Measurements, Setup};
+use pamexo_scenario::Scenario;
+use pamexo_sim::{Column, Trace};
+
+/// A statistic over one trace column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stat {
+    /// Smallest value.
+    Min,
+    /// Largest value.
+    Max,
+    /// Mean over the output times.
+    Mean,
+    /// The last value.
+    Final,
+    /// Max - min.
+    Range,
+    /// Largest magnitude.
+    PeakAbs,
+}
+
+/// One metric.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Metric {
+    /// A statistic of a column.
+    Stat {
+        /// Which.
+        stat: Stat,
+        /// The trace column.
+        column: String,
+    },
+    /// A column's value at the end of a valve segment.
+    SegmentEnd {
+        /// The trace column.
+        column: String,
+        /// Segment index (0 = before the first switch).
+        segment: usize,
+    },
+    /// A row of the paper's results.
+    Paper {
+        /// Row id.
+        id: String,
+        /// Input index.
+        index: usize,
+    },
+    /// A trend of the paper's results (1 holds, 0 not).
+    Trend {
+        /// Trend id.
+        id: String,
+    },
+}
+
+/// Splits `name[k]` into (name, k).
+fn indexed(text: &str) -> Result<(&str, usize), String> {
+    let open = text
+        .rfind('[')
+        .filter(|_| text.ends_with(']'))
+        .ok_or_else(|| format!("{text:?}: expected an index in brackets, e.g. {text}[0]"))?;
+    let index = text[open + 1..text.len() - 1]
+        .parse()
+        .map_err(|_| format!("{text:?}: the index must be a whole number"))?;
+    Ok((&text[..open], index))
+}
+
+impl Metric {
+    /// Parses a metric's text.
+    pub fn parse(text: &str) -> Result<Metric, String> {
+        let (kind, rest) = text.split_once(':').ok_or_else(|| {
+            format!("metric {text:?}: expected kind:argument (min, max, mean, final, range, peak_abs, segment_end, paper, trend)")
+        })?;
+        let stat = |stat| Metric::Stat {
+            stat,
+            column: rest.to_string(),
+        };
+        let m = match kind {
+            "min" => stat(Stat::Min),
+            "max" => stat(Stat::Max),
+            "mean" => stat(Stat::Mean),
+            "final" => stat(Stat::Final),
+            "range" => stat(Stat::Range),
+            "peak_abs" => stat(Stat::PeakAbs),
+            "segment_end" => {
+                let (column, segment) = indexed(rest).map_err(|e| format!("metric {e}"))?;
+                Metric::SegmentEnd {
+                    column: column.to_string(),
+                    segment,
+                }
+            }
+            "paper" => {
+                let (id, index) = indexed(rest).map_err(|e| format!("metric {e}"))?;
+                Metric::Paper {
+                    id: id.to_string(),
+                    index,
+                }
+            }
+            "trend" => Metric::Trend {
+                id: rest.to_string(),
+            },
+            other => {
+                return Err(format!(
+                    "metric {text:?}: unknown kind {other:?} (min, max, mean, final, range, peak_abs, segment_end, paper, trend)"
+                ))
+            }
+        };
+        Ok(m)
+    }
+
+    /// The trace column it reads, if any.
+    pub fn column(&self) -> Option<&str> {
+        match self {
+            Metric::Stat { column, .. } | Metric::SegmentEnd { column, .. } => Some(column),
+            _ => None,
+        }
+    }
+
+    /// Whether it needs the paper's experiments.
+    pub fn needs_experiments(&self) -> bool {
+        matches!(self, Metric::Paper { .. } | Metric::Trend { .. })
+    }
+}
+
+/// The default metrics of a scenario: per DOF the reached range, extremes and final value of the
+/// angle and the peak torque; per muscle the largest pressure.
+pub fn standard(scenario: &Scenario) -> Vec<String> {
+    let model = &scenario.simulation.model;
+    let mut out = Vec::new();
+    for d in model.dof_names() {
+        for stat in ["range", "min", "max", "final"] {
+            out.push(format!("{stat}:theta_{d}_deg"));
+        }
+        out.push(format!("peak_abs:torque_{d}_n_m"));
+    }
+    for m in model.muscles() {
+        out.push(format!("max:p_{}_bar_abs", m.name));
+    }
+    out
+}
+
+/// The names of the trace columns of `scenario`.
+pub fn column_names(scenario: &Scenario) -> Vec<String> {
+    let sim = &scenario.simulation;
+    Trace::default()
+        .columns_where(&sim.model, &sim.schedule, &|_| true)
+        .into_iter()
+        .map(|c| c.name)
+        .collect()
+}
+
+/// Checks that each metric can be read off `scenario`'s runs: its column exists, its paper row
+/// or trend is known and the scenario is a reproduction file when one is needed.
+pub fn check(metrics: &[Metric], texts: &[String], scenario: &Scenario) -> Result<(), String> {
+    let names = column_names(scenario);
+    for (m, text) in metrics.iter().zip(texts) {
+        if let Some(c) = m.column() {
+            if !names.iter().any(|n| n == c) {
+                return Err(format!(
+                    "metric {text:?}: no trace column {c:?} (columns: {})",
+                    names.join(", ")
+                ));
+            }
+        }
+        match m {
+            Metric::Paper { id, .. } if !known_row(id) => {
+                return Err(format!(
+                    "metric {text:?}: {id:?} is not a row of the paper's results"
+                ))
+            }
+            Metric::Trend { id } if !known_trend(id) => {
+                return Err(format!(
+                    "metric {text:?}: {id:?} is not a trend of the paper's results"
+                ))
+            }
+            _ => {}
+        }
+    }
+    if metrics.iter().any(Metric::needs_experiments) {
+        Setup::from_spec(scenario.spec.clone(), &scenario.name)
+            .map_err(|e| format!("paper and trend metrics need a reproduction file: {e}"))?;
+    }
+    Ok(())
+}
+
+fn known_row(id: &str) -> bool {
+    pamexo_repro::PaperResults::shipped()
+        .result
+        .iter()
+        .any(|r| r.id == id && !r.is_trend())
+}
+
+fn known_trend(id: &str) -> bool {
+    pamexo_repro::PaperResults::shipped()
+        .result
+        .iter()
+        .any(|r| r.id == id && r.is_trend())
+}
+
+fn stat(stat: Stat, v: &[f64]) -> f64 {
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+            (lo.min(*x), hi.max(*x))
+        });
+    match stat {
+        Stat::Min => lo,
+        Stat::Max => hi,
+        Stat::Mean => v.iter().sum::<f64>() / v.len() as f64,
+        Stat::Final => *v.last().unwrap_or(&f64::NAN),
+        Stat::Range => hi - lo,
+        Stat::PeakAbs => v.iter().fold(0.0, |m, x| m.max(x.abs())),
+    }
+}
+
+/// The trace's value of every trace metric (NaN for the paper's).
+pub fn evaluate_trace(metrics: &[Metric], scenario: &Scenario, trace: &Trace) -> Vec<f64> {
+    let sim = &scenario.simulation;
+    let wanted: Vec<&str> = metrics.iter().filter_map(Metric::column).collect();
+    let columns: Vec<Column> =
+        trace.columns_where(&sim.model, &sim.schedule, &|n| wanted.contains(&n));
+    let find = |name: &str| columns.iter().find(|c| c.name == name).map(|c| &c.values);
+    metrics
+        .iter()
+        .map(|m| match m {
+            Metric::Stat { stat: s, column } => find(column).map_or(f64::NAN, |v| stat(*s, v)),
+            Metric::SegmentEnd { column, segment } => find(column)
+                .and_then(|v| {
+                    let last = trace.segments.iter().rposition(|s| s == segment)?;
+                    Some(v[last])
+                })
+                .unwrap_or(f64::NAN),
+            _ => f64::NAN,
+        })
+        .collect()
+}
+
+/// Fills the paper metrics of `values` by running the paper's experiments on `scenario`.
+pub fn evaluate_paper(
+    metrics: &[Metric],
+    scenario: &Scenario,
+    values: &mut [f64],
+) -> Result<(), String> {
+    let setup = Setup::from_spec(scenario.spec.clone(), &scenario.name)?;
+    let m = Measurements::run(&setup, false)?;
+    for (metric, v) in metrics.iter().zip(values.iter_mut()) {
+        match metric {
+            Metric::Paper { id, index } => {
+                *v = rows::value(id, &m)
+                    .and_then(|r| r.get(*index).copied())
+                    .unwrap_or(f64::NAN)
+            }
+            Metric::Trend { id } => {
+                *v = rows::trend(id, &m).map_or(f64::NAN, |(holds, _)| f64::from(u8::from(holds)))
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metric_texts_parse_and_bad_ones_say_what_is_expected() {
+        assert_eq!(
+            Metric::parse("range:theta_fe_deg").unwrap(),
+            Metric::Stat {
+                stat: Stat::Range,
+                column: "theta_fe_deg".into()
+            }
+        );
+        assert_eq!(
+            Metric::parse("segment_end:p_fe_ext_bar_abs[2]").unwrap(),
+            Metric::SegmentEnd {
+                column: "p_fe_ext_bar_abs".into(),
+                segment: 2
+            }
+        );
+        assert_eq!(
+            Metric::parse("paper:mode1.fe.angle_end_discharge[3]").unwrap(),
+            Metric::Paper {
+                id: "mode1.fe.angle_end_discharge".into(),
+                index: 3
+            }
+        );
+        assert!(Metric::parse("theta")
+            .unwrap_err()
+            .contains("kind:argument"));
+        assert!(Metric::parse("median:x")
+            .unwrap_err()
+            .contains("unknown kind"));
+        assert!(Metric::parse("paper:x[a]")
+            .unwrap_err()
+            .contains("whole number"));
+        assert!(Metric::parse("segment_end:x")
+            .unwrap_err()
+            .contains("index"));
+    }
+
+    #[test]
+    fn statistics_of_a_column() {
+        let v = [1.0, -3.0, 2.0];
+        assert_eq!(stat(Stat::Range, &v), 5.0);
+        assert_eq!(stat(Stat::PeakAbs, &v), 3.0);
+        assert_eq!(stat(Stat::Final, &v), 2.0);
+        assert_eq!(stat(Stat::Mean, &v), 0.0);
+    }
+}

@@ -1,0 +1,258 @@
+//! Tables and their files: a sweep's results and a run's trace, as CSV (numbers written by
+//! `ryu`, the shortest text that reads back to the same float) or Parquet (Arrow columns,
+//! Snappy-compressed).
+
+use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt64Array};
+use arrow_schema::{DataType, Field, Schema};
+use pamexo_sim::Column;
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+use std::io::Write;
+use std::sync::Arc;
+
+/// One finished point of a sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    /// Index of the point in the design.
+    pub run: u64,
+    /// The swept keys' values.
+    pub values: Vec<f64>,
+    /// The metrics (NaN where the run failed or a value does not exist).
+    pub metrics: Vec<f64>,
+    /// `ok`, or why the run failed.
+    pub status: String,
+    /// Right-hand-side evaluations of the run's integration.
+    pub rhs_evaluations: u64,
+}
+
+/// A sweep's results: one row per finished point, in point order.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Table {
+    /// The swept keys (one column each).
+    pub keys: Vec<String>,
+    /// The metric names (one column each).
+    pub metrics: Vec<String>,
+    /// The rows.
+    pub rows: Vec<Row>,
+}
+
+/// Output formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// Comma-separated text with a header.
+    Csv,
+    /// Apache Parquet.
+    Parquet,
+}
+
+impl Format {
+    /// The format a file name asks for (`.parquet` or `.csv`).
+    pub fn from_path(path: &std::path::Path) -> Result<Format, String> {
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("parquet") => Ok(Format::Parquet),
+            Some("csv") => Ok(Format::Csv),
+            _ => Err(format!(
+                "{}: the output's extension must be .parquet or .csv",
+                path.display()
+            )),
+        }
+    }
+}
+
+/// Appends the shortest round-trip text of `v` (`NaN` for NaN).
+pub fn push_number(line: &mut String, buffer: &mut ryu::Buffer, v: f64) {
+    if v.is_finite() {
+        line.push_str(buffer.format_finite(v));
+    } else {
+        line.push_str(if v.is_nan() {
+            "NaN"
+        } else if v > 0.0 {
+            "inf"
+        } else {
+            "-inf"
+        });
+    }
+}
+
+impl Table {
+    /// The column names, in file order: run, the keys, the metrics, status, rhs_evaluations.
+    pub fn header(&self) -> Vec<String> {
+        std::iter::once("run".to_string())
+            .chain(self.keys.iter().cloned())
+            .chain(self.metrics.iter().cloned())
+            .chain(["status".to_string(), "rhs_evaluations".to_string()])
+            .collect()
+    }
+
+    /// Writes the table in `format`.
+    pub fn write(&self, format: Format, w: &mut dyn Write) -> std::io::Result<()> {
+        match format {
+            Format::Csv => self.write_csv(w),
+            Format::Parquet => self.write_parquet(w),
+        }
+    }
+
+    /// CSV with a header; the status is quoted when it needs to be.
+    pub fn write_csv(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        let mut out = csv::Writer::from_writer(w);
+        out.write_record(self.header())?;
+        let mut buffer = ryu::Buffer::new();
+        let mut cell = String::new();
+        for r in &self.rows {
+            let mut record: Vec<String> = vec![r.run.to_string()];
+            for v in r.values.iter().chain(&r.metrics) {
+                cell.clear();
+                push_number(&mut cell, &mut buffer, *v);
+                record.push(cell.clone());
+            }
+            record.push(r.status.clone());
+            record.push(r.rhs_evaluations.to_string());
+            out.write_record(&record)?;
+        }
+        out.flush()
+    }
+
+    /// Parquet: `run` and `rhs_evaluations` as unsigned integers, numbers as doubles, `status`
+    /// as text.
+    pub fn write_parquet(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        let header = self.header();
+        let n = self.keys.len() + self.metrics.len();
+        let mut fields = vec![Field::new("run", DataType::UInt64, false)];
+        let mut columns: Vec<ArrayRef> = vec![Arc::new(UInt64Array::from_iter_values(
+            self.rows.iter().map(|r| r.run),
+        ))];
+        for (j, name) in header[1..=n].iter().enumerate() {
+            fields.push(Field::new(name, DataType::Float64, false));
+            columns.push(Arc::new(Float64Array::from_iter_values(
+                self.rows.iter().map(|r| {
+                    if j < r.values.len() {
+                        r.values[j]
+                    } else {
+                        r.metrics[j - r.values.len()]
+                    }
+                }),
+            )));
+        }
+        fields.push(Field::new("status", DataType::Utf8, false));
+        columns.push(Arc::new(StringArray::from_iter_values(
+            self.rows.iter().map(|r| r.status.as_str()),
+        )));
+        fields.push(Field::new("rhs_evaluations", DataType::UInt64, false));
+        columns.push(Arc::new(UInt64Array::from_iter_values(
+            self.rows.iter().map(|r| r.rhs_evaluations),
+        )));
+        write_batch(fields, columns, w)
+    }
+}
+
+fn write_batch(
+    fields: Vec<Field>,
+    columns: Vec<ArrayRef>,
+    w: &mut dyn Write,
+) -> std::io::Result<()> {
+    let io = |e: &dyn std::fmt::Display| std::io::Error::other(e.to_string());
+    let schema = Arc::new(Schema::new(fields));
+    let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| io(&e))?;
+    let props = WriterProperties::builder()
+        .set_compression(Compression::SNAPPY)
+        .build();
+    // the Arrow writer needs a Send sink: write into memory, then out
+    let mut buffer = Vec::new();
+    let mut writer = ArrowWriter::try_new(&mut buffer, schema, Some(props)).map_err(|e| io(&e))?;
+    writer.write(&batch).map_err(|e| io(&e))?;
+    writer.close().map_err(|e| io(&e))?;
+    w.write_all(&buffer)
+}
+
+/// Writes trace columns as CSV: the header, then one line per output time; valve states as
+/// integers, every other number in its shortest round-trip form.
+pub fn write_trace_csv(w: &mut dyn Write, columns: &[Column]) -> std::io::Result<()> {
+    let header: Vec<&str> = columns.iter().map(|c| c.name.as_str()).collect();
+    writeln!(w, "{}", header.join(","))?;
+    let rows = columns.first().map_or(0, |c| c.values.len());
+    let valve: Vec<bool> = columns
+        .iter()
+        .map(|c| c.name.starts_with("valve_"))
+        .collect();
+    let mut buffer = ryu::Buffer::new();
+    let mut line = String::with_capacity(columns.len() * 20);
+    for r in 0..rows {
+        line.clear();
+        for (j, c) in columns.iter().enumerate() {
+            if j > 0 {
+                line.push(',');
+            }
+            let v = c.values[r];
+            if valve[j] {
+                match v as i64 {
+                    -1 => line.push_str("-1"),
+                    0 => line.push('0'),
+                    1 => line.push('1'),
+                    other => line.push_str(&other.to_string()),
+                }
+            } else {
+                push_number(&mut line, &mut buffer, v);
+            }
+        }
+        line.push('\n');
+        w.write_all(line.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// Writes trace columns as Parquet (every column a double).
+pub fn write_trace_parquet(w: &mut dyn Write, columns: &[Column]) -> std::io::Result<()> {
+    let fields = columns
+        .iter()
+        .map(|c| Field::new(&c.name, DataType::Float64, false))
+        .collect();
+    let arrays = columns
+        .iter()
+        .map(|c| Arc::new(Float64Array::from(c.values.clone())) as ArrayRef)
+        .collect();
+    write_batch(fields, arrays, w)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shortest_round_trip_numbers() {
+        let mut b = ryu::Buffer::new();
+        for v in [0.1, 1.0 / 3.0, -2.5e-300, 6.0, 1e21] {
+            let mut s = String::new();
+            push_number(&mut s, &mut b, v);
+            assert_eq!(s.parse::<f64>().unwrap(), v, "{s}");
+        }
+        let mut s = String::new();
+        push_number(&mut s, &mut b, f64::NAN);
+        assert_eq!(s, "NaN");
+    }
+
+    #[test]
+    fn a_table_round_trips_through_csv() {
+        let t = Table {
+            keys: vec!["a.b".into()],
+            metrics: vec!["max:x".into()],
+            rows: vec![Row {
+                run: 3,
+                values: vec![0.5],
+                metrics: vec![f64::NAN],
+                status: "failed, at t = 1".into(),
+                rhs_evaluations: 7,
+            }],
+        };
+        let mut out = Vec::new();
+        t.write_csv(&mut out).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert_eq!(
+            text,
+            "run,a.b,max:x,status,rhs_evaluations\n3,0.5,NaN,\"failed, at t = 1\",7\n"
+        );
+        let mut pq = Vec::new();
+        t.write_parquet(&mut pq).unwrap();
+        assert_eq!(&pq[..4], b"PAR1");
+    }
+}
