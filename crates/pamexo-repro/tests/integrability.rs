@@ -98,3 +98,79 @@ fn random_points_of_the_calibration_box_integrate_on_both_laws_with_both_methods
     }
     println!("{runs} runs integrated");
 }
+
+/// Log-uniform on [lo, hi].
+fn log_uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
+    (lo.ln() + rng.gen::<f64>() * (hi / lo).ln()).exp()
+}
+
+#[test]
+fn random_scenarios_over_the_documented_ranges_integrate_with_the_default_method() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let presets = [
+        "wrist-paper",
+        "wrist-paper-mode2-5hz",
+        "wrist-coupled",
+        "wrist-paper-ta0.3",
+    ];
+    // the corner of the documented ranges that DOPRI5 alone cannot finish (time constant
+    // I / B = 1e-9 s) comes first, then random draws
+    let mut draws: Vec<Vec<(&str, f64)>> = vec![vec![
+        ("joints.fe.inertia_kg_m2", 1e-7),
+        ("joints.ru.inertia_kg_m2", 1e-7),
+        ("joints.fe.bearing_damping_n_m_s_per_rad", 100.0),
+        ("joints.fe.wrist_stiffness_n_m_per_rad", 1000.0),
+    ]];
+    for _ in 0..31 {
+        let zero_or = |rng: &mut ChaCha8Rng, lo: f64, hi: f64| {
+            if rng.gen::<bool>() {
+                0.0
+            } else {
+                log_uniform(rng, lo, hi)
+            }
+        };
+        let inertia = log_uniform(&mut rng, 1e-7, 10.0);
+        let supply = log_uniform(&mut rng, 1.5, 100.0);
+        draws.push(vec![
+            ("joints.fe.inertia_kg_m2", inertia),
+            ("joints.ru.inertia_kg_m2", inertia),
+            (
+                "joints.fe.bearing_damping_n_m_s_per_rad",
+                zero_or(&mut rng, 1e-3, 100.0),
+            ),
+            (
+                "joints.fe.wrist_damping_n_m_s_per_rad",
+                zero_or(&mut rng, 1e-3, 100.0),
+            ),
+            (
+                "joints.fe.wrist_stiffness_n_m_per_rad",
+                zero_or(&mut rng, 1e-2, 1000.0),
+            ),
+            (
+                "valves.charge_effective_area_mm2",
+                log_uniform(&mut rng, 1e-3, 1000.0),
+            ),
+            (
+                "valves.discharge_effective_area_mm2",
+                log_uniform(&mut rng, 1e-3, 1000.0),
+            ),
+            ("environment.supply_bar_abs", supply),
+            (
+                "initial.pressure_bar_abs",
+                1.0 + rng.gen::<f64>() * (supply - 1.0),
+            ),
+            ("muscle.force_scale", log_uniform(&mut rng, 1e-2, 100.0)),
+            ("muscle.dead_volume_ml", zero_or(&mut rng, 1e-2, 1000.0)),
+        ]);
+    }
+    for (i, draw) in draws.iter().enumerate() {
+        let name = presets[i % presets.len()];
+        let mut text = presets::text(name).unwrap();
+        for (key, v) in draw {
+            text = set_value(&text, key, *v, None).unwrap();
+        }
+        let origin = format!("{name}, draw {i}");
+        let (trace, _) = run(&text, &origin).unwrap_or_else(|e| panic!("{e}\n{draw:?}"));
+        assert!(trace.len() > 1, "{origin}");
+    }
+}

@@ -653,7 +653,7 @@ pub struct SolverSpec {
 impl Default for SolverSpec {
     fn default() -> Self {
         SolverSpec {
-            method: MethodName::Dopri5,
+            method: MethodName::Auto,
             rtol: 1e-6,
             atol_angle_rad: 1e-8,
             atol_rate_rad_per_s: 1e-6,

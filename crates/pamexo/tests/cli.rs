@@ -172,8 +172,8 @@ const BAD: &[(&str, &str, &str, &[&str])] = &[
     ("wrong-type.toml", "rest_diameter_mm = ", "rest_diameter_mm = \"wide\"", &["muscle.rest_diameter_mm", "invalid type"]),
     ("scale.toml", "force_scale = ", "force_scale = 0.0", &["muscle.force_scale", "must lie in (0, 100]"]),
     ("unknown-muscle.toml", "active = [\"fe_ext\", \"ru_uln\"]", "active = [\"fe_ext\", \"biceps\"]", &["schedule.active[1]", "biceps", "fe_ext, fe_flex, ru_uln, ru_rad"]),
-    ("tiny-step.toml", "method = \"dopri5\"", "method = \"rk4\"\nfixed_step_ms = 1e-6", &["solver.fixed_step_ms", "1e-6", "at most 1e9"]),
-    ("tinier-step.toml", "method = \"dopri5\"", "method = \"rk4\"\nfixed_step_ms = 1e-300", &["solver.fixed_step_ms", "at most 1e9"]),
+    ("tiny-step.toml", "method = \"auto\"", "method = \"rk4\"\nfixed_step_ms = 1e-6", &["solver.fixed_step_ms", "1e-6", "at most 1e9"]),
+    ("tinier-step.toml", "method = \"auto\"", "method = \"rk4\"\nfixed_step_ms = 1e-300", &["solver.fixed_step_ms", "at most 1e9"]),
     ("rows.toml", "output_interval_ms = 1.0", "output_interval_ms = 0.001", &["simulation.output_interval_ms", "0.001", "at most 5e6"]),
     ("schedule-type.toml", "actuation_time_s = ", "actuation_time_s = \"fast\"", &["schedule.actuation_time_s", "invalid type"]),
     (
@@ -329,7 +329,7 @@ fn the_stiff_and_automatic_methods_integrate_the_exact_law_and_agree_with_dopri5
         let file = format!("{method}.toml");
         std::fs::write(
             dir.path().join(&file),
-            text.replace("method = \"dopri5\"", &format!("method = \"{method}\"")),
+            text.replace("method = \"auto\"", &format!("method = \"{method}\"")),
         )
         .unwrap();
         let out = pamexo(
