@@ -13,6 +13,7 @@
 
 pub mod data;
 pub mod fit;
+pub mod json;
 pub mod laws;
 pub mod linalg;
 pub mod lm;

@@ -802,6 +802,23 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         (1000.0, true),
         "ms",
     )? * 1e-3;
+    for (name, factor) in &m.force_scale_per_muscle {
+        let key = format!("muscle.force_scale_per_muscle.{name}");
+        if !names.contains(name) {
+            return Err(c.err(
+                key,
+                "(table)",
+                format!("names no muscle of the plant: {}", names.join(", ")),
+            ));
+        }
+        c.range(
+            &key,
+            *factor,
+            (0.0, false),
+            (10.0, true),
+            "(a factor on force_scale)",
+        )?;
+    }
     let shared = v.shared();
     let mut muscles = Vec::new();
     for (name, dirs) in layout(plant.structure, &plant.dofs) {
@@ -817,11 +834,12 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         for (k, (_, j)) in joints.iter().enumerate() {
             arms[k] = dirs[k] * j.radius;
         }
+        let scale = force_scale * m.force_scale_per_muscle.get(&name).copied().unwrap_or(1.0);
         muscles.push(MuscleSpec {
             name,
             geometry,
             force_law,
-            force_scale,
+            force_scale: scale,
             mount_contraction: mount,
             arms,
             count,

@@ -395,6 +395,21 @@ mod tests {
     }
 
     #[test]
+    fn a_per_muscle_force_factor_scales_that_muscle_only() {
+        let text = crate::presets::base();
+        let t = set_raw(text, "muscle.force_scale_per_muscle.fe_flex", "1.2", None).unwrap();
+        let scaled = crate::parse(&t, "t").unwrap();
+        let base = crate::parse(text, "b").unwrap();
+        let (m, b) = (
+            scaled.simulation.model.muscles(),
+            base.simulation.model.muscles(),
+        );
+        assert_eq!(m[1].name, "fe_flex");
+        assert_eq!(m[1].force_scale, 1.2 * b[1].force_scale);
+        assert_eq!(m[0].force_scale, b[0].force_scale);
+    }
+
+    #[test]
     fn paths_with_indices_parse() {
         assert_eq!(
             steps("s.entries[1].t").unwrap(),

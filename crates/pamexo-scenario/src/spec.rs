@@ -295,6 +295,9 @@ pub struct MuscleSpecToml {
     /// Force-law scale s: the muscle pulls s times its law's force (default 1).
     #[serde(default = "one")]
     pub force_scale: f64,
+    /// Per-muscle factors on top of `force_scale` (muscle-to-muscle scatter), by muscle name.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub force_scale_per_muscle: BTreeMap<String, f64>,
     /// V_dead, ml.
     #[serde(default)]
     pub dead_volume_ml: f64,

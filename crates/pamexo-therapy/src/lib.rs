@@ -15,6 +15,7 @@ pub mod plant;
 pub mod profile;
 pub mod record;
 pub mod session;
+pub mod stepper;
 pub mod supervisor;
 
 pub use error::TherapyError;

@@ -55,6 +55,35 @@ pub struct Truth {
     pub valves: [ValveState; MAX_MUSCLES],
 }
 
+/// The plant's true state when it has one (a simulation), else the estimate from its sensors:
+/// the measured angles, rates and pressures, with the torques and forces of the model at them
+/// (a hardware plant has only its sensors).
+pub fn truth_or_estimate(
+    plant: &dyn Plant,
+    s: &Sensors,
+    valves: &[ValveState; MAX_MUSCLES],
+) -> Truth {
+    if let Some(t) = plant.truth() {
+        return t;
+    }
+    let m = plant.model();
+    let mut y = m.state(&s.angle, &s.pressure);
+    for k in 0..m.dofs() {
+        y[m.rate_index(k)] = s.rate[k];
+    }
+    let obs = m.observe(&valves[..m.muscle_count()], &y[..m.state_len()]);
+    Truth {
+        angle: s.angle,
+        rate: s.rate,
+        pressure: s.pressure,
+        supply: s.supply,
+        torque: obs.torque,
+        force: obs.force,
+        external: [0.0; MAX_DOF],
+        valves: *valves,
+    }
+}
+
 /// What a supervisor or controller can do with a plant: set valves and the regulator, shut off
 /// the supply, let time pass, read the sensors.
 pub trait Plant {

@@ -610,25 +610,7 @@ impl Runner<'_> {
     /// What happened this period: the plant's truth, or (on hardware) the sensors with the
     /// model's torque.
     fn truth(&self, s: &crate::plant::Sensors, valves: &[ValveState; MAX_MUSCLES]) -> Truth {
-        if let Some(t) = self.plant.truth() {
-            return t;
-        }
-        let m = self.plant.model();
-        let mut y = m.state(&s.angle, &s.pressure);
-        for k in 0..m.dofs() {
-            y[m.rate_index(k)] = s.rate[k];
-        }
-        let obs = m.observe(&valves[..m.muscle_count()], &y[..m.state_len()]);
-        Truth {
-            angle: s.angle,
-            rate: s.rate,
-            pressure: s.pressure,
-            supply: s.supply,
-            torque: obs.torque,
-            force: obs.force,
-            external: [0.0; 2],
-            valves: *valves,
-        }
+        crate::plant::truth_or_estimate(&*self.plant, s, valves)
     }
 
     /// Checks the stop flag; on the first signal trips the supervisor.

@@ -5,9 +5,9 @@ use crate::output::stage_dir;
 use crate::Failure;
 use pamexo_ident::data::{ForceMap, BUILTIN_CSV, BUILTIN_NAME};
 use pamexo_ident::fit::{FitError, FitResult};
+use pamexo_ident::json::{best_by_aic, fit_json, ZERO_TREATMENT};
 use pamexo_ident::{fit, FitOptions, Law};
 use pamexo_repro::figures::{fit_figure, residual_figure};
-use serde_json::json;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -37,9 +37,6 @@ pub struct Args {
     #[arg(long)]
     pub force: bool,
 }
-
-/// How zero forces are treated, for the report.
-const ZERO_TREATMENT: &str = "clamped law F = max(law, 0): a zero force where the law is negative has zero residual and no gradient (slack in both); where the law is positive it counts like any point; points with a non-zero force use the law itself";
 
 /// Runs the command.
 pub fn run(args: &Args) -> Result<(), Failure> {
@@ -118,12 +115,6 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     print!("{summary}");
     eprintln!("wrote {}", args.out.display());
     Ok(())
-}
-
-fn best_by_aic(results: &[FitResult]) -> usize {
-    (0..results.len())
-        .min_by(|&a, &b| results[a].aic.total_cmp(&results[b].aic))
-        .unwrap_or(0)
 }
 
 fn fmt_se(e: &pamexo_ident::fit::Estimate) -> String {
@@ -229,68 +220,6 @@ fn fit_toml(map: &ForceMap, results: &[FitResult]) -> String {
         }
     }
     s
-}
-
-fn num(v: f64) -> serde_json::Value {
-    if v.is_finite() {
-        json!(v)
-    } else {
-        serde_json::Value::Null
-    }
-}
-
-fn fit_json(map: &ForceMap, results: &[FitResult], options: &FitOptions) -> serde_json::Value {
-    let laws: Vec<_> = results
-        .iter()
-        .map(|r| {
-            let coefficients: Vec<_> = r
-                .estimates
-                .iter()
-                .map(|e| {
-                    json!({
-                        "name": e.name,
-                        "unit": e.unit,
-                        "value": e.value,
-                        "standard_error": e.standard_error.map(num),
-                        "ci95": e.ci95.map(|(a, b)| json!([a, b])),
-                    })
-                })
-                .collect();
-            json!({
-                "law": r.law.name(),
-                "coefficients": coefficients,
-                "rmse": r.rmse,
-                "max_error": r.max_error,
-                "r": r.r,
-                "r2": r.r2,
-                "aic": r.aic,
-                "points": r.points,
-                "active_points": r.active_points,
-                "zero_force_points": r.zero_force_points,
-                "zero_force_points_predicted_slack": r.zero_force_predicted_slack,
-                "starts": r.starts,
-                "starts_at_best": r.starts_at_best,
-                "cost": r.cost,
-                "iterations": r.iterations,
-                "termination": format!("{:?}", r.termination).to_lowercase(),
-                "condition_number": num(r.condition_number),
-                "ill_conditioned": r.ill_conditioned,
-                "at_bounds": r.at_bounds,
-                "correlation": r.correlation.as_ref().map(|c| c.iter().map(|v| num(*v)).collect::<Vec<_>>()),
-                "nominal_length_m": r.nominal_length,
-            })
-        })
-        .collect();
-    json!({
-        "source": map.source,
-        "points": map.points.len(),
-        "pressure_levels_kpa": map.pressure_levels().iter().map(|p| p / 1e3).collect::<Vec<_>>(),
-        "zero_force_points": map.zero_force_points(),
-        "zero_force_treatment": ZERO_TREATMENT,
-        "options": {"starts": options.starts, "seed": options.seed, "ftol": options.lm.ftol, "xtol": options.lm.xtol, "gtol": options.lm.gtol},
-        "best_by_aic": results.get(best_by_aic(results)).map(|r| r.law.name()),
-        "laws": laws,
-    })
 }
 
 fn markdown(map: &ForceMap, results: &[FitResult], options: &FitOptions) -> String {

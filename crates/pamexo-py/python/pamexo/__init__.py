@@ -1,0 +1,398 @@
+"""pamexo: simulate, identify, sweep and control joints driven by pneumatic artificial muscles.
+
+The flagship model is the two-degree-of-freedom wrist exoskeleton of "Development of an
+exoskeleton for wrist-joint rehabilitation" (four McKibben muscles, 5/3 valves, one-way flow
+control valves). The engine is Rust; this package hands it scenarios and returns NumPy arrays.
+
+Quick start::
+
+    import pamexo
+    s = pamexo.Scenario.preset("wrist-paper")
+    s.set("joints.fe.wrist_stiffness_n_m_per_rad", 3.0)
+    r = pamexo.simulate(s)
+    r.trace["theta_fe_deg"]        # a NumPy array, degrees
+    r.summary["integrator"]        # a dict
+    df = r.to_pandas()             # with pandas installed
+
+    table = pamexo.sweep("wrist-paper",
+                         {"joints.fe.wrist_stiffness_n_m_per_rad": [0, 1, 3]})
+
+Every key is documented in docs/scenario.md; errors carry the same messages as the
+command-line program (file, line, key path).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+
+import numpy as np
+
+from . import _native
+from ._native import Scenario
+
+__all__ = [
+    "Scenario",
+    "Plant",
+    "Result",
+    "Fit",
+    "Estimate",
+    "Uniform",
+    "LogUniform",
+    "Normal",
+    "Random",
+    "LatinHypercube",
+    "presets",
+    "simulate",
+    "identify",
+    "sweep",
+    "standard_metrics",
+    "__version__",
+]
+
+__version__ = _native.__version__
+
+
+def presets() -> List[str]:
+    """The names of the built-in presets (``pamexo presets`` on the command line)."""
+    return _native.presets_list()
+
+
+def _scenario(s: Union[Scenario, str]) -> Scenario:
+    """A Scenario, a preset name or a path to a scenario file, as a Scenario."""
+    if isinstance(s, Scenario):
+        return s
+    if isinstance(s, (str, os.PathLike)):
+        if os.path.exists(s):
+            return Scenario.load(os.fspath(s))
+        return Scenario.preset(str(s))
+    raise TypeError(f"expected a Scenario, a preset name or a file path, got {type(s).__name__}")
+
+
+class Result:
+    """The result of :func:`simulate`.
+
+    Attributes:
+        trace: a dict from column name (the unit in the name: ``theta_fe_deg``,
+            ``p_fe_ext_bar_abs``, ``torque_fe_n_m``, ...) to a 1-D NumPy array, one value per
+            output time (``time_s``).
+        solve_seconds: the time Rust spent integrating and computing the columns.
+    """
+
+    def __init__(self, trace: Dict[str, np.ndarray], summary_json: str, solve_seconds: float):
+        self.trace = trace
+        self._summary_json = summary_json
+        self.solve_seconds = solve_seconds
+
+    @cached_property
+    def summary(self) -> Dict[str, Any]:
+        """Per column the extremes (with their times) and the final value, the integrator's
+        settings and counters, the valve switches and warnings (``pamexo simulate --summary``)."""
+        return json.loads(self._summary_json)
+
+    def to_pandas(self):
+        """The trace as a pandas DataFrame (needs pandas)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.trace)
+
+    def to_polars(self):
+        """The trace as a polars DataFrame (needs polars)."""
+        import polars as pl
+
+        return pl.DataFrame(self.trace)
+
+    def __repr__(self) -> str:
+        rows = len(self.trace.get("time_s", ()))
+        return f"Result({rows} rows x {len(self.trace)} columns)"
+
+
+def simulate(scenario: Union[Scenario, str], columns: Optional[Sequence[str]] = None) -> Result:
+    """Runs a scenario (a :class:`Scenario`, a preset name or a file path).
+
+    ``columns`` limits the trace to those columns (``time_s`` is always kept); the muscle
+    observations are then computed only when needed. The GIL is released while Rust runs.
+    """
+    trace, summary_json, seconds = _native.simulate(
+        _scenario(scenario), None if columns is None else list(columns)
+    )
+    return Result(trace, summary_json, seconds)
+
+
+# --- stepping a plant through the supervisor ----------------------------------------------
+
+
+class Plant:
+    """A simulated plant stepped through the safety supervisor, Gymnasium style.
+
+    ``Plant(scenario, profile="passive", period_ms=1.0)``: the plant of a scenario (its model,
+    initial state and safety valves), checked every ``period_ms`` against the limits of a
+    patient profile (``passive``, ``stiff``, ``healthy`` or a profile file). ``reset()`` returns
+    the first observation; ``step(command, dt)`` proposes valve states for ``dt`` seconds (a
+    whole number of periods) and returns ``(observation, info)``. A command is a list in
+    :attr:`muscles` order or a dict muscle -> state, each ``"charge"``, ``"block"``,
+    ``"exhaust"`` (or 1, 0, -1). The supervisor passes a safe command and replaces an unsafe
+    one with its reaction; ``info`` says what was applied, the supervisor's events, the breaches
+    that started and the reaction in force.
+    """
+
+    def __init__(self, scenario: Union[Scenario, str], profile: str = "passive", period_ms: float = 1.0):
+        self._plant = _native.Plant(_scenario(scenario), profile, period_ms)
+
+    @property
+    def muscles(self) -> List[str]:
+        """The muscle names, in command order."""
+        return self._plant.muscles()
+
+    def reset(self) -> Dict[str, Any]:
+        """Back to the scenario's initial state; the first observation."""
+        return self._plant.reset()
+
+    def step(self, command: Any, dt: float):
+        """Proposes ``command`` for ``dt`` s; returns ``(observation, info)``."""
+        return self._plant.step(command, dt)
+
+
+# --- identification ---------------------------------------------------------------------
+
+
+@dataclass
+class Estimate:
+    """One fitted coefficient: value, unit, standard error and 95 % interval (None when the
+    fit is singular)."""
+
+    name: str
+    unit: str
+    value: float
+    standard_error: Optional[float]
+    ci95: Optional[tuple]
+
+
+@dataclass
+class Fit:
+    """A force law fitted to a force map (``pamexo identify``).
+
+    ``coefficients`` maps each name to its :class:`Estimate`; ``statistics`` holds rmse,
+    max_error, r, r2, aic, points, condition_number and the rest of fit.json.
+    """
+
+    law: str
+    coefficients: Dict[str, Estimate]
+    statistics: Dict[str, Any]
+    source: str
+    notices: List[str] = field(default_factory=list)
+
+    def values(self) -> Dict[str, float]:
+        """The coefficients' values by name."""
+        return {k: e.value for k, e in self.coefficients.items()}
+
+
+def identify(
+    data: Any = None,
+    law: str = "sarosi",
+    starts: int = 10,
+    seed: int = 1,
+    nominal_length_m: Optional[float] = None,
+) -> Union[Fit, Dict[str, Fit]]:
+    """Fits a force law to a measured force map.
+
+    ``data``: a CSV path, a pandas DataFrame with the columns of docs/identification.md, or
+    None for the built-in DMSP-10-250 map. ``law``: ``sarosi``, ``chou-hannaford``,
+    ``tondu-lopez`` or ``all`` (then a dict law -> Fit is returned).
+    """
+    if data is None:
+        text, source = _native.builtin_force_map(), "dmsp-10-250-force-map.csv (built in)"
+    elif isinstance(data, (str, os.PathLike)):
+        source = os.fspath(data)
+        try:
+            with open(source, encoding="utf-8-sig") as f:
+                text = f.read()
+        except OSError as e:
+            raise ValueError(f"{source}: cannot read it: {e}") from None
+    elif hasattr(data, "to_csv"):
+        text, source = data.to_csv(index=False), "DataFrame"
+    else:
+        raise TypeError(f"data: expected a path, a DataFrame or None, got {type(data).__name__}")
+    laws = ["sarosi", "chou-hannaford", "tondu-lopez"] if law == "all" else [law]
+    doc_json, notices = _native.identify(text, source, laws, starts, seed, nominal_length_m)
+    doc = json.loads(doc_json)
+    fits = {}
+    for entry in doc["laws"]:
+        coefficients = {
+            c["name"]: Estimate(
+                c["name"],
+                c["unit"],
+                c["value"],
+                c["standard_error"],
+                tuple(c["ci95"]) if c["ci95"] is not None else None,
+            )
+            for c in entry["coefficients"]
+        }
+        stats = {k: v for k, v in entry.items() if k not in ("law", "coefficients")}
+        fits[entry["law"]] = Fit(entry["law"], coefficients, stats, doc["source"], list(notices))
+    return fits if law == "all" else fits[law]
+
+
+# --- sweeps -------------------------------------------------------------------------------
+
+
+@dataclass
+class Uniform:
+    """Uniform on [low, high]."""
+
+    low: float
+    high: float
+
+    def _spec(self) -> dict:
+        return {"distribution": "uniform", "low": self.low, "high": self.high}
+
+
+@dataclass
+class LogUniform:
+    """Uniform in log on [low, high], 0 < low."""
+
+    low: float
+    high: float
+
+    def _spec(self) -> dict:
+        return {"distribution": "log_uniform", "low": self.low, "high": self.high}
+
+
+@dataclass
+class Normal:
+    """Normal (mean, sd), optionally truncated to [low, high]."""
+
+    mean: float
+    sd: float
+    low: Optional[float] = None
+    high: Optional[float] = None
+
+    def _spec(self) -> dict:
+        s = {"distribution": "normal", "mean": self.mean, "sd": self.sd}
+        if self.low is not None:
+            s["low"] = self.low
+        if self.high is not None:
+            s["high"] = self.high
+        return s
+
+
+def _parameter(key: str, d: Any) -> dict:
+    if isinstance(d, (Uniform, LogUniform, Normal)):
+        return {"key": key, **d._spec()}
+    if isinstance(d, (list, tuple, np.ndarray)):
+        return {"key": key, "values": [float(v) for v in d]}
+    raise TypeError(
+        f"design[{key!r}]: expected a list of values or Uniform/LogUniform/Normal, got {type(d).__name__}"
+    )
+
+
+@dataclass
+class Random:
+    """``samples`` independent draws of every key (a dict key -> distribution or list)."""
+
+    samples: int
+    parameters: Mapping[str, Any]
+    seed: int = 1
+    kind: str = field(default="random", init=False)
+
+
+@dataclass
+class LatinHypercube:
+    """A Latin hypercube of ``samples`` points over the keys (a dict key -> distribution or
+    list): one draw per equal-probability stratum of every key."""
+
+    samples: int
+    parameters: Mapping[str, Any]
+    seed: int = 1
+    kind: str = field(default="lhs", init=False)
+
+
+def _design_json(design: Any) -> str:
+    if isinstance(design, Mapping):
+        spec = {"kind": "grid", "parameter": [_parameter(k, v) for k, v in design.items()]}
+    elif isinstance(design, (Random, LatinHypercube)):
+        spec = {
+            "kind": design.kind,
+            "samples": int(design.samples),
+            "seed": int(design.seed),
+            "parameter": [_parameter(k, v) for k, v in design.parameters.items()],
+        }
+    else:
+        raise TypeError(
+            f"design: expected a dict key -> values (a grid), Random or LatinHypercube, got {type(design).__name__}"
+        )
+    return json.dumps(spec)
+
+
+def standard_metrics(base: Union[Scenario, str]) -> List[str]:
+    """The metrics a sweep reads when none are given: per DOF the angle's range, extremes and
+    final value and the peak torque; per muscle the largest pressure."""
+    return _native.standard_metrics(_scenario(base))
+
+
+def _table(columns: Dict[str, np.ndarray], status: List[str]):
+    columns = dict(columns)
+    columns["status"] = np.array(status, dtype=object)
+    try:
+        import pandas as pd
+    except ImportError:
+        return columns
+    return pd.DataFrame(columns)
+
+
+def _ray_chunk(base_toml: str, keys, points, metrics, first):
+    """One Ray task: a chunk of points in one Rust call (one core)."""
+    from pamexo import _native as native
+
+    base = native.Scenario.from_toml(base_toml, "sweep base")
+    _, cols, status = native.sweep_points(base, keys, points, metrics, 1, first)
+    return cols, status
+
+
+def sweep(
+    base: Union[Scenario, str],
+    design: Any,
+    metrics: Optional[Sequence[str]] = None,
+    n_jobs: Optional[int] = None,
+    backend: str = "threads",
+    chunk_size: Optional[int] = None,
+):
+    """Runs every point of ``design`` on ``base`` and returns one row per point (a pandas
+    DataFrame when pandas is installed, else a dict of arrays).
+
+    ``design``: a dict key -> list of values (the full grid), or :class:`Random` /
+    :class:`LatinHypercube`. ``metrics``: metric texts (``range:theta_fe_deg``,
+    ``peak_abs:torque_fe_n_m``, ``segment_end:p_fe_ext_bar_abs[1]``, ``paper:<row>[i]``, ...;
+    docs/sweeps.md), default :func:`standard_metrics`. ``backend="threads"`` runs on
+    ``n_jobs`` cores of this machine (all by default); ``backend="ray"`` splits the points into
+    chunks of ``chunk_size`` and runs each as a Ray task (call ``ray.init`` first to choose the
+    cluster). Rows come in point order with the same values on any backend or core count.
+    """
+    base = _scenario(base)
+    keys, points = _native.design_points(_design_json(design))
+    metric_list = None if metrics is None else list(metrics)
+    if backend == "threads":
+        _, cols, status = _native.sweep_points(base, keys, points, metric_list, n_jobs, 0)
+        return _table(cols, status)
+    if backend != "ray":
+        raise ValueError(f"backend {backend!r}: expected 'threads' or 'ray'")
+    import ray
+
+    if not ray.is_initialized():
+        ray.init()
+    # check the whole design here, where an error is easiest to read
+    _native.check_sweep(base, keys, points, metric_list)
+    size = chunk_size or max(1, -(-len(points) // (4 * int(ray.available_resources().get("CPU", 1)))))
+    task = ray.remote(_ray_chunk)
+    text = base.to_toml()
+    futures = [
+        task.remote(text, keys, points[i : i + size], metric_list, i)
+        for i in range(0, len(points), size)
+    ]
+    parts = ray.get(futures)
+    cols = {k: np.concatenate([p[0][k] for p in parts]) for k in parts[0][0]}
+    status = [s for p in parts for s in p[1]]
+    return _table(cols, status)

@@ -1,0 +1,594 @@
+//! `pamexo._native`: the Rust side of the Python package. The Python package (`python/pamexo`)
+//! wraps these in its documented API; everything here takes and returns plain Python values and
+//! NumPy arrays, and releases the GIL while Rust works.
+//!
+//! Errors become Python exceptions with the Rust message unchanged (file, line, key path):
+//! `TypeError` for a value of the wrong type, `ValueError` for anything else a user gave, and
+//! `RuntimeError` for a run that failed.
+
+use numpy::IntoPyArray;
+use pamexo_model::ValveState;
+use pamexo_scenario::{keys, parse, presets, set_raw};
+use pamexo_sweep::design::{Design, DesignSpec};
+use pamexo_sweep::{metrics, summary, RunOptions, Runner};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+
+/// A user's error: TypeError when the message says a type was wrong, ValueError otherwise.
+fn user_error(message: impl Into<String>) -> PyErr {
+    let message = message.into();
+    if message.contains("invalid type") {
+        PyTypeError::new_err(message)
+    } else {
+        PyValueError::new_err(message)
+    }
+}
+
+/// The names of the built-in presets.
+#[pyfunction]
+fn presets_list() -> Vec<String> {
+    presets::names().into_iter().map(String::from).collect()
+}
+
+/// A scenario: its text (comments kept, the source of truth) and its compiled form.
+#[pyclass(module = "pamexo._native", name = "Scenario")]
+#[derive(Clone)]
+struct PyScenario {
+    text: String,
+    origin: String,
+    compiled: pamexo_scenario::Scenario,
+}
+
+/// A Python value as a TOML value (bool, int, float, str, list/tuple, dict).
+fn to_toml(value: &Bound<'_, PyAny>, key: &str) -> PyResult<toml_edit::Value> {
+    if value.is_instance_of::<PyBool>() {
+        return Ok(toml_edit::Value::from(value.extract::<bool>()?));
+    }
+    if value.is_instance_of::<PyInt>() {
+        return Ok(toml_edit::Value::from(value.extract::<i64>()?));
+    }
+    if value.is_instance_of::<PyFloat>() {
+        let v: f64 = value.extract()?;
+        if !v.is_finite() {
+            return Err(PyValueError::new_err(format!(
+                "key {key}: {v} is not a finite number"
+            )));
+        }
+        return Ok(toml_edit::Value::from(v));
+    }
+    if value.is_instance_of::<PyString>() {
+        return Ok(toml_edit::Value::from(value.extract::<String>()?));
+    }
+    if value.is_instance_of::<PyList>() || value.is_instance_of::<PyTuple>() {
+        let mut array = toml_edit::Array::new();
+        for item in value.try_iter()? {
+            array.push(to_toml(&item?, key)?);
+        }
+        return Ok(toml_edit::Value::Array(array));
+    }
+    if let Ok(dict) = value.cast::<PyDict>() {
+        let mut table = toml_edit::InlineTable::new();
+        for (k, v) in dict.iter() {
+            let k: String = k
+                .extract()
+                .map_err(|_| PyTypeError::new_err(format!("key {key}: table keys must be str")))?;
+            table.insert(&k, to_toml(&v, key)?);
+        }
+        return Ok(toml_edit::Value::InlineTable(table));
+    }
+    // NumPy scalars and other numbers
+    if let Ok(v) = value.extract::<f64>() {
+        return to_toml(&PyFloat::new(value.py(), v).into_any(), key);
+    }
+    Err(PyTypeError::new_err(format!(
+        "key {key}: a {} cannot be a scenario value (expected a number, str, bool, list or dict)",
+        value.get_type().name()?
+    )))
+}
+
+/// A TOML value as a Python object.
+fn to_python(py: Python<'_>, value: &toml::Value) -> PyResult<Py<PyAny>> {
+    Ok(match value {
+        toml::Value::String(s) => s.into_pyobject(py)?.into_any().unbind(),
+        toml::Value::Integer(i) => i.into_pyobject(py)?.into_any().unbind(),
+        toml::Value::Float(f) => f.into_pyobject(py)?.into_any().unbind(),
+        toml::Value::Boolean(b) => b.into_pyobject(py)?.to_owned().into_any().unbind(),
+        toml::Value::Datetime(d) => d.to_string().into_pyobject(py)?.into_any().unbind(),
+        toml::Value::Array(a) => {
+            let list = PyList::empty(py);
+            for v in a {
+                list.append(to_python(py, v)?)?;
+            }
+            list.into_any().unbind()
+        }
+        toml::Value::Table(t) => {
+            let dict = PyDict::new(py);
+            for (k, v) in t {
+                dict.set_item(k, to_python(py, v)?)?;
+            }
+            dict.into_any().unbind()
+        }
+    })
+}
+
+impl PyScenario {
+    fn from_text(text: String, origin: String) -> PyResult<Self> {
+        let compiled = parse(&text, &origin).map_err(|e| user_error(e.to_string()))?;
+        Ok(PyScenario {
+            text,
+            origin,
+            compiled,
+        })
+    }
+}
+
+#[pymethods]
+impl PyScenario {
+    /// A built-in preset (`pamexo.presets()` lists them).
+    #[staticmethod]
+    fn preset(name: &str) -> PyResult<Self> {
+        let text = presets::text(name).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "no preset named {name:?}; presets: {}",
+                presets::names().join(", ")
+            ))
+        })?;
+        Self::from_text(text, format!("preset {name}"))
+    }
+
+    /// A scenario from TOML text; `origin` names it in errors.
+    #[staticmethod]
+    #[pyo3(signature = (text, origin = "<string>"))]
+    fn from_toml(text: String, origin: &str) -> PyResult<Self> {
+        Self::from_text(text, origin.to_string())
+    }
+
+    /// A scenario file.
+    #[staticmethod]
+    fn load(path: std::path::PathBuf) -> PyResult<Self> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| PyValueError::new_err(format!("{origin}: cannot read it: {e}")))?;
+        Self::from_text(text, origin)
+    }
+
+    /// Sets `key` (a dotted path, any documented key, defaults included) to `value`; the text
+    /// keeps its comments. A refused value leaves the scenario as it was.
+    fn set(&mut self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        let literal = to_toml(value, key)?.to_string();
+        let text = set_raw(&self.text, key, literal.trim(), None).map_err(user_error)?;
+        let compiled = parse(
+            &text,
+            &format!("{} with {key} = {}", self.origin, literal.trim()),
+        )
+        .map_err(|e| user_error(e.to_string()))?;
+        self.text = text;
+        self.compiled = compiled;
+        Ok(())
+    }
+
+    /// The value of `key` (its default when the text leaves it out; None for an optional key
+    /// that is not set).
+    fn get(&self, py: Python<'_>, key: &str) -> PyResult<Py<PyAny>> {
+        match keys::get(&self.compiled.spec, key) {
+            Ok(v) => to_python(py, &v),
+            Err(e) => {
+                // an optional key left unset is absent from the spec: tell it from a wrong key
+                match keys::set(&self.compiled.spec, key, toml::Value::Boolean(false)) {
+                    Err(m) if m.contains("unknown field") || m.contains("no such key") => {
+                        Err(PyValueError::new_err(e))
+                    }
+                    _ => Ok(py.None()),
+                }
+            }
+        }
+    }
+
+    /// The scenario as TOML text (comments kept).
+    fn to_toml(&self) -> String {
+        self.text.clone()
+    }
+
+    /// The scenario's name.
+    #[getter]
+    fn name(&self) -> String {
+        self.compiled.name.clone()
+    }
+
+    /// The names of the trace columns a run of this scenario has.
+    fn columns(&self) -> Vec<String> {
+        metrics::column_names(&self.compiled)
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Scenario({:?} from {})", self.compiled.name, self.origin)
+    }
+}
+
+/// Runs a scenario. Returns (columns as a dict of NumPy arrays, summary as JSON text, solve
+/// time in seconds). `columns` None keeps every column.
+#[pyfunction]
+#[pyo3(signature = (scenario, columns = None))]
+fn simulate<'py>(
+    py: Python<'py>,
+    scenario: &PyScenario,
+    columns: Option<Vec<String>>,
+) -> PyResult<(Bound<'py, PyDict>, String, f64)> {
+    let s = &scenario.compiled;
+    if let Some(cols) = &columns {
+        let names = metrics::column_names(s);
+        if let Some(bad) = cols.iter().find(|c| !names.contains(c)) {
+            return Err(PyValueError::new_err(format!(
+                "columns: no column {bad:?} (columns: {})",
+                names.join(", ")
+            )));
+        }
+    }
+    let (trace_columns, summary_text, seconds) = py
+        .detach(|| -> Result<_, String> {
+            let started = std::time::Instant::now();
+            let sim = &s.simulation;
+            let trace =
+                pamexo_sim::simulate(sim, &s.solver).map_err(|e| format!("{}: {e}", s.name))?;
+            let keep = |n: &str| {
+                columns
+                    .as_ref()
+                    .is_none_or(|c| n == "time_s" || c.iter().any(|x| x == n))
+            };
+            let cols = trace.columns_where(&sim.model, &sim.schedule, &keep);
+            let seconds = started.elapsed().as_secs_f64();
+            summary::check_finite(&s.name, &trace, &cols)?;
+            let warnings = summary::warnings(s, &trace);
+            let text = summary::summary(s, &trace, &cols, &warnings).to_string();
+            Ok((cols, text, seconds))
+        })
+        .map_err(PyRuntimeError::new_err)?;
+    let dict = PyDict::new(py);
+    for c in trace_columns {
+        dict.set_item(c.name, c.values.into_pyarray(py))?;
+    }
+    Ok((dict, summary_text, seconds))
+}
+
+/// The points of a design given as JSON (`{"kind", "samples", "seed", "parameter": [...]}`, the
+/// sweep file's `[design]`).
+#[pyfunction]
+fn design_points(py: Python<'_>, design_json: &str) -> PyResult<(Vec<String>, Vec<Vec<f64>>)> {
+    let spec: DesignSpec = serde_json::from_str(design_json)
+        .map_err(|e| PyValueError::new_err(format!("design: {e}")))?;
+    let design = Design::from_spec(&spec).map_err(PyValueError::new_err)?;
+    let points = py.detach(|| design.points());
+    Ok((design.keys(), points))
+}
+
+/// The standard metrics of a scenario.
+#[pyfunction]
+fn standard_metrics(scenario: &PyScenario) -> Vec<String> {
+    metrics::standard(&scenario.compiled)
+}
+
+/// Runs `points` of `keys` on `base` with `metrics` (None: the standard set) on `threads`
+/// workers (None: every core). Every point is checked first. Returns (key and metric names,
+/// a dict of NumPy columns: run, keys, metrics, rhs_evaluations; the status of each row).
+#[pyfunction]
+#[pyo3(signature = (base, keys, points, metrics = None, threads = None, first = 0))]
+fn sweep_points<'py>(
+    py: Python<'py>,
+    base: &PyScenario,
+    keys: Vec<String>,
+    points: Vec<Vec<f64>>,
+    metrics: Option<Vec<String>>,
+    threads: Option<usize>,
+    first: u64,
+) -> PyResult<(Vec<String>, Bound<'py, PyDict>, Vec<String>)> {
+    if let Some(bad) = points.iter().position(|p| p.len() != keys.len()) {
+        return Err(PyValueError::new_err(format!(
+            "point {bad} has {} values for {} keys",
+            points[bad].len(),
+            keys.len()
+        )));
+    }
+    if threads == Some(0) {
+        return Err(PyValueError::new_err("n_jobs: expected at least 1"));
+    }
+    let runner =
+        Runner::new(base.compiled.spec.clone(), &base.origin, keys, metrics).map_err(user_error)?;
+    let table = py
+        .detach(|| -> Result<_, String> {
+            runner.check(&points)?;
+            runner.run(
+                &points,
+                first,
+                &RunOptions {
+                    threads,
+                    ..RunOptions::default()
+                },
+            )
+        })
+        .map_err(user_error)?;
+    let names: Vec<String> = table.keys.iter().chain(&table.metrics).cloned().collect();
+    let dict = PyDict::new(py);
+    let run: Vec<u64> = table.rows.iter().map(|r| r.run).collect();
+    dict.set_item("run", run.into_pyarray(py))?;
+    for (j, name) in names.iter().enumerate() {
+        let n = table.keys.len();
+        let column: Vec<f64> = table
+            .rows
+            .iter()
+            .map(|r| if j < n { r.values[j] } else { r.metrics[j - n] })
+            .collect();
+        dict.set_item(name, column.into_pyarray(py))?;
+    }
+    let rhs: Vec<u64> = table.rows.iter().map(|r| r.rhs_evaluations).collect();
+    dict.set_item("rhs_evaluations", rhs.into_pyarray(py))?;
+    let status = table.rows.into_iter().map(|r| r.status).collect();
+    Ok((names, dict, status))
+}
+
+/// Checks a sweep without running it: the metrics against the base and every point against
+/// the scenario's ranges (the first bad point is named with its values and the key).
+#[pyfunction]
+#[pyo3(signature = (base, keys, points, metrics = None))]
+fn check_sweep(
+    py: Python<'_>,
+    base: &PyScenario,
+    keys: Vec<String>,
+    points: Vec<Vec<f64>>,
+    metrics: Option<Vec<String>>,
+) -> PyResult<()> {
+    let runner =
+        Runner::new(base.compiled.spec.clone(), &base.origin, keys, metrics).map_err(user_error)?;
+    py.detach(|| runner.check(&points)).map_err(user_error)
+}
+
+/// Fits force laws to a force map given as CSV text (`source` names it in messages). Returns
+/// the fit document as JSON text (the fit.json of `pamexo identify`) and the reader's notices.
+#[pyfunction]
+#[pyo3(signature = (csv_text, source, laws, starts = 10, seed = 1, nominal_length_m = None))]
+fn identify(
+    py: Python<'_>,
+    csv_text: &str,
+    source: &str,
+    laws: Vec<String>,
+    starts: usize,
+    seed: u64,
+    nominal_length_m: Option<f64>,
+) -> PyResult<(String, Vec<String>)> {
+    use pamexo_ident::{fit, FitOptions, Law};
+    let laws = laws
+        .iter()
+        .map(|l| {
+            Law::from_name(l).ok_or_else(|| {
+                PyValueError::new_err(format!(
+                    "law {l:?}: expected sarosi, chou-hannaford or tondu-lopez"
+                ))
+            })
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    if starts == 0 || starts > 100_000 {
+        return Err(PyValueError::new_err(format!(
+            "starts {starts}: expected 1 to 100000"
+        )));
+    }
+    let map = pamexo_ident::data::ForceMap::parse(csv_text, source, nominal_length_m)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let options = FitOptions {
+        starts,
+        seed,
+        ..FitOptions::default()
+    };
+    let results = py
+        .detach(|| {
+            laws.iter()
+                .map(|&law| fit(&map, law, &options))
+                .collect::<Result<Vec<_>, _>>()
+        })
+        .map_err(|e| PyValueError::new_err(format!("{source}: {e}")))?;
+    let json = pamexo_ident::json::fit_json(&map, &results, &options).to_string();
+    Ok((json, map.notices.clone()))
+}
+
+/// A plant stepped through the supervisor (Gymnasium style; `pamexo.Plant` wraps it).
+#[pyclass(module = "pamexo._native", name = "Plant", unsendable)]
+struct PyPlant {
+    scenario: pamexo_scenario::Scenario,
+    profile: pamexo_therapy::Profile,
+    period: f64,
+    stepper: pamexo_therapy::stepper::Stepper,
+}
+
+fn valve_state(item: &Bound<'_, PyAny>, muscle: &str) -> PyResult<ValveState> {
+    if let Ok(code) = item.extract::<i64>() {
+        return match code {
+            1 => Ok(ValveState::Charge),
+            0 => Ok(ValveState::Block),
+            -1 => Ok(ValveState::Exhaust),
+            _ => Err(PyValueError::new_err(format!(
+                "command[{muscle}]: {code}, expected 1 (charge), 0 (block) or -1 (exhaust)"
+            ))),
+        };
+    }
+    let name: String = item.extract().map_err(|_| {
+        PyTypeError::new_err(format!(
+            "command[{muscle}]: expected \"charge\", \"block\", \"exhaust\" or 1, 0, -1"
+        ))
+    })?;
+    [ValveState::Charge, ValveState::Block, ValveState::Exhaust]
+        .into_iter()
+        .find(|v| v.name() == name)
+        .ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "command[{muscle}]: {name:?}, expected \"charge\", \"block\" or \"exhaust\""
+            ))
+        })
+}
+
+fn therapy_error(e: pamexo_therapy::TherapyError) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+impl PyPlant {
+    fn observation<'py>(
+        &self,
+        py: Python<'py>,
+        s: &pamexo_therapy::plant::Sensors,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let m = &self.scenario.simulation.model;
+        let (nd, nm) = (m.dofs(), m.muscle_count());
+        let d = PyDict::new(py);
+        d.set_item("time_s", s.time)?;
+        let deg = |v: &[f64]| v.iter().map(|x| x.to_degrees()).collect::<Vec<_>>();
+        d.set_item("angle_deg", deg(&s.angle[..nd]).into_pyarray(py))?;
+        d.set_item("rate_deg_per_s", deg(&s.rate[..nd]).into_pyarray(py))?;
+        let bar: Vec<f64> = s.pressure[..nm].iter().map(|p| p / 1e5).collect();
+        d.set_item("pressure_bar_abs", bar.into_pyarray(py))?;
+        d.set_item("supply_bar_abs", s.supply / 1e5)?;
+        Ok(d)
+    }
+}
+
+#[pymethods]
+impl PyPlant {
+    /// The simulated plant of `scenario`, supervised every `period_ms` against the limits of
+    /// `profile` (a built-in profile name or a profile file).
+    #[new]
+    #[pyo3(signature = (scenario, profile = "passive", period_ms = 1.0))]
+    fn new(scenario: &PyScenario, profile: &str, period_ms: f64) -> PyResult<Self> {
+        let profile = pamexo_therapy::Profile::load(profile).map_err(therapy_error)?;
+        let period = period_ms * 1e-3;
+        let stepper = pamexo_therapy::stepper::Stepper::simulated(
+            &scenario.compiled,
+            profile.clone(),
+            period,
+        )
+        .map_err(therapy_error)?;
+        Ok(PyPlant {
+            scenario: scenario.compiled.clone(),
+            profile,
+            period,
+            stepper,
+        })
+    }
+
+    /// Starts again from the scenario's initial state; returns the first observation.
+    fn reset<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.stepper = pamexo_therapy::stepper::Stepper::simulated(
+            &self.scenario,
+            self.profile.clone(),
+            self.period,
+        )
+        .map_err(therapy_error)?;
+        let s = self.stepper.sensors();
+        self.observation(py, &s)
+    }
+
+    /// The muscles, in command order.
+    fn muscles(&self) -> Vec<String> {
+        self.stepper.muscles()
+    }
+
+    /// Proposes `command` (a list in muscle order or a dict muscle -> state; states "charge",
+    /// "block", "exhaust" or 1, 0, -1) for `dt` s, a whole number of supervisor periods.
+    /// Returns (observation, info); info holds the valves applied, the supervisor's events, the
+    /// breaches that started, the reaction in force and whether the supply is shut off.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        command: &Bound<'py, PyAny>,
+        dt: f64,
+    ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
+        let names = self.stepper.muscles();
+        let states: Vec<ValveState> = if let Ok(d) = command.cast::<PyDict>() {
+            if let Some(k) = d
+                .keys()
+                .iter()
+                .find(|k| k.extract::<String>().map_or(true, |k| !names.contains(&k)))
+            {
+                return Err(PyValueError::new_err(format!(
+                    "command: unknown muscle {k} (muscles: {})",
+                    names.join(", ")
+                )));
+            }
+            names
+                .iter()
+                .map(|n| match d.get_item(n)? {
+                    Some(v) => valve_state(&v, n),
+                    None => Err(PyValueError::new_err(format!("command: no state for {n}"))),
+                })
+                .collect::<PyResult<_>>()?
+        } else {
+            let items: Vec<Bound<'py, PyAny>> = command
+                .try_iter()
+                .map_err(|_| PyTypeError::new_err("command: expected a list or a dict"))?
+                .collect::<PyResult<_>>()?;
+            if items.len() != names.len() {
+                return Err(PyValueError::new_err(format!(
+                    "command: {} states for {} muscles ({})",
+                    items.len(),
+                    names.len(),
+                    names.join(", ")
+                )));
+            }
+            items
+                .iter()
+                .zip(&names)
+                .map(|(v, n)| valve_state(v, n))
+                .collect::<PyResult<_>>()?
+        };
+        let outcome = self.stepper.step(&states, dt).map_err(therapy_error)?;
+        let obs = self.observation(py, &outcome.sensors)?;
+        let info = PyDict::new(py);
+        let applied: Vec<&str> = outcome.applied[..names.len()]
+            .iter()
+            .map(|v| v.name())
+            .collect();
+        info.set_item("applied", applied)?;
+        let events = PyList::empty(py);
+        for e in &outcome.events {
+            let d = PyDict::new(py);
+            d.set_item("time_s", e.time)?;
+            d.set_item("kind", e.kind.name())?;
+            d.set_item("cause", &e.cause)?;
+            d.set_item("reaction", e.reaction.name())?;
+            events.append(d)?;
+        }
+        info.set_item("events", events)?;
+        let breaches = PyList::empty(py);
+        for b in &outcome.breaches {
+            let d = PyDict::new(py);
+            d.set_item("limit", &b.name)?;
+            d.set_item("value_limit", b.limit)?;
+            d.set_item("start_s", b.start)?;
+            d.set_item("excused_by_spasm", b.excused)?;
+            breaches.append(d)?;
+        }
+        info.set_item("breaches", breaches)?;
+        info.set_item("reaction", outcome.reaction.map(|r| r.name()))?;
+        info.set_item("shut_off", outcome.shut_off)?;
+        Ok((obs, info))
+    }
+}
+
+/// The built-in DMSP-10-250 force map as CSV text.
+#[pyfunction]
+fn builtin_force_map() -> &'static str {
+    pamexo_ident::data::BUILTIN_CSV
+}
+
+/// The Rust side of the Python package `pamexo`.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyScenario>()?;
+    m.add_class::<PyPlant>()?;
+    m.add_function(wrap_pyfunction!(presets_list, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(design_points, m)?)?;
+    m.add_function(wrap_pyfunction!(standard_metrics, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_points, m)?)?;
+    m.add_function(wrap_pyfunction!(check_sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(identify, m)?)?;
+    m.add_function(wrap_pyfunction!(builtin_force_map, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
