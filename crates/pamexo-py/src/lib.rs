@@ -206,15 +206,48 @@ impl PyScenario {
     }
 }
 
-/// Runs a scenario. Returns (columns as a dict of NumPy arrays, summary as JSON text, solve
-/// time in seconds). `columns` None keeps every column.
+/// A finished run kept for its summary, which is computed only when asked for.
+#[pyclass(module = "pamexo._native", name = "Run")]
+struct PyRun {
+    scenario: pamexo_scenario::Scenario,
+    trace: pamexo_sim::Trace,
+    columns: Option<Vec<String>>,
+}
+
+#[pymethods]
+impl PyRun {
+    /// The summary as JSON text: per kept column its extremes and final value, the integrator's
+    /// counters, the switches and the warnings (`pamexo simulate --summary`).
+    fn summary_json(&self, py: Python<'_>) -> String {
+        py.detach(|| {
+            let s = &self.scenario;
+            let sim = &s.simulation;
+            let keep = keep_fn(&self.columns);
+            let cols = self.trace.columns_where(&sim.model, &sim.schedule, &keep);
+            let warnings = summary::warnings(s, &self.trace);
+            summary::summary(s, &self.trace, &cols, &warnings).to_string()
+        })
+    }
+}
+
+/// Keeps `time_s` and the named columns (every column for None).
+fn keep_fn(columns: &Option<Vec<String>>) -> impl Fn(&str) -> bool + '_ {
+    move |n: &str| {
+        columns
+            .as_ref()
+            .is_none_or(|c| n == "time_s" || c.iter().any(|x| x == n))
+    }
+}
+
+/// Runs a scenario. Returns (columns as a dict of NumPy arrays, the run for its summary, the
+/// Rust time in seconds: integration and columns). `columns` None keeps every column.
 #[pyfunction]
 #[pyo3(signature = (scenario, columns = None))]
 fn simulate<'py>(
     py: Python<'py>,
     scenario: &PyScenario,
     columns: Option<Vec<String>>,
-) -> PyResult<(Bound<'py, PyDict>, String, f64)> {
+) -> PyResult<(Bound<'py, PyDict>, PyRun, f64)> {
     let s = &scenario.compiled;
     if let Some(cols) = &columns {
         let names = metrics::column_names(s);
@@ -225,30 +258,28 @@ fn simulate<'py>(
             )));
         }
     }
-    let (trace_columns, summary_text, seconds) = py
+    let (trace, trace_columns, seconds) = py
         .detach(|| -> Result<_, String> {
             let started = std::time::Instant::now();
             let sim = &s.simulation;
             let trace =
                 pamexo_sim::simulate(sim, &s.solver).map_err(|e| format!("{}: {e}", s.name))?;
-            let keep = |n: &str| {
-                columns
-                    .as_ref()
-                    .is_none_or(|c| n == "time_s" || c.iter().any(|x| x == n))
-            };
-            let cols = trace.columns_where(&sim.model, &sim.schedule, &keep);
+            let cols = trace.columns_where(&sim.model, &sim.schedule, &keep_fn(&columns));
             let seconds = started.elapsed().as_secs_f64();
             summary::check_finite(&s.name, &trace, &cols)?;
-            let warnings = summary::warnings(s, &trace);
-            let text = summary::summary(s, &trace, &cols, &warnings).to_string();
-            Ok((cols, text, seconds))
+            Ok((trace, cols, seconds))
         })
         .map_err(PyRuntimeError::new_err)?;
     let dict = PyDict::new(py);
     for c in trace_columns {
         dict.set_item(c.name, c.values.into_pyarray(py))?;
     }
-    Ok((dict, summary_text, seconds))
+    let run = PyRun {
+        scenario: s.clone(),
+        trace,
+        columns,
+    };
+    Ok((dict, run, seconds))
 }
 
 /// The points of a design given as JSON (`{"kind", "samples", "seed", "parameter": [...]}`, the
@@ -581,6 +612,7 @@ fn builtin_force_map() -> &'static str {
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyScenario>()?;
     m.add_class::<PyPlant>()?;
+    m.add_class::<PyRun>()?;
     m.add_function(wrap_pyfunction!(presets_list, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(design_points, m)?)?;

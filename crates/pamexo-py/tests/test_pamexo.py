@@ -67,6 +67,8 @@ def test_simulate_returns_numpy_columns_with_units_and_a_summary(tmp_path):
     assert r.summary["scenario"] == "wrist-paper"
     df = r.to_pandas()
     assert list(df.columns) == list(t)
+    pl = r.to_polars()
+    assert pl.columns == list(t) and pl.height == len(t["time_s"])
     # the same run as the command line's trace, column for column
     s = pamexo.Scenario.preset("wrist-paper")
     only = pamexo.simulate(s, columns=["theta_fe_deg", "torque_fe_n_m"])

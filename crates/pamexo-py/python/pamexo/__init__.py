@@ -82,16 +82,17 @@ class Result:
         solve_seconds: the time Rust spent integrating and computing the columns.
     """
 
-    def __init__(self, trace: Dict[str, np.ndarray], summary_json: str, solve_seconds: float):
+    def __init__(self, trace: Dict[str, np.ndarray], run: Any, solve_seconds: float):
         self.trace = trace
-        self._summary_json = summary_json
+        self._run = run
         self.solve_seconds = solve_seconds
 
     @cached_property
     def summary(self) -> Dict[str, Any]:
         """Per column the extremes (with their times) and the final value, the integrator's
-        settings and counters, the valve switches and warnings (``pamexo simulate --summary``)."""
-        return json.loads(self._summary_json)
+        settings and counters, the valve switches and warnings (``pamexo simulate --summary``).
+        Computed on first access."""
+        return json.loads(self._run.summary_json())
 
     def to_pandas(self):
         """The trace as a pandas DataFrame (needs pandas)."""
@@ -116,10 +117,10 @@ def simulate(scenario: Union[Scenario, str], columns: Optional[Sequence[str]] = 
     ``columns`` limits the trace to those columns (``time_s`` is always kept); the muscle
     observations are then computed only when needed. The GIL is released while Rust runs.
     """
-    trace, summary_json, seconds = _native.simulate(
+    trace, run, seconds = _native.simulate(
         _scenario(scenario), None if columns is None else list(columns)
     )
-    return Result(trace, summary_json, seconds)
+    return Result(trace, run, seconds)
 
 
 # --- stepping a plant through the supervisor ----------------------------------------------

@@ -4,6 +4,10 @@ valve segment so that no step crosses a switch.
 
 usage: python3 scipy_wrist.py <params.txt> <solution-out.txt>
 prints: "median_seconds <s> steps <n> rhs <n>"
+
+usage: python3 scipy_wrist.py --sweep <params1.txt> <params2.txt> ...
+runs each once in this process, as a sweep would, with metrics only (the reached range of the
+first angle), and prints: "total_seconds <s> runs <n> ranges <r1> <r2> ..."
 """
 import math
 import sys
@@ -154,7 +158,21 @@ def run(p):
     return out, nfev
 
 
+def sweep(paths):
+    params = [read_params(path) for path in paths]
+    t0 = time.perf_counter()
+    ranges = []
+    for p in params:
+        out, _ = run(p)
+        theta = np.degrees(out[:, 0])  # the first angle (state slot 0), degrees
+        ranges.append(theta.max() - theta.min())
+    total = time.perf_counter() - t0
+    print(f"total_seconds {total:.9g} runs {len(params)} ranges " + " ".join(f"{r:.17g}" for r in ranges))
+
+
 def main():
+    if sys.argv[1] == "--sweep":
+        return sweep(sys.argv[2:])
     p = read_params(sys.argv[1])
     times = []
     for _ in range(p["reps"]):

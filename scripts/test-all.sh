@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Every test of pamexo: the Rust workspace (cargo test), the Python package (pytest, with a
+# local two-CPU Ray cluster) and the notebooks in examples/ (executed by nbmake).
+# The Python side goes into the virtual environment .venv (created when missing; override
+# with PAMEXO_VENV), where the package is built from source by maturin.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv="${PAMEXO_VENV:-.venv}"
+
+echo "== Rust tests"
+cargo test --workspace --release "$@"
+
+echo "== Python package (build and install into $venv)"
+if [ ! -x "$venv/bin/python" ]; then
+    python3 -m venv "$venv"
+fi
+"$venv/bin/python" -m pip install --quiet --upgrade pip
+"$venv/bin/python" -m pip install --quiet "./crates/pamexo-py[test,ray,notebooks]"
+
+echo "== Python tests"
+"$venv/bin/python" -m pytest -q crates/pamexo-py/tests
+
+echo "== notebooks"
+(cd examples && "../$venv/bin/python" -m pytest -q --nbmake ./*.ipynb)
+echo "all tests passed"
