@@ -5,7 +5,7 @@
 # with PAMEXO_VENV), where the package is built from source by maturin.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-venv="${PAMEXO_VENV:-.venv}"
+venv="$(realpath -m "${PAMEXO_VENV:-.venv}")"
 
 echo "== Rust tests"
 cargo test --workspace --release "$@"
@@ -21,5 +21,5 @@ echo "== Python tests"
 "$venv/bin/python" -m pytest -q crates/pamexo-py/tests
 
 echo "== notebooks"
-(cd examples && "../$venv/bin/python" -m pytest -q --nbmake ./*.ipynb)
+(cd examples && "$venv/bin/python" -m pytest -q --nbmake ./*.ipynb)
 echo "all tests passed"

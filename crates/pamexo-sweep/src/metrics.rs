@@ -209,40 +209,155 @@ fn known_trend(id: &str) -> bool {
         .any(|r| r.id == id && r.is_trend())
 }
 
-fn stat(stat: Stat, v: &[f64]) -> f64 {
-    let (lo, hi) = v
+/// Where a column's value at an output time comes from, for the columns a sweep reads without
+/// building them (the same arithmetic as [`Trace::columns`], so the same numbers).
+#[derive(Debug, Clone, Copy)]
+enum Source {
+    /// An angle slot, in degrees.
+    Angle(usize),
+    /// A pressure slot, in bar.
+    Pressure(usize),
+    /// The joint torque of a DOF, N·m.
+    Torque(usize),
+    /// The force difference of a DOF (torque / radius), N.
+    ForceDifference(usize, f64),
+}
+
+fn source(model: &pamexo_model::Model, name: &str) -> Option<Source> {
+    for (k, d) in model.dof_names().iter().enumerate() {
+        if name == format!("theta_{d}_deg") || name == format!("omega_{d}_deg_per_s") {
+            let slot = if name.starts_with("theta") {
+                model.angle_index(k)
+            } else {
+                model.rate_index(k)
+            };
+            return Some(Source::Angle(slot));
+        }
+        if name == format!("torque_{d}_n_m") {
+            return Some(Source::Torque(k));
+        }
+        if name == format!("force_difference_{d}_n") {
+            return Some(Source::ForceDifference(k, model.joints()[k].radius));
+        }
+    }
+    model
+        .muscles()
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
-            (lo.min(*x), hi.max(*x))
-        });
-    match stat {
-        Stat::Min => lo,
-        Stat::Max => hi,
-        Stat::Mean => v.iter().sum::<f64>() / v.len() as f64,
-        Stat::Final => *v.last().unwrap_or(&f64::NAN),
-        Stat::Range => hi - lo,
-        Stat::PeakAbs => v.iter().fold(0.0, |m, x| m.max(x.abs())),
+        .position(|m| name == format!("p_{}_bar_abs", m.name))
+        .map(|i| Source::Pressure(model.pressure_index(i)))
+}
+
+/// The running statistics of one metric over the rows.
+#[derive(Debug, Clone, Copy)]
+struct Accumulator {
+    min: f64,
+    max: f64,
+    sum: f64,
+    last: f64,
+    peak: f64,
+    segment_end: f64,
+}
+
+impl Accumulator {
+    fn new() -> Self {
+        Accumulator {
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
+            sum: 0.0,
+            last: f64::NAN,
+            peak: 0.0,
+            segment_end: f64::NAN,
+        }
+    }
+
+    fn add(&mut self, v: f64, in_segment: bool) {
+        self.min = self.min.min(v);
+        self.max = self.max.max(v);
+        self.sum += v;
+        self.last = v;
+        self.peak = self.peak.max(v.abs());
+        if in_segment {
+            self.segment_end = v;
+        }
+    }
+
+    fn value(&self, metric: &Metric, rows: usize) -> f64 {
+        match metric {
+            Metric::Stat { stat, .. } => match stat {
+                Stat::Min => self.min,
+                Stat::Max => self.max,
+                Stat::Mean => self.sum / rows as f64,
+                Stat::Final => self.last,
+                Stat::Range => self.max - self.min,
+                Stat::PeakAbs => self.peak,
+            },
+            Metric::SegmentEnd { .. } => self.segment_end,
+            _ => f64::NAN,
+        }
     }
 }
 
-/// The trace's value of every trace metric (NaN for the paper's).
+/// The trace's value of every trace metric (NaN for the paper's). Angles, pressures and
+/// torques are read row by row without building their columns; other columns are built.
 pub fn evaluate_trace(metrics: &[Metric], scenario: &Scenario, trace: &Trace) -> Vec<f64> {
     let sim = &scenario.simulation;
-    let wanted: Vec<&str> = metrics.iter().filter_map(Metric::column).collect();
-    let columns: Vec<Column> =
-        trace.columns_where(&sim.model, &sim.schedule, &|n| wanted.contains(&n));
-    let find = |name: &str| columns.iter().find(|c| c.name == name).map(|c| &c.values);
+    let model = &sim.model;
+    let sources: Vec<Option<Source>> = metrics
+        .iter()
+        .map(|m| m.column().and_then(|c| source(model, c)))
+        .collect();
+    let built: Vec<&str> = metrics
+        .iter()
+        .zip(&sources)
+        .filter(|(_, s)| s.is_none())
+        .filter_map(|(m, _)| m.column())
+        .collect();
+    let columns: Vec<Column> = if built.is_empty() {
+        Vec::new()
+    } else {
+        trace.columns_where(model, &sim.schedule, &|n| built.contains(&n))
+    };
+    let needs_torque = sources
+        .iter()
+        .any(|s| matches!(s, Some(Source::Torque(_) | Source::ForceDifference(..))));
+    let segment = |m: &Metric| match m {
+        Metric::SegmentEnd { segment, .. } => Some(*segment),
+        _ => None,
+    };
+    let mut acc = vec![Accumulator::new(); metrics.len()];
+    for r in 0..trace.len() {
+        let y = trace.state(r);
+        let torque = if needs_torque {
+            model.torques(y)
+        } else {
+            [0.0; pamexo_model::MAX_DOF]
+        };
+        for (j, m) in metrics.iter().enumerate() {
+            let v = match sources[j] {
+                Some(Source::Angle(slot)) => y[slot].to_degrees(),
+                Some(Source::Pressure(slot)) => y[slot] / pamexo_model::BAR,
+                Some(Source::Torque(k)) => torque[k],
+                Some(Source::ForceDifference(k, radius)) => torque[k] / radius,
+                None => match m
+                    .column()
+                    .and_then(|c| columns.iter().find(|x| x.name == c))
+                {
+                    Some(c) => c.values[r],
+                    None => continue,
+                },
+            };
+            acc[j].add(v, segment(m) == Some(trace.segments[r]));
+        }
+    }
     metrics
         .iter()
-        .map(|m| match m {
-            Metric::Stat { stat: s, column } => find(column).map_or(f64::NAN, |v| stat(*s, v)),
-            Metric::SegmentEnd { column, segment } => find(column)
-                .and_then(|v| {
-                    let last = trace.segments.iter().rposition(|s| s == segment)?;
-                    Some(v[last])
-                })
-                .unwrap_or(f64::NAN),
-            _ => f64::NAN,
+        .zip(&acc)
+        .map(|(m, a)| {
+            if trace.is_empty() {
+                f64::NAN
+            } else {
+                a.value(m, trace.len())
+            }
         })
         .collect()
 }
@@ -313,11 +428,50 @@ mod tests {
     }
 
     #[test]
-    fn statistics_of_a_column() {
-        let v = [1.0, -3.0, 2.0];
-        assert_eq!(stat(Stat::Range, &v), 5.0);
-        assert_eq!(stat(Stat::PeakAbs, &v), 3.0);
-        assert_eq!(stat(Stat::Final, &v), 2.0);
-        assert_eq!(stat(Stat::Mean, &v), 0.0);
+    fn every_metric_read_row_by_row_equals_the_one_of_the_built_column() {
+        let scenario = pamexo_scenario::parse(
+            &pamexo_scenario::presets::text("wrist-paper-ta0.3").unwrap(),
+            "t",
+        )
+        .unwrap();
+        let sim = &scenario.simulation;
+        let trace = pamexo_sim::simulate(sim, &scenario.solver).unwrap();
+        let columns = trace.columns(&sim.model, &sim.schedule);
+        let mut texts = Vec::new();
+        for c in columns.iter().skip(1) {
+            for kind in ["min", "max", "mean", "final", "range", "peak_abs"] {
+                texts.push(format!("{kind}:{}", c.name));
+            }
+            texts.push(format!("segment_end:{}[1]", c.name));
+        }
+        let metrics: Vec<Metric> = texts.iter().map(|t| Metric::parse(t).unwrap()).collect();
+        let got = evaluate_trace(&metrics, &scenario, &trace);
+        for ((text, m), g) in texts.iter().zip(&metrics).zip(&got) {
+            let v = &columns
+                .iter()
+                .find(|c| Some(c.name.as_str()) == m.column())
+                .unwrap()
+                .values;
+            let (lo, hi) = v
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                    (a.min(*x), b.max(*x))
+                });
+            let expected = match m {
+                Metric::Stat { stat, .. } => match stat {
+                    Stat::Min => lo,
+                    Stat::Max => hi,
+                    Stat::Mean => v.iter().sum::<f64>() / v.len() as f64,
+                    Stat::Final => v[v.len() - 1],
+                    Stat::Range => hi - lo,
+                    Stat::PeakAbs => v.iter().fold(0.0f64, |a, x| a.max(x.abs())),
+                },
+                Metric::SegmentEnd { segment, .. } => {
+                    v[trace.segments.iter().rposition(|s| s == segment).unwrap()]
+                }
+                _ => unreachable!(),
+            };
+            assert_eq!(*g, expected, "{text}");
+        }
     }
 }

@@ -21,7 +21,7 @@
 #[path = "baselines/params.rs"]
 mod baseline_params;
 
-use baseline_params::{params, scipy_available};
+use baseline_params::{build_cvode, params, scipy_available};
 use pamexo_model::Model;
 use pamexo_scenario::Scenario;
 use pamexo_sim::{simulate, Method, Simulation, SolverOptions, Trace};
@@ -151,35 +151,6 @@ fn run_baseline(
         },
         rows,
     ))
-}
-
-fn build_cvode(dir: &Path) -> Result<PathBuf, String> {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/baselines/cvode_wrist.c");
-    let exe = dir.join("cvode_wrist");
-    let out = Command::new("gcc")
-        .args(["-O2", "-o"])
-        .arg(&exe)
-        .arg(&src)
-        .args([
-            "-lsundials_cvode",
-            "-lsundials_nvecserial",
-            "-lsundials_sunmatrixdense",
-            "-lsundials_sunlinsoldense",
-            "-lm",
-        ])
-        .output()
-        .map_err(|e| format!("gcc: {e}"))?;
-    if out.status.success() {
-        Ok(exe)
-    } else {
-        Err(format!(
-            "gcc failed (is libsundials-dev installed?): {}",
-            String::from_utf8_lossy(&out.stderr)
-                .lines()
-                .next()
-                .unwrap_or("")
-        ))
-    }
 }
 
 /// The scenario of a case: the preset, with the exact flow law when asked (a typed key).

@@ -14,12 +14,15 @@
 //! ran the same scenarios. Also measured: the Python package's overhead per `simulate` call
 //! beyond the Rust solve (needs `PAMEXO_PYTHON` naming a Python with pamexo installed).
 //!
+//! Last, a whole process: `pamexo simulate wrist-paper --out t.csv` against the C/CVODE
+//! reference program on the same scenario writing its solution file, alternated, medians.
+//!
 //! `PAMEXO_BENCH_QUICK=1` shortens it; `PAMEXO_PYTHON` names the Python (default `python3`).
 
 #[path = "baselines/params.rs"]
 mod baseline_params;
 
-use baseline_params::{params, scipy_available};
+use baseline_params::{build_cvode, params, scipy_available};
 use pamexo_scenario::{presets, set_value};
 use pamexo_sweep::design::{Design, DesignSpec, DistributionName, Kind, ParameterSpec};
 use pamexo_sweep::{RunOptions, Runner};
@@ -154,6 +157,46 @@ print(f"overhead_us {statistics.median(over)*1e6:.1f} p90_us {sorted(over)[int(0
     }
 }
 
+/// Times whole processes, alternated: pamexo simulate with its CSV trace, and the CVODE
+/// program on the same scenario (its rtol and tolerances) writing its solution.
+fn whole_process(dir: &Path, cvode: &Path, n: usize) {
+    let (scenario, _) = pamexo_scenario::load(BASE).expect("preset");
+    let p = dir.join("whole.txt");
+    std::fs::write(&p, params(&scenario.simulation, &scenario.solver, 1)).unwrap();
+    let time = |cmd: &mut Command| {
+        let t0 = Instant::now();
+        let out = cmd.output().expect("runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        t0.elapsed().as_secs_f64()
+    };
+    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+    for _ in 0..n {
+        ours.push(time(
+            Command::new(env!("CARGO_BIN_EXE_pamexo"))
+                .args(["simulate", BASE, "--force", "--out"])
+                .arg(dir.join("whole.csv")),
+        ));
+        theirs.push(time(
+            Command::new(cvode).arg(&p).arg(dir.join("whole-cvode.txt")),
+        ));
+    }
+    let (a, alo, ahi) = median_spread(&ours);
+    let (b, blo, bhi) = median_spread(&theirs);
+    let rows = std::fs::read_to_string(dir.join("whole.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    println!(
+        "whole process, {n} alternated runs: pamexo simulate {BASE} --out t.csv ({rows} rows x 33 columns) median {:.2} ms ({:.2} .. {:.2}); CVODE program (8 state columns) {:.2} ms ({:.2} .. {:.2}); ratio {:.2}",
+        a * 1e3, alo * 1e3, ahi * 1e3, b * 1e3, blo * 1e3, bhi * 1e3, a / b
+    );
+}
+
 fn main() {
     let quick = std::env::var_os("PAMEXO_BENCH_QUICK").is_some();
     let (n, n_cli, n_scipy, rounds) = if quick {
@@ -259,6 +302,10 @@ fn main() {
     let speedups: Vec<f64> = one.iter().zip(&two).map(|(a, b)| b / a).collect();
     let (s, lo, hi) = median_spread(&speedups);
     println!("speed-up 1 -> 2 threads (same round): median {s:.2} ({lo:.2} .. {hi:.2})");
+    match build_cvode(&dir) {
+        Ok(exe) => whole_process(&dir, &exe, if quick { 15 } else { 41 }),
+        Err(e) => println!("whole-process comparison skipped: {e}"),
+    }
     match python_overhead(&python) {
         Ok(line) => println!("Python simulate overhead beyond the Rust solve: {line}"),
         Err(e) => println!("Python overhead not measured (pamexo not importable by {python}): {e}"),

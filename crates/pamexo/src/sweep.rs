@@ -34,11 +34,18 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     if args.threads == Some(0) {
         return Err(Failure::input("--threads 0: expected at least 1"));
     }
-    let sweep = Sweep::load(&args.sweep).map_err(Failure::input)?;
     let signal = Arc::new(AtomicUsize::new(0));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize)
             .map_err(|e| Failure::run(format!("cannot install the signal handler: {e}")))?;
+    }
+    let sweep = Sweep::load(&args.sweep).map_err(Failure::input)?;
+    let sig = signal.load(Ordering::SeqCst);
+    if sig != 0 {
+        return Err(Failure::code(
+            128 + sig.min(127) as u8,
+            "interrupted while checking the sweep: nothing ran, nothing was written",
+        ));
     }
     let stop = AtomicBool::new(false);
     let total = sweep.points.len();

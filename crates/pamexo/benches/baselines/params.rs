@@ -4,6 +4,7 @@
 use pamexo_model::{FlowLaw, ForceLaw, Model, Regularisation};
 use pamexo_sim::{Simulation, SolverOptions};
 use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The run's description in the baselines' parameter format.
@@ -96,5 +97,35 @@ pub fn scipy_available(python: &str) -> Result<(), String> {
         Ok(())
     } else {
         Err("SciPy is not installed (pip install scipy)".into())
+    }
+}
+
+/// Compiles the CVODE baseline into `dir` (needs gcc and libsundials-dev).
+pub fn build_cvode(dir: &Path) -> Result<PathBuf, String> {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/baselines/cvode_wrist.c");
+    let exe = dir.join("cvode_wrist");
+    let out = Command::new("gcc")
+        .args(["-O2", "-o"])
+        .arg(&exe)
+        .arg(&src)
+        .args([
+            "-lsundials_cvode",
+            "-lsundials_nvecserial",
+            "-lsundials_sunmatrixdense",
+            "-lsundials_sunlinsoldense",
+            "-lm",
+        ])
+        .output()
+        .map_err(|e| format!("gcc: {e}"))?;
+    if out.status.success() {
+        Ok(exe)
+    } else {
+        Err(format!(
+            "gcc failed (is libsundials-dev installed?): {}",
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .next()
+                .unwrap_or("")
+        ))
     }
 }
