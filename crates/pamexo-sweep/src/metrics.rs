@@ -297,6 +297,17 @@ impl Accumulator {
     }
 }
 
+/// How one metric reads its value at a row.
+#[derive(Debug, Clone, Copy)]
+enum Reader {
+    /// Straight from the state or the torques.
+    Source(Source),
+    /// From a built column (its index).
+    Column(usize),
+    /// Not a trace metric.
+    None,
+}
+
 /// The trace's value of every trace metric (NaN for the paper's). Angles, pressures and
 /// torques are read row by row without building their columns; other columns are built.
 pub fn evaluate_trace(metrics: &[Metric], scenario: &Scenario, trace: &Trace) -> Vec<f64> {
@@ -317,36 +328,46 @@ pub fn evaluate_trace(metrics: &[Metric], scenario: &Scenario, trace: &Trace) ->
     } else {
         trace.columns_where(model, &sim.schedule, &|n| built.contains(&n))
     };
+    let readers: Vec<Reader> = metrics
+        .iter()
+        .zip(&sources)
+        .map(|(m, s)| match (s, m.column()) {
+            (Some(s), _) => Reader::Source(*s),
+            (None, Some(c)) => columns
+                .iter()
+                .position(|x| x.name == c)
+                .map_or(Reader::None, Reader::Column),
+            (None, None) => Reader::None,
+        })
+        .collect();
+    let segments: Vec<Option<usize>> = metrics
+        .iter()
+        .map(|m| match m {
+            Metric::SegmentEnd { segment, .. } => Some(*segment),
+            _ => None,
+        })
+        .collect();
     let needs_torque = sources
         .iter()
         .any(|s| matches!(s, Some(Source::Torque(_) | Source::ForceDifference(..))));
-    let segment = |m: &Metric| match m {
-        Metric::SegmentEnd { segment, .. } => Some(*segment),
-        _ => None,
-    };
     let mut acc = vec![Accumulator::new(); metrics.len()];
+    let mut torque = [0.0; pamexo_model::MAX_DOF];
     for r in 0..trace.len() {
         let y = trace.state(r);
-        let torque = if needs_torque {
-            model.torques(y)
-        } else {
-            [0.0; pamexo_model::MAX_DOF]
-        };
-        for (j, m) in metrics.iter().enumerate() {
-            let v = match sources[j] {
-                Some(Source::Angle(slot)) => y[slot].to_degrees(),
-                Some(Source::Pressure(slot)) => y[slot] / pamexo_model::BAR,
-                Some(Source::Torque(k)) => torque[k],
-                Some(Source::ForceDifference(k, radius)) => torque[k] / radius,
-                None => match m
-                    .column()
-                    .and_then(|c| columns.iter().find(|x| x.name == c))
-                {
-                    Some(c) => c.values[r],
-                    None => continue,
-                },
+        if needs_torque {
+            torque = model.torques(y);
+        }
+        let segment = Some(trace.segments[r]);
+        for ((a, reader), seg) in acc.iter_mut().zip(&readers).zip(&segments) {
+            let v = match *reader {
+                Reader::Source(Source::Angle(slot)) => y[slot].to_degrees(),
+                Reader::Source(Source::Pressure(slot)) => y[slot] / pamexo_model::BAR,
+                Reader::Source(Source::Torque(k)) => torque[k],
+                Reader::Source(Source::ForceDifference(k, radius)) => torque[k] / radius,
+                Reader::Column(i) => columns[i].values[r],
+                Reader::None => continue,
             };
-            acc[j].add(v, segment(m) == Some(trace.segments[r]));
+            a.add(v, *seg == segment);
         }
     }
     metrics
