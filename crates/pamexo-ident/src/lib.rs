@@ -10,6 +10,22 @@
 //! gradient (the muscle is slack in both), one where the model is positive pulls it down. So
 //! slack points neither bias the fit upwards (as fitting the unclamped law to zeros would) nor are
 //! thrown away.
+//!
+//! # Example
+//!
+//! The Sarosi law (the paper's Eq. 3) fitted to the shipped DMSP-10-250 force map:
+//!
+//! ```
+//! use pamexo_ident::data::{ForceMap, BUILTIN_CSV};
+//! use pamexo_ident::{fit, FitOptions, Law};
+//!
+//! let map = ForceMap::parse(BUILTIN_CSV, "dmsp-10-250", None).unwrap();
+//! let r = fit(&map, Law::Sarosi, &FitOptions::default()).unwrap();
+//! assert!(r.r2 > 0.999);
+//! for e in &r.estimates {
+//!     println!("{} = {} {} (95 %: {:?})", e.name, e.value, e.unit, e.ci95);
+//! }
+//! ```
 
 pub mod data;
 pub mod fit;

@@ -16,6 +16,22 @@
 //!
 //! Everything here is SI: Pa (absolute unless a name says gauge), m, m³, kg, s, K, N, N·m, rad.
 //! Nothing allocates in the right-hand side ([`Model::rhs`]); the model holds no mutable state.
+//!
+//! # Example
+//!
+//! The paper's orifice law (Eqs. 1-2) for 0.4 mm² between a 6 bar supply and a muscle at 1 bar:
+//! choked flow, `m_dot = k_s C A p_u / sqrt(T)`.
+//!
+//! ```
+//! use pamexo_model::orifice::{FlowLaw, Regularisation, Restriction};
+//! use pamexo_model::Gas;
+//!
+//! let law = FlowLaw::Orifice { effective_area: 0.4e-6 };
+//! let orifice = Restriction::new(&law, &Gas::default(), 293.15, Regularisation::default());
+//! let m_dot = orifice.mass_flow(6e5, 1e5); // kg/s, from the supply into the muscle
+//! let expected = Gas::default().sonic_constant() * 0.4e-6 * 6e5 / 293.15f64.sqrt();
+//! assert!((m_dot - expected).abs() < 1e-15);
+//! ```
 
 pub mod chamber;
 pub mod error;

@@ -1,6 +1,27 @@
 //! Figures for pamexo reports: simple 2-D charts (lines and markers) rendered to SVG and PNG
 //! with plotters. The font (DejaVu Sans, shipped in `assets/`) is compiled in, so no system
 //! package or font is needed at build or run time.
+//!
+//! # Example
+//!
+//! ```
+//! use pamexo_report::{Figure, Series, Style};
+//!
+//! let fig = Figure {
+//!     name: "ramp".into(),
+//!     title: "A ramp".into(),
+//!     x_label: "time (s)".into(),
+//!     y_label: "angle (deg)".into(),
+//!     series: vec![Series {
+//!         label: "theta".into(),
+//!         points: vec![(0.0, 0.0), (1.0, 2.0)],
+//!         style: Style::Line,
+//!         color: 0,
+//!     }],
+//! };
+//! let svg = fig.to_svg().unwrap();
+//! assert!(svg.starts_with("<svg"));
+//! ```
 
 use plotters::coord::Shift;
 use plotters::prelude::*;

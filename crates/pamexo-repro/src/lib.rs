@@ -3,6 +3,20 @@
 //! tolerance rules ([`paper`]), the figures with the paper's values marked ([`outcome`]), the
 //! global calibration ([`calibrate`]), the evidence for the rows still missed ([`evidence`]),
 //! and the report files ([`report`]).
+//!
+//! # Example
+//!
+//! The paper's rows computed on the shipped reproduction file, without the figures:
+//!
+//! ```
+//! use pamexo_repro::{Measurements, Outcome, PaperResults, Setup};
+//!
+//! let paper = PaperResults::shipped();
+//! let m = Measurements::run(&Setup::shipped(), false).unwrap();
+//! let rows = Outcome::rows(&paper, &m);
+//! let angle = rows.values["mode1.fe.angle_end_discharge"][0]; // t_a = 1.5 s; the paper: -9.45
+//! assert!((angle + 9.45).abs() < 0.945);
+//! ```
 
 pub mod calibrate;
 pub mod evidence;

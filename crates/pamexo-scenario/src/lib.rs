@@ -4,6 +4,21 @@
 //! The flow is one way: text -> [`spec::ScenarioSpec`] (raw, as written) -> [`Scenario`]
 //! (checked, SI, compiled model). The solver never sees TOML. The reference of every key is
 //! `docs/scenario.md`.
+//!
+//! # Example
+//!
+//! A preset, one key set by its path (the text keeps its comments), compiled and checked:
+//!
+//! ```
+//! let text = pamexo_scenario::presets::text("wrist-paper").unwrap();
+//! let text = pamexo_scenario::set_value(&text, "joints.fe.wrist_stiffness_n_m_per_rad", 3.0, None).unwrap();
+//! let scenario = pamexo_scenario::parse(&text, "my scenario").unwrap();
+//! assert_eq!(scenario.simulation.model.joints()[0].wrist_stiffness, 3.0);
+//! // a value outside its range is refused with the key, the line and the range
+//! let bad = pamexo_scenario::set_value(&text, "joints.fe.inertia_kg_m2", -1.0, None).unwrap();
+//! let e = pamexo_scenario::parse(&bad, "bad.toml").unwrap_err().to_string();
+//! assert!(e.contains("joints.fe.inertia_kg_m2") && e.contains("bad.toml"));
+//! ```
 
 pub mod compile;
 pub mod error;

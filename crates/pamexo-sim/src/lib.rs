@@ -4,6 +4,20 @@
 //! [`SolverOptions`] -> [`simulate`] -> [`Trace`]. The schedule is piecewise constant; the
 //! integrator runs each constant piece as its own segment and stops exactly at every switch, so
 //! no step ever straddles a discontinuity of the right-hand side.
+//!
+//! # Example
+//!
+//! A scenario's compiled simulation (here the shipped preset, through `pamexo-scenario`),
+//! integrated and read as named columns:
+//!
+//! ```
+//! let (scenario, _) = pamexo_scenario::load("wrist-paper-ta0.3").unwrap();
+//! let sim = &scenario.simulation;
+//! let trace = pamexo_sim::simulate(sim, &scenario.solver).unwrap();
+//! let columns = trace.columns(&sim.model, &sim.schedule);
+//! let theta = &columns.iter().find(|c| c.name == "theta_fe_deg").unwrap().values;
+//! assert!(theta.iter().cloned().fold(f64::MAX, f64::min) < -2.0); // the wrist flexes
+//! ```
 
 pub mod control;
 pub mod error;

@@ -7,6 +7,23 @@
 //! The torque on the wrist must never exceed the profile's limit (4 N·m by default, the paper's
 //! Sect. 2), and no muscle may pull harder than [`DEVICE_FORCE_LIMIT_N`], the force the paper's
 //! stress analysis checked the U-shaped joints for.
+//!
+//! # Example
+//!
+//! A plant stepped through the supervisor (what Python's `pamexo.Plant` does): the command
+//! passes while it is safe.
+//!
+//! ```
+//! use pamexo_model::ValveState::{Block, Exhaust};
+//! use pamexo_therapy::stepper::Stepper;
+//! use pamexo_therapy::Profile;
+//!
+//! let (scenario, _) = pamexo_scenario::load("wrist-paper").unwrap();
+//! let mut plant = Stepper::simulated(&scenario, Profile::load("passive").unwrap(), 1e-3).unwrap();
+//! let step = plant.step(&[Exhaust, Block, Block, Block], 0.1).unwrap();
+//! assert!(step.events.is_empty() && step.breaches.is_empty());
+//! assert!(step.sensors.angle[0] < 0.0); // flexing
+//! ```
 
 pub mod error;
 pub mod ledger;

@@ -55,6 +55,37 @@ enum Command {
         #[command(subcommand)]
         action: PresetAction,
     },
+    /// Therapy protocol files (`pamexo session`).
+    Protocol {
+        #[command(subcommand)]
+        action: TemplateAction,
+    },
+    /// Therapist request files (`pamexo plan --target`).
+    Request {
+        #[command(subcommand)]
+        action: TemplateAction,
+    },
+    /// Patient profiles (`pamexo plan --patient`, protocols).
+    Patient {
+        #[command(subcommand)]
+        action: PatientAction,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum TemplateAction {
+    /// Print the complete, commented example file: a template to save and edit.
+    Show,
+}
+
+#[derive(Debug, Subcommand)]
+enum PatientAction {
+    /// Print a built-in profile as a commented file (passive, stiff, healthy).
+    Show {
+        /// Profile name.
+        #[arg(default_value = "passive")]
+        name: String,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -145,6 +176,30 @@ fn main() -> ExitCode {
             None => Err(Failure::input(format!(
                 "no preset named {name:?}; presets: {}",
                 pamexo_scenario::presets::names().join(", ")
+            ))),
+        },
+        Command::Protocol {
+            action: TemplateAction::Show,
+        } => {
+            print!("{}", pamexo_therapy::session::EXAMPLE_PROTOCOL);
+            Ok(())
+        }
+        Command::Request {
+            action: TemplateAction::Show,
+        } => {
+            print!("{}", pamexo_therapy::planner::EXAMPLE_REQUEST);
+            Ok(())
+        }
+        Command::Patient {
+            action: PatientAction::Show { name },
+        } => match pamexo_therapy::profile::builtin(&name) {
+            Some(text) => {
+                print!("{text}");
+                Ok(())
+            }
+            None => Err(Failure::input(format!(
+                "no built-in profile named {name:?}; profiles: {}",
+                pamexo_therapy::profile::BUILTIN.join(", ")
             ))),
         },
     };

@@ -442,3 +442,45 @@ fn an_interrupted_command_exits_with_128_plus_the_signal_and_leaves_nothing() {
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
     assert!(left.is_empty(), "{left:?}");
 }
+
+#[test]
+fn the_templates_print_files_the_commands_accept() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, file) in [
+        (vec!["request", "show"], "r.toml"),
+        (vec!["patient", "show", "stiff"], "p.toml"),
+        (vec!["protocol", "show"], "s.toml"),
+    ] {
+        let out = pamexo(&args, dir.path());
+        assert!(out.status.success(), "{args:?}: {}", stderr(&out));
+        assert!(!out.stdout.is_empty());
+        std::fs::write(dir.path().join(file), &out.stdout).unwrap();
+    }
+    let out = pamexo(
+        &[
+            "plan",
+            "--target",
+            "r.toml",
+            "--patient",
+            "p.toml",
+            "--plans",
+            "1",
+        ],
+        dir.path(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = pamexo(&["patient", "show", "nobody"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("passive, stiff, healthy"),
+        "{}",
+        stderr(&out)
+    );
+    // the protocol template is the session's default: it parses as a protocol
+    pamexo_therapy::session::Protocol::parse(
+        &std::fs::read_to_string(dir.path().join("s.toml")).unwrap(),
+        "s.toml",
+        Some(dir.path()),
+    )
+    .unwrap();
+}
