@@ -97,8 +97,9 @@ pub struct Figure {
     pub series: Vec<Series>,
 }
 
-/// Palette (Tableau 10).
-const PALETTE: [RGBColor; 10] = [
+/// Palette: Tableau 10 for the first ten series, then Kelly's colours of maximum contrast, so
+/// that up to 30 series stay distinct; beyond, golden-ratio hues.
+const PALETTE: [RGBColor; 30] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -109,9 +110,29 @@ const PALETTE: [RGBColor; 10] = [
     RGBColor(127, 127, 127),
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
+    RGBColor(0x87, 0x56, 0x92),
+    RGBColor(0xF3, 0x84, 0x00),
+    RGBColor(0xA1, 0xCA, 0xF1),
+    RGBColor(0xBE, 0x00, 0x32),
+    RGBColor(0xC2, 0xB2, 0x80),
+    RGBColor(0x00, 0x88, 0x56),
+    RGBColor(0xE6, 0x8F, 0xAC),
+    RGBColor(0x00, 0x67, 0xA5),
+    RGBColor(0xF9, 0x93, 0x79),
+    RGBColor(0x60, 0x4E, 0x97),
+    RGBColor(0xF6, 0xA6, 0x00),
+    RGBColor(0xB3, 0x44, 0x6C),
+    RGBColor(0xDC, 0xD3, 0x00),
+    RGBColor(0x88, 0x2D, 0x17),
+    RGBColor(0x8D, 0xB6, 0x00),
+    RGBColor(0x65, 0x45, 0x22),
+    RGBColor(0xE2, 0x58, 0x22),
+    RGBColor(0x2B, 0x3D, 0x26),
+    RGBColor(0xF3, 0xC3, 0x00),
+    RGBColor(0x84, 0x84, 0x82),
 ];
 
-/// Colour `i`: the palette, then golden-ratio hues so that many series stay distinct.
+/// Colour `i`: the palette, then golden-ratio hues.
 fn color(i: usize) -> RGBColor {
     if i < PALETTE.len() {
         return PALETTE[i];
@@ -119,6 +140,29 @@ fn color(i: usize) -> RGBColor {
     let hue = (i as f64 * 0.618_033_988_75).fract();
     let c = HSLColor(hue, 0.65, 0.45).to_rgba();
     RGBColor(c.0, c.1, c.2)
+}
+
+/// Height of one legend entry, px.
+const LEGEND_ROW: i32 = 22;
+
+/// A tick label: whole numbers without a decimal point, others with up to four significant
+/// digits (no trailing zeros).
+fn tick(v: f64) -> String {
+    if v == v.round() && v.abs() < 1e9 {
+        return format!("{}", v as i64);
+    }
+    let digits = (3 - v.abs().log10().floor() as i32).clamp(0, 12) as usize;
+    let s = format!("{v:.digits$}");
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    if s == "-0" {
+        "0".into()
+    } else {
+        s
+    }
 }
 
 /// Picture size in pixels.
@@ -153,17 +197,22 @@ impl Figure {
         }
         let span = |a: f64, b: f64| (b - a).abs().max(1e-9 * a.abs().max(1.0));
         let (sx, sy) = (span(x0, x1), span(y0, y1));
-        // headroom above the data for the legend (about 24 px per entry of a 520 px plot), so
-        // that the legend never covers a curve or a point
-        let labels = self.series.iter().filter(|s| !s.label.is_empty()).count();
-        let legend = if labels == 0 {
-            0.05
-        } else {
-            0.1 + 0.055 * labels as f64
-        };
-        let frac = legend.min(0.6);
-        let top = y1 + 0.05 * sy + frac / (1.0 - frac) * sy;
-        ((x0 - 0.05 * sx, x1 + 0.05 * sx), (y0 - 0.05 * sy, top))
+        (
+            (x0 - 0.05 * sx, x1 + 0.05 * sx),
+            (y0 - 0.05 * sy, y1 + 0.05 * sy),
+        )
+    }
+
+    /// Width of the legend column to the right of the plot, px (0 without labels): the legend
+    /// sits outside the data, so it can cover nothing.
+    pub fn legend_width(&self) -> u32 {
+        let longest = self
+            .series
+            .iter()
+            .filter(|s| !s.label.is_empty())
+            .map(|s| s.label.chars().count())
+            .max();
+        longest.map_or(0, |n| (44 + 8 * n as u32).clamp(120, 360))
     }
 
     fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String>
@@ -172,7 +221,10 @@ impl Figure {
     {
         root.fill(&WHITE).map_err(|e| e.to_string())?;
         let ((x0, x1), (y0, y1)) = self.bounds();
-        let mut chart = ChartBuilder::on(&root)
+        let legend_width = self.legend_width();
+        let (plot, legend) = root.split_horizontally(SIZE.0 - legend_width);
+        self.draw_legend(&legend)?;
+        let mut chart = ChartBuilder::on(&plot)
             .caption(&self.title, ("sans-serif", 22))
             .margin(16)
             .x_label_area_size(48)
@@ -186,9 +238,10 @@ impl Figure {
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 17))
             .light_line_style(RGBColor(235, 235, 235))
+            .x_label_formatter(&|v| tick(*v))
+            .y_label_formatter(&|v| tick(*v))
             .draw()
             .map_err(|e| e.to_string())?;
-        let mut any_label = false;
         for s in &self.series {
             let color = color(s.color);
             let pts: Vec<(f64, f64)> = s
@@ -197,16 +250,18 @@ impl Figure {
                 .copied()
                 .filter(|(x, y)| x.is_finite() && y.is_finite())
                 .collect();
-            let anno = match s.style {
+            match s.style {
                 Style::Line | Style::ThinLine => {
                     let width = if s.style == Style::Line { 2 } else { 1 };
                     chart
                         .draw_series(LineSeries::new(pts, color.stroke_width(width)))
-                        .map_err(|e| e.to_string())?
+                        .map_err(|e| e.to_string())?;
                 }
-                Style::Markers => chart
-                    .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, color.filled())))
-                    .map_err(|e| e.to_string())?,
+                Style::Markers => {
+                    chart
+                        .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, color.filled())))
+                        .map_err(|e| e.to_string())?;
+                }
                 Style::Band { lo, hi } => {
                     let bars = pts.iter().map(|&(x, _)| {
                         PathElement::new(vec![(x, lo), (x, hi)], BLACK.mix(0.6).stroke_width(3))
@@ -217,39 +272,92 @@ impl Figure {
                             pts.into_iter()
                                 .map(|p| Cross::new(p, 6, BLACK.stroke_width(2))),
                         )
-                        .map_err(|e| e.to_string())?
+                        .map_err(|e| e.to_string())?;
                 }
-            };
-            if !s.label.is_empty() {
-                any_label = true;
-                let style = s.style;
-                anno.label(s.label.clone()).legend(
-                    move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
-                        match style {
-                            Style::Markers => {
-                                Circle::new((x + 10, y), 4, color.filled()).into_dyn()
-                            }
-                            Style::Band { .. } => {
-                                Cross::new((x + 10, y), 6, BLACK.stroke_width(2)).into_dyn()
-                            }
-                            _ => PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                                .into_dyn(),
-                        }
-                    },
-                );
             }
         }
-        if any_label {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
+        root.present().map_err(|e| e.to_string())?;
+        Ok(())
+    }
+
+    /// The legend column: a swatch and the label of every labelled series, top down.
+    fn draw_legend<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        let font = ("sans-serif", 14).into_font().color(&BLACK);
+        let top = 56;
+        for (i, s) in self
+            .series
+            .iter()
+            .filter(|s| !s.label.is_empty())
+            .enumerate()
+        {
+            let y = top + LEGEND_ROW * i as i32;
+            let color = color(s.color);
+            let swatch: DynElement<'static, DB, (i32, i32)> = match s.style {
+                Style::Markers => Circle::new((16, y), 4, color.filled()).into_dyn(),
+                Style::Band { .. } => Cross::new((16, y), 6, BLACK.stroke_width(2)).into_dyn(),
+                _ => PathElement::new(vec![(6, y), (26, y)], color.stroke_width(2)).into_dyn(),
+            };
+            area.draw(&swatch).map_err(|e| e.to_string())?;
+            area.draw(&Text::new(s.label.clone(), (34, y - 8), font.clone()))
                 .map_err(|e| e.to_string())?;
         }
-        root.present().map_err(|e| e.to_string())?;
+        Ok(())
+    }
+
+    /// Checks a rendering of this figure (its SVG): every element drawn in the legend column is
+    /// a legend swatch on a legend row, so no data point or curve lies under the legend. The
+    /// error names the first element that does.
+    pub fn check_legend_clear(&self, svg: &str) -> Result<(), String> {
+        let x0 = (SIZE.0 - self.legend_width()) as f64;
+        let rows = self.series.iter().filter(|s| !s.label.is_empty()).count() as i32;
+        let swatch = |x: f64, y: f64| {
+            let row = (y - 56.0) / f64::from(LEGEND_ROW);
+            x <= x0 + 32.0
+                && (row - row.round()).abs() * f64::from(LEGEND_ROW) <= 8.0
+                && row.round() >= 0.0
+                && (row.round() as i32) < rows
+        };
+        let number = |tag: &str, key: &str| -> Option<f64> {
+            let at = tag.find(&format!(" {key}=\""))? + key.len() + 3;
+            tag[at..].split('"').next()?.parse().ok()
+        };
+        for tag in svg.split('<').filter(|t| !t.starts_with('/')) {
+            let points: Vec<(f64, f64)> = if tag.starts_with("circle") {
+                number(tag, "cx")
+                    .zip(number(tag, "cy"))
+                    .into_iter()
+                    .collect()
+            } else if tag.starts_with("polyline") {
+                let at = tag.find("points=\"").map_or(tag.len(), |i| i + 8);
+                tag[at..]
+                    .split('"')
+                    .next()
+                    .unwrap_or("")
+                    .split_whitespace()
+                    .filter_map(|p| {
+                        let (x, y) = p.split_once(',')?;
+                        Some((x.parse().ok()?, y.parse().ok()?))
+                    })
+                    .collect()
+            } else if tag.starts_with("line") {
+                [("x1", "y1"), ("x2", "y2")]
+                    .iter()
+                    .filter_map(|(a, b)| number(tag, a).zip(number(tag, b)))
+                    .collect()
+            } else {
+                continue;
+            };
+            if let Some((x, y)) = points.iter().find(|(x, y)| *x >= x0 && !swatch(*x, *y)) {
+                return Err(format!(
+                    "figure {}: an element at ({x}, {y}) px lies in the legend column (x >= {x0}) but is no legend swatch: <{}",
+                    self.name,
+                    tag.chars().take(80).collect::<String>()
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -303,6 +411,32 @@ mod tests {
                 },
             ],
         }
+    }
+
+    #[test]
+    fn the_legend_sits_beside_the_data_and_covers_none_of_it() {
+        // data in the top right corner, where a legend inside the plot would sit
+        let mut f = figure();
+        f.series[1].points = vec![(1.0, 2.0), (0.98, 1.95), (0.0, 0.0)];
+        let svg = f.to_svg().unwrap();
+        f.check_legend_clear(&svg).unwrap();
+        // both labels are written in the legend column
+        let x0 = (SIZE.0 - f.legend_width()) as f64;
+        let in_legend = svg
+            .split("<text x=\"")
+            .skip(1)
+            .filter_map(|s| s.split('"').next()?.parse::<f64>().ok())
+            .filter(|x| *x >= x0)
+            .count();
+        assert_eq!(in_legend, 2);
+        // the check does see an element in the legend column
+        let bad = svg.replacen("<circle cx=\"", &format!("<circle cx=\"{}", SIZE.0 - 20), 1);
+        assert!(f.check_legend_clear(&bad).is_err());
+        // tick labels: whole numbers without a decimal point
+        assert_eq!(tick(2.0), "2");
+        assert_eq!(tick(-0.0), "0");
+        assert_eq!(tick(0.125), "0.125");
+        assert_eq!(tick(2.5e-5), "0.000025");
     }
 
     #[test]

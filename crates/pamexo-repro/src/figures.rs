@@ -83,13 +83,38 @@ pub fn residual_figure(map: &ForceMap, r: &FitResult, name: &str) -> Figure {
     }
 }
 
-/// The data behind a figure as CSV in long form: `series,x,y` with the axis labels in the
-/// header comment.
+/// A column name for an axis label, with its unit: `pressure change (bar)` ->
+/// `pressure_change_bar`, `angle (deg)` -> `angle_deg`, `torque (N·m)` -> `torque_n_m`.
+pub fn column_name(label: &str) -> String {
+    let text = label
+        .replace('%', " percent ")
+        .replace('²', "2")
+        .replace('³', "3")
+        .replace('°', " deg ")
+        .to_lowercase();
+    let mut out = String::new();
+    for c in text.chars() {
+        if c.is_ascii_alphanumeric() {
+            out.push(c);
+        } else if !out.ends_with('_') && !out.is_empty() {
+            out.push('_');
+        }
+    }
+    out.trim_end_matches('_').to_string()
+}
+
+/// The data behind a figure as CSV in long form: `series`, then the x and y axes as columns
+/// named with their units (`series,actuation_time_t_a_s,pressure_change_bar`), the title and
+/// the axis labels in the header comment.
 pub fn figure_csv(f: &Figure) -> String {
     let mut s = String::new();
     writeln!(s, "# {}", f.title).unwrap();
     writeln!(s, "# x: {}; y: {}", f.x_label, f.y_label).unwrap();
-    writeln!(s, "series,x,y").unwrap();
+    let (x, mut y) = (column_name(&f.x_label), column_name(&f.y_label));
+    if y == x {
+        y.push_str("_y");
+    }
+    writeln!(s, "series,{x},{y}").unwrap();
     for (k, series) in f.series.iter().enumerate() {
         let label = if series.label.is_empty() {
             format!("series {k}")

@@ -472,3 +472,48 @@ fn the_controller_tracks_with_every_pressure_source() {
         .all(|s| s.pressure >= 1e5 - 1.0 && s.pressure <= 6e5 + 5e3));
     assert_eq!(onoff.len(), 3001);
 }
+
+#[test]
+fn no_legend_covers_data_in_any_figure_of_the_reproduction_or_the_identification() {
+    use pamexo_ident::data::{ForceMap, BUILTIN_CSV};
+    use pamexo_ident::{fit, FitOptions, Law};
+    let mut figures = outcome().figures.clone();
+    let map = ForceMap::parse(BUILTIN_CSV, "dmsp", None).unwrap();
+    for law in Law::ALL {
+        let r = fit(&map, law, &FitOptions::default()).unwrap();
+        figures.push(pamexo_repro::figures::fit_figure(&map, &r, "fit"));
+        figures.push(pamexo_repro::figures::residual_figure(
+            &map,
+            &r,
+            "residuals",
+        ));
+    }
+    assert!(figures.len() > 20);
+    for f in &figures {
+        let svg = f.to_svg().unwrap();
+        f.check_legend_clear(&svg).unwrap();
+    }
+}
+
+#[test]
+fn figure_csv_columns_carry_their_units() {
+    use pamexo_repro::figures::column_name;
+    assert_eq!(column_name("pressure change (bar)"), "pressure_change_bar");
+    assert_eq!(column_name("torque (N·m)"), "torque_n_m");
+    assert_eq!(column_name("contraction (%)"), "contraction_percent");
+    assert_eq!(
+        column_name("actuation time t_a (s)"),
+        "actuation_time_t_a_s"
+    );
+    let f = &outcome().figures[0];
+    let csv = pamexo_repro::figures::figure_csv(f);
+    let header = csv.lines().find(|l| !l.starts_with('#')).unwrap();
+    assert_eq!(
+        header,
+        format!(
+            "series,{},{}",
+            column_name(&f.x_label),
+            column_name(&f.y_label)
+        )
+    );
+}

@@ -42,10 +42,13 @@ fn reproduce_from_a_clean_directory_writes_a_consistent_report() {
         // IHDR: 960 x 640
         assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 960);
         let csv = std::fs::read_to_string(rep.join(format!("{stem}.csv"))).unwrap();
+        let header = csv.lines().find(|l| !l.starts_with('#')).unwrap();
+        let cols: Vec<&str> = header.split(',').collect();
         assert!(
-            csv.lines().any(|l| l == "series,x,y") && csv.lines().count() > 4,
-            "{stem}.csv"
+            cols.len() == 3 && cols[0] == "series" && cols[1] != "x" && cols[2] != "y",
+            "{stem}.csv: {header}"
         );
+        assert!(csv.lines().count() > 4, "{stem}.csv");
     }
     // results.json agrees with report.md, row by row
     let json: serde_json::Value =
