@@ -236,6 +236,30 @@ fn check_identifiable(map: &ForceMap, law: Law) -> Result<(), FitError> {
     Ok(())
 }
 
+impl FitResult {
+    /// The estimates whose 95 % interval leaves the law's physical range (its bounds, e.g. a
+    /// negative radius), in words: such a parameter is not determined by the map even when the
+    /// fit converged.
+    pub fn intervals_outside_bounds(&self) -> Vec<String> {
+        let Some(bounds) = self.law.bounds(self.nominal_length) else {
+            return Vec::new();
+        };
+        self.estimates
+            .iter()
+            .zip(bounds)
+            .filter_map(|(e, (lo, hi))| {
+                let (a, b) = e.ci95?;
+                (a < lo || b > hi).then(|| {
+                    format!(
+                        "{} 95 % interval [{a:.4}, {b:.4}] {} leaves its physical range [{lo}, {hi}]",
+                        e.name, e.unit
+                    )
+                })
+            })
+            .collect()
+    }
+}
+
 /// The start points (reported units) that [`fit`] uses for `law` on `map`: drawn from a
 /// ChaCha8 generator seeded by `options.seed` and the law, so they are the same on every machine.
 pub fn start_points(map: &ForceMap, law: Law, options: &FitOptions) -> Vec<Vec<f64>> {

@@ -63,6 +63,7 @@ pub fn fit_json(map: &ForceMap, results: &[FitResult], options: &FitOptions) -> 
                 "condition_number": num(r.condition_number),
                 "ill_conditioned": r.ill_conditioned,
                 "at_bounds": r.at_bounds,
+                "intervals_outside_physical_range": r.intervals_outside_bounds(),
                 "correlation": r.correlation.as_ref().map(|c| c.iter().map(|v| num(*v)).collect::<Vec<_>>()),
                 "nominal_length_m": r.nominal_length,
             })

@@ -138,3 +138,18 @@ fn a_single_pressure_is_not_identifiable_for_sarosi() {
         "{err}"
     );
 }
+
+#[test]
+fn intervals_that_leave_the_physical_range_are_flagged() {
+    use pamexo_ident::data::{ForceMap, BUILTIN_CSV};
+    use pamexo_ident::{fit, FitOptions, Law};
+    let map = ForceMap::parse(BUILTIN_CSV, "dmsp", None).unwrap();
+    let tondu = fit(&map, Law::TonduLopez, &FitOptions::default()).unwrap();
+    let flagged = tondu.intervals_outside_bounds();
+    assert!(
+        flagged.iter().any(|f| f.starts_with("rest_radius")),
+        "{flagged:?}"
+    );
+    let sarosi = fit(&map, Law::Sarosi, &FitOptions::default()).unwrap();
+    assert!(sarosi.intervals_outside_bounds().is_empty());
+}

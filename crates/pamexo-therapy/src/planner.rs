@@ -569,8 +569,11 @@ pub fn plan(profile: &Profile, request: &Request, keep: usize) -> Result<Answer,
     let mut feasible = Vec::new();
     let mut within_limits = Vec::new();
     let mut blocked_by: std::collections::BTreeMap<String, usize> = Default::default();
+    // the largest angle any candidate reaches, within the limits or not: the plant's capacity
+    let mut capacity = f64::NEG_INFINITY;
     for settings in candidates(profile, request) {
         let prediction = predict(profile, request, &settings).map_err(TherapyError::Run)?;
+        capacity = capacity.max(prediction.peak_angle);
         let broken = breaches(profile, &prediction);
         let reached = (prediction.peak_angle - request.angle).abs() <= request.tolerance;
         let torque_ok = request
@@ -620,8 +623,13 @@ pub fn plan(profile: &Profile, request: &Request, keep: usize) -> Result<Answer,
             .map(|(k, n)| format!("{k} ({n} settings)"))
             .collect();
         reason.push_str(&format!(
-            "; settings that reach the target break: {}",
+            "; the binding cause is a limit: settings that reach the target break {}",
             list.join(", ")
+        ));
+    } else if capacity < request.angle - request.tolerance {
+        reason.push_str(&format!(
+            "; the binding cause is the plant's capacity, not a limit: no setting reaches the target even outside the limits (the largest angle any setting reaches on this wrist is {:.2} degrees)",
+            capacity.to_degrees()
         ));
     }
     if let Some(h) = request.hold_torque {

@@ -279,5 +279,12 @@ fn conditioning(r: &FitResult) -> String {
     if !r.at_bounds.is_empty() {
         s.push_str(&format!("; at bound: {}", r.at_bounds.join(", ")));
     }
+    let outside = r.intervals_outside_bounds();
+    if !outside.is_empty() {
+        s.push_str(&format!(
+            "; NOT DETERMINED: {} (the map does not fix these parameters)",
+            outside.join("; ")
+        ));
+    }
     s
 }

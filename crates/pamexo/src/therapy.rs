@@ -120,9 +120,10 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
             writeln!(s, "\nEvery plan was simulated on the calibrated wrist-paper plant with this patient's wrist (Eq. 11) and stays inside: torque {:.2} N m, range, speed {:.0} deg/s, pressure {:.1} bar abs, 300 N per muscle.", profile.torque_limit, profile.max_speed.to_degrees(), profile.max_pressure / 1e5).unwrap();
             json!({"patient": profile.name, "feasible": true, "plans": plans.iter().map(plan_json).collect::<Vec<_>>()})
         }
-        Answer::Infeasible { reason, closest } => {
-            writeln!(s, "INFEASIBLE: {reason}").unwrap();
-            json!({"patient": profile.name, "feasible": false, "reason": reason, "closest": closest.as_ref().map(plan_json)})
+        Answer::Infeasible { reason, .. } => {
+            // said once, on stderr, and no --out file: there is no plan to write
+            print!("{s}");
+            return Err(Failure::run(format!("infeasible: {reason}")));
         }
     };
     if let Some(o) = &args.out {
@@ -134,12 +135,7 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
         out.commit()?;
     }
     print!("{s}");
-    match answer {
-        Answer::Plans(_) => Ok(()),
-        Answer::Infeasible { .. } => Err(Failure::run(
-            "the request is infeasible for this patient (reason above)",
-        )),
-    }
+    Ok(())
 }
 
 fn breach_line(b: &Breach) -> String {

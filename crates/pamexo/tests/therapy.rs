@@ -214,3 +214,22 @@ fn a_killed_session_leaves_its_log_up_to_the_last_flush() {
     );
     assert!(!s.join("summary.json").exists());
 }
+
+#[test]
+fn an_infeasible_plan_names_its_binding_cause_once_and_writes_no_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = pamexo(&["request", "show"], dir.path());
+    let text = String::from_utf8(out.stdout)
+        .unwrap()
+        .replace("angle_deg = 5.0", "angle_deg = 40.0");
+    std::fs::write(dir.path().join("far.toml"), text).unwrap();
+    let out = pamexo(
+        &["plan", "--target", "far.toml", "--out", "plan.json"],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let err = stderr(&out);
+    assert!(err.contains("the plant's capacity, not a limit"), "{err}");
+    assert_eq!(err.matches("infeasible").count(), 1, "{err}");
+    assert!(!dir.path().join("plan.json").exists());
+}
