@@ -220,28 +220,8 @@ fn summary_text(log: &SessionLog) -> String {
     )
     .unwrap();
     for e in &log.events {
-        match e {
-            LogEvent::Fault { time, what } => {
-                writeln!(s, "- {time:.4} s: fault injected: {what}").unwrap()
-            }
-            LogEvent::Trip(t) => writeln!(
-                s,
-                "- {:.4} s: {} ({}): {} -> {}",
-                t.time,
-                if t.first {
-                    "SAFE STATE"
-                } else {
-                    "after the trip"
-                },
-                t.kind.name(),
-                t.cause,
-                t.reaction.name()
-            )
-            .unwrap(),
-            LogEvent::Interrupted { time, signal } => {
-                writeln!(s, "- {time:.4} s: {signal}: safe state commanded").unwrap()
-            }
-            _ => {}
+        if let Some(line) = event_line(e) {
+            writeln!(s, "- {line}").unwrap();
         }
     }
     for b in &log.breaches {
@@ -249,6 +229,101 @@ fn summary_text(log: &SessionLog) -> String {
     }
     writeln!(s, "{}", log.verdict()).unwrap();
     s
+}
+
+/// One event in words (None for those the summary leaves out).
+fn event_line(e: &LogEvent) -> Option<String> {
+    Some(match e {
+        LogEvent::Fault { time, what } => format!("{time:.4} s: fault injected: {what}"),
+        LogEvent::Trip(t) => format!(
+            "{:.4} s: {} ({}): {} -> {}",
+            t.time,
+            if t.first {
+                "SAFE STATE"
+            } else {
+                "after the trip"
+            },
+            t.kind.name(),
+            t.cause,
+            t.reaction.name()
+        ),
+        LogEvent::Interrupted { time, signal } => {
+            format!("{time:.4} s: {signal}: safe state commanded")
+        }
+        LogEvent::BreachStart(b) => format!("{:.4} s: BREACH of {} begins", b.start, b.name),
+        _ => return None,
+    })
+}
+
+/// A recorder that passes everything on and tells the operator as it happens: every fault,
+/// trip and breach on stderr the moment it is recorded, and on a terminal a status line (time,
+/// angles, peak pressure, reaction) refreshed every 50 periods.
+struct Live<'a> {
+    inner: &'a mut dyn pamexo_therapy::record::Recorder,
+    status: Option<indicatif::ProgressBar>,
+    rows: u64,
+}
+
+impl<'a> Live<'a> {
+    fn new(inner: &'a mut dyn pamexo_therapy::record::Recorder) -> Self {
+        use std::io::IsTerminal;
+        let status = std::io::stderr().is_terminal().then(|| {
+            let pb = indicatif::ProgressBar::new_spinner();
+            pb.set_style(
+                indicatif::ProgressStyle::with_template("{spinner} {msg}")
+                    .expect("a valid template"),
+            );
+            pb
+        });
+        Live {
+            inner,
+            status,
+            rows: 0,
+        }
+    }
+}
+
+impl pamexo_therapy::record::Recorder for Live<'_> {
+    fn row(&mut self, row: &pamexo_therapy::record::Row) -> std::io::Result<()> {
+        self.rows += 1;
+        if let (Some(pb), 0) = (&self.status, self.rows % 50) {
+            let p = row.pressure.iter().fold(0.0f64, |a, b| a.max(*b));
+            pb.set_message(format!(
+                "t = {:.2} s, exercise {}, repetition {}: theta_fe {:+.2} deg, theta_ru {:+.2} deg, peak pressure {:.2} bar{}",
+                row.time,
+                row.exercise,
+                row.repetition,
+                row.angle[0].to_degrees(),
+                row.angle[1].to_degrees(),
+                p / 1e5,
+                row.reaction.map_or(String::new(), |r| format!(", supervisor: {}", r.name()))
+            ));
+            pb.tick();
+        }
+        self.inner.row(row)
+    }
+
+    fn event(&mut self, event: &LogEvent) -> std::io::Result<()> {
+        if let Some(line) = event_line(event) {
+            match &self.status {
+                Some(pb) => pb.println(line),
+                None => eprintln!("{line}"),
+            }
+        }
+        self.inner.event(event)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+impl Drop for Live<'_> {
+    fn drop(&mut self) {
+        if let Some(pb) = &self.status {
+            pb.finish_and_clear();
+        }
+    }
 }
 
 /// The files a session writes.
@@ -270,7 +345,10 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::run(format!("{}: cannot create: {e}", args.out.display())))?;
     let mut rec = FileRecorder::create(&args.out)
         .map_err(|e| Failure::run(format!("{}: {e}", args.out.display())))?;
-    let log = run(&protocol, &mut rec, &stop).map_err(Failure::run)?;
+    let log = {
+        let mut live = Live::new(&mut rec);
+        run(&protocol, &mut live, &stop).map_err(Failure::run)?
+    };
     let text = summary_text(&log);
     let write = |name: &str, body: String| {
         std::fs::write(args.out.join(name), body)

@@ -233,3 +233,16 @@ fn an_infeasible_plan_names_its_binding_cause_once_and_writes_no_file() {
     assert_eq!(err.matches("infeasible").count(), 1, "{err}");
     assert!(!dir.path().join("plan.json").exists());
 }
+
+#[test]
+fn a_session_tells_faults_and_trips_on_stderr_as_they_are_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = pamexo(&["session", "--out", "s"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    let fault = err
+        .find("fault injected: leak of 0.200 mm² on fe_ext")
+        .expect(&err);
+    let trip = err.find("SAFE STATE (pressure_mismatch)").expect(&err);
+    assert!(fault < trip, "{err}");
+}
