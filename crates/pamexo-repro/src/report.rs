@@ -34,6 +34,9 @@ pub struct Row {
     pub index: usize,
     /// The input value (t_a in s, frequency in Hz), if any.
     pub input: Option<f64>,
+    /// The input's name and unit (`t_a`, `s`), if any.
+    #[serde(skip)]
+    pub input_unit: Option<(&'static str, &'static str)>,
     /// The paper's value.
     pub paper: f64,
     /// pamexo's value.
@@ -90,10 +93,14 @@ impl Comparison {
                 });
                 continue;
             }
-            let inputs: Vec<f64> = match r.input.as_deref() {
-                Some("mode1_timings_s") => paper.common.mode1_timings_s.clone(),
-                Some("mode2_frequencies_hz") => paper.common.mode2_frequencies_hz.clone(),
-                _ => Vec::new(),
+            let (inputs, input_unit): (Vec<f64>, _) = match r.input.as_deref() {
+                Some("mode1_timings_s") => {
+                    (paper.common.mode1_timings_s.clone(), Some(("t_a", "s")))
+                }
+                Some("mode2_frequencies_hz") => {
+                    (paper.common.mode2_frequencies_hz.clone(), Some(("f", "Hz")))
+                }
+                _ => (Vec::new(), None),
             };
             let ours = outcome.values.get(&r.id);
             for (i, &p) in r.values.iter().enumerate() {
@@ -106,6 +113,7 @@ impl Comparison {
                     id: r.id.clone(),
                     index: i,
                     input: inputs.get(i).copied(),
+                    input_unit,
                     paper: p,
                     pamexo: v,
                     unit: r.unit.clone().unwrap_or_default(),
@@ -159,7 +167,7 @@ pub fn markdown(c: &Comparison, outcome: &Outcome, notes: &[(String, String)]) -
     writeln!(s, "## Values\n").unwrap();
     writeln!(
         s,
-        "| id | index | input | paper | pamexo | difference | unit | tolerance | within |"
+        "| id | input index | input | paper | pamexo | difference | unit | tolerance | within |"
     )
     .unwrap();
     writeln!(s, "|---|---|---|---|---|---|---|---|---|").unwrap();
@@ -169,7 +177,7 @@ pub fn markdown(c: &Comparison, outcome: &Outcome, notes: &[(String, String)]) -
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.id,
             r.index,
-            r.input.map_or(String::from("-"), trim),
+            input_text(r),
             fmt(r.paper),
             fmt(r.pamexo),
             fmt(r.difference),
@@ -227,10 +235,34 @@ pub fn markdown(c: &Comparison, outcome: &Outcome, notes: &[(String, String)]) -
     s
 }
 
+/// A row's input with its name and unit (`t_a = 1.5 s`, `f = 5 Hz`), or `-`.
+fn input_text(r: &Row) -> String {
+    match (r.input, r.input_unit) {
+        (Some(v), Some((name, unit))) => format!("{name} = {} {unit}", trim(v)),
+        (Some(v), None) => trim(v),
+        _ => "-".into(),
+    }
+}
+
 fn escape(t: &str) -> String {
     t.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
+}
+
+/// The table of contents of report.html: its sections and every figure.
+fn contents(outcome: &Outcome, svgs: &[(String, String)]) -> String {
+    let mut s = String::from("<nav><h2>Contents</h2><ul><li><a href=\"#values\">Values</a></li><li><a href=\"#trends\">Trends</a></li><li><a href=\"#settings\">Settings that differ between experiments</a></li><li><a href=\"#missed\">Why values are missed</a></li>");
+    for (k, (title, _)) in outcome.sections.iter().enumerate() {
+        write!(s, "<li><a href=\"#section-{k}\">{}</a></li>", escape(title)).unwrap();
+    }
+    s.push_str("<li><a href=\"#figures\">Figures</a><ul>");
+    for (name, _) in svgs {
+        let n = escape(name);
+        write!(s, "<li><a href=\"#fig-{n}\">{n}</a></li>").unwrap();
+    }
+    s.push_str("</ul></li></ul></nav>\n");
+    s
 }
 
 /// A self-contained `report.html`: the tables and every figure inline as SVG.
@@ -244,7 +276,8 @@ pub fn html(
     let (ok, all) = c.passed();
     s.push_str("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>pamexo reproduction</title>\n<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}table{border-collapse:collapse;font-size:0.9em}td,th{border:1px solid #ccc;padding:3px 6px;text-align:right}td:first-child,th:first-child{text-align:left}.no{background:#fde2e2}.yes{background:#e2f5e2}figure{margin:1.5em 0}svg{max-width:100%;height:auto}</style></head><body>\n");
     writeln!(s, "<h1>pamexo reproduction of the paper's Sect. 7</h1><p>{ok} of {all} reported values within tolerance; {} of {} trends hold.</p>", c.trends.iter().filter(|t| t.pass).count(), c.trends.len()).unwrap();
-    s.push_str("<h2>Values</h2><table><tr><th>id</th><th>index</th><th>input</th><th>paper</th><th>pamexo</th><th>difference</th><th>unit</th><th>tolerance</th><th>within</th></tr>\n");
+    s.push_str(&contents(outcome, svgs));
+    s.push_str("<h2 id=\"values\">Values</h2><p>Each value with the paper's, the difference in the value's unit, and the tolerance; the input is the experiment's t_a (mode 1) or frequency (mode 2).</p><table><tr><th>id</th><th>input index</th><th>input</th><th>paper</th><th>pamexo</th><th>difference</th><th>unit</th><th>tolerance</th><th>within</th></tr>\n");
     for r in &c.rows {
         let cls = if r.pass { "yes" } else { "no" };
         writeln!(
@@ -252,7 +285,7 @@ pub fn html(
             "<tr class=\"{cls}\"><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{cls}</td></tr>",
             escape(&r.id),
             r.index,
-            r.input.map_or(String::from("-"), trim),
+            input_text(r),
             fmt(r.paper),
             fmt(r.pamexo),
             fmt(r.difference),
@@ -261,41 +294,38 @@ pub fn html(
         )
         .unwrap();
     }
-    s.push_str("</table><h2>Trends</h2><table><tr><th>id</th><th>statement</th><th>holds</th><th>measured</th></tr>\n");
+    s.push_str("</table><h2 id=\"trends\">Trends</h2><table><tr><th>id</th><th>statement</th><th>holds</th><th>measured</th></tr>\n");
     for t in &c.trends {
         let cls = if t.pass { "yes" } else { "no" };
         writeln!(s, "<tr class=\"{cls}\"><td>{}</td><td style=\"text-align:left\">{}</td><td>{cls}</td><td style=\"text-align:left\">{}</td></tr>", escape(&t.id), escape(&t.what), escape(&t.detail)).unwrap();
     }
-    s.push_str("</table><h2>Settings that differ between experiments</h2><ul>\n");
+    s.push_str("</table><h2 id=\"settings\">Settings that differ between experiments</h2><ul>\n");
     for st in &outcome.settings {
         writeln!(s, "<li>{}</li>", escape(st)).unwrap();
     }
     s.push_str("</ul>\n");
     let missed: Vec<_> = notes.iter().filter(|(id, _)| c.missed(id)).collect();
     if !missed.is_empty() {
-        s.push_str("<h2>Why values are missed</h2><ul>\n");
+        s.push_str("<h2 id=\"missed\">Why values are missed</h2><ul>\n");
         for (id, why) in missed {
             writeln!(s, "<li><code>{}</code>: {}</li>", escape(id), escape(why)).unwrap();
         }
         s.push_str("</ul>\n");
     }
-    for (title, lines) in &outcome.sections {
-        writeln!(s, "<h2>{}</h2><ul>", escape(title)).unwrap();
+    for (k, (title, lines)) in outcome.sections.iter().enumerate() {
+        writeln!(s, "<h2 id=\"section-{k}\">{}</h2><ul>", escape(title)).unwrap();
         for l in lines {
             writeln!(s, "<li>{}</li>", escape(l)).unwrap();
         }
         s.push_str("</ul>\n");
     }
-    s.push_str("<h2>Figures</h2>\n");
+    s.push_str("<h2 id=\"figures\">Figures</h2>\n");
     for (name, svg) in svgs {
         let body = svg.find("<svg").map_or(svg.as_str(), |i| &svg[i..]);
+        let n = escape(name);
         writeln!(
             s,
-            "<figure id=\"{}\">{}<figcaption>{}.svg, data in {}.csv</figcaption></figure>",
-            escape(name),
-            body,
-            escape(name),
-            escape(name)
+            "<figure id=\"fig-{n}\">{body}<figcaption>{n}: <a href=\"{n}.svg\">SVG</a>, <a href=\"{n}.png\">PNG</a>, data in <a href=\"{n}.csv\">{n}.csv</a> (columns named with their units)</figcaption></figure>"
         )
         .unwrap();
     }

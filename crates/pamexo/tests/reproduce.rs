@@ -81,6 +81,17 @@ fn reproduce_from_a_clean_directory_writes_a_consistent_report() {
     assert_eq!(json["within"].as_u64().unwrap() as usize, within);
     let html = std::fs::read_to_string(rep.join("report.html")).unwrap();
     assert!(html.contains("<svg") && html.contains(&format!("{within} of 41")));
+    // a table of contents with every figure, each linked to its data; inputs with units
+    assert!(html.contains("<nav><h2>Contents</h2>"));
+    for f in figures.iter().filter(|f| f.ends_with(".svg")) {
+        let stem = f.trim_end_matches(".svg");
+        assert!(html.contains(&format!("href=\"#fig-{stem}\"")), "{stem}");
+        assert!(html.contains(&format!("href=\"{stem}.csv\"")), "{stem}");
+    }
+    assert!(html.contains("t_a = 1.5 s") && html.contains("f = 5 Hz"));
+    for id in ["values", "trends", "settings", "figures"] {
+        assert!(html.contains(&format!("id=\"{id}\"")), "{id}");
+    }
     // the missed rows carry their evidence: the argument, the profiles and the search's front
     assert!(md.contains("## What the global search shows") && md.contains("Pareto front"));
     assert!(figures.contains(&"search-front.svg".to_string()));
