@@ -261,23 +261,50 @@ fn calibration_markdown(c: &Calibration, against: &str) -> String {
     }
     if let Some(corr) = &c.correlation {
         let n = c.estimates.len();
-        let strong: Vec<String> = (0..n)
+        let mut strong: Vec<(usize, usize)> = (0..n)
             .flat_map(|a| (a + 1..n).map(move |b| (a, b)))
             .filter(|&(a, b)| corr[a * n + b].abs() > 0.9)
-            .map(|(a, b)| {
-                format!(
-                    "{} / {}: {:.3}",
+            .collect();
+        strong.sort_by(|x, y| corr[y.0 * n + y.1].abs().total_cmp(&corr[x.0 * n + x.1].abs()));
+        if !strong.is_empty() {
+            // the strongest few, one per line; the whole matrix is in the --report JSON
+            const SHOWN: usize = 6;
+            writeln!(s, "\nStrong correlations (|rho| > 0.9), strongest first:").unwrap();
+            for &(a, b) in strong.iter().take(SHOWN) {
+                writeln!(
+                    s,
+                    "- {} / {}: {:+.3}",
                     c.estimates[a].parameter.key,
                     c.estimates[b].parameter.key,
                     corr[a * n + b]
                 )
+                .unwrap();
+            }
+            if strong.len() > SHOWN {
+                writeln!(
+                    s,
+                    "- and {} more pairs (the correlation matrix is in the --report JSON)",
+                    strong.len() - SHOWN
+                )
+                .unwrap();
+            }
+        }
+        let undetermined: Vec<&str> = c
+            .estimates
+            .iter()
+            .filter(|e| {
+                e.standard_error
+                    .is_some_and(|se| se > 0.5 * (e.parameter.hi - e.parameter.lo))
             })
+            .map(|e| e.parameter.key.as_str())
             .collect();
-        if !strong.is_empty() {
+        if !undetermined.is_empty() {
             writeln!(
                 s,
-                "\nStrong correlations (|rho| > 0.9): {}",
-                strong.join("; ")
+                "\nwarning: {} of {} parameters are not determined by these targets (standard error wider than half the box): {}. Their values are one of many that fit as well; fix them from other data or widen the targets.",
+                undetermined.len(),
+                c.estimates.len(),
+                undetermined.join(", ")
             )
             .unwrap();
         }
