@@ -83,14 +83,33 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         ..FitOptions::default()
     };
     let mut results = Vec::new();
+    let spinner = std::io::IsTerminal::is_terminal(&std::io::stderr()).then(|| {
+        let pb = indicatif::ProgressBar::new(laws.len() as u64);
+        pb.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} [{pos}/{len}] {msg} ({elapsed})")
+                .expect("a valid template"),
+        );
+        pb.enable_steady_tick(std::time::Duration::from_millis(100));
+        pb
+    });
     for &law in &laws {
-        match fit(&map, law, &options) {
+        if let Some(pb) = &spinner {
+            pb.set_message(format!("fitting {} from {} starts", law.name(), options.starts));
+        }
+        let result = fit(&map, law, &options);
+        if let Some(pb) = &spinner {
+            pb.inc(1);
+        }
+        match result {
             Ok(r) => results.push(r),
             Err(e @ (FitError::NotIdentifiable { .. } | FitError::NeedsLength { .. })) => {
                 return Err(Failure::input(format!("{}: {e}", map.source)));
             }
             Err(e) => return Err(Failure::run(format!("{}: {e}", map.source))),
         }
+    }
+    if let Some(pb) = &spinner {
+        pb.finish_and_clear();
     }
     let summary = markdown(&map, &results, &options);
     stage_dir(&args.out, args.force, |dir| {
