@@ -94,7 +94,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     });
     for &law in &laws {
         if let Some(pb) = &spinner {
-            pb.set_message(format!("fitting {} from {} starts", law.name(), options.starts));
+            pb.set_message(format!(
+                "fitting {} from {} starts",
+                law.name(),
+                options.starts
+            ));
         }
         let result = fit(&map, law, &options);
         if let Some(pb) = &spinner {

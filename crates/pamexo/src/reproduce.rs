@@ -265,7 +265,11 @@ fn calibration_markdown(c: &Calibration, against: &str) -> String {
             .flat_map(|a| (a + 1..n).map(move |b| (a, b)))
             .filter(|&(a, b)| corr[a * n + b].abs() > 0.9)
             .collect();
-        strong.sort_by(|x, y| corr[y.0 * n + y.1].abs().total_cmp(&corr[x.0 * n + x.1].abs()));
+        strong.sort_by(|x, y| {
+            corr[y.0 * n + y.1]
+                .abs()
+                .total_cmp(&corr[x.0 * n + x.1].abs())
+        });
         if !strong.is_empty() {
             // the strongest few, one per line; the whole matrix is in the --report JSON
             const SHOWN: usize = 6;
