@@ -55,6 +55,34 @@ pub struct Truth {
     pub valves: [ValveState; MAX_MUSCLES],
 }
 
+/// The safety valves a plant has been commanded to (latched: each is commanded once).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Latched {
+    /// The supply is shut off.
+    pub shut_off: bool,
+    /// The muscles' dump valves are open.
+    pub dumped: bool,
+}
+
+/// Applies a supervisor's output to a plant, as every supervised period does: the shut-off and
+/// the dump valves once when first asked for, then the valves of the first `muscles`.
+pub fn apply_output(
+    plant: &mut dyn Plant,
+    out: &crate::supervisor::Output,
+    muscles: usize,
+    latched: &mut Latched,
+) {
+    if out.shut_off && !latched.shut_off {
+        plant.shut_off_supply();
+        latched.shut_off = true;
+    }
+    if out.dump_muscles && !latched.dumped {
+        plant.dump_muscles();
+        latched.dumped = true;
+    }
+    plant.apply(&out.valves[..muscles]);
+}
+
 /// The plant's true state when it has one (a simulation), else the estimate from its sensors:
 /// the measured angles, rates and pressures, with the torques and forces of the model at them
 /// (a hardware plant has only its sensors).

@@ -587,8 +587,7 @@ struct Runner<'a> {
     log: SessionLog,
     periods: u64,
     sup_events: usize,
-    shut_off: bool,
-    dumped: bool,
+    latched: crate::plant::Latched,
     started: Instant,
 }
 
@@ -645,15 +644,7 @@ impl Runner<'_> {
             self.sup_events += 1;
             self.emit(LogEvent::Trip(e))?;
         }
-        if out.shut_off && !self.shut_off {
-            self.plant.shut_off_supply();
-            self.shut_off = true;
-        }
-        if out.dump_muscles && !self.dumped {
-            self.plant.dump_muscles();
-            self.dumped = true;
-        }
-        self.plant.apply(&out.valves[..n_m]);
+        crate::plant::apply_output(&mut *self.plant, &out, n_m, &mut self.latched);
         let x = self.truth(&s, &out.valves);
         let (started, ended) = self.ledger.sample(time, dt, &x);
         for b in started {
@@ -676,7 +667,7 @@ impl Runner<'_> {
             command,
             applied: out.valves,
             actual: x.valves,
-            shut_off: self.shut_off,
+            shut_off: self.latched.shut_off,
             reaction: self.sup.reaction(),
         };
         self.rec.row(&row).map_err(io)?;
@@ -768,8 +759,7 @@ pub fn run_on(
         },
         periods: 0,
         sup_events: 0,
-        shut_off: false,
-        dumped: false,
+        latched: crate::plant::Latched::default(),
         started: Instant::now(),
     };
     r.exercises()?;

@@ -6,7 +6,7 @@
 //! has one). The plant is any [`Plant`]: the simulated one here, hardware later.
 
 use crate::ledger::{Breach, Ledger};
-use crate::plant::{truth_or_estimate, Plant, Sensors, SimulatedPlant};
+use crate::plant::{apply_output, truth_or_estimate, Latched, Plant, Sensors, SimulatedPlant};
 use crate::supervisor::{Event, Reaction, Supervisor, SupervisorConfig};
 use crate::{Profile, TherapyError};
 use pamexo_model::{ValveState, MAX_MUSCLES, MAX_STATE};
@@ -34,8 +34,7 @@ pub struct Stepper {
     supervisor: Supervisor,
     ledger: Ledger,
     applied: [ValveState; MAX_MUSCLES],
-    shut_off: bool,
-    dumped: bool,
+    latched: Latched,
     seen_events: usize,
 }
 
@@ -53,8 +52,7 @@ impl Stepper {
             supervisor,
             ledger,
             applied: [ValveState::Block; MAX_MUSCLES],
-            shut_off: false,
-            dumped: false,
+            latched: Latched::default(),
             seen_events: 0,
         }
     }
@@ -142,7 +140,7 @@ impl Stepper {
             events,
             breaches,
             reaction: self.supervisor.reaction(),
-            shut_off: self.shut_off,
+            shut_off: self.latched.shut_off,
         })
     }
 
@@ -156,15 +154,7 @@ impl Stepper {
         let n_m = command.len();
         let s = self.plant.sensors();
         let out = self.supervisor.step(&s, command);
-        if out.shut_off && !self.shut_off {
-            self.plant.shut_off_supply();
-            self.shut_off = true;
-        }
-        if out.dump_muscles && !self.dumped {
-            self.plant.dump_muscles();
-            self.dumped = true;
-        }
-        self.plant.apply(&out.valves[..n_m]);
+        apply_output(&mut *self.plant, &out, n_m, &mut self.latched);
         self.applied = out.valves;
         let x = truth_or_estimate(&*self.plant, &s, &out.valves);
         let (started, _) = self.ledger.sample(s.time, period, &x);
