@@ -24,6 +24,7 @@
 //! ```
 
 use plotters::coord::Shift;
+use plotters::element::{Drawable, PointCollection};
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
@@ -142,6 +143,24 @@ fn color(i: usize) -> RGBColor {
     RGBColor(c.0, c.1, c.2)
 }
 
+/// A marker at `at`: a filled circle for the first ten colours, a triangle for the next ten,
+/// a ring after, so that series stay apart by shape as well as by colour.
+fn marker<C, DB>(at: C, shape: usize, color: RGBColor) -> DynElement<'static, DB, C>
+where
+    C: Copy + 'static,
+    DB: DrawingBackend,
+    Circle<C, i32>: Drawable<DB>,
+    TriangleMarker<C, i32>: Drawable<DB>,
+    for<'b> &'b Circle<C, i32>: PointCollection<'b, C>,
+    for<'b> &'b TriangleMarker<C, i32>: PointCollection<'b, C>,
+{
+    match shape {
+        0 => Circle::new(at, 4, color.filled()).into_dyn(),
+        1 => TriangleMarker::new(at, 5, color.filled()).into_dyn(),
+        _ => Circle::new(at, 4, color.stroke_width(2)).into_dyn(),
+    }
+}
+
 /// Height of one legend entry, px.
 const LEGEND_ROW: i32 = 22;
 
@@ -258,8 +277,9 @@ impl Figure {
                         .map_err(|e| e.to_string())?;
                 }
                 Style::Markers => {
+                    let shape = s.color / 10;
                     chart
-                        .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, color.filled())))
+                        .draw_series(pts.into_iter().map(|p| marker(p, shape, color)))
                         .map_err(|e| e.to_string())?;
                 }
                 Style::Band { lo, hi } => {
@@ -296,7 +316,7 @@ impl Figure {
             let y = top + LEGEND_ROW * i as i32;
             let color = color(s.color);
             let swatch: DynElement<'static, DB, (i32, i32)> = match s.style {
-                Style::Markers => Circle::new((16, y), 4, color.filled()).into_dyn(),
+                Style::Markers => marker((16, y), s.color / 10, color),
                 Style::Band { .. } => Cross::new((16, y), 6, BLACK.stroke_width(2)).into_dyn(),
                 _ => PathElement::new(vec![(6, y), (26, y)], color.stroke_width(2)).into_dyn(),
             };
@@ -330,7 +350,7 @@ impl Figure {
                     .zip(number(tag, "cy"))
                     .into_iter()
                     .collect()
-            } else if tag.starts_with("polyline") {
+            } else if tag.starts_with("polyline") || tag.starts_with("polygon") {
                 let at = tag.find("points=\"").map_or(tag.len(), |i| i + 8);
                 tag[at..]
                     .split('"')
@@ -437,6 +457,35 @@ mod tests {
         assert_eq!(tick(-0.0), "0");
         assert_eq!(tick(0.125), "0.125");
         assert_eq!(tick(2.5e-5), "0.000025");
+    }
+
+    #[test]
+    fn twenty_five_marker_series_differ_by_colour_and_shape_and_the_legend_stays_clear() {
+        let series: Vec<Series> = (0..25)
+            .map(|i| Series {
+                label: format!("{} bar", i),
+                points: vec![(i as f64, (i * i) as f64), (i as f64 + 0.5, 1.0)],
+                style: Style::Markers,
+                color: i,
+            })
+            .collect();
+        let colours: std::collections::BTreeSet<_> = (0..25)
+            .map(|i| {
+                let c = color(i);
+                (c.0, c.1, c.2)
+            })
+            .collect();
+        assert_eq!(colours.len(), 25);
+        let f = Figure {
+            name: "many".into(),
+            title: "many".into(),
+            x_label: "x".into(),
+            y_label: "y".into(),
+            series,
+        };
+        let svg = f.to_svg().unwrap();
+        assert!(svg.contains("<polygon"), "triangles for the second ten");
+        f.check_legend_clear(&svg).unwrap();
     }
 
     #[test]
