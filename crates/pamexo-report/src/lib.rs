@@ -215,10 +215,14 @@ impl Figure {
             return ((0.0, 1.0), (0.0, 1.0));
         }
         let span = |a: f64, b: f64| (b - a).abs().max(1e-9 * a.abs().max(1.0));
+        // a non-negative quantity whose values lie within a factor two of each other or more
+        // apart starts at zero, so that the axis does not exaggerate the gaps between them
+        let from_zero = y0 >= 0.0 && y0 <= 0.5 * y1;
+        let y0 = if from_zero { 0.0 } else { y0 };
         let (sx, sy) = (span(x0, x1), span(y0, y1));
         (
             (x0 - 0.05 * sx, x1 + 0.05 * sx),
-            (y0 - 0.05 * sy, y1 + 0.05 * sy),
+            (if from_zero { 0.0 } else { y0 - 0.05 * sy }, y1 + 0.05 * sy),
         )
     }
 
@@ -241,11 +245,19 @@ impl Figure {
         root.fill(&WHITE).map_err(|e| e.to_string())?;
         let ((x0, x1), (y0, y1)) = self.bounds();
         let legend_width = self.legend_width();
+        // the title over the whole width (plot and legend), smaller when it is long
+        let size = (1700.0 / self.title.chars().count().max(1) as f64).clamp(12.0, 22.0);
+        root.draw(&Text::new(
+            self.title.clone(),
+            (12, 10),
+            ("sans-serif", size).into_font().color(&BLACK),
+        ))
+        .map_err(|e| e.to_string())?;
         let (plot, legend) = root.split_horizontally(SIZE.0 - legend_width);
         self.draw_legend(&legend)?;
         let mut chart = ChartBuilder::on(&plot)
-            .caption(&self.title, ("sans-serif", 22))
             .margin(16)
+            .margin_top(44)
             .x_label_area_size(48)
             .y_label_area_size(72)
             .build_cartesian_2d(x0..x1, y0..y1)
@@ -486,6 +498,22 @@ mod tests {
         let svg = f.to_svg().unwrap();
         assert!(svg.contains("<polygon"), "triangles for the second ten");
         f.check_legend_clear(&svg).unwrap();
+    }
+
+    #[test]
+    fn a_non_negative_axis_starts_at_zero_unless_its_values_are_close_together() {
+        let mut f = figure();
+        f.series = vec![Series {
+            label: String::new(),
+            points: vec![(0.0, 2.8), (1.0, 11.3)],
+            style: Style::Markers,
+            color: 0,
+        }];
+        assert_eq!(f.bounds().1 .0, 0.0);
+        f.series[0].points = vec![(0.0, 4.0), (1.0, 6.0)];
+        assert!(f.bounds().1 .0 > 3.0);
+        f.series[0].points = vec![(0.0, -1.0), (1.0, 6.0)];
+        assert!(f.bounds().1 .0 < -1.0);
     }
 
     #[test]
