@@ -48,14 +48,17 @@ fn to_toml(value: &Bound<'_, PyAny>, key: &str) -> PyResult<toml_edit::Value> {
     if value.is_instance_of::<PyInt>() {
         return Ok(toml_edit::Value::from(value.extract::<i64>()?));
     }
-    if value.is_instance_of::<PyFloat>() {
-        let v: f64 = value.extract()?;
-        if !v.is_finite() {
-            return Err(PyValueError::new_err(format!(
+    let finite = |v: f64| {
+        if v.is_finite() {
+            Ok(toml_edit::Value::from(v))
+        } else {
+            Err(PyValueError::new_err(format!(
                 "key {key}: {v} is not a finite number"
-            )));
+            )))
         }
-        return Ok(toml_edit::Value::from(v));
+    };
+    if value.is_instance_of::<PyFloat>() {
+        return finite(value.extract()?);
     }
     if value.is_instance_of::<PyString>() {
         return Ok(toml_edit::Value::from(value.extract::<String>()?));
@@ -79,7 +82,7 @@ fn to_toml(value: &Bound<'_, PyAny>, key: &str) -> PyResult<toml_edit::Value> {
     }
     // NumPy scalars and other numbers
     if let Ok(v) = value.extract::<f64>() {
-        return to_toml(&PyFloat::new(value.py(), v).into_any(), key);
+        return finite(v);
     }
     Err(PyTypeError::new_err(format!(
         "key {key}: a {} cannot be a scenario value (expected a number, str, bool, list or dict)",
@@ -300,8 +303,8 @@ fn standard_metrics(scenario: &PyScenario) -> Vec<String> {
 }
 
 /// Runs `points` of `keys` on `base` with `metrics` (None: the standard set) on `threads`
-/// workers (None: every core). Every point is checked first. Returns (key and metric names,
-/// a dict of NumPy columns: run, keys, metrics, rhs_evaluations; the status of each row).
+/// workers (None: every core). Every point is checked first. Returns (a dict of NumPy
+/// columns: run, keys, metrics, rhs_evaluations; the status of each row).
 #[pyfunction]
 #[pyo3(signature = (base, keys, points, metrics = None, threads = None, first = 0))]
 fn sweep_points<'py>(
@@ -312,7 +315,7 @@ fn sweep_points<'py>(
     metrics: Option<Vec<String>>,
     threads: Option<usize>,
     first: u64,
-) -> PyResult<(Vec<String>, Bound<'py, PyDict>, Vec<String>)> {
+) -> PyResult<(Bound<'py, PyDict>, Vec<String>)> {
     if let Some(bad) = points.iter().position(|p| p.len() != keys.len()) {
         return Err(PyValueError::new_err(format!(
             "point {bad} has {} values for {} keys",
@@ -338,23 +341,16 @@ fn sweep_points<'py>(
             )
         })
         .map_err(user_error)?;
-    let names: Vec<String> = table.keys.iter().chain(&table.metrics).cloned().collect();
     let dict = PyDict::new(py);
     let run: Vec<u64> = table.rows.iter().map(|r| r.run).collect();
     dict.set_item("run", run.into_pyarray(py))?;
-    for (j, name) in names.iter().enumerate() {
-        let n = table.keys.len();
-        let column: Vec<f64> = table
-            .rows
-            .iter()
-            .map(|r| if j < n { r.values[j] } else { r.metrics[j - n] })
-            .collect();
-        dict.set_item(name, column.into_pyarray(py))?;
+    for (name, values) in table.numeric_columns() {
+        dict.set_item(name, values.into_pyarray(py))?;
     }
     let rhs: Vec<u64> = table.rows.iter().map(|r| r.rhs_evaluations).collect();
     dict.set_item("rhs_evaluations", rhs.into_pyarray(py))?;
     let status = table.rows.into_iter().map(|r| r.status).collect();
-    Ok((names, dict, status))
+    Ok((dict, status))
 }
 
 /// Checks a sweep without running it: the metrics against the base and every point against

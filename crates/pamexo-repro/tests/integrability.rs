@@ -73,6 +73,8 @@ fn random_points_of_the_calibration_box_integrate_on_both_laws_with_both_methods
                     Some(rest) if mode2 => format!("valves.{}", rest.split_once('.').unwrap().1),
                     Some(_) => continue,
                     None if mode2 && key.starts_with("valves.") => continue,
+                    // a mode-2 schedule has no hold
+                    None if mode2 && *key == "schedule.hold_time_s" => continue,
                     None => key.to_string(),
                 };
                 // log-uniform for the ranges over a decade, uniform otherwise
@@ -81,9 +83,8 @@ fn random_points_of_the_calibration_box_integrate_on_both_laws_with_both_methods
                 } else {
                     lo + rng.gen::<f64>() * (hi - lo)
                 };
-                if let Ok(t) = set_value(&text, &key, v, None) {
-                    text = t;
-                }
+                text = set_value(&text, &key, v, None)
+                    .unwrap_or_else(|e| panic!("{name}: {key} = {v}: {e}"));
             }
             for law in ["off", "linear"] {
                 for method in ["dopri5", "auto"] {

@@ -199,16 +199,6 @@ impl Design {
         self.parameters.iter().map(|(k, _)| k.clone()).collect()
     }
 
-    /// Number of points.
-    pub fn len(&self) -> usize {
-        self.samples
-    }
-
-    /// Whether the design has no points (never, once checked).
-    pub fn is_empty(&self) -> bool {
-        self.samples == 0
-    }
-
     /// Every point, one value per key in the order of [`Design::keys`].
     pub fn points(&self) -> Vec<Vec<f64>> {
         match self.kind {

@@ -165,6 +165,14 @@ pub fn column_names(scenario: &Scenario) -> Vec<String> {
 /// or trend is known and the scenario is a reproduction file when one is needed.
 pub fn check(metrics: &[Metric], texts: &[String], scenario: &Scenario) -> Result<(), String> {
     let names = column_names(scenario);
+    let paper = pamexo_repro::PaperResults::shipped();
+    // whether the paper's results have `id` as a trend (true) or a value row (false)
+    let known = |id: &str, trend: bool| {
+        paper
+            .result
+            .iter()
+            .any(|r| r.id == id && r.is_trend() == trend)
+    };
     for (m, text) in metrics.iter().zip(texts) {
         if let Some(c) = m.column() {
             if !names.iter().any(|n| n == c) {
@@ -175,12 +183,12 @@ pub fn check(metrics: &[Metric], texts: &[String], scenario: &Scenario) -> Resul
             }
         }
         match m {
-            Metric::Paper { id, .. } if !known_row(id) => {
+            Metric::Paper { id, .. } if !known(id, false) => {
                 return Err(format!(
                     "metric {text:?}: {id:?} is not a row of the paper's results"
                 ))
             }
-            Metric::Trend { id } if !known_trend(id) => {
+            Metric::Trend { id } if !known(id, true) => {
                 return Err(format!(
                     "metric {text:?}: {id:?} is not a trend of the paper's results"
                 ))
@@ -193,20 +201,6 @@ pub fn check(metrics: &[Metric], texts: &[String], scenario: &Scenario) -> Resul
             .map_err(|e| format!("paper and trend metrics need a reproduction file: {e}"))?;
     }
     Ok(())
-}
-
-fn known_row(id: &str) -> bool {
-    pamexo_repro::PaperResults::shipped()
-        .result
-        .iter()
-        .any(|r| r.id == id && !r.is_trend())
-}
-
-fn known_trend(id: &str) -> bool {
-    pamexo_repro::PaperResults::shipped()
-        .result
-        .iter()
-        .any(|r| r.id == id && r.is_trend())
 }
 
 /// Where a column's value at an output time comes from, for the columns a sweep reads without

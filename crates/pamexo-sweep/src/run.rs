@@ -65,16 +65,6 @@ impl Runner {
         })
     }
 
-    /// The varied keys.
-    pub fn keys(&self) -> &[String] {
-        &self.keys
-    }
-
-    /// The metric names (the table's metric columns).
-    pub fn metric_names(&self) -> &[String] {
-        &self.metric_texts
-    }
-
     /// The scenario of one point, compiled (range checks included).
     pub fn scenario(&self, point: &[f64]) -> Result<Scenario, String> {
         let pairs: Vec<(&str, f64)> = self
@@ -93,13 +83,9 @@ impl Runner {
         let bad = points
             .par_iter()
             .enumerate()
-            .find_first(|(_, p)| self.scenario(p).is_err());
+            .find_map_first(|(i, p)| self.scenario(p).err().map(|e| (i, p, e)));
         match bad {
-            Some((i, p)) => Err(format!(
-                "point {i} ({}): {}",
-                self.describe(p),
-                self.scenario(p).unwrap_err()
-            )),
+            Some((i, p, e)) => Err(format!("point {i} ({}): {e}", self.describe(p))),
             None => Ok(()),
         }
     }

@@ -85,6 +85,24 @@ impl Table {
             .collect()
     }
 
+    /// The numeric columns after `run`, in file order: each swept key, then each metric, with
+    /// its name and one value per row.
+    pub fn numeric_columns(&self) -> Vec<(&str, Vec<f64>)> {
+        let keys = self.keys.iter().enumerate().map(|(j, name)| {
+            (
+                name.as_str(),
+                self.rows.iter().map(|r| r.values[j]).collect(),
+            )
+        });
+        let metrics = self.metrics.iter().enumerate().map(|(j, name)| {
+            (
+                name.as_str(),
+                self.rows.iter().map(|r| r.metrics[j]).collect(),
+            )
+        });
+        keys.chain(metrics).collect()
+    }
+
     /// Writes the table in `format`.
     pub fn write(&self, format: Format, w: &mut dyn Write) -> std::io::Result<()> {
         match format {
@@ -116,23 +134,13 @@ impl Table {
     /// Parquet: `run` and `rhs_evaluations` as unsigned integers, numbers as doubles, `status`
     /// as text.
     pub fn write_parquet(&self, w: &mut dyn Write) -> std::io::Result<()> {
-        let header = self.header();
-        let n = self.keys.len() + self.metrics.len();
         let mut fields = vec![Field::new("run", DataType::UInt64, false)];
         let mut columns: Vec<ArrayRef> = vec![Arc::new(UInt64Array::from_iter_values(
             self.rows.iter().map(|r| r.run),
         ))];
-        for (j, name) in header[1..=n].iter().enumerate() {
+        for (name, values) in self.numeric_columns() {
             fields.push(Field::new(name, DataType::Float64, false));
-            columns.push(Arc::new(Float64Array::from_iter_values(
-                self.rows.iter().map(|r| {
-                    if j < r.values.len() {
-                        r.values[j]
-                    } else {
-                        r.metrics[j - r.values.len()]
-                    }
-                }),
-            )));
+            columns.push(Arc::new(Float64Array::from(values)));
         }
         fields.push(Field::new("status", DataType::Utf8, false));
         columns.push(Arc::new(StringArray::from_iter_values(

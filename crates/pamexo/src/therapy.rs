@@ -257,7 +257,7 @@ fn event_line(e: &LogEvent) -> Option<String> {
 
 /// A recorder that passes everything on and tells the operator as it happens: every fault,
 /// trip and breach on stderr the moment it is recorded, and on a terminal a status line (time,
-/// angles, peak pressure, reaction) refreshed every 50 periods.
+/// angles, the highest muscle pressure, reaction) refreshed every 50 periods.
 struct Live<'a> {
     inner: &'a mut dyn pamexo_therapy::record::Recorder,
     status: Option<indicatif::ProgressBar>,
@@ -289,7 +289,7 @@ impl pamexo_therapy::record::Recorder for Live<'_> {
         if let (Some(pb), 0) = (&self.status, self.rows % 50) {
             let p = row.pressure.iter().fold(0.0f64, |a, b| a.max(*b));
             pb.set_message(format!(
-                "t = {:.2} s, exercise {}, repetition {}: theta_fe {:+.2} deg, theta_ru {:+.2} deg, peak pressure {:.2} bar{}",
+                "t = {:.2} s, exercise {}, repetition {}: theta_fe {:+.2} deg, theta_ru {:+.2} deg, highest pressure {:.2} bar abs{}",
                 row.time,
                 row.exercise,
                 row.repetition,

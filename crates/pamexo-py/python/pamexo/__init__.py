@@ -291,30 +291,32 @@ def _parameter(key: str, d: Any) -> dict:
 
 
 @dataclass
-class Random:
-    """``samples`` independent draws of every key (a dict key -> distribution or list)."""
+class _Sampled:
+    """A design of ``samples`` drawn points over the keys (a dict key -> distribution or list)."""
 
     samples: int
     parameters: Mapping[str, Any]
     seed: int = 1
-    kind: str = field(default="random", init=False)
+    kind = ""  # the sweep file's design.kind, per subclass
 
 
-@dataclass
-class LatinHypercube:
+class Random(_Sampled):
+    """``samples`` independent draws of every key (a dict key -> distribution or list)."""
+
+    kind = "random"
+
+
+class LatinHypercube(_Sampled):
     """A Latin hypercube of ``samples`` points over the keys (a dict key -> distribution or
     list): one draw per equal-probability stratum of every key."""
 
-    samples: int
-    parameters: Mapping[str, Any]
-    seed: int = 1
-    kind: str = field(default="lhs", init=False)
+    kind = "lhs"
 
 
 def _design_json(design: Any) -> str:
     if isinstance(design, Mapping):
         spec = {"kind": "grid", "parameter": [_parameter(k, v) for k, v in design.items()]}
-    elif isinstance(design, (Random, LatinHypercube)):
+    elif isinstance(design, _Sampled):
         spec = {
             "kind": design.kind,
             "samples": int(design.samples),
@@ -349,7 +351,7 @@ def _ray_chunk(base_toml: str, keys, points, metrics, first):
     from pamexo import _native as native
 
     base = native.Scenario.from_toml(base_toml, "sweep base")
-    _, cols, status = native.sweep_points(base, keys, points, metrics, 1, first)
+    cols, status = native.sweep_points(base, keys, points, metrics, 1, first)
     return cols, status
 
 
@@ -376,7 +378,7 @@ def sweep(
     keys, points = _native.design_points(_design_json(design))
     metric_list = None if metrics is None else list(metrics)
     if backend == "threads":
-        _, cols, status = _native.sweep_points(base, keys, points, metric_list, n_jobs, 0)
+        cols, status = _native.sweep_points(base, keys, points, metric_list, n_jobs, 0)
         return _table(cols, status)
     if backend != "ray":
         raise ValueError(f"backend {backend!r}: expected 'threads' or 'ray'")

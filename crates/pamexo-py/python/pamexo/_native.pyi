@@ -49,7 +49,7 @@ def sweep_points(
     metrics: Optional[List[str]] = None,
     threads: Optional[int] = None,
     first: int = 0,
-) -> Tuple[List[str], Dict[str, np.ndarray], List[str]]: ...
+) -> Tuple[Dict[str, np.ndarray], List[str]]: ...
 def check_sweep(
     base: Scenario,
     keys: List[str],
