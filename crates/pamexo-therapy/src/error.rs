@@ -38,6 +38,10 @@ pub enum TherapyError {
     /// A simulation failed.
     #[error("{0}")]
     Run(String),
+    /// A hardware link failed (a lost connection, a timeout, a register error): the message
+    /// names the device, the request and the cause.
+    #[error("{0}")]
+    Device(String),
 }
 
 pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(

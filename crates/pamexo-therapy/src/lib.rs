@@ -2,7 +2,8 @@
 //! planner that turns them into simulated, ranked settings of mode 1 or mode 2 ([`planner`]), a
 //! safety supervisor that sits between the schedule or controller and the valves ([`supervisor`]),
 //! a plant interface with a simulated plant and fault injection ([`plant`]), and supervised
-//! session runs of therapy protocols ([`session`]).
+//! session runs of therapy protocols ([`session`]) paced, on hardware, by a fixed-period
+//! scheduler with deadline accounting ([`realtime`]).
 //!
 //! The torque on the wrist must never exceed the profile's limit (4 N·m by default, the paper's
 //! Sect. 2), and no muscle may pull harder than [`DEVICE_FORCE_LIMIT_N`], the force the paper's
@@ -30,6 +31,7 @@ pub mod ledger;
 pub mod planner;
 pub mod plant;
 pub mod profile;
+pub mod realtime;
 pub mod record;
 pub mod session;
 pub mod stepper;

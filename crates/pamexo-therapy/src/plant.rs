@@ -16,6 +16,45 @@ use pamexo_model::{FlowLaw, Model, ValveState, MAX_DOF, MAX_MUSCLES, MAX_STATE};
 use pamexo_sim::integrate::rk4::Rk4;
 use pamexo_sim::integrate::{OdeSystem, SegmentEnd, Sink};
 
+/// When one sensor value was sampled and whether its source vouches for it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stamp {
+    /// Sample time, s, on the clock of [`Sensors::time`].
+    pub time: f64,
+    /// False when the source reports the value unusable (a wire break, an encoder error, a
+    /// reading outside the converter's range).
+    pub valid: bool,
+}
+
+impl Stamp {
+    /// A valid value sampled at `time`.
+    pub fn fresh(time: f64) -> Self {
+        Stamp { time, valid: true }
+    }
+}
+
+/// The stamps of every value of a [`Sensors`] sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stamps {
+    /// Angle (and rate) per DOF.
+    pub angle: [Stamp; MAX_DOF],
+    /// Pressure per muscle.
+    pub pressure: [Stamp; MAX_MUSCLES],
+    /// Supply line pressure.
+    pub supply: Stamp,
+}
+
+impl Stamps {
+    /// Every value valid and sampled at `time`.
+    pub fn all(time: f64) -> Self {
+        Stamps {
+            angle: [Stamp::fresh(time); MAX_DOF],
+            pressure: [Stamp::fresh(time); MAX_MUSCLES],
+            supply: Stamp::fresh(time),
+        }
+    }
+}
+
 /// One sample of the sensors.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sensors {
@@ -31,6 +70,9 @@ pub struct Sensors {
     pub pressure: [f64; MAX_MUSCLES],
     /// Supply line pressure downstream of the shut-off valve, Pa abs.
     pub supply: f64,
+    /// When each value was sampled, and its validity: the supervisor trips on an invalid value
+    /// and on one older than its `max_sensor_age`.
+    pub stamps: Stamps,
 }
 
 /// The true state of a simulated plant, for logs and independent checks (a hardware plant has
@@ -66,21 +108,24 @@ pub struct Latched {
 
 /// Applies a supervisor's output to a plant, as every supervised period does: the shut-off and
 /// the dump valves once when first asked for, then the valves of the first `muscles`.
+/// The first failure is returned once every command has been tried, so a failed shut-off
+/// still leaves the valves commanded.
 pub fn apply_output(
     plant: &mut dyn Plant,
     out: &crate::supervisor::Output,
     muscles: usize,
     latched: &mut Latched,
-) {
+) -> Result<(), TherapyError> {
+    let mut first = Ok(());
     if out.shut_off && !latched.shut_off {
-        plant.shut_off_supply();
+        first = first.and(plant.shut_off_supply());
         latched.shut_off = true;
     }
     if out.dump_muscles && !latched.dumped {
-        plant.dump_muscles();
+        first = first.and(plant.dump_muscles());
         latched.dumped = true;
     }
-    plant.apply(&out.valves[..muscles]);
+    first.and(plant.apply(&out.valves[..muscles]))
 }
 
 /// The plant's true state when it has one (a simulation), else the estimate from its sensors:
@@ -113,23 +158,30 @@ pub fn truth_or_estimate(
 }
 
 /// What a supervisor or controller can do with a plant: set valves and the regulator, shut off
-/// the supply, let time pass, read the sensors.
+/// the supply, let time pass, read the sensors. Every command can fail (a hardware link):
+/// the error is [`TherapyError::Device`] there, and the session then goes to the safe state.
 pub trait Plant {
     /// The nominal model of the plant (the one the supervisor predicts with).
     fn model(&self) -> &Model;
     /// Commands the valves (one state per muscle).
-    fn apply(&mut self, valves: &[ValveState]);
+    fn apply(&mut self, valves: &[ValveState]) -> Result<(), TherapyError>;
     /// Sets the supply regulator, Pa abs.
     fn set_supply(&mut self, supply: f64) -> Result<(), TherapyError>;
     /// Commands the supply shut-off / dump valve: the supply closes and the line vents. It stays
     /// so until the plant is restarted (an operator's decision).
-    fn shut_off_supply(&mut self);
+    fn shut_off_supply(&mut self) -> Result<(), TherapyError>;
     /// Commands every muscle's dump valve open (latched like the shut-off).
-    fn dump_muscles(&mut self);
-    /// Lets `dt` seconds pass.
+    fn dump_muscles(&mut self) -> Result<(), TherapyError>;
+    /// Lets `dt` seconds pass: a simulation integrates them; hardware, where time passes by
+    /// itself, reads a new sample of its sensors.
     fn advance(&mut self, dt: f64) -> Result<(), TherapyError>;
     /// The latest sensor sample.
     fn sensors(&self) -> Sensors;
+    /// True when time passes by itself (hardware): a session then paces every period by the
+    /// wall clock, whatever the protocol's pacing.
+    fn realtime(&self) -> bool {
+        false
+    }
     /// The true state, where the plant knows it (a simulation); `None` on hardware.
     fn truth(&self) -> Option<Truth> {
         None
@@ -222,6 +274,7 @@ pub struct SimulatedPlant {
     leak: [Option<Restriction>; MAX_MUSCLES],
     external: [(f64, f64); MAX_DOF],
     frozen: [Option<f64>; MAX_DOF],
+    frozen_at: [Option<f64>; MAX_DOF],
     nan: [bool; MAX_DOF],
     seq: [u64; MAX_DOF],
     regulator: f64,
@@ -329,6 +382,7 @@ impl SimulatedPlant {
             leak: [None; MAX_MUSCLES],
             external: [(0.0, 0.0); MAX_DOF],
             frozen: [None; MAX_DOF],
+            frozen_at: [None; MAX_DOF],
             nan: [false; MAX_DOF],
             seq: [0; MAX_DOF],
             jump: None,
@@ -406,7 +460,8 @@ impl SimulatedPlant {
                 ));
             }
             FaultKind::AngleSensorFrozen(k) => {
-                self.frozen[k] = Some(self.y[self.model.angle_index(k)])
+                self.frozen[k] = Some(self.y[self.model.angle_index(k)]);
+                self.frozen_at[k] = Some(self.t);
             }
             FaultKind::AngleSensorNan(k) => self.nan[k] = true,
             FaultKind::Spasm(k, torque, duration) => self.external[k] = (torque, self.t + duration),
@@ -496,9 +551,10 @@ impl Plant for SimulatedPlant {
         &self.nominal
     }
 
-    fn apply(&mut self, valves: &[ValveState]) {
+    fn apply(&mut self, valves: &[ValveState]) -> Result<(), TherapyError> {
         let n = valves.len().min(MAX_MUSCLES);
         self.command[..n].copy_from_slice(&valves[..n]);
+        Ok(())
     }
 
     fn set_supply(&mut self, supply: f64) -> Result<(), TherapyError> {
@@ -510,16 +566,18 @@ impl Plant for SimulatedPlant {
         self.update_supply()
     }
 
-    fn shut_off_supply(&mut self) {
+    fn shut_off_supply(&mut self) -> Result<(), TherapyError> {
         if self.shutoff_at.is_none() {
             self.shutoff_at = Some(self.t + self.shutoff_response);
         }
+        Ok(())
     }
 
-    fn dump_muscles(&mut self) {
+    fn dump_muscles(&mut self) -> Result<(), TherapyError> {
         if self.dump_at.is_none() {
             self.dump_at = Some(self.t + self.dump_response);
         }
+        Ok(())
     }
 
     fn advance(&mut self, dt: f64) -> Result<(), TherapyError> {
@@ -551,8 +609,12 @@ impl Plant for SimulatedPlant {
             rate: [0.0; MAX_DOF],
             pressure: [0.0; MAX_MUSCLES],
             supply: self.supply_line(),
+            stamps: Stamps::all(self.t),
         };
         for k in 0..m.dofs() {
+            if let Some(at) = self.frozen_at[k] {
+                s.stamps.angle[k].time = at;
+            }
             s.angle[k] = match (self.nan[k], self.frozen[k]) {
                 (true, _) => f64::NAN,
                 (false, Some(v)) => v,

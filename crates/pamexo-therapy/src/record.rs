@@ -75,6 +75,13 @@ pub enum LogEvent {
     BreachStart(Breach),
     /// A breach ended (or the session did): its peak excess and the time outside.
     BreachEnd(Breach),
+    /// The link to a hardware plant failed, or what the session did about it.
+    Link {
+        /// Time, s.
+        time: f64,
+        /// What happened, in words.
+        what: String,
+    },
     /// The session was interrupted by a signal.
     Interrupted {
         /// Time, s.
@@ -264,6 +271,9 @@ pub fn event_json(e: &LogEvent) -> serde_json::Value {
             j["event"] = json!("breach_end");
             j["time_s"] = json!(b.end);
             j
+        }
+        LogEvent::Link { time, what } => {
+            json!({"time_s": time, "event": "link", "what": what})
         }
         LogEvent::Interrupted { time, signal } => {
             json!({"time_s": time, "event": "interrupted", "signal": signal})

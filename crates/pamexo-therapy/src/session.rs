@@ -21,7 +21,8 @@ use pamexo_scenario::parse;
 use pamexo_sim::Schedule;
 use serde::Deserialize;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::time::{Duration, Instant};
+use crate::plant::Sensors;
+use crate::realtime::Scheduler;
 
 /// Most supervisor periods a session may run (bounds its run time and its trace: 2,000 s at
 /// 0.1 ms, 20,000 s at 1 ms).
@@ -456,6 +457,10 @@ pub struct SessionLog {
     pub interrupted: Option<String>,
     /// Whether every exercise ran without a trip.
     pub completed: bool,
+    /// The failure of the link to a hardware plant that ended the session, if one did.
+    pub link_lost: Option<String>,
+    /// The real-time loop's deadline accounting, when the session was paced by the clock.
+    pub timing: Option<crate::realtime::Timing>,
 }
 
 impl SessionLog {
@@ -476,6 +481,11 @@ impl SessionLog {
     pub fn verdict(&self) -> String {
         let outcome = match (&self.interrupted, self.trip()) {
             (Some(sig), _) => format!("interrupted by {sig}: safe state commanded"),
+            (None, Some(t)) if self.link_lost.is_some() => format!(
+                "stopped at {:.3} s: the link to the plant failed ({}); safe state commanded, and the device's watchdog vents if the link cannot carry it",
+                t.time,
+                t.cause
+            ),
             (None, Some(t)) => format!(
                 "stopped by the supervisor at {:.3} s ({}, {}); not resumed",
                 t.time,
@@ -588,7 +598,8 @@ struct Runner<'a> {
     periods: u64,
     sup_events: usize,
     latched: crate::plant::Latched,
-    started: Instant,
+    clock: Option<Scheduler>,
+    last: Option<Sensors>,
 }
 
 fn io(e: std::io::Error) -> TherapyError {
@@ -644,7 +655,11 @@ impl Runner<'_> {
             self.sup_events += 1;
             self.emit(LogEvent::Trip(e))?;
         }
-        crate::plant::apply_output(&mut *self.plant, &out, n_m, &mut self.latched);
+        self.last = Some(s);
+        if let Err(e) = crate::plant::apply_output(&mut *self.plant, &out, n_m, &mut self.latched)
+        {
+            return self.link_failed(e);
+        }
         let x = self.truth(&s, &out.valves);
         let (started, ended) = self.ledger.sample(time, dt, &x);
         for b in started {
@@ -671,18 +686,49 @@ impl Runner<'_> {
             reaction: self.sup.reaction(),
         };
         self.rec.row(&row).map_err(io)?;
-        self.plant.advance(dt)?;
+        if let Some(clock) = &mut self.clock {
+            clock.wait();
+        }
+        if let Err(e) = self.plant.advance(dt) {
+            return self.link_failed(e);
+        }
         self.periods += 1;
         for (time, what) in self.plant.take_injected() {
             self.emit(LogEvent::Fault { time, what })?;
         }
-        if self.protocol.pacing == Pacing::Realtime {
-            let target = Duration::from_secs_f64(self.time());
-            if let Some(wait) = target.checked_sub(self.started.elapsed()) {
-                std::thread::sleep(wait);
-            }
-        }
         Ok(self.sup.reaction().is_some() || self.log.interrupted.is_some())
+    }
+
+    /// A command to the plant failed: a link failure trips the supervisor, the safe state is
+    /// commanded once more (it may not get through) and the session ends; any other error is
+    /// returned.
+    fn link_failed(&mut self, e: TherapyError) -> Result<bool, TherapyError> {
+        let TherapyError::Device(cause) = e else {
+            return Err(e);
+        };
+        let time = self.time();
+        self.sup.communication_lost(time, &cause);
+        while self.sup_events < self.sup.events.len() {
+            let ev = self.sup.events[self.sup_events].clone();
+            self.sup_events += 1;
+            self.emit(LogEvent::Trip(ev))?;
+        }
+        self.log.link_lost = Some(cause);
+        let n_m = self.plant.model().muscle_count();
+        let what = match self.last {
+            Some(s) => {
+                let out = self.sup.step(&s, &[ValveState::Block; MAX_MUSCLES][..n_m]);
+                // every safety command again, whatever was latched before the failure
+                let mut fresh = crate::plant::Latched::default();
+                match crate::plant::apply_output(&mut *self.plant, &out, n_m, &mut fresh) {
+                    Ok(()) => "safe state commanded over the link".to_string(),
+                    Err(e) => format!("the safe state could not be commanded ({e}); the device's watchdog must vent"),
+                }
+            }
+            None => "no sample yet; the device's watchdog must vent".into(),
+        };
+        self.emit(LogEvent::Link { time, what })?;
+        Ok(true)
     }
 
     /// The exercises in order; stops at the first trip or signal.
@@ -740,6 +786,7 @@ pub fn run_on(
     let m = plant.model();
     let names: Vec<String> = m.muscles().iter().map(|x| x.name.clone()).collect();
     let ledger = Ledger::new(&protocol.profile, m.dof_names(), &names);
+    let realtime = plant.realtime();
     let mut r = Runner {
         protocol,
         plant,
@@ -756,11 +803,15 @@ pub fn run_on(
             duration: 0.0,
             interrupted: None,
             completed: false,
+            link_lost: None,
+            timing: None,
         },
         periods: 0,
         sup_events: 0,
         latched: crate::plant::Latched::default(),
-        started: Instant::now(),
+        clock: (protocol.pacing == Pacing::Realtime || realtime)
+            .then(|| Scheduler::new(protocol.period)),
+        last: None,
     };
     r.exercises()?;
     r.log.completed = r.sup.tripped().is_none() && r.log.interrupted.is_none();
@@ -770,8 +821,12 @@ pub fn run_on(
         protocol.settle
     };
     for _ in 0..(settle / protocol.period).round() as usize {
+        if r.log.link_lost.is_some() {
+            break;
+        }
         r.step([ValveState::Block; MAX_MUSCLES], -1, 0)?;
     }
+    r.log.timing = r.clock.as_ref().map(Scheduler::timing);
     for b in r.ledger.finish() {
         r.emit(LogEvent::BreachEnd(b))?;
     }

@@ -154,12 +154,22 @@ impl Stepper {
         let n_m = command.len();
         let s = self.plant.sensors();
         let out = self.supervisor.step(&s, command);
-        apply_output(&mut *self.plant, &out, n_m, &mut self.latched);
+        let applied = apply_output(&mut *self.plant, &out, n_m, &mut self.latched);
+        self.link(s.time, applied)?;
         self.applied = out.valves;
         let x = truth_or_estimate(&*self.plant, &s, &out.valves);
         let (started, _) = self.ledger.sample(s.time, period, &x);
-        self.plant.advance(period)?;
+        let advanced = self.plant.advance(period);
+        self.link(s.time, advanced)?;
         Ok(started)
+    }
+
+    /// A failed link trips the supervisor before its error is returned.
+    fn link(&mut self, time: f64, r: Result<(), TherapyError>) -> Result<(), TherapyError> {
+        if let Err(TherapyError::Device(cause)) = &r {
+            self.supervisor.communication_lost(time, cause);
+        }
+        r
     }
 }
 

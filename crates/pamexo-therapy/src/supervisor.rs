@@ -73,6 +73,9 @@ pub struct SupervisorConfig {
     /// The staged vent also brakes a joint that would reach the end of its range within this
     /// time at its present rate, s.
     pub range_lookahead: f64,
+    /// Oldest a sensor value may be when it is used, s (its [`crate::plant::Stamp`] against
+    /// the sample's time); at least one period.
+    pub max_sensor_age: f64,
 }
 
 impl Default for SupervisorConfig {
@@ -89,6 +92,7 @@ impl Default for SupervisorConfig {
             brake_speed_fraction: 0.5,
             balance_torque: 0.05,
             range_lookahead: 0.25,
+            max_sensor_age: 3e-3,
         }
     }
 }
@@ -112,12 +116,20 @@ impl SupervisorConfig {
             ("supply_tolerance", self.supply_tolerance),
             ("shutoff_timeout", self.shutoff_timeout),
             ("balance_torque", self.balance_torque),
+            ("max_sensor_age", self.max_sensor_age),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!(
                     "supervisor {name} = {v}: must be finite and positive"
                 ));
             }
+        }
+        if self.max_sensor_age < self.period {
+            return Err(format!(
+                "supervisor max_sensor_age = {} ms: must be at least the period ({} ms)",
+                self.max_sensor_age * 1e3,
+                self.period * 1e3
+            ));
         }
         if self.window < self.period {
             return Err(format!(
@@ -144,8 +156,13 @@ impl SupervisorConfig {
 pub enum EventKind {
     /// A sensor gave a non-finite value.
     SensorNonFinite,
-    /// A sensor delivered no new sample.
+    /// A sensor delivered no new sample, or its value is older than allowed.
     SensorStale,
+    /// A sensor's source reports its value unusable.
+    SensorInvalid,
+    /// The link to the plant failed (hardware: a lost connection, a timeout, a register
+    /// error).
+    Communication,
     /// A reading outside the possible range.
     SensorOutOfRange,
     /// The supply line departs from the regulator's setpoint, or does not vent when shut off.
@@ -166,6 +183,8 @@ impl EventKind {
         match self {
             EventKind::SensorNonFinite => "sensor_non_finite",
             EventKind::SensorStale => "sensor_stale",
+            EventKind::SensorInvalid => "sensor_invalid",
+            EventKind::Communication => "communication",
             EventKind::SensorOutOfRange => "sensor_out_of_range",
             EventKind::Supply => "supply",
             EventKind::PressureMismatch => "pressure_mismatch",
@@ -407,6 +426,20 @@ impl Supervisor {
         );
     }
 
+    /// Trips (or escalates) on a failed link to the plant: the profile's reaction. The plant's
+    /// own watchdog must then make it safe when the link cannot carry the safe state.
+    pub fn communication_lost(&mut self, time: f64, cause: &str) {
+        self.record(
+            time,
+            Finding {
+                kind: EventKind::Communication,
+                cause: cause.into(),
+                values: vec![],
+                reaction: self.profile_reaction(),
+            },
+        );
+    }
+
     /// The measured state; a DOF whose angle sensor failed keeps its last good angle (and a
     /// zero rate where the rate is not finite), so the other DOF stays checkable.
     fn state_of(&self, s: &Sensors) -> [f64; MAX_STATE] {
@@ -516,8 +549,11 @@ impl Supervisor {
             let stale = self
                 .previous
                 .is_some_and(|(p, _)| p.angle_seq[k] == s.angle_seq[k]);
+            let stamp = s.stamps.angle[k];
             let bad = !s.angle[k].is_finite()
                 || !s.rate[k].is_finite()
+                || !stamp.valid
+                || !(s.time - stamp.time <= self.config.max_sensor_age)
                 || s.angle[k].abs() > self.config.angle_range
                 || stale;
             if bad && self.angle_failed[k].is_none() {
@@ -528,8 +564,49 @@ impl Supervisor {
         self.sensor_failed |= !any_angle;
     }
 
+    /// Every value's validity and age: an invalid value, or one older than `max_sensor_age`,
+    /// trips (the angles with the profile's reaction, a pressure or the supply with a vent).
+    fn check_stamps(&self, s: &Sensors) -> Option<Finding> {
+        let m = &self.model;
+        let profile = self.profile_reaction();
+        let dofs = m.dof_names().iter().enumerate().map(|(k, n)| {
+            (format!("{n} angle"), s.stamps.angle[k], profile)
+        });
+        let muscles = m.muscles().iter().enumerate().map(|(i, mu)| {
+            (format!("pressure of {}", mu.name), s.stamps.pressure[i], Reaction::Vent)
+        });
+        let supply = std::iter::once(("supply pressure".to_string(), s.stamps.supply, Reaction::Vent));
+        for (what, stamp, reaction) in dofs.chain(muscles).chain(supply) {
+            let age = s.time - stamp.time;
+            if !stamp.valid {
+                return Some(Finding {
+                    kind: EventKind::SensorInvalid,
+                    cause: format!("{what}: the source reports the value invalid"),
+                    values: vec![(what, f64::NAN)],
+                    reaction,
+                });
+            }
+            if !(age <= self.config.max_sensor_age) {
+                return Some(Finding {
+                    kind: EventKind::SensorStale,
+                    cause: format!(
+                        "{what}: the value is {:.1} ms old (at most {:.1} ms allowed)",
+                        age * 1e3,
+                        self.config.max_sensor_age * 1e3
+                    ),
+                    values: vec![(what, age * 1e3)],
+                    reaction,
+                });
+            }
+        }
+        None
+    }
+
     #[allow(clippy::needless_range_loop)] // k indexes several per-DOF arrays
     fn check_health(&self, s: &Sensors) -> Option<Finding> {
+        if let Some(f) = self.check_stamps(s) {
+            return Some(f);
+        }
         let m = &self.model;
         let names = m.dof_names();
         let reaction = self.profile_reaction();

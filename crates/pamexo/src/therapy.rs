@@ -176,6 +176,8 @@ fn summary_json(log: &SessionLog) -> serde_json::Value {
         "breaches": log.breaches.iter().map(breach_json).collect::<Vec<_>>(),
         "unexcused_breaches": log.unexcused().count(),
         "interrupted": log.interrupted,
+        "link_lost": log.link_lost,
+        "timing": log.timing.map(|t| json!({"period_ms": t.period * 1e3, "periods": t.periods, "missed_deadlines": t.missed, "lateness_us": {"p50": t.p50 * 1e6, "p99": t.p99 * 1e6, "p99_9": t.p999 * 1e6, "max": t.max * 1e6}})),
         "completed": log.completed,
         "verdict": log.verdict(),
     })
@@ -227,8 +229,25 @@ fn summary_text(log: &SessionLog) -> String {
     for b in &log.breaches {
         writeln!(s, "- BREACH {}", breach_line(b)).unwrap();
     }
+    if let Some(t) = &log.timing {
+        writeln!(s, "{}", timing_line(t)).unwrap();
+    }
     writeln!(s, "{}", log.verdict()).unwrap();
     s
+}
+
+/// The real-time loop's deadline accounting in one line.
+fn timing_line(t: &pamexo_therapy::realtime::Timing) -> String {
+    format!(
+        "real-time loop: {} periods of {} ms, {} missed deadlines; wake-up lateness p50 {:.0} µs, p99 {:.0} µs, p99.9 {:.0} µs, max {:.0} µs (a shared machine without SCHED_FIFO: these are what this run got, not a guarantee)",
+        t.periods,
+        t.period * 1e3,
+        t.missed,
+        t.p50 * 1e6,
+        t.p99 * 1e6,
+        t.p999 * 1e6,
+        t.max * 1e6
+    )
 }
 
 /// One event in words (None for those the summary leaves out).
@@ -251,6 +270,7 @@ fn event_line(e: &LogEvent) -> Option<String> {
             format!("{time:.4} s: {signal}: safe state commanded")
         }
         LogEvent::BreachStart(b) => format!("{:.4} s: BREACH of {} begins", b.start, b.name),
+        LogEvent::Link { time, what } => format!("{time:.4} s: link: {what}"),
         _ => return None,
     })
 }
