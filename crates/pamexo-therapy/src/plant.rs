@@ -75,6 +75,19 @@ pub struct Sensors {
     pub stamps: Stamps,
 }
 
+impl Sensors {
+    /// When the values were sampled, s: the latest stamp of the first `dofs` angles and
+    /// `muscles` pressures (a terminal samples a block at once; a simulation at [`Sensors::time`]).
+    pub fn sampled(&self, dofs: usize, muscles: usize) -> f64 {
+        let angles = self.stamps.angle[..dofs].iter();
+        let pressures = self.stamps.pressure[..muscles].iter();
+        angles
+            .chain(pressures)
+            .map(|s| s.time)
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+}
+
 /// The true state of a simulated plant, for logs and independent checks (a hardware plant has
 /// only its sensors).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -344,6 +357,18 @@ impl Sink for NoSink {
 const TIME_EPS: f64 = 1e-12;
 
 impl SimulatedPlant {
+    /// The plant of `scenario` at rest (every angle 0, every muscle at atmosphere), with its
+    /// safety valves, stepped by RK4 at 0.1 ms.
+    pub fn at_rest(scenario: &pamexo_scenario::Scenario, faults: Vec<Fault>) -> Self {
+        let model = scenario.simulation.model.clone();
+        let atm = model.environment().atmosphere;
+        let y0 = model.state(
+            &[0.0; MAX_DOF][..model.dofs()],
+            &[atm; MAX_MUSCLES][..model.muscle_count()],
+        );
+        SimulatedPlant::new(model, y0, 1e-4, faults, scenario.safety)
+    }
+
     /// A plant of `model` starting in state `y0`, integrated with RK4 steps of at most `step` s,
     /// with `faults`, and the safety valves of `safety` (the shut-off valve vents the supply line
     /// `shutoff_response` s after the command, the dump valves open `muscle_dump_response` s

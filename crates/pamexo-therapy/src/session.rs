@@ -12,8 +12,10 @@
 use crate::error::{parse_toml, read_arg, Check, TherapyError};
 use crate::ledger::{Breach, Ledger};
 use crate::planner::{plan, scenario_text, Answer, Direction, Request, Settings};
+use crate::plant::Sensors;
 use crate::plant::{Fault, FaultKind, Plant, SimulatedPlant, Truth};
 use crate::profile::Profile;
+use crate::realtime::Scheduler;
 use crate::record::{LogEvent, Recorder, Row};
 use crate::supervisor::{Event, Supervisor, SupervisorConfig, PERIOD_RANGE};
 use pamexo_model::{ValveState, MAX_MUSCLES};
@@ -21,8 +23,6 @@ use pamexo_scenario::parse;
 use pamexo_sim::Schedule;
 use serde::Deserialize;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use crate::plant::Sensors;
-use crate::realtime::Scheduler;
 
 /// Most supervisor periods a session may run (bounds its run time and its trace: 2,000 s at
 /// 0.1 ms, 20,000 s at 1 ms).
@@ -481,7 +481,7 @@ impl SessionLog {
     pub fn verdict(&self) -> String {
         let outcome = match (&self.interrupted, self.trip()) {
             (Some(sig), _) => format!("interrupted by {sig}: safe state commanded"),
-            (None, Some(t)) if self.link_lost.is_some() => format!(
+            (None, Some(t)) if t.kind == crate::supervisor::EventKind::Communication => format!(
                 "stopped at {:.3} s: the link to the plant failed ({}); safe state commanded, and the device's watchdog vents if the link cannot carry it",
                 t.time,
                 t.cause
@@ -493,6 +493,12 @@ impl SessionLog {
                 t.reaction.name()
             ),
             (None, None) => "completed".into(),
+        };
+        let outcome = match (&self.link_lost, self.trip()) {
+            (Some(cause), Some(t)) if t.kind != crate::supervisor::EventKind::Communication => {
+                format!("{outcome}; then the link failed ({cause})")
+            }
+            _ => outcome,
         };
         let bad: Vec<_> = self.unexcused().collect();
         let excused = self.breaches.len() - bad.len();
@@ -546,33 +552,34 @@ pub fn signal_name(n: usize) -> String {
     }
 }
 
-/// The simulated plant and its supervisor for a protocol: the calibrated wrist-paper plant
-/// with the patient's wrist and relief valves at the patient's largest pressure, at rest with
-/// every muscle at atmosphere.
-pub fn simulated(protocol: &Protocol) -> Result<(SimulatedPlant, Supervisor), TherapyError> {
+/// The plant scenario of a protocol: the calibrated wrist-paper plant with the patient's wrist
+/// and relief valves at the patient's largest pressure.
+pub fn plant_scenario(protocol: &Protocol) -> Result<pamexo_scenario::Scenario, TherapyError> {
     let first = protocol.exercises[0].settings;
     let text = scenario_text(&protocol.profile, protocol.exercises[0].direction, &first)
         .map_err(TherapyError::Run)?;
-    let scenario = parse(&text, "session plant").map_err(|e| TherapyError::Run(e.to_string()))?;
-    let model = scenario.simulation.model.clone();
-    let atm = model.environment().atmosphere;
-    let y0 = model.state(&[0.0, 0.0], &[atm; MAX_MUSCLES]);
-    let plant = SimulatedPlant::new(
-        model.clone(),
-        y0,
-        1e-4,
-        protocol.faults.clone(),
-        scenario.safety,
-    );
-    let sup = Supervisor::new(
+    parse(&text, "session plant").map_err(|e| TherapyError::Run(e.to_string()))
+}
+
+/// The supervisor of a protocol over the nominal `model`.
+pub fn supervisor(
+    protocol: &Protocol,
+    model: pamexo_model::Model,
+) -> Result<Supervisor, TherapyError> {
+    Supervisor::new(
         model,
         protocol.profile.clone(),
-        SupervisorConfig {
-            period: protocol.period,
-            ..SupervisorConfig::default()
-        },
+        SupervisorConfig::for_period(protocol.period),
     )
-    .map_err(TherapyError::Run)?;
+    .map_err(TherapyError::Run)
+}
+
+/// The simulated plant and its supervisor for a protocol ([`plant_scenario`]), at rest with
+/// every muscle at atmosphere, with the protocol's faults.
+pub fn simulated(protocol: &Protocol) -> Result<(SimulatedPlant, Supervisor), TherapyError> {
+    let scenario = plant_scenario(protocol)?;
+    let plant = SimulatedPlant::at_rest(&scenario, protocol.faults.clone());
+    let sup = supervisor(protocol, scenario.simulation.model.clone())?;
     Ok((plant, sup))
 }
 
@@ -656,8 +663,7 @@ impl Runner<'_> {
             self.emit(LogEvent::Trip(e))?;
         }
         self.last = Some(s);
-        if let Err(e) = crate::plant::apply_output(&mut *self.plant, &out, n_m, &mut self.latched)
-        {
+        if let Err(e) = crate::plant::apply_output(&mut *self.plant, &out, n_m, &mut self.latched) {
             return self.link_failed(e);
         }
         let x = self.truth(&s, &out.valves);
@@ -697,6 +703,22 @@ impl Runner<'_> {
             self.emit(LogEvent::Fault { time, what })?;
         }
         Ok(self.sup.reaction().is_some() || self.log.interrupted.is_some())
+    }
+
+    /// The end of a session on hardware: the supply shut off and every valve blocked, so the
+    /// device is left without pressure to give (not to its watchdog).
+    fn end_on_hardware(&mut self) -> Result<(), TherapyError> {
+        let n_m = self.plant.model().muscle_count();
+        let time = self.time();
+        let done = self
+            .plant
+            .shut_off_supply()
+            .and_then(|()| self.plant.apply(&[ValveState::Block; MAX_MUSCLES][..n_m]));
+        let what = match done {
+            Ok(()) => "session end: supply shut off, valves blocked".to_string(),
+            Err(e) => format!("session end: the supply could not be shut off ({e}); the device's watchdog must vent"),
+        };
+        self.emit(LogEvent::Link { time, what })
     }
 
     /// A command to the plant failed: a link failure trips the supervisor, the safe state is
@@ -827,6 +849,9 @@ pub fn run_on(
         r.step([ValveState::Block; MAX_MUSCLES], -1, 0)?;
     }
     r.log.timing = r.clock.as_ref().map(Scheduler::timing);
+    if realtime && r.log.link_lost.is_none() {
+        r.end_on_hardware()?;
+    }
     for b in r.ledger.finish() {
         r.emit(LogEvent::BreachEnd(b))?;
     }

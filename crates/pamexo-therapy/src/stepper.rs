@@ -69,15 +69,9 @@ impl Stepper {
         let init = &scenario.simulation.initial_state;
         y0[..init.len()].copy_from_slice(init);
         let plant = SimulatedPlant::new(model.clone(), y0, 1e-4, Vec::new(), scenario.safety);
-        let supervisor = Supervisor::new(
-            model,
-            profile.clone(),
-            SupervisorConfig {
-                period,
-                ..SupervisorConfig::default()
-            },
-        )
-        .map_err(TherapyError::Run)?;
+        let supervisor =
+            Supervisor::new(model, profile.clone(), SupervisorConfig::for_period(period))
+                .map_err(TherapyError::Run)?;
         Ok(Stepper::new(Box::new(plant), supervisor, &profile))
     }
 

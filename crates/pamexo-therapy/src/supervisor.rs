@@ -47,6 +47,9 @@ pub const PREDICTION_STEP: f64 = 1e-4;
 /// 100 rad/s, so 1 ms keeps RK4's error far below the rate threshold.
 pub const JOINT_STEP: f64 = 1e-3;
 
+/// How many periods old a sensor value may be with [`SupervisorConfig::for_period`].
+pub const MAX_SENSOR_AGE_PERIODS: f64 = 3.0;
+
 /// Settings of the supervisor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SupervisorConfig {
@@ -98,6 +101,17 @@ impl Default for SupervisorConfig {
 }
 
 impl SupervisorConfig {
+    /// The defaults at another period: values may be [`MAX_SENSOR_AGE_PERIODS`] periods old
+    /// (at least the default's 3 ms).
+    pub fn for_period(period: f64) -> Self {
+        let d = SupervisorConfig::default();
+        SupervisorConfig {
+            period,
+            max_sensor_age: d.max_sensor_age.max(MAX_SENSOR_AGE_PERIODS * period),
+            ..d
+        }
+    }
+
     /// Checks the settings; the message names the field, its value and the range.
     pub fn check(&self) -> Result<(), String> {
         let (lo, hi) = PERIOD_RANGE;
@@ -552,8 +566,7 @@ impl Supervisor {
             let stamp = s.stamps.angle[k];
             let bad = !s.angle[k].is_finite()
                 || !s.rate[k].is_finite()
-                || !stamp.valid
-                || !(s.time - stamp.time <= self.config.max_sensor_age)
+                || !self.usable(s, stamp)
                 || s.angle[k].abs() > self.config.angle_range
                 || stale;
             if bad && self.angle_failed[k].is_none() {
@@ -564,18 +577,34 @@ impl Supervisor {
         self.sensor_failed |= !any_angle;
     }
 
+    /// A value its source vouches for, no older than `max_sensor_age` (NaN times are not).
+    fn usable(&self, s: &Sensors, stamp: crate::plant::Stamp) -> bool {
+        let age = s.time - stamp.time;
+        stamp.valid && age <= self.config.max_sensor_age
+    }
+
     /// Every value's validity and age: an invalid value, or one older than `max_sensor_age`,
     /// trips (the angles with the profile's reaction, a pressure or the supply with a vent).
     fn check_stamps(&self, s: &Sensors) -> Option<Finding> {
         let m = &self.model;
         let profile = self.profile_reaction();
-        let dofs = m.dof_names().iter().enumerate().map(|(k, n)| {
-            (format!("{n} angle"), s.stamps.angle[k], profile)
-        });
+        let dofs = m
+            .dof_names()
+            .iter()
+            .enumerate()
+            .map(|(k, n)| (format!("{n} angle"), s.stamps.angle[k], profile));
         let muscles = m.muscles().iter().enumerate().map(|(i, mu)| {
-            (format!("pressure of {}", mu.name), s.stamps.pressure[i], Reaction::Vent)
+            (
+                format!("pressure of {}", mu.name),
+                s.stamps.pressure[i],
+                Reaction::Vent,
+            )
         });
-        let supply = std::iter::once(("supply pressure".to_string(), s.stamps.supply, Reaction::Vent));
+        let supply = std::iter::once((
+            "supply pressure".to_string(),
+            s.stamps.supply,
+            Reaction::Vent,
+        ));
         for (what, stamp, reaction) in dofs.chain(muscles).chain(supply) {
             let age = s.time - stamp.time;
             if !stamp.valid {
@@ -586,7 +615,7 @@ impl Supervisor {
                     reaction,
                 });
             }
-            if !(age <= self.config.max_sensor_age) {
+            if !self.usable(s, stamp) {
                 return Some(Finding {
                     kind: EventKind::SensorStale,
                     cause: format!(
@@ -674,7 +703,12 @@ impl Supervisor {
 
     /// The supply line against the setpoint (before the shut-off) or against atmosphere (once
     /// the shut-off valve should have vented it).
+    /// A stale or invalid supply reading is not judged (its stamp check reports it).
     fn check_supply(&self, s: &Sensors) -> Option<Finding> {
+        let st = s.stamps.supply;
+        if !self.usable(s, st) {
+            return None;
+        }
         let tol = self.config.supply_tolerance;
         match self.shut_off_at {
             None => {
@@ -715,12 +749,13 @@ impl Supervisor {
         let Some((prev, applied)) = self.previous else {
             return Vec::new();
         };
-        let h = s.time - prev.time;
-        if h <= 0.0 {
-            return Vec::new();
-        }
         let m = &self.model;
         let n_m = m.muscle_count();
+        // between the samples' own times (on hardware the answers' delays jitter)
+        let h = s.sampled(m.dofs(), n_m) - prev.sampled(m.dofs(), n_m);
+        if h.is_nan() || h <= 0.0 {
+            return Vec::new();
+        }
         // the prediction runs on the measured supply line; a step in it starts a new window
         if (prev.supply - self.predict.environment().supply).abs() > 100.0 {
             let supply = prev.supply.max(m.environment().atmosphere);

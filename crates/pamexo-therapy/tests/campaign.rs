@@ -60,10 +60,7 @@ fn planned(profile: &Profile, direction: Direction) -> Settings {
 /// the supervisor's documented bound for the slowest such residual (one that reaches its
 /// threshold in exactly one window), plus one period for sampling the exposure itself.
 fn bound(period: f64) -> f64 {
-    let c = SupervisorConfig {
-        period,
-        ..SupervisorConfig::default()
-    };
+    let c = SupervisorConfig::for_period(period);
     let slowest = c.pressure_residual / c.window;
     c.detection_bound(c.pressure_residual, slowest).unwrap() + period + 1e-9
 }

@@ -87,7 +87,7 @@ fn main() {
         let applied = sup.step(&s, &cmd[..n]).valves;
         let dt = t0.elapsed();
         samples.push(dt.as_secs_f64());
-        plant.apply(&applied[..n]);
+        plant.apply(&applied[..n]).unwrap();
         plant.advance(1e-3).unwrap();
     }
     assert!(

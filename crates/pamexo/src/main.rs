@@ -4,6 +4,7 @@
 //! (0 success, 1 failure of a run, 2 bad input or usage).
 
 mod cleanup;
+mod hardware;
 mod identify;
 mod output;
 mod reproduce;
@@ -46,8 +47,16 @@ enum Command {
     Calibrate(reproduce::CalibrateArgs),
     /// Plan a therapist's request for a patient: ranked, simulated settings of mode 1 or 2.
     Plan(therapy::PlanArgs),
-    /// Run a therapy protocol through the safety supervisor on the simulated plant.
+    /// Run a therapy protocol through the safety supervisor on the simulated plant, or on a
+    /// device over Modbus/TCP (--device).
     Session(therapy::SessionArgs),
+    /// Serve a simulated plant as a Modbus/TCP valve terminal (for `session --device`).
+    DeviceSim(hardware::DeviceSimArgs),
+    /// Device files (`pamexo session --device`, `pamexo device-sim --device`).
+    Device {
+        #[command(subcommand)]
+        action: TemplateAction,
+    },
     /// List the built-in presets.
     Presets,
     /// Work with one preset.
@@ -143,7 +152,10 @@ fn main() -> ExitCode {
         }
     };
     // a session and a sweep handle their own signals (the safe state; the finished rows)
-    if !matches!(cli.command, Command::Session(_) | Command::Sweep(_)) {
+    if !matches!(
+        cli.command,
+        Command::Session(_) | Command::Sweep(_) | Command::DeviceSim(_)
+    ) {
         if let Err(e) = cleanup::install() {
             eprintln!("error: cannot install the signal handler: {e}");
             return ExitCode::from(EXIT_FAILURE);
@@ -156,6 +168,13 @@ fn main() -> ExitCode {
         Command::Reproduce(args) => reproduce::reproduce(&args),
         Command::Plan(args) => therapy::plan_command(&args),
         Command::Session(args) => therapy::session_command(&args),
+        Command::DeviceSim(args) => hardware::device_sim(&args),
+        Command::Device {
+            action: TemplateAction::Show,
+        } => {
+            print!("{}", pamexo_hil::device::EXAMPLE_DEVICE);
+            Ok(())
+        }
         Command::Calibrate(args) => reproduce::calibrate_command(&args),
         Command::Presets => {
             for name in pamexo_scenario::presets::names() {

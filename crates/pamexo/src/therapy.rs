@@ -45,6 +45,19 @@ pub struct SessionArgs {
     /// Write into an existing, non-empty output directory.
     #[arg(long)]
     pub force: bool,
+    /// Run on hardware: a device file (`example`: examples/cpx-device.toml), over Modbus/TCP.
+    /// The session is then paced by the clock.
+    #[arg(long)]
+    pub device: Option<String>,
+    /// HOST:PORT of the device, instead of the device file's address.
+    #[arg(long, requires = "device")]
+    pub address: Option<String>,
+    /// Ask for SCHED_FIFO at this priority (1-99) for the control loop; said when refused.
+    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub fifo: Option<i32>,
+    /// Lock the process's memory (mlockall); said when refused.
+    #[arg(long)]
+    pub lock_memory: bool,
 }
 
 fn plan_json(p: &Plan) -> serde_json::Value {
@@ -354,6 +367,10 @@ const SESSION_FILES: [&str; 4] = ["trace.csv", "events.jsonl", "summary.json", "
 pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
     crate::output::check_dir_target(&args.out, args.force)?;
     let protocol = Protocol::load(&args.protocol).map_err(Failure::input)?;
+    if let Some(d) = &args.device {
+        // the device file is checked before anything is written
+        crate::hardware::load_device(&protocol, d, args.address.as_deref())?;
+    }
     let stop = Arc::new(AtomicUsize::new(0));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register_usize(sig, Arc::clone(&stop), sig as usize)
@@ -365,9 +382,21 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::run(format!("{}: cannot create: {e}", args.out.display())))?;
     let mut rec = FileRecorder::create(&args.out)
         .map_err(|e| Failure::run(format!("{}: {e}", args.out.display())))?;
+    for note in pamexo_therapy::realtime::prepare(args.fifo, args.lock_memory).notes {
+        eprintln!("{note}");
+    }
     let log = {
         let mut live = Live::new(&mut rec);
-        run(&protocol, &mut live, &stop).map_err(Failure::run)?
+        match &args.device {
+            None => run(&protocol, &mut live, &stop).map_err(Failure::run)?,
+            Some(device) => crate::hardware::run_on_device(
+                &protocol,
+                device,
+                args.address.as_deref(),
+                &mut live,
+                &stop,
+            )?,
+        }
     };
     let text = summary_text(&log);
     let write = |name: &str, body: String| {

@@ -1,0 +1,327 @@
+//! [`ModbusPlant`]: the plant behind a valve terminal over Modbus/TCP.
+//!
+//! One control period is three requests: the valve, shut-off and dump coils in one write, the
+//! watchdog counter, and (in [`Plant::advance`]) the input block in one read. Every request
+//! has the device file's response timeout; any failure (a lost connection, a timeout, an
+//! exception answer) is a [`TherapyError::Device`] that names the request, and the session
+//! then trips and commands the safe state. Each value's stamp is the host time at which a read
+//! brought a new sample counter; a terminal whose counter stops keeps its old stamps, so the
+//! supervisor sees the data age and trips.
+
+use crate::device::Device;
+use pamexo_model::{Model, ValveState, MAX_DOF, MAX_MUSCLES};
+use pamexo_therapy::plant::{Plant, Sensors, Stamp, Stamps};
+use pamexo_therapy::TherapyError;
+use std::time::{Duration, Instant};
+use tokio_modbus::client::sync::{self, Reader, Writer};
+use tokio_modbus::Slave;
+
+/// The plant behind a Modbus/TCP valve terminal.
+pub struct ModbusPlant {
+    device: Device,
+    model: Model,
+    ctx: sync::Context,
+    start: Instant,
+    coils: Vec<bool>,
+    shut_off: bool,
+    dumped: bool,
+    watchdog: u16,
+    last_seq: Option<u16>,
+    clock: DeviceClock,
+    sensors: Sensors,
+    previous_angle: Option<(f64, [f64; MAX_DOF])>,
+}
+
+impl std::fmt::Debug for ModbusPlant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ModbusPlant")
+            .field("device", &self.device.name)
+            .field("address", &self.device.address)
+            .finish()
+    }
+}
+
+fn link(device: &Device, what: &str, e: impl std::fmt::Display) -> TherapyError {
+    TherapyError::Device(format!(
+        "{} at {}: {what}: {e}",
+        device.name, device.address
+    ))
+}
+
+impl ModbusPlant {
+    /// Connects to the terminal of `device` for a plant whose nominal model is `model`, and
+    /// checks it before any valve moves: it must answer, its sample counter must advance, and
+    /// every pressure must be valid and within `pressure_range` (Pa abs) and every angle within
+    /// ±`angle_range` (rad). Nothing is written: the session's first period writes the valves
+    /// and the watchdog, so the terminal's watchdog is armed from then on.
+    pub fn connect(
+        device: Device,
+        model: Model,
+        pressure_range: (f64, f64),
+        angle_range: f64,
+    ) -> Result<Self, TherapyError> {
+        let timeout = Duration::from_secs_f64(device.connect_timeout);
+        let mut ctx = sync::tcp::connect_slave_with_timeout(
+            device.address,
+            Slave(device.unit_id),
+            Some(timeout),
+        )
+        .map_err(|e| link(&device, "cannot connect", e))?;
+        ctx.set_timeout(Duration::from_secs_f64(device.response_timeout));
+        let (_, n) = device.coil_block();
+        let atm = model.environment().atmosphere;
+        let mut plant = ModbusPlant {
+            coils: vec![false; n as usize],
+            device,
+            model,
+            ctx,
+            start: Instant::now(),
+            shut_off: false,
+            dumped: false,
+            watchdog: 0,
+            last_seq: None,
+            clock: DeviceClock::default(),
+            sensors: Sensors {
+                time: 0.0,
+                angle: [0.0; MAX_DOF],
+                angle_seq: [0; MAX_DOF],
+                rate: [0.0; MAX_DOF],
+                pressure: [atm; MAX_MUSCLES],
+                supply: atm,
+                stamps: Stamps::all(f64::NEG_INFINITY),
+            },
+            previous_angle: None,
+        };
+        plant.check_alive(pressure_range, angle_range)?;
+        plant.start = Instant::now();
+        plant.last_seq = None;
+        plant.clock = DeviceClock::default();
+        plant.previous_angle = None;
+        plant.read_inputs()?;
+        Ok(plant)
+    }
+
+    /// Two reads 20 ms apart: answers, an advancing counter, plausible values.
+    fn check_alive(
+        &mut self,
+        pressure_range: (f64, f64),
+        angle_range: f64,
+    ) -> Result<(), TherapyError> {
+        self.read_inputs()?;
+        let first = self.last_seq;
+        std::thread::sleep(Duration::from_millis(20));
+        self.read_inputs()?;
+        if self.last_seq == first {
+            return Err(link(&self.device, "refused before any valve moved", "its sample counter did not advance in 20 ms (the input modules deliver no new samples)"));
+        }
+        let s = self.sensors;
+        let names = self
+            .model
+            .muscles()
+            .iter()
+            .map(|m| m.name.clone())
+            .collect::<Vec<_>>();
+        let channels = names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (n.clone(), s.pressure[i], s.stamps.pressure[i].valid));
+        for (name, p, valid) in channels.chain(std::iter::once((
+            "supply".to_string(),
+            s.supply,
+            s.stamps.supply.valid,
+        ))) {
+            if !(valid && p >= pressure_range.0 && p <= pressure_range.1) {
+                return Err(link(&self.device, "refused before any valve moved", format!(
+                    "pressure {name} reads {:.3} bar abs{}: expected a valid value in [{:.2}, {:.2}] bar abs",
+                    p / 1e5,
+                    if valid { "" } else { " (invalid: outside the converter's range)" },
+                    pressure_range.0 / 1e5,
+                    pressure_range.1 / 1e5
+                )));
+            }
+        }
+        for (k, d) in self.model.dof_names().iter().enumerate() {
+            if s.angle[k].is_nan() || s.angle[k].abs() > angle_range {
+                return Err(link(
+                    &self.device,
+                    "refused before any valve moved",
+                    format!(
+                        "encoder {d} reads {:.2} degrees: expected within ±{:.0} degrees",
+                        s.angle[k].to_degrees(),
+                        angle_range.to_degrees()
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The device this plant talks to.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    fn now(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    /// Writes the coil block (valves, shut-off, dump) and the watchdog.
+    fn write_outputs(&mut self, valves: &[ValveState]) -> Result<(), TherapyError> {
+        let (lo, _) = self.device.coil_block();
+        self.coils.iter_mut().for_each(|c| *c = false);
+        for (i, &(charge, exhaust)) in self.device.valves.iter().enumerate() {
+            let v = valves.get(i).copied().unwrap_or(ValveState::Block);
+            self.coils[(charge - lo) as usize] = v == ValveState::Charge;
+            self.coils[(exhaust - lo) as usize] = v == ValveState::Exhaust;
+        }
+        self.coils[(self.device.shutoff_coil - lo) as usize] = !self.shut_off;
+        self.coils[(self.device.dump_coil - lo) as usize] = self.dumped;
+        let r = self.ctx.write_multiple_coils(lo, &self.coils);
+        flatten(r).map_err(|e| link(&self.device, &format!("writing coils {lo}.."), e))?;
+        self.watchdog = self.watchdog.wrapping_add(1);
+        let r = self
+            .ctx
+            .write_single_register(self.device.watchdog_register, self.watchdog);
+        flatten(r).map_err(|e| link(&self.device, "writing the watchdog", e))
+    }
+
+    /// Reads the input block into the sensor sample.
+    fn read_inputs(&mut self) -> Result<(), TherapyError> {
+        let (lo, n) = self.device.input_block();
+        let r = self.ctx.read_input_registers(lo, n);
+        let words = flatten(r)
+            .map_err(|e| link(&self.device, &format!("reading inputs {lo}..{}", lo + n), e))?;
+        if words.len() != n as usize {
+            return Err(link(
+                &self.device,
+                "reading inputs",
+                format!("{} registers for {n} asked", words.len()),
+            ));
+        }
+        let now = self.now();
+        let word = |r: u16| words[(r - lo) as usize];
+        let long = |r: u16| ((u32::from(word(r)) << 16) | u32::from(word(r + 1))) as i32;
+        let seq = word(self.device.sequence_register);
+        let fresh = self.last_seq != Some(seq);
+        self.last_seq = Some(seq);
+        let sampled = match self.device.time_register {
+            Some(r) => self
+                .clock
+                .map(u32::from(word(r)) << 16 | u32::from(word(r + 1)), now),
+            None => now,
+        };
+        let s = &mut self.sensors;
+        s.time = now;
+        if !fresh {
+            return Ok(());
+        }
+        let now = sampled;
+        let atm = self.model.environment().atmosphere;
+        for (i, a) in self.device.pressure.iter().enumerate() {
+            let (gauge, valid) = a.decode(word(a.register));
+            s.pressure[i] = gauge + atm;
+            s.stamps.pressure[i] = Stamp { time: now, valid };
+        }
+        let (gauge, valid) = self.device.supply.decode(word(self.device.supply.register));
+        s.supply = gauge + atm;
+        s.stamps.supply = Stamp { time: now, valid };
+        let mut angle = [0.0; MAX_DOF];
+        for (k, e) in self.device.encoders.iter().enumerate() {
+            let counts = i64::from(long(e.register)) - e.zero_counts;
+            angle[k] = counts as f64 * e.rad_per_count();
+            s.angle[k] = angle[k];
+            s.angle_seq[k] = s.angle_seq[k].wrapping_add(1);
+            s.stamps.angle[k] = Stamp::fresh(now);
+            s.rate[k] = match (e.rate_register, self.previous_angle) {
+                (Some(r), _) => f64::from(long(r)) * e.rad_per_count(),
+                (None, Some((t0, a0))) if now > t0 => (angle[k] - a0[k]) / (now - t0),
+                (None, _) => 0.0,
+            };
+        }
+        self.previous_angle = Some((now, angle));
+        Ok(())
+    }
+}
+
+/// The terminal's sample clock mapped onto the host's: a sample taken at device time d µs was
+/// taken at host time d + offset, where offset is the smallest (arrival - device time) seen,
+/// the answer with the least delay, let rise by 100 ppm of elapsed time to follow a drift of the
+/// two clocks. Jitter in the answers' delays then does not enter the sample times.
+#[derive(Debug, Clone, Copy, Default)]
+struct DeviceClock {
+    /// Unwrapped device time of the last sample, s, and its raw value.
+    last: Option<(f64, u32)>,
+    offset: Option<(f64, f64)>,
+}
+
+impl DeviceClock {
+    fn map(&mut self, raw: u32, arrival: f64) -> f64 {
+        let device = match self.last {
+            Some((t, r)) => t + f64::from(raw.wrapping_sub(r)) * 1e-6,
+            None => f64::from(raw) * 1e-6,
+        };
+        self.last = Some((device, raw));
+        let seen = arrival - device;
+        let offset = match self.offset {
+            Some((o, at)) => (o + 1e-4 * (arrival - at)).min(seen),
+            None => seen,
+        };
+        self.offset = Some((offset, arrival));
+        device + offset
+    }
+}
+
+/// One error out of tokio-modbus's transport result and exception answer.
+fn flatten<T>(r: tokio_modbus::Result<T>) -> Result<T, String> {
+    match r {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(code)) => Err(format!("exception answer {code:?}")),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+impl Plant for ModbusPlant {
+    fn model(&self) -> &Model {
+        &self.model
+    }
+
+    fn apply(&mut self, valves: &[ValveState]) -> Result<(), TherapyError> {
+        self.write_outputs(valves)
+    }
+
+    fn set_supply(&mut self, supply: f64) -> Result<(), TherapyError> {
+        self.model = self
+            .model
+            .with_supply(supply)
+            .map_err(|e| TherapyError::Run(e.to_string()))?;
+        if let Some((register, bar_per_count)) = self.device.regulator {
+            let gauge = (supply - self.model.environment().atmosphere) / 1e5;
+            let count = (gauge / bar_per_count).round().clamp(0.0, 65535.0) as u16;
+            let r = self.ctx.write_single_register(register, count);
+            flatten(r).map_err(|e| link(&self.device, "writing the regulator setpoint", e))?;
+        }
+        Ok(())
+    }
+
+    fn shut_off_supply(&mut self) -> Result<(), TherapyError> {
+        self.shut_off = true;
+        Ok(())
+    }
+
+    fn dump_muscles(&mut self) -> Result<(), TherapyError> {
+        self.dumped = true;
+        Ok(())
+    }
+
+    fn advance(&mut self, _dt: f64) -> Result<(), TherapyError> {
+        self.read_inputs()
+    }
+
+    fn sensors(&self) -> Sensors {
+        self.sensors
+    }
+
+    fn realtime(&self) -> bool {
+        true
+    }
+}

@@ -1,0 +1,280 @@
+//! The session over Modbus/TCP against the device simulator on loopback: the same results as on
+//! the simulated plant, and every link fault ending in the safe state within its bound.
+
+use pamexo_hil::{Device, DeviceSim, LinkFault, LinkFaultKind, ModbusPlant, SimOptions};
+use pamexo_therapy::plant::{Plant, SimulatedPlant};
+use pamexo_therapy::record::MemoryRecorder;
+use pamexo_therapy::session::{self, Protocol, SessionLog};
+use pamexo_therapy::supervisor::SupervisorConfig;
+use std::sync::atomic::AtomicUsize;
+use std::sync::{Mutex, MutexGuard};
+
+/// The tests run one at a time: each is a real-time loop, and on two cores several at once
+/// would measure the machine's load (stale data at 3 ms) rather than the link.
+fn one_at_a_time() -> MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A short protocol: one mode-1 flexion, paced in real time.
+const PROTOCOL: &str = r#"
+[session]
+profile = "passive"
+period_ms = 1.0
+pacing = "realtime"
+precharge_s = 0.6
+settle_s = 0.3
+
+[[exercise]]
+name = "flexion"
+mode1 = { direction = "flexion", p_init_bar_abs = 6.0, actuation_time_s = 0.4, hold_time_s = 0.2 }
+"#;
+
+fn protocol() -> Protocol {
+    Protocol::parse(PROTOCOL, "test protocol", None).unwrap()
+}
+
+fn names(p: &dyn Plant) -> (Vec<String>, Vec<String>) {
+    let m = p.model();
+    (
+        m.muscles().iter().map(|x| x.name.clone()).collect(),
+        m.dof_names().to_vec(),
+    )
+}
+
+/// Starts the simulator for the protocol's plant on a free loopback port; returns it and the
+/// device description pointing at it.
+fn device_sim(protocol: &Protocol, options: SimOptions) -> (DeviceSim, Device) {
+    let scenario = session::plant_scenario(protocol).unwrap();
+    let plant = SimulatedPlant::at_rest(&scenario, vec![]);
+    let (m, d) = names(&plant);
+    let mut device = Device::load("example", &m, &d).unwrap();
+    let sim = DeviceSim::start(
+        device.clone(),
+        plant,
+        "127.0.0.1:0".parse().unwrap(),
+        options,
+    )
+    .unwrap();
+    device.address = sim.address();
+    (sim, device)
+}
+
+fn run_on_device(protocol: &Protocol, device: Device) -> SessionLog {
+    let scenario = session::plant_scenario(protocol).unwrap();
+    let model = scenario.simulation.model.clone();
+    let cfg = SupervisorConfig::default();
+    let mut plant =
+        ModbusPlant::connect(device, model.clone(), cfg.pressure_range, cfg.angle_range).unwrap();
+    let mut sup = session::supervisor(protocol, model).unwrap();
+    let mut rec = MemoryRecorder::default();
+    session::run_on(
+        protocol,
+        &mut plant,
+        &mut sup,
+        &mut rec,
+        &AtomicUsize::new(0),
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_session_over_the_wire_matches_the_simulated_plant() {
+    let _one = one_at_a_time();
+    let p = protocol();
+    let mut fast = p.clone();
+    fast.pacing = session::Pacing::Fast;
+    let sim = session::run(&fast, &mut MemoryRecorder::default(), &AtomicUsize::new(0)).unwrap();
+    assert!(sim.completed, "{}", sim.verdict());
+    // a shared machine can stall this process for tens of ms; the supervisor then rightly
+    // stops on stale data. Up to three tries, each stop reported; one clean run is required.
+    let mut wire = None;
+    for attempt in 1..=3 {
+        let (dev, device) = device_sim(&p, SimOptions::default());
+        let log = run_on_device(&p, device);
+        let events = dev.stop();
+        if log.completed {
+            wire = Some(log);
+            break;
+        }
+        eprintln!("attempt {attempt} stopped: {}\n{events:?}", log.verdict());
+        let stale = log.trip().is_some_and(|t| t.kind.name() == "sensor_stale");
+        assert!(stale, "only a stall may stop it: {}", log.verdict());
+    }
+    let wire = wire.expect("one of three runs over the wire completes");
+    let timing = wire.timing.expect("a device session is paced by the clock");
+    eprintln!("wire timing: {timing:?}");
+    // the same motion: range and peaks within what the latency of one period (1 ms of a move
+    // at most ~50 deg/s) and the 20-bit encoders and 16-bit pressure inputs allow
+    let (a, b) = (sim.peaks, wire.peaks);
+    for k in 0..2 {
+        let d0 = (a.range[k].0 - b.range[k].0).to_degrees().abs();
+        let d1 = (a.range[k].1 - b.range[k].1).to_degrees().abs();
+        assert!(
+            d0 < 0.3 && d1 < 0.3,
+            "range of DOF {k}: {:?} vs {:?}",
+            a.range[k],
+            b.range[k]
+        );
+    }
+    assert!(
+        (a.pressure - b.pressure).abs() < 0.05e5,
+        "{} vs {}",
+        a.pressure,
+        b.pressure
+    );
+    assert!(
+        (a.torque - b.torque).abs() < 0.05 * a.torque.max(0.1),
+        "{} vs {}",
+        a.torque,
+        b.torque
+    );
+    assert!(
+        a.range[0].0 < -2f64.to_radians(),
+        "the wrist flexes: {:?}",
+        a.range[0]
+    );
+}
+
+/// Runs the protocol with one link fault at 0.8 s (during the pre-charge); returns the log, the
+/// fault's start and when the terminal was safe, both in s after the session's start. A run
+/// that a stall of this shared machine stopped before the fault (stale data) is retried, up to
+/// three times, and reported.
+fn with_fault(kind: LinkFaultKind) -> (SessionLog, f64, f64, Device) {
+    let _one = one_at_a_time();
+    let p = protocol();
+    for attempt in 1..=3 {
+        let options = SimOptions {
+            faults: vec![LinkFault { at: 0.8, kind }],
+            ..SimOptions::default()
+        };
+        let (dev, device) = device_sim(&p, options);
+        let log = run_on_device(&p, device.clone());
+        std::thread::sleep(std::time::Duration::from_secs_f64(
+            device.watchdog_timeout + 0.05,
+        ));
+        let fault = dev.fault_since_session_start(kind);
+        let safe = dev.safe_since_session_start();
+        let events = dev.stop();
+        match (fault, safe) {
+            (Some(fault), Some(safe)) if safe >= fault => {
+                eprintln!(
+                    "{kind:?}: fault at {fault:.4} s, safe at {safe:.4} s; {}",
+                    log.verdict()
+                );
+                return (log, fault, safe, device);
+            }
+            _ => {
+                eprintln!(
+                    "attempt {attempt}: stopped before the fault: {}\n{events:?}",
+                    log.verdict()
+                );
+                let stale = log.trip().is_some_and(|t| t.kind.name() == "sensor_stale");
+                assert!(
+                    stale,
+                    "only a stall may stop it before the fault: {}",
+                    log.verdict()
+                );
+            }
+        }
+    }
+    panic!("three runs were stopped by stalls before the fault");
+}
+
+fn assert_tripped(log: &SessionLog, kind: &str) {
+    let trip = log.trip().expect("the supervisor tripped");
+    assert_eq!(trip.kind.name(), kind, "{}", log.verdict());
+    assert!(!log.completed);
+}
+
+#[test]
+fn stale_data_ends_in_the_safe_state_within_the_age_limit_and_a_period() {
+    let (log, fault, safe, _) = with_fault(LinkFaultKind::Stale);
+    assert_tripped(&log, "sensor_stale");
+    let bound = SupervisorConfig::default().max_sensor_age + 2e-3;
+    assert!(
+        safe - fault <= bound + 1e-3,
+        "{:.4} s > {bound} s",
+        safe - fault
+    );
+}
+
+#[test]
+fn a_register_error_ends_in_the_safe_state_within_a_period() {
+    let (log, fault, safe, _) = with_fault(LinkFaultKind::RegisterError);
+    assert_tripped(&log, "communication");
+    assert!(
+        log.link_lost.as_deref().unwrap().contains("exception"),
+        "{:?}",
+        log.link_lost
+    );
+    assert!(safe - fault <= 2e-3 + 1e-3, "{:.4} s", safe - fault);
+}
+
+#[test]
+fn a_response_timeout_ends_in_the_safe_state_by_the_watchdog() {
+    let (log, fault, safe, device) = with_fault(LinkFaultKind::Timeout);
+    assert_tripped(&log, "communication");
+    let bound = device.watchdog_timeout + 1e-3;
+    assert!(
+        safe - fault <= bound + 1e-3,
+        "{:.4} s > {bound}",
+        safe - fault
+    );
+}
+
+#[test]
+fn a_lost_connection_ends_in_the_safe_state_by_the_watchdog() {
+    let (log, fault, safe, device) = with_fault(LinkFaultKind::ConnectionLost);
+    assert_tripped(&log, "communication");
+    let bound = device.watchdog_timeout + 1e-3;
+    assert!(
+        safe - fault <= bound + 1e-3,
+        "{:.4} s > {bound}",
+        safe - fault
+    );
+}
+
+#[test]
+fn a_device_that_does_not_answer_is_refused_before_any_valve_moves() {
+    let _one = one_at_a_time();
+    let p = protocol();
+    let scenario = session::plant_scenario(&p).unwrap();
+    let model = scenario.simulation.model.clone();
+    let plant = SimulatedPlant::at_rest(&scenario, vec![]);
+    let (m, d) = names(&plant);
+    let mut device = Device::load("example", &m, &d).unwrap();
+    // nothing listens on this port
+    let free = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap();
+    device.address = free;
+    let cfg = SupervisorConfig::default();
+    let e = ModbusPlant::connect(
+        device.clone(),
+        model.clone(),
+        cfg.pressure_range,
+        cfg.angle_range,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("cannot connect"), "{e}");
+    // a terminal that answers but never samples
+    let options = SimOptions {
+        faults: vec![],
+        ..SimOptions::default()
+    };
+    let (dev, mut device) = device_sim(&p, options);
+    device.pressure[0].raw_min = 7000; // atmosphere (6400) now reads as a wire break
+    let e = ModbusPlant::connect(device, model, cfg.pressure_range, cfg.angle_range).unwrap_err();
+    assert!(
+        e.to_string().contains("refused before any valve moved"),
+        "{e}"
+    );
+    assert!(e.to_string().contains("invalid"), "{e}");
+    let events = dev.stop();
+    assert!(
+        !events.iter().any(|e| e.what.contains("watchdog armed")),
+        "no output was written: {events:?}"
+    );
+}

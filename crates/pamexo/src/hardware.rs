@@ -1,0 +1,184 @@
+//! `pamexo session --device` and `pamexo device-sim`: the session over Modbus/TCP, and the
+//! simulated plant behind a Modbus/TCP server.
+
+use crate::Failure;
+use pamexo_hil::{Device, DeviceSim, LinkFault, ModbusPlant, SimOptions};
+use pamexo_therapy::plant::SimulatedPlant;
+use pamexo_therapy::record::Recorder;
+use pamexo_therapy::session::{self, Protocol, SessionLog};
+use pamexo_therapy::supervisor::SupervisorConfig;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Arguments of `pamexo device-sim`.
+#[derive(Debug, clap::Args)]
+pub struct DeviceSimArgs {
+    /// The plant: a scenario file or preset (at rest, muscles at atmosphere). Ignored with
+    /// --protocol.
+    #[arg(default_value = "wrist-paper")]
+    pub scenario: String,
+    /// Simulate the plant a protocol's session would (its patient's wrist, and its faults):
+    /// what `pamexo session PROTOCOL --device` expects to meet.
+    #[arg(long)]
+    pub protocol: Option<String>,
+    /// The register map to serve: a device file, or `example`.
+    #[arg(long, default_value = "example")]
+    pub device: String,
+    /// Where to listen, HOST:PORT (port 0: any free port, printed).
+    #[arg(long, default_value = "127.0.0.1:5020")]
+    pub listen: String,
+    /// Standard deviation of the noise on the pressure readings, bar.
+    #[arg(long, default_value_t = 0.0)]
+    pub noise_bar: f64,
+    /// Delay before every answer, ms.
+    #[arg(long, default_value_t = 0.0)]
+    pub latency_ms: f64,
+    /// Share of requests left unanswered, in [0, 1).
+    #[arg(long, default_value_t = 0.0)]
+    pub drop_rate: f64,
+    /// A link fault, KIND@SECONDS after the session's first period (connection_lost, timeout,
+    /// stale, register_error); repeatable.
+    #[arg(long)]
+    pub fault: Vec<String>,
+    /// Seed of the noise and the drops.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Stop after this many seconds (default: at SIGINT or SIGTERM).
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+fn names(model: &pamexo_model::Model) -> (Vec<String>, Vec<String>) {
+    (
+        model.muscles().iter().map(|m| m.name.clone()).collect(),
+        model.dof_names().to_vec(),
+    )
+}
+
+fn address(arg: &str, what: &str) -> Result<SocketAddr, Failure> {
+    arg.parse().map_err(|_| {
+        Failure::input(format!(
+            "{what} {arg:?}: expected HOST:PORT with a numeric IP address, like 127.0.0.1:5020"
+        ))
+    })
+}
+
+/// The device file of a session, checked against the protocol's plant, with `--address`.
+pub fn load_device(protocol: &Protocol, arg: &str, addr: Option<&str>) -> Result<Device, Failure> {
+    let scenario = session::plant_scenario(protocol).map_err(Failure::run)?;
+    let (m, d) = names(&scenario.simulation.model);
+    let mut device = Device::load(arg, &m, &d).map_err(Failure::input)?;
+    if let Some(a) = addr {
+        device.address = address(a, "--address")?;
+    }
+    Ok(device)
+}
+
+/// Runs `protocol` on the device: connects and checks it (nothing moves before), then the
+/// session paced by the clock.
+pub fn run_on_device(
+    protocol: &Protocol,
+    arg: &str,
+    addr: Option<&str>,
+    recorder: &mut dyn Recorder,
+    stop: &AtomicUsize,
+) -> Result<SessionLog, Failure> {
+    let device = load_device(protocol, arg, addr)?;
+    if !protocol.faults.is_empty() {
+        eprintln!(
+            "note: the protocol's {} fault(s) are not injected on a device (a simulated plant's faults; `pamexo device-sim --protocol` injects them)",
+            protocol.faults.len()
+        );
+    }
+    let scenario = session::plant_scenario(protocol).map_err(Failure::run)?;
+    let model = scenario.simulation.model.clone();
+    let cfg = SupervisorConfig::default();
+    eprintln!("connecting to {} at {} ...", device.name, device.address);
+    let mut plant =
+        ModbusPlant::connect(device, model.clone(), cfg.pressure_range, cfg.angle_range)
+            .map_err(Failure::run)?;
+    let mut sup = session::supervisor(protocol, model).map_err(Failure::run)?;
+    session::run_on(protocol, &mut plant, &mut sup, recorder, stop).map_err(Failure::run)
+}
+
+fn options(args: &DeviceSimArgs) -> Result<SimOptions, Failure> {
+    let finite = |v: f64, lo: f64, hi: f64, what: &str| {
+        if v.is_finite() && v >= lo && v < hi {
+            Ok(v)
+        } else {
+            Err(Failure::input(format!(
+                "{what} = {v}: must lie in [{lo}, {hi})"
+            )))
+        }
+    };
+    Ok(SimOptions {
+        pressure_noise: finite(args.noise_bar, 0.0, 10.0, "--noise-bar")? * 1e5,
+        latency: finite(args.latency_ms, 0.0, 10_000.0, "--latency-ms")? * 1e-3,
+        drop_rate: finite(args.drop_rate, 0.0, 1.0, "--drop-rate")?,
+        seed: args.seed,
+        faults: args
+            .fault
+            .iter()
+            .map(|f| LinkFault::parse(f).map_err(Failure::input))
+            .collect::<Result<_, _>>()?,
+    })
+}
+
+/// Runs `pamexo device-sim` until its duration ends or a signal arrives; the terminal's events
+/// are printed on stderr as they happen.
+pub fn device_sim(args: &DeviceSimArgs) -> Result<(), Failure> {
+    let options = options(args)?;
+    let listen = address(&args.listen, "--listen")?;
+    if let Some(d) = args.duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(Failure::input(format!(
+                "--duration = {d}: must be a positive number of seconds"
+            )));
+        }
+    }
+    let plant = match &args.protocol {
+        Some(p) => {
+            let protocol = Protocol::load(p).map_err(Failure::input)?;
+            let scenario = session::plant_scenario(&protocol).map_err(Failure::run)?;
+            SimulatedPlant::at_rest(&scenario, protocol.faults.clone())
+        }
+        None => {
+            let (scenario, _) = pamexo_scenario::load(&args.scenario).map_err(Failure::input)?;
+            SimulatedPlant::at_rest(&scenario, vec![])
+        }
+    };
+    let (m, d) = names(pamexo_therapy::plant::Plant::model(&plant));
+    let device = Device::load(&args.device, &m, &d).map_err(Failure::input)?;
+    let stop = Arc::new(AtomicUsize::new(0));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register_usize(sig, Arc::clone(&stop), sig as usize)
+            .map_err(|e| Failure::run(format!("cannot install the signal handler: {e}")))?;
+    }
+    let name = device.name.clone();
+    let sim = DeviceSim::start(device, plant, listen, options)
+        .map_err(|e| Failure::run(format!("--listen {listen}: cannot listen: {e}")))?;
+    eprintln!("{name}: simulated, listening on {}", sim.address());
+    let started = Instant::now();
+    let mut printed = 0;
+    loop {
+        let events = sim.events();
+        for e in &events[printed..] {
+            eprintln!("{:.4} s: {}", e.time, e.what);
+        }
+        printed = events.len();
+        let done = args
+            .duration
+            .is_some_and(|d| started.elapsed().as_secs_f64() >= d);
+        if done || stop.load(Ordering::SeqCst) != 0 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let events = sim.stop();
+    for e in &events[printed..] {
+        eprintln!("{:.4} s: {}", e.time, e.what);
+    }
+    Ok(())
+}

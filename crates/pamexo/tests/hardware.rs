@@ -1,0 +1,210 @@
+//! End-to-end tests of `pamexo device-sim` and `pamexo session --device` on loopback.
+
+mod common;
+
+use common::{pamexo, stderr};
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+
+const SHORT: &str = r#"
+[session]
+profile = "passive"
+period_ms = 1.0
+pacing = "fast"
+precharge_s = 0.6
+settle_s = 0.3
+
+[[exercise]]
+name = "flexion"
+mode1 = { direction = "flexion", p_init_bar_abs = 6.0, actuation_time_s = 0.4, hold_time_s = 0.2 }
+"#;
+
+/// Starts `pamexo device-sim` on a free port for at most 20 s; returns it and its address.
+fn device_sim(dir: &std::path::Path, extra: &[&str]) -> (Child, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pamexo"))
+        .args([
+            "device-sim",
+            "--protocol",
+            "short.toml",
+            "--listen",
+            "127.0.0.1:0",
+            "--duration",
+            "20",
+        ])
+        .args(extra)
+        .current_dir(dir)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let first = lines.next().unwrap().unwrap();
+    let address = first
+        .rsplit_once("listening on ")
+        .unwrap_or_else(|| panic!("{first}"))
+        .1
+        .to_string();
+    // keep draining its stderr so it never blocks
+    std::thread::spawn(move || for _ in lines {});
+    (child, address)
+}
+
+/// One at a time: each is a real-time loop beside its simulator, on two cores.
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A session over the wire against a fresh simulator with `extra` options; retried (up to three
+/// times, each reported) when a stall of this shared machine stopped it on stale data before
+/// `fault_at` s. Returns the output and the summary.
+fn session(
+    dir: &std::path::Path,
+    extra: &[&str],
+    fault_at: f64,
+) -> (std::process::Output, serde_json::Value) {
+    for attempt in 1..=3 {
+        let (mut sim, address) = device_sim(dir, extra);
+        let _ = std::fs::remove_dir_all(dir.join("s"));
+        let out = pamexo(
+            &[
+                "session",
+                "short.toml",
+                "--device",
+                "example",
+                "--address",
+                &address,
+                "--out",
+                "s",
+            ],
+            dir,
+        );
+        let _ = sim.kill();
+        let _ = sim.wait();
+        assert!(out.status.success(), "{}", stderr(&out));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("s/summary.json")).unwrap())
+                .unwrap();
+        let stall = summary["trip"]["kind"] == "sensor_stale"
+            && summary["trip"]["time_s"].as_f64().unwrap() < fault_at;
+        if !stall {
+            return (out, summary);
+        }
+        eprintln!(
+            "attempt {attempt}: a stall stopped it: {}",
+            summary["verdict"]
+        );
+    }
+    panic!("three sessions were stopped by stalls");
+}
+
+#[test]
+fn a_session_runs_over_modbus_against_the_device_simulator() {
+    let _one = one_at_a_time();
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT).unwrap();
+    let (_, summary) = session(dir.path(), &[], f64::INFINITY);
+    assert_eq!(summary["completed"], true, "{summary}");
+    let timing = &summary["timing"];
+    assert_eq!(timing["periods"], 1900, "{timing}");
+    assert!(timing["lateness_us"]["p99_9"].as_f64().is_some());
+    let fe = summary["range_deg"]["fe"][0].as_f64().unwrap();
+    assert!(fe < -2.0, "the wrist flexed over the wire: {fe}");
+    let events = std::fs::read_to_string(dir.path().join("s/events.jsonl")).unwrap();
+    assert!(events.contains("session end: supply shut off"), "{events}");
+}
+
+#[test]
+fn a_link_fault_on_the_wire_ends_the_session_in_the_safe_state() {
+    let _one = one_at_a_time();
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT).unwrap();
+    let (out, summary) = session(dir.path(), &["--fault", "timeout@0.5"], 0.5);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("the link to the plant failed"), "{text}");
+    assert!(text.contains("deadline has elapsed"), "{text}");
+    assert_eq!(summary["trip"]["kind"], "communication");
+    let t = summary["trip"]["time_s"].as_f64().unwrap();
+    assert!(
+        (0.5..0.52).contains(&t),
+        "tripped {t} s, the fault began at 0.5 s"
+    );
+}
+
+#[test]
+fn bad_device_files_and_unreachable_devices_are_refused_before_anything_moves() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short.toml"), SHORT).unwrap();
+    let good = pamexo(&["device", "show"], dir.path());
+    assert!(good.status.success());
+    let text = String::from_utf8(good.stdout).unwrap();
+    let bad = text.replace("raw_max = 32000", "raw_max = 100");
+    std::fs::write(dir.path().join("dev.toml"), &bad).unwrap();
+    let out = pamexo(
+        &[
+            "session",
+            "short.toml",
+            "--device",
+            "dev.toml",
+            "--out",
+            "s",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let line = bad
+        .lines()
+        .position(|l| l.starts_with("raw_max = 100"))
+        .unwrap()
+        + 1;
+    let e = stderr(&out);
+    assert!(
+        e.contains(&format!("dev.toml:{line}: inputs.pressure[0].raw_max: 100")),
+        "{e}"
+    );
+    assert!(
+        !dir.path().join("s").exists(),
+        "nothing written on bad input"
+    );
+
+    let free = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .to_string();
+    let out = pamexo(
+        &[
+            "session",
+            "short.toml",
+            "--device",
+            "example",
+            "--address",
+            &free,
+            "--out",
+            "s2",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(stderr(&out).contains("cannot connect"), "{}", stderr(&out));
+
+    let out = pamexo(&["device-sim", "--fault", "melt@1"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("kind \"melt\""), "{}", stderr(&out));
+    let out = pamexo(
+        &[
+            "session",
+            "short.toml",
+            "--device",
+            "example",
+            "--address",
+            "localhost",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("--address \"localhost\""),
+        "{}",
+        stderr(&out)
+    );
+}
