@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every test of pamexo: the Rust workspace (cargo test), the Python package (pytest, with a
-# local two-CPU Ray cluster) and the notebooks in examples/ (executed by nbmake).
+# local two-CPU Ray cluster), the FMU under FMPy, and the notebooks in examples/ (nbmake).
 # The Python side goes into the virtual environment .venv (created when missing; override
 # with PAMEXO_VENV), where the package is built from source by maturin.
 set -euo pipefail
@@ -9,16 +9,21 @@ venv="$(realpath -m "${PAMEXO_VENV:-.venv}")"
 
 echo "== Rust tests"
 cargo test --workspace --release "$@"
+# the program and the FMU's binary, for the FMPy checks
+cargo build --release -p pamexo -p pamexo-fmu "$@"
 
 echo "== Python package (build and install into $venv)"
 if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi
 "$venv/bin/python" -m pip install --quiet --upgrade pip
-"$venv/bin/python" -m pip install --quiet "./crates/pamexo-py[test,ray,notebooks]"
+"$venv/bin/python" -m pip install --quiet "./crates/pamexo-py[test,ray,notebooks]" "fmpy>=0.3.20"
 
 echo "== Python tests"
 "$venv/bin/python" -m pytest -q crates/pamexo-py/tests
+
+echo "== the FMU under FMPy"
+PAMEXO_BIN="$(realpath -m "${CARGO_TARGET_DIR:-target}")/release/pamexo" "$venv/bin/python" -m pytest -q crates/pamexo-fmu/tests
 
 echo "== notebooks"
 (cd examples && "$venv/bin/python" -m pytest -q --nbmake ./*.ipynb)

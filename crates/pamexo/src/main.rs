@@ -4,6 +4,7 @@
 //! (0 success, 1 failure of a run, 2 bad input or usage).
 
 mod cleanup;
+mod fmu;
 mod hardware;
 mod identify;
 mod output;
@@ -37,6 +38,8 @@ struct Cli {
 enum Command {
     /// Simulate a scenario file or a built-in preset; write a CSV trace and a JSON summary.
     Simulate(simulate::Args),
+    /// Export a scenario as an FMI 2.0 co-simulation FMU (for FMPy, OpenModelica, Simulink).
+    Fmu(fmu::Args),
     /// Run a sweep file: a design over scenario keys, metrics per run, on every core.
     Sweep(sweep::Args),
     /// Fit muscle force laws (Sarosi, Chou-Hannaford, Tondu-Lopez) to a measured force map.
@@ -164,6 +167,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Sweep(args) => sweep::run(&args),
+        Command::Fmu(args) => fmu::run(&args),
         Command::Identify(args) => identify::run(&args),
         Command::Reproduce(args) => reproduce::reproduce(&args),
         Command::Plan(args) => therapy::plan_command(&args),

@@ -35,9 +35,17 @@ pub struct Args {
 
 /// The scenario `arg` with every `--set` applied to its text (comments kept) and compiled.
 pub fn load_with_sets(arg: &str, sets: &[String]) -> Result<pamexo_scenario::Scenario, Failure> {
+    load_text_with_sets(arg, sets).map(|(s, _)| s)
+}
+
+/// [`load_with_sets`], with the text it compiled.
+pub fn load_text_with_sets(
+    arg: &str,
+    sets: &[String],
+) -> Result<(pamexo_scenario::Scenario, String), Failure> {
     let (scenario, text) = pamexo_scenario::load(arg).map_err(Failure::input)?;
     if sets.is_empty() {
-        return Ok(scenario);
+        return Ok((scenario, text));
     }
     let mut text = text;
     for s in sets {
@@ -50,7 +58,8 @@ pub fn load_with_sets(arg: &str, sets: &[String]) -> Result<pamexo_scenario::Sce
             .map_err(|e| Failure::input(format!("--set {s:?}: {e}")))?;
     }
     let origin = format!("{arg} with --set {}", sets.join(" --set "));
-    pamexo_scenario::parse(&text, &origin).map_err(Failure::input)
+    let scenario = pamexo_scenario::parse(&text, &origin).map_err(Failure::input)?;
+    Ok((scenario, text))
 }
 
 /// Runs the command.

@@ -208,3 +208,38 @@ fn bad_device_files_and_unreachable_devices_are_refused_before_anything_moves() 
         stderr(&out)
     );
 }
+
+#[test]
+fn fmu_export_checks_its_arguments_and_writes_nothing_on_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = pamexo(&["fmu", "wrist-paper", "--out", "wrist.zip"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("ends in .fmu"), "{}", stderr(&out));
+    let out = pamexo(
+        &[
+            "fmu",
+            "wrist-paper",
+            "--out",
+            "w.fmu",
+            "--binary",
+            "nowhere.so",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("nowhere.so"), "{}", stderr(&out));
+    let out = pamexo(
+        &[
+            "fmu",
+            "wrist-paper",
+            "--out",
+            "w.fmu",
+            "--set",
+            "joints.fe.inertia_kg_m2=-1",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("inertia_kg_m2"), "{}", stderr(&out));
+    assert!(!dir.path().join("w.fmu").exists());
+}
