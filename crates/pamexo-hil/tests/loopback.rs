@@ -30,6 +30,13 @@ name = "flexion"
 mode1 = { direction = "flexion", p_init_bar_abs = 6.0, actuation_time_s = 0.4, hold_time_s = 0.2 }
 "#;
 
+/// The short protocol, then the PD controller tracking a 10-degree flexion.
+const WITH_TRACKING: &str = r#"
+[[exercise]]
+name = "tracking"
+track = { direction = "flexion", p_init_bar_abs = 6.0, amplitude_deg = 10.0, duration_s = 1.0, hold_s = 0.5, bandwidth_rad_s = 30.0 }
+"#;
+
 fn protocol() -> Protocol {
     Protocol::parse(PROTOCOL, "test protocol", None).unwrap()
 }
@@ -81,7 +88,7 @@ fn run_on_device(protocol: &Protocol, device: Device) -> SessionLog {
 #[test]
 fn the_session_over_the_wire_matches_the_simulated_plant() {
     let _one = one_at_a_time();
-    let p = protocol();
+    let p = Protocol::parse(&format!("{PROTOCOL}{WITH_TRACKING}"), "test protocol", None).unwrap();
     let mut fast = p.clone();
     fast.pacing = session::Pacing::Fast;
     let sim = session::run(&fast, &mut MemoryRecorder::default(), &AtomicUsize::new(0)).unwrap();
@@ -130,9 +137,20 @@ fn the_session_over_the_wire_matches_the_simulated_plant() {
         b.torque
     );
     assert!(
-        a.range[0].0 < -2f64.to_radians(),
+        a.range[0].0 < -9f64.to_radians(),
         "the wrist flexes: {:?}",
         a.range[0]
+    );
+    // the controller over the wire tracks as well as beside the simulated plant
+    let (ta, tb) = (sim.tracking[1].unwrap(), wire.tracking[1].unwrap());
+    eprintln!(
+        "tracking rms: simulated {:.3} deg, over the wire {:.3} deg",
+        ta.rms().to_degrees(),
+        tb.rms().to_degrees()
+    );
+    assert!(
+        (ta.rms() - tb.rms()).abs().to_degrees() < 0.1,
+        "{ta:?} vs {tb:?}"
     );
 }
 

@@ -108,35 +108,66 @@ struct Loop<'a> {
 impl Loop<'_> {
     /// The commanded agonist pressure (Pa abs) at state `y` and time `t`.
     fn command(&self, t: f64, y: &[f64]) -> f64 {
-        let m = self.model;
-        let joint = &m.joints()[self.dof];
-        let (td, wd, ad) = self.reference.at(t);
-        let theta = y[m.angle_index(self.dof)];
-        let omega = y[m.rate_index(self.dof)];
-        let mut tau = joint.inertia * ad
-            + self.controller.kp * (td - theta)
-            + self.controller.kd * (wd - omega);
-        if self.controller.compensate_joint {
-            tau += (joint.damping + joint.wrist_damping) * wd + joint.wrist_stiffness * td;
-        }
-        let valves = [ValveState::Block; MAX_MUSCLES];
-        let obs = m.observe(&valves[..m.muscle_count()], y);
-        let ag = &m.muscles()[self.agonist];
-        let an = &m.muscles()[self.antagonist];
-        // tau = count (a_ag F_ag + a_an F_an): the agonist force that makes tau_cmd
-        let f_an = obs.force[self.antagonist];
-        let f_cmd = (tau / ag.count - an.arms[self.dof] * f_an) / ag.arms[self.dof];
-        // the law's own force is F / s (force-law scale s)
-        let f_law = f_cmd / ag.force_scale;
-        let env = m.environment();
-        let p_gauge = match ag.force_law {
-            ForceLaw::Sarosi(c) => {
-                c.pressure_for_force(obs.contraction[self.agonist], f_law.max(0.0))
-            }
-            _ => None,
-        };
-        (p_gauge.unwrap_or(env.supply - env.atmosphere) + env.atmosphere)
-            .clamp(env.atmosphere, env.supply)
+        pressure_command(
+            self.model,
+            self.dof,
+            self.agonist,
+            self.antagonist,
+            &self.controller,
+            self.reference.at(t),
+            y,
+        )
+    }
+}
+
+/// The agonist pressure (Pa abs) that makes the torque of the PD law with acceleration
+/// feedforward (module docs) at state `y`, for the desired (angle rad, rate rad/s, acceleration
+/// rad/s²) `desired` on DOF `dof`: Sarosi's Eq. (3) inverted at the agonist's contraction,
+/// clamped to [atmosphere, supply].
+pub fn pressure_command(
+    m: &Model,
+    dof: usize,
+    agonist: usize,
+    antagonist: usize,
+    controller: &Controller,
+    desired: (f64, f64, f64),
+    y: &[f64],
+) -> f64 {
+    let joint = &m.joints()[dof];
+    let (td, wd, ad) = desired;
+    let theta = y[m.angle_index(dof)];
+    let omega = y[m.rate_index(dof)];
+    let mut tau = joint.inertia * ad + controller.kp * (td - theta) + controller.kd * (wd - omega);
+    if controller.compensate_joint {
+        tau += (joint.damping + joint.wrist_damping) * wd + joint.wrist_stiffness * td;
+    }
+    let valves = [ValveState::Block; MAX_MUSCLES];
+    let obs = m.observe(&valves[..m.muscle_count()], y);
+    let ag = &m.muscles()[agonist];
+    let an = &m.muscles()[antagonist];
+    // tau = count (a_ag F_ag + a_an F_an): the agonist force that makes tau_cmd
+    let f_an = obs.force[antagonist];
+    let f_cmd = (tau / ag.count - an.arms[dof] * f_an) / ag.arms[dof];
+    // the law's own force is F / s (force-law scale s)
+    let f_law = f_cmd / ag.force_scale;
+    let env = m.environment();
+    let p_gauge = match ag.force_law {
+        ForceLaw::Sarosi(c) => c.pressure_for_force(obs.contraction[agonist], f_law.max(0.0)),
+        _ => None,
+    };
+    (p_gauge.unwrap_or(env.supply - env.atmosphere) + env.atmosphere)
+        .clamp(env.atmosphere, env.supply)
+}
+
+/// The agonist's valve of the sampled hysteresis controller ([`PressureSource::OnOff`]):
+/// charge below `p_cmd - band`, exhaust above `p_cmd + band`, block between (Pa).
+pub fn on_off(p: f64, p_cmd: f64, band: f64) -> ValveState {
+    if p < p_cmd - band {
+        ValveState::Charge
+    } else if p > p_cmd + band {
+        ValveState::Exhaust
+    } else {
+        ValveState::Block
     }
 }
 
@@ -273,14 +304,7 @@ pub fn track(
         let (t0, t1) = (w[0], w[1]);
         if let PressureSource::OnOff { band, .. } = controller.source {
             let p = y[model.pressure_index(agonist)];
-            let p_cmd = lp.command(t0, &y[..n]);
-            lp.valve = if p < p_cmd - band {
-                ValveState::Charge
-            } else if p > p_cmd + band {
-                ValveState::Exhaust
-            } else {
-                ValveState::Block
-            };
+            lp.valve = on_off(p, lp.command(t0, &y[..n]), band);
         }
         let end = if t1 >= end_time - 1e-12 {
             SegmentEnd::Closed

@@ -189,13 +189,32 @@ pub enum Settings {
         /// Cycles.
         cycles: u32,
     },
+    /// The PD controller with acceleration feedforward (`pamexo_sim::control`) tracking a
+    /// minimum-jerk move: the agonist's valve by the sampled hysteresis law, the antagonist
+    /// vented. A session exercise, not a plan.
+    Track {
+        /// Supply, Pa abs.
+        p_init: f64,
+        /// Size of the move, rad (towards the exercise's direction).
+        amplitude: f64,
+        /// Duration of the move, s.
+        duration: f64,
+        /// Hold at the target after it, s.
+        hold: f64,
+        /// Closed-loop bandwidth of the pole placement, rad/s.
+        bandwidth: f64,
+        /// Hysteresis half-band of the agonist's valve, Pa.
+        band: f64,
+    },
 }
 
 impl Settings {
     /// P_init, Pa abs.
     pub fn p_init(&self) -> f64 {
         match *self {
-            Settings::Mode1 { p_init, .. } | Settings::Mode2 { p_init, .. } => p_init,
+            Settings::Mode1 { p_init, .. }
+            | Settings::Mode2 { p_init, .. }
+            | Settings::Track { p_init, .. } => p_init,
         }
     }
 
@@ -208,6 +227,7 @@ impl Settings {
             Settings::Mode2 {
                 frequency, cycles, ..
             } => cycles as f64 / frequency,
+            Settings::Track { duration, hold, .. } => duration + hold,
         }
     }
 
@@ -229,6 +249,19 @@ impl Settings {
             } => format!(
                 "mode 2: P_init {:.1} bar, {frequency} Hz, {cycles} cycles",
                 p_init / 1e5
+            ),
+            Settings::Track {
+                p_init,
+                amplitude,
+                duration,
+                hold,
+                bandwidth,
+                band,
+            } => format!(
+                "PD tracking: {:.1} degrees in {duration} s, hold {hold} s; supply {:.1} bar, bandwidth {bandwidth} rad/s, valve band ±{:.3} bar",
+                amplitude.to_degrees(),
+                p_init / 1e5,
+                band / 1e5
             ),
         }
     }
@@ -295,7 +328,7 @@ pub fn scenario_text(
 ) -> Result<String, String> {
     let (agonist, antagonist) = direction.muscles();
     let mut text = match settings {
-        Settings::Mode1 { .. } => presets::base().to_string(),
+        Settings::Mode1 { .. } | Settings::Track { .. } => presets::base().to_string(),
         Settings::Mode2 { .. } => {
             presets::apply_variant(presets::base(), "wrist-paper-mode2-0.5hz")
                 .ok_or("no mode-2 variant")?
@@ -360,6 +393,8 @@ pub fn scenario_text(
             text = set_value(&text, "schedule.frequency_hz", frequency, Some("plan"))?;
             text = set_raw(&text, "schedule.cycles", &cycles.to_string(), Some("plan"))?;
         }
+        // the session's controller makes the valve commands: the schedule is not used
+        Settings::Track { .. } => {}
     }
     Ok(text)
 }

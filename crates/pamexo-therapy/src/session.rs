@@ -20,6 +20,7 @@ use crate::record::{LogEvent, Recorder, Row};
 use crate::supervisor::{Event, Supervisor, SupervisorConfig, PERIOD_RANGE};
 use pamexo_model::{ValveState, MAX_MUSCLES};
 use pamexo_scenario::parse;
+use pamexo_sim::control::{on_off, pressure_command, Controller, MinimumJerk, PressureSource};
 use pamexo_sim::Schedule;
 use serde::Deserialize;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -89,6 +90,7 @@ struct ExerciseSpec {
     request: Option<toml::Value>,
     mode1: Option<Mode1Spec>,
     mode2: Option<Mode2Spec>,
+    track: Option<TrackSpec>,
     #[serde(default = "one_rep")]
     repetitions: u32,
     #[serde(default)]
@@ -119,6 +121,31 @@ struct Mode2Spec {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+struct TrackSpec {
+    direction: Direction,
+    p_init_bar_abs: f64,
+    amplitude_deg: f64,
+    duration_s: f64,
+    #[serde(default = "one_s")]
+    hold_s: f64,
+    #[serde(default = "bandwidth")]
+    bandwidth_rad_s: f64,
+    #[serde(default = "band")]
+    band_bar: f64,
+}
+
+fn one_s() -> f64 {
+    1.0
+}
+fn bandwidth() -> f64 {
+    15.0
+}
+fn band() -> f64 {
+    0.05
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct FaultSpec {
     kind: String,
     at_s: f64,
@@ -128,6 +155,53 @@ struct FaultSpec {
     leak_area_mm2: Option<f64>,
     torque_n_m: Option<f64>,
     duration_s: Option<f64>,
+}
+
+/// The checked settings of a tracking exercise.
+fn track_settings(
+    c: &Check,
+    key: &dyn Fn(&str) -> String,
+    t: &TrackSpec,
+    p_max: f64,
+) -> Result<Settings, TherapyError> {
+    Ok(Settings::Track {
+        p_init: c.range(
+            &key("track.p_init_bar_abs"),
+            t.p_init_bar_abs,
+            1.0,
+            false,
+            p_max,
+            "bar abs (up to the patient's maximum)",
+        )? * 1e5,
+        amplitude: c
+            .range(
+                &key("track.amplitude_deg"),
+                t.amplitude_deg,
+                0.0,
+                false,
+                60.0,
+                "degrees",
+            )?
+            .to_radians(),
+        duration: c.range(
+            &key("track.duration_s"),
+            t.duration_s,
+            0.05,
+            true,
+            60.0,
+            "s",
+        )?,
+        hold: c.range(&key("track.hold_s"), t.hold_s, 0.0, true, 600.0, "s")?,
+        bandwidth: c.range(
+            &key("track.bandwidth_rad_s"),
+            t.bandwidth_rad_s,
+            0.0,
+            false,
+            200.0,
+            "rad/s",
+        )?,
+        band: c.range(&key("track.band_bar"), t.band_bar, 0.0, true, 1.0, "bar")? * 1e5,
+    })
 }
 
 /// One exercise, resolved to settings.
@@ -206,15 +280,20 @@ impl Protocol {
         let mut exercises = Vec::new();
         for (j, e) in f.exercise.iter().enumerate() {
             let key = |k: &str| format!("exercise[{j}].{k}");
-            let given = [e.request.is_some(), e.mode1.is_some(), e.mode2.is_some()]
-                .iter()
-                .filter(|b| **b)
-                .count();
+            let given = [
+                e.request.is_some(),
+                e.mode1.is_some(),
+                e.mode2.is_some(),
+                e.track.is_some(),
+            ]
+            .iter()
+            .filter(|b| **b)
+            .count();
             if given != 1 {
                 return Err(c.err(
                     &format!("exercise[{j}]"),
-                    format!("{given} of request/mode1/mode2"),
-                    "each exercise needs exactly one of `request`, `mode1` or `mode2`",
+                    format!("{given} of request/mode1/mode2/track"),
+                    "each exercise needs exactly one of `request`, `mode1`, `mode2` or `track`",
                 ));
             }
             if e.repetitions == 0 || e.repetitions > 1000 {
@@ -268,8 +347,10 @@ impl Protocol {
                         )?,
                     },
                 )
+            } else if let Some(t) = &e.track {
+                (t.direction, track_settings(&c, &key, t, p_max)?)
             } else {
-                let m = e.mode2.as_ref().expect("one of three");
+                let m = e.mode2.as_ref().expect("one of four");
                 if m.cycles == 0 || m.cycles > 10_000 {
                     return Err(c.err(&key("mode2.cycles"), m.cycles, "must lie in [1, 10000]"));
                 }
@@ -461,6 +542,8 @@ pub struct SessionLog {
     pub link_lost: Option<String>,
     /// The real-time loop's deadline accounting, when the session was paced by the clock.
     pub timing: Option<crate::realtime::Timing>,
+    /// Per exercise, the tracking error of a tracking exercise.
+    pub tracking: Vec<Option<TrackingError>>,
 }
 
 impl SessionLog {
@@ -539,6 +622,12 @@ fn schedule_for(ia: usize, ib: usize, settings: &Settings) -> Result<Schedule, T
         Settings::Mode2 {
             frequency, cycles, ..
         } => Schedule::mode2(&[ia], &[ib], frequency, cycles),
+        Settings::Track { .. } => {
+            return Err(TherapyError::Run(
+                "a tracking exercise has no valve schedule: its controller commands the valves"
+                    .into(),
+            ))
+        }
     }
     .map_err(|e| TherapyError::Run(e.to_string()))
 }
@@ -755,7 +844,6 @@ impl Runner<'_> {
 
     /// The exercises in order; stops at the first trip or signal.
     fn exercises(&mut self) -> Result<(), TherapyError> {
-        let dt = self.protocol.period;
         for (j, ex) in self.protocol.exercises.iter().enumerate() {
             for rep in 1..=ex.repetitions {
                 self.plant.set_supply(ex.settings.p_init())?;
@@ -767,32 +855,178 @@ impl Runner<'_> {
                     settings: ex.settings.describe(),
                 })?;
                 let (ia, ib) = pair(self.plant.model(), ex.direction)?;
-                // pre-charge the pair to P_init
-                let mut pre = [ValveState::Block; MAX_MUSCLES];
-                pre[ia] = ValveState::Charge;
-                pre[ib] = ValveState::Charge;
-                for _ in 0..(self.protocol.precharge / dt).round() as usize {
-                    if self.step(pre, j as i32, rep)? {
-                        return Ok(());
-                    }
-                }
-                let schedule = schedule_for(ia, ib, &ex.settings)?;
-                let n_run = ((schedule.last_switch_time() + ex.rest) / dt).round() as usize;
-                for s in 0..n_run {
-                    let mut cmd = *schedule.states_at(s as f64 * dt + 1e-9);
-                    for (i, c) in cmd.iter_mut().enumerate() {
-                        if i != ia && i != ib {
-                            *c = ValveState::Block;
-                        }
-                    }
-                    if self.step(cmd, j as i32, rep)? {
-                        return Ok(());
-                    }
+                let stopped = match ex.settings {
+                    Settings::Track { .. } => self.tracked(j, rep, ex, ia, ib)?,
+                    _ => self.scheduled(j, rep, ex, ia, ib)?,
+                };
+                if stopped {
+                    return Ok(());
                 }
                 self.log.repetitions_done[j] = rep;
             }
         }
         Ok(())
+    }
+
+    /// `n` periods of the same command; true when stopped.
+    fn hold(
+        &mut self,
+        cmd: [ValveState; MAX_MUSCLES],
+        n: usize,
+        j: usize,
+        rep: u32,
+    ) -> Result<bool, TherapyError> {
+        for _ in 0..n {
+            if self.step(cmd, j as i32, rep)? {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// One repetition of mode 1 or 2: the pair pre-charged to P_init, then the schedule.
+    fn scheduled(
+        &mut self,
+        j: usize,
+        rep: u32,
+        ex: &Exercise,
+        ia: usize,
+        ib: usize,
+    ) -> Result<bool, TherapyError> {
+        let dt = self.protocol.period;
+        let mut pre = [ValveState::Block; MAX_MUSCLES];
+        pre[ia] = ValveState::Charge;
+        pre[ib] = ValveState::Charge;
+        if self.hold(pre, (self.protocol.precharge / dt).round() as usize, j, rep)? {
+            return Ok(true);
+        }
+        let schedule = schedule_for(ia, ib, &ex.settings)?;
+        let n_run = ((schedule.last_switch_time() + ex.rest) / dt).round() as usize;
+        for s in 0..n_run {
+            let mut cmd = *schedule.states_at(s as f64 * dt + 1e-9);
+            for (i, c) in cmd.iter_mut().enumerate() {
+                if i != ia && i != ib {
+                    *c = ValveState::Block;
+                }
+            }
+            if self.step(cmd, j as i32, rep)? {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// One repetition of a tracking exercise: the pair vented for the pre-charge time, then the
+    /// PD controller with acceleration feedforward (gains by pole placement at the bandwidth
+    /// on the nominal joint) tracks a minimum-jerk move from where the joint is, every period
+    /// from the sensors, through the supervisor; then the rest, vented.
+    fn tracked(
+        &mut self,
+        j: usize,
+        rep: u32,
+        ex: &Exercise,
+        ia: usize,
+        ib: usize,
+    ) -> Result<bool, TherapyError> {
+        let Settings::Track {
+            amplitude,
+            duration,
+            hold,
+            bandwidth,
+            band,
+            ..
+        } = ex.settings
+        else {
+            return Err(TherapyError::Run("not a tracking exercise".into()));
+        };
+        let dt = self.protocol.period;
+        let mut vent = [ValveState::Block; MAX_MUSCLES];
+        vent[ia] = ValveState::Exhaust;
+        vent[ib] = ValveState::Exhaust;
+        if self.hold(
+            vent,
+            (self.protocol.precharge / dt).round() as usize,
+            j,
+            rep,
+        )? {
+            return Ok(true);
+        }
+        let m = self.plant.model().clone();
+        let (name, sign) = ex.direction.dof();
+        let k = m
+            .dof_names()
+            .iter()
+            .position(|d| d == name)
+            .ok_or_else(|| TherapyError::Run(format!("the plant has no DOF {name}")))?;
+        let joint = &m.joints()[k];
+        let controller = Controller::pole_placement(
+            joint.inertia,
+            joint.damping + joint.wrist_damping,
+            bandwidth,
+            PressureSource::OnOff { band, period: dt },
+        );
+        let reference = MinimumJerk {
+            amplitude: sign * amplitude,
+            duration,
+        };
+        let start = self.plant.sensors().angle[k];
+        let mut err = TrackingError::default();
+        for s in 0..((duration + hold) / dt).round() as usize {
+            let x = self.plant.sensors();
+            let (td, wd, ad) = reference.at(s as f64 * dt);
+            let mut y = m.state(&x.angle[..m.dofs()], &x.pressure[..m.muscle_count()]);
+            for d in 0..m.dofs() {
+                y[m.rate_index(d)] = x.rate[d];
+            }
+            let p_cmd = pressure_command(
+                &m,
+                k,
+                ia,
+                ib,
+                &controller,
+                (start + td, wd, ad),
+                &y[..m.state_len()],
+            );
+            let mut cmd = [ValveState::Block; MAX_MUSCLES];
+            cmd[ia] = on_off(x.pressure[ia], p_cmd, band);
+            cmd[ib] = ValveState::Exhaust;
+            err.add(x.angle[k] - (start + td));
+            let stopped = self.step(cmd, j as i32, rep)?;
+            self.log.tracking[j] = Some(err);
+            if stopped {
+                return Ok(true);
+            }
+        }
+        self.hold(vent, (ex.rest / dt).round() as usize, j, rep)
+    }
+}
+
+/// How closely a tracking exercise followed its reference (all repetitions), from the angle
+/// sensor.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TrackingError {
+    /// Samples.
+    pub samples: u64,
+    /// Sum of squared errors, rad².
+    pub sum_sq: f64,
+    /// Largest |error|, rad.
+    pub max: f64,
+}
+
+impl TrackingError {
+    fn add(&mut self, e: f64) {
+        self.samples += 1;
+        self.sum_sq += e * e;
+        self.max = self.max.max(e.abs());
+    }
+
+    /// Root-mean-square error, rad.
+    pub fn rms(&self) -> f64 {
+        if self.samples == 0 {
+            0.0
+        } else {
+            (self.sum_sq / self.samples as f64).sqrt()
+        }
     }
 }
 
@@ -827,6 +1061,7 @@ pub fn run_on(
             completed: false,
             link_lost: None,
             timing: None,
+            tracking: vec![None; protocol.exercises.len()],
         },
         periods: 0,
         sup_events: 0,

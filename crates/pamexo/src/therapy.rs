@@ -174,7 +174,7 @@ fn summary_json(log: &SessionLog) -> serde_json::Value {
     json!({
         "patient": p.name,
         "period_ms": log.protocol.period * 1e3,
-        "exercises": log.protocol.exercises.iter().zip(&log.repetitions_done).map(|(e, d)| json!({"name": e.name, "settings": e.settings.describe(), "repetitions": e.repetitions, "repetitions_done": d})).collect::<Vec<_>>(),
+        "exercises": log.protocol.exercises.iter().zip(&log.repetitions_done).zip(&log.tracking).map(|((e, d), t)| json!({"name": e.name, "settings": e.settings.describe(), "repetitions": e.repetitions, "repetitions_done": d, "tracking_error_deg": t.map(|t| json!({"rms": t.rms().to_degrees(), "max": t.max.to_degrees()}))})).collect::<Vec<_>>(),
         "duration_s": log.duration,
         "peak_torque_n_m": k.torque,
         "torque_limit_n_m": p.torque_limit,
@@ -208,10 +208,22 @@ fn summary_text(log: &SessionLog) -> String {
         p.period * 1e3
     )
     .unwrap();
-    for (e, d) in p.exercises.iter().zip(&log.repetitions_done) {
+    for ((e, d), t) in p
+        .exercises
+        .iter()
+        .zip(&log.repetitions_done)
+        .zip(&log.tracking)
+    {
+        let tracking = t.map_or(String::new(), |t| {
+            format!(
+                "; tracking error rms {:.2} deg, max {:.2} deg",
+                t.rms().to_degrees(),
+                t.max.to_degrees()
+            )
+        });
         writeln!(
             s,
-            "- {}: {} — {d} of {} repetitions",
+            "- {}: {} — {d} of {} repetitions{tracking}",
             e.name,
             e.settings.describe(),
             e.repetitions
