@@ -13,14 +13,66 @@ use pamexo_model::{Model, ValveState, MAX_DOF, MAX_MUSCLES};
 use pamexo_therapy::plant::{Plant, Sensors, Stamp, Stamps};
 use pamexo_therapy::TherapyError;
 use std::time::{Duration, Instant};
-use tokio_modbus::client::sync::{self, Reader, Writer};
+use tokio_modbus::client::{Context, Reader, Writer};
 use tokio_modbus::Slave;
+
+/// A blocking Modbus/TCP client: tokio-modbus's async client on a current-thread runtime of
+/// its own, over a stream with `TCP_NODELAY` (small frames go out at once), every request
+/// bounded by the response timeout.
+struct Link {
+    rt: tokio::runtime::Runtime,
+    ctx: Context,
+    timeout: Duration,
+}
+
+impl Link {
+    fn connect(
+        addr: std::net::SocketAddr,
+        unit: u8,
+        connect: Duration,
+        timeout: Duration,
+    ) -> std::io::Result<Link> {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()?;
+        let stream = rt.block_on(async {
+            tokio::time::timeout(connect, tokio::net::TcpStream::connect(addr))
+                .await
+                .map_err(|_| {
+                    std::io::Error::new(std::io::ErrorKind::TimedOut, "connection timed out")
+                })?
+        })?;
+        stream.set_nodelay(true)?;
+        let ctx = tokio_modbus::client::tcp::attach_slave(stream, Slave(unit));
+        Ok(Link { rt, ctx, timeout })
+    }
+
+    fn run<T>(
+        &mut self,
+        f: impl AsyncFnOnce(&mut Context) -> tokio_modbus::Result<T>,
+    ) -> Result<T, String> {
+        let timeout = self.timeout;
+        let ctx = &mut self.ctx;
+        let r = self
+            .rt
+            .block_on(async move { tokio::time::timeout(timeout, f(ctx)).await });
+        match r {
+            Err(_) => Err(format!(
+                "no answer within {:.1} ms (response timeout)",
+                timeout.as_secs_f64() * 1e3
+            )),
+            Ok(Ok(Ok(v))) => Ok(v),
+            Ok(Ok(Err(code))) => Err(format!("exception answer {code:?}")),
+            Ok(Err(e)) => Err(e.to_string()),
+        }
+    }
+}
 
 /// The plant behind a Modbus/TCP valve terminal.
 pub struct ModbusPlant {
     device: Device,
     model: Model,
-    ctx: sync::Context,
+    ctx: Link,
     start: Instant,
     coils: Vec<bool>,
     shut_off: bool,
@@ -60,14 +112,13 @@ impl ModbusPlant {
         pressure_range: (f64, f64),
         angle_range: f64,
     ) -> Result<Self, TherapyError> {
-        let timeout = Duration::from_secs_f64(device.connect_timeout);
-        let mut ctx = sync::tcp::connect_slave_with_timeout(
+        let ctx = Link::connect(
             device.address,
-            Slave(device.unit_id),
-            Some(timeout),
+            device.unit_id,
+            Duration::from_secs_f64(device.connect_timeout),
+            Duration::from_secs_f64(device.response_timeout),
         )
         .map_err(|e| link(&device, "cannot connect", e))?;
-        ctx.set_timeout(Duration::from_secs_f64(device.response_timeout));
         let (_, n) = device.coil_block();
         let atm = model.environment().atmosphere;
         let mut plant = ModbusPlant {
@@ -176,20 +227,23 @@ impl ModbusPlant {
         }
         self.coils[(self.device.shutoff_coil - lo) as usize] = !self.shut_off;
         self.coils[(self.device.dump_coil - lo) as usize] = self.dumped;
-        let r = self.ctx.write_multiple_coils(lo, &self.coils);
-        flatten(r).map_err(|e| link(&self.device, &format!("writing coils {lo}.."), e))?;
+        let coils = self.coils.clone();
+        self.ctx
+            .run(async |c| c.write_multiple_coils(lo, &coils).await)
+            .map_err(|e| link(&self.device, &format!("writing coils {lo}.."), e))?;
         self.watchdog = self.watchdog.wrapping_add(1);
-        let r = self
-            .ctx
-            .write_single_register(self.device.watchdog_register, self.watchdog);
-        flatten(r).map_err(|e| link(&self.device, "writing the watchdog", e))
+        let (reg, value) = (self.device.watchdog_register, self.watchdog);
+        self.ctx
+            .run(async |c| c.write_single_register(reg, value).await)
+            .map_err(|e| link(&self.device, "writing the watchdog", e))
     }
 
     /// Reads the input block into the sensor sample.
     fn read_inputs(&mut self) -> Result<(), TherapyError> {
         let (lo, n) = self.device.input_block();
-        let r = self.ctx.read_input_registers(lo, n);
-        let words = flatten(r)
+        let words = self
+            .ctx
+            .run(async |c| c.read_input_registers(lo, n).await)
             .map_err(|e| link(&self.device, &format!("reading inputs {lo}..{}", lo + n), e))?;
         if words.len() != n as usize {
             return Err(link(
@@ -271,15 +325,6 @@ impl DeviceClock {
     }
 }
 
-/// One error out of tokio-modbus's transport result and exception answer.
-fn flatten<T>(r: tokio_modbus::Result<T>) -> Result<T, String> {
-    match r {
-        Ok(Ok(v)) => Ok(v),
-        Ok(Err(code)) => Err(format!("exception answer {code:?}")),
-        Err(e) => Err(e.to_string()),
-    }
-}
-
 impl Plant for ModbusPlant {
     fn model(&self) -> &Model {
         &self.model
@@ -297,8 +342,9 @@ impl Plant for ModbusPlant {
         if let Some((register, bar_per_count)) = self.device.regulator {
             let gauge = (supply - self.model.environment().atmosphere) / 1e5;
             let count = (gauge / bar_per_count).round().clamp(0.0, 65535.0) as u16;
-            let r = self.ctx.write_single_register(register, count);
-            flatten(r).map_err(|e| link(&self.device, "writing the regulator setpoint", e))?;
+            self.ctx
+                .run(async |c| c.write_single_register(register, count).await)
+                .map_err(|e| link(&self.device, "writing the regulator setpoint", e))?;
         }
         Ok(())
     }

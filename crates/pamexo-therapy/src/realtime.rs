@@ -119,10 +119,29 @@ pub struct Prepared {
     pub notes: Vec<String>,
 }
 
-/// Asks for `SCHED_FIFO` at `priority` (1-99) and for `mlockall`, each only when requested;
-/// what the kernel refuses (no `CAP_SYS_NICE`, `RLIMIT_MEMLOCK`) is said, not fatal.
-pub fn prepare(fifo: Option<i32>, lock_memory: bool) -> Prepared {
+/// Asks for `SCHED_FIFO` at `priority` (1-99), for `mlockall` and for this thread (and the
+/// threads it starts later) to run on CPU `cpu`, each only when requested; what the kernel
+/// refuses (no `CAP_SYS_NICE`, `RLIMIT_MEMLOCK`, a CPU outside the set) is said, not fatal.
+pub fn prepare(fifo: Option<i32>, lock_memory: bool, cpu: Option<usize>) -> Prepared {
     let mut notes = Vec::new();
+    if let Some(c) = cpu {
+        // SAFETY: a zeroed cpu_set_t with one bit set, passed by pointer with its size.
+        let rc = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            if c < libc::CPU_SETSIZE as usize {
+                libc::CPU_SET(c, &mut set);
+            }
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        };
+        notes.push(if rc == 0 {
+            format!("pinned to CPU {c}")
+        } else {
+            format!(
+                "pinning to CPU {c}: refused ({}); running where the kernel places it",
+                std::io::Error::last_os_error()
+            )
+        });
+    }
     if let Some(priority) = fifo {
         let param = libc::sched_param {
             sched_priority: priority,

@@ -58,6 +58,9 @@ pub struct SessionArgs {
     /// Lock the process's memory (mlockall); said when refused.
     #[arg(long)]
     pub lock_memory: bool,
+    /// Run the control loop on this CPU (sched_setaffinity); said when refused.
+    #[arg(long)]
+    pub cpu: Option<usize>,
 }
 
 fn plan_json(p: &Plan) -> serde_json::Value {
@@ -394,7 +397,7 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::run(format!("{}: cannot create: {e}", args.out.display())))?;
     let mut rec = FileRecorder::create(&args.out)
         .map_err(|e| Failure::run(format!("{}: {e}", args.out.display())))?;
-    for note in pamexo_therapy::realtime::prepare(args.fifo, args.lock_memory).notes {
+    for note in pamexo_therapy::realtime::prepare(args.fifo, args.lock_memory, args.cpu).notes {
         eprintln!("{note}");
     }
     let log = {
