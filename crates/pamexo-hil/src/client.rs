@@ -226,7 +226,8 @@ impl ModbusPlant {
             self.coils[(exhaust - lo) as usize] = v == ValveState::Exhaust;
         }
         self.coils[(self.device.shutoff_coil - lo) as usize] = !self.shut_off;
-        self.coils[(self.device.dump_coil - lo) as usize] = self.dumped;
+        // the dump valves are normally open: energised to keep them closed
+        self.coils[(self.device.dump_coil - lo) as usize] = !self.dumped;
         let coils = self.coils.clone();
         self.ctx
             .run(async |c| c.write_multiple_coils(lo, &coils).await)

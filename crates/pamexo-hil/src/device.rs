@@ -4,8 +4,9 @@
 //! A terminal has, per muscle, a 5/3 closed-centre valve with two solenoids (coils): `charge`
 //! connects the muscle to the supply (port 14), `exhaust` to atmosphere (port 12), neither
 //! blocks it. The supply shut-off / dump valve is one coil (energised: supply open; off: the
-//! supply closes and the line vents, the fail-safe position), and the muscles' dump valves
-//! another (energised: open). All these coils form one block, written in one request.
+//! supply closes and the line vents, the fail-safe position), and the muscles' normally open
+//! dump valves another (energised: held closed; off: every muscle vents). With every output off
+//! (a watchdog timeout, a loss of power) the plant is vented. All these coils form one block, written in one request.
 //! Analog inputs (pressures, gauge, linear scaling from a raw range) and encoders (32-bit
 //! counts in two registers, high word first, with an optional 32-bit rate in counts/s) are
 //! input registers, read in one request with a sample counter that the terminal advances with
@@ -224,7 +225,7 @@ pub struct Device {
     pub valves: Vec<(u16, u16)>,
     /// The supply shut-off coil.
     pub shutoff_coil: u16,
-    /// The muscles' dump coil.
+    /// The muscles' dump coil (energised: the normally open dump valves held closed).
     pub dump_coil: u16,
     /// The regulator's setpoint register (gauge), if the terminal sets the supply.
     pub regulator: Option<(u16, f64)>,

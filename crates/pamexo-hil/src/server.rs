@@ -5,9 +5,9 @@
 //! thread, it is integrated up to the present with the valves as last written (a terminal's
 //! outputs hold between writes, so this is exact for the commands it got). Every integration
 //! is a new sample: the sample counter advances. The terminal's own watchdog is armed by the
-//! first watchdog write; when no write arrives for the device file's timeout it takes the
-//! safe state by itself: every muscle exhausts, the supply shut-off closes and vents and the
-//! dump valves open. Every change of the supply coil, and the watchdog's action, is logged
+//! first watchdog write; when no write arrives for the device file's timeout it switches every
+//! output off by itself, as a terminal does: the closed-centre valves block, the shut-off valve
+//! closes and vents the supply line, and the normally open dump valves vent every muscle. Every change of the supply coil, and the watchdog's action, is logged
 //! with its plant time ([`DeviceSim::events`]).
 //!
 //! Options add what a real link does: Gaussian noise on the pressures, a fixed latency before
@@ -175,10 +175,10 @@ impl State {
         self.check_faults();
         if let (Some(last), false) = (self.watchdog_last, self.tripped) {
             if last.elapsed().as_secs_f64() > self.device.watchdog_timeout {
-                self.tripped = true;
                 self.safe_state()?;
+                self.tripped = true;
                 self.log(format!(
-                    "watchdog: no write for {:.1} ms: safe state (every muscle exhausts, supply shut off and vented, dump valves open)",
+                    "watchdog: no write for {:.1} ms: every output off (valves blocked, supply shut off and vented, dump valves open: every muscle vents)",
                     self.device.watchdog_timeout * 1e3
                 ));
             }
@@ -186,17 +186,12 @@ impl State {
         Ok(())
     }
 
+    /// The terminal's fail-safe state: every output off, as on a watchdog timeout or a loss
+    /// of power (closed-centre valves blocked, the shut-off valve closed and venting, the
+    /// normally open dump valves open).
     fn safe_state(&mut self) -> Result<(), String> {
-        let n = self.plant.model().muscle_count();
-        self.plant
-            .apply(&[ValveState::Exhaust; MAX_MUSCLES][..n])
-            .map_err(|e| e.to_string())?;
-        self.plant.shut_off_supply().map_err(|e| e.to_string())?;
-        self.plant.dump_muscles().map_err(|e| e.to_string())?;
-        if self.supply_open {
-            self.supply_open = false;
-        }
-        Ok(())
+        self.coils.iter_mut().for_each(|c| *c = false);
+        self.apply_coils()
     }
 
     fn check_faults(&mut self) {
@@ -284,7 +279,8 @@ impl State {
             };
         }
         let open = coil(self.device.shutoff_coil);
-        let dump = coil(self.device.dump_coil);
+        // the dump valves are normally open: energised, they stay closed
+        let dump = !coil(self.device.dump_coil);
         let n = self.plant.model().muscle_count();
         self.plant.apply(&valves[..n]).map_err(|e| e.to_string())?;
         if self.supply_open && !open {

@@ -565,7 +565,7 @@ impl SessionLog {
         let outcome = match (&self.interrupted, self.trip()) {
             (Some(sig), _) => format!("interrupted by {sig}: safe state commanded"),
             (None, Some(t)) if t.kind == crate::supervisor::EventKind::Communication => format!(
-                "stopped at {:.3} s: the link to the plant failed ({}); safe state commanded, and the device's watchdog vents if the link cannot carry it",
+                "stopped at {:.3} s: the link to the plant failed ({}); the safe state was commanded again, and the device's watchdog vents if the link cannot carry it",
                 t.time,
                 t.cause
             ),

@@ -121,7 +121,10 @@ fn a_link_fault_on_the_wire_ends_the_session_in_the_safe_state() {
     let (out, summary) = session(dir.path(), &["--fault", "timeout@0.5"], 0.5);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("the link to the plant failed"), "{text}");
-    assert!(text.contains("deadline has elapsed"), "{text}");
+    assert!(
+        text.contains("no answer within 5.0 ms (response timeout)"),
+        "{text}"
+    );
     assert_eq!(summary["trip"]["kind"], "communication");
     let t = summary["trip"]["time_s"].as_f64().unwrap();
     assert!(
