@@ -13,6 +13,19 @@
 //! (DOPRI5 with RODAS4 where a segment turns stiff) and its tolerances, so an importer gets the
 //! accuracy of `pamexo simulate` whatever its own integrator. FMI 2.0, not 3.0: it is what
 //! FMPy, OpenModelica and Simulink's FMU block all import.
+//!
+//! # Example
+//!
+//! The model description of a preset's FMU (`pamexo fmu` writes it with the binary into the
+//! `.fmu` archive, [`write_fmu`]):
+//!
+//! ```
+//! let text = pamexo_scenario::presets::text("wrist-paper").unwrap();
+//! let scenario = pamexo_scenario::parse(&text, "wrist-paper").unwrap();
+//! let xml = pamexo_fmu::model_description(&scenario, &text).unwrap();
+//! assert!(xml.contains(r#"name="valve_fe_ext""#) && xml.contains(r#"name="theta_fe""#));
+//! assert!(xml.contains(&pamexo_fmu::guid(&text)));
+//! ```
 
 pub mod description;
 pub mod ffi;

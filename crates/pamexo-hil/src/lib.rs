@@ -6,6 +6,31 @@
 //!   the session, the supervisor and the controller run on hardware unchanged.
 //! - [`server`]: the device simulator, the simulated plant behind a real Modbus/TCP server
 //!   with the same register map, sensor noise, latency, dropped answers and link faults.
+//!
+//! # Example
+//!
+//! The simulated wrist behind a Modbus/TCP server on a free loopback port, and the plant that
+//! talks to it, checked before anything moves:
+//!
+//! ```
+//! use pamexo_hil::{Device, DeviceSim, ModbusPlant, SimOptions};
+//! use pamexo_therapy::plant::{Plant, SimulatedPlant};
+//!
+//! let (scenario, _) = pamexo_scenario::load("wrist-paper").unwrap();
+//! let plant = SimulatedPlant::at_rest(&scenario, vec![]);
+//! let model = plant.model().clone();
+//! let atm = model.environment().atmosphere;
+//! let muscles: Vec<String> = model.muscles().iter().map(|m| m.name.clone()).collect();
+//! let mut device = Device::load("example", &muscles, model.dof_names()).unwrap();
+//! let sim = DeviceSim::start(device.clone(), plant, "127.0.0.1:0".parse().unwrap(), SimOptions::default()).unwrap();
+//! device.address = sim.address();
+//! let mut wire = ModbusPlant::connect(device, model, (0.5e5, 12e5), 1.5).unwrap();
+//! wire.advance(1e-3).unwrap();
+//! let s = wire.sensors();
+//! // at rest, every muscle at atmosphere (within the 16-bit converter's 39 Pa step)
+//! assert!(s.stamps.pressure[0].valid && (s.pressure[0] - atm).abs() < 40.0);
+//! sim.stop();
+//! ```
 
 pub mod client;
 pub mod device;

@@ -467,9 +467,12 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
             params.len(),
             args.targets
         );
-        let r = pool
-            .install(|| calibrate_trace(&spec, &params, &trace, args.max_iterations))
-            .map_err(Failure::run)?;
+        // the least-squares fit reports no steps: a spinner with the elapsed time (terminal only)
+        let pb = spinner("{spinner} fitting the trace ({elapsed})");
+        pb.enable_steady_tick(std::time::Duration::from_millis(200));
+        let r = pool.install(|| calibrate_trace(&spec, &params, &trace, args.max_iterations));
+        pb.finish_and_clear();
+        let r = r.map_err(Failure::run)?;
         (r, args.targets.clone())
     } else {
         let paper = if args.targets == "paper" {
