@@ -1,10 +1,11 @@
 //! The device simulator: a [`SimulatedPlant`] behind a real Modbus/TCP server that serves the
 //! register map of a [`Device`] file.
 //!
-//! The plant runs on the wall clock: before every request, and every millisecond from a tick
-//! thread, it is integrated up to the present with the valves as last written (a terminal's
-//! outputs hold between writes, so this is exact for the commands it got). Every integration
-//! is a new sample: the sample counter advances. The terminal's own watchdog is armed by the
+//! The plant runs on the wall clock from the session's first period (the first watchdog
+//! write; it rests before): before every request, and every millisecond from a tick thread, it
+//! is integrated up to the present with the valves as last written (a terminal's
+//! outputs hold between writes, so this is exact for the commands it got). Every request and
+//! every tick is a new sample: the sample counter advances. The terminal's own watchdog is armed by the
 //! first watchdog write; when no write arrives for the device file's timeout it switches every
 //! output off by itself, as a terminal does: the closed-centre valves block, the shut-off valve
 //! closes and vents the supply line, and the normally open dump valves vent every muscle. Every change of the supply coil, and the watchdog's action, is logged
@@ -132,7 +133,6 @@ pub struct DeviceEvent {
 struct State {
     device: Device,
     plant: SimulatedPlant,
-    start: Instant,
     coils: Vec<bool>,
     holding: std::collections::BTreeMap<u16, u16>,
     watchdog_last: Option<Instant>,
@@ -148,8 +148,11 @@ struct State {
 }
 
 impl State {
+    /// The plant's clock starts with the session: at the first watchdog write (the host's first
+    /// period). Until then the plant rests, so its own scheduled faults (`--protocol`) fall at
+    /// the session times the protocol gives.
     fn plant_time(&self) -> f64 {
-        self.start.elapsed().as_secs_f64()
+        self.armed_at.map_or(0.0, |a| a.elapsed().as_secs_f64())
     }
 
     fn log(&mut self, what: String) {
@@ -168,9 +171,10 @@ impl State {
         let t = self.plant.sensors().time;
         if now > t + 1e-6 {
             self.plant.advance(now - t).map_err(|e| e.to_string())?;
-            if self.frozen.is_none() {
-                self.seq = self.seq.wrapping_add(1);
-            }
+        }
+        // the input modules sample continuously, also while the plant rests before the session
+        if self.frozen.is_none() {
+            self.seq = self.seq.wrapping_add(1);
         }
         self.check_faults();
         if let (Some(last), false) = (self.watchdog_last, self.tripped) {
@@ -421,7 +425,6 @@ impl DeviceSim {
             rng: ChaCha8Rng::seed_from_u64(options.seed),
             device,
             plant,
-            start: Instant::now(),
             coils: vec![false; n as usize],
             holding: Default::default(),
             watchdog_last: None,

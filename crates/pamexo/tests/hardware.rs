@@ -19,17 +19,18 @@ name = "flexion"
 mode1 = { direction = "flexion", p_init_bar_abs = 6.0, actuation_time_s = 0.4, hold_time_s = 0.2 }
 "#;
 
-/// Starts `pamexo device-sim` on a free port for at most 20 s; returns it and its address.
-fn device_sim(dir: &std::path::Path, extra: &[&str]) -> (Child, String) {
+/// Starts `pamexo device-sim` for `protocol`'s plant on a free port for at most 30 s; returns
+/// it and its address.
+fn device_sim(dir: &std::path::Path, protocol: &str, extra: &[&str]) -> (Child, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_pamexo"))
         .args([
             "device-sim",
             "--protocol",
-            "short.toml",
+            protocol,
             "--listen",
             "127.0.0.1:0",
             "--duration",
-            "20",
+            "30",
         ])
         .args(extra)
         .current_dir(dir)
@@ -54,21 +55,22 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// A session over the wire against a fresh simulator with `extra` options; retried (up to three
-/// times, each reported) when a stall of this shared machine stopped it on stale data before
-/// `fault_at` s. Returns the output and the summary.
+/// A session of `protocol` over the wire against a fresh simulator with `extra` options;
+/// retried (up to three times, each reported) when a stall of this shared machine stopped it on
+/// stale data before `fault_at` s. Returns the output and the summary.
 fn session(
     dir: &std::path::Path,
+    protocol: &str,
     extra: &[&str],
     fault_at: f64,
 ) -> (std::process::Output, serde_json::Value) {
     for attempt in 1..=3 {
-        let (mut sim, address) = device_sim(dir, extra);
+        let (mut sim, address) = device_sim(dir, protocol, extra);
         let _ = std::fs::remove_dir_all(dir.join("s"));
         let out = pamexo(
             &[
                 "session",
-                "short.toml",
+                protocol,
                 "--device",
                 "example",
                 "--address",
@@ -102,7 +104,7 @@ fn a_session_runs_over_modbus_against_the_device_simulator() {
     let _one = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("short.toml"), SHORT).unwrap();
-    let (_, summary) = session(dir.path(), &[], f64::INFINITY);
+    let (_, summary) = session(dir.path(), "short.toml", &[], f64::INFINITY);
     assert_eq!(summary["completed"], true, "{summary}");
     let timing = &summary["timing"];
     assert_eq!(timing["periods"], 1900, "{timing}");
@@ -114,11 +116,57 @@ fn a_session_runs_over_modbus_against_the_device_simulator() {
 }
 
 #[test]
+fn the_example_protocol_over_the_wire_gives_the_results_of_the_simulated_plant() {
+    let _one = one_at_a_time();
+    let dir = tempfile::tempdir().unwrap();
+    let out = pamexo(&["session", "example", "--out", "sim"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let sim: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("sim/summary.json")).unwrap(),
+    )
+    .unwrap();
+    // the device simulator injects the protocol's leak at 12 s of the session
+    let (_, wire) = session(dir.path(), "example", &[], 12.0);
+    eprintln!(
+        "simulated: {}\nover the wire: {}",
+        sim["verdict"], wire["verdict"]
+    );
+    assert_eq!(
+        wire["trip"]["kind"], sim["trip"]["kind"],
+        "{}",
+        wire["verdict"]
+    );
+    let (ts, tw) = (
+        sim["trip"]["time_s"].as_f64().unwrap(),
+        wire["trip"]["time_s"].as_f64().unwrap(),
+    );
+    assert!(
+        (tw - ts).abs() < 0.005,
+        "tripped at {tw} s over the wire, {ts} s simulated"
+    );
+    for dof in ["fe", "ru"] {
+        for i in 0..2 {
+            let (a, b) = (
+                sim["range_deg"][dof][i].as_f64().unwrap(),
+                wire["range_deg"][dof][i].as_f64().unwrap(),
+            );
+            assert!((a - b).abs() < 0.3, "range {dof}[{i}]: {a} vs {b}");
+        }
+    }
+    let (a, b) = (
+        sim["peak_torque_n_m"].as_f64().unwrap(),
+        wire["peak_torque_n_m"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() < 0.05 * a, "peak torque {a} vs {b}");
+    assert_eq!(wire["unexcused_breaches"], 0);
+}
+
+#[test]
 fn a_link_fault_on_the_wire_ends_the_session_in_the_safe_state() {
     let _one = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("short.toml"), SHORT).unwrap();
-    let (out, summary) = session(dir.path(), &["--fault", "timeout@0.5"], 0.5);
+    let (out, summary) = session(dir.path(), "short.toml", &["--fault", "timeout@0.5"], 0.5);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("the link to the plant failed"), "{text}");
     assert!(
