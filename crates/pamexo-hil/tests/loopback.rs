@@ -296,3 +296,83 @@ fn a_device_that_does_not_answer_is_refused_before_any_valve_moves() {
         "no output was written: {events:?}"
     );
 }
+
+/// Runs the short protocol against a simulator with `options` (one at a time).
+fn with_options(options: SimOptions) -> SessionLog {
+    let _one = one_at_a_time();
+    let p = protocol();
+    let (dev, device) = device_sim(&p, options);
+    let log = run_on_device(&p, device);
+    dev.stop();
+    log
+}
+
+#[test]
+fn latency_below_the_period_leaves_the_session_intact() {
+    let log = with_options(SimOptions {
+        latency: 0.1e-3,
+        ..SimOptions::default()
+    });
+    // each of the three requests waits 0.1 ms: the period still fits in 1 ms
+    assert!(
+        log.completed || log.trip().is_some_and(|t| t.kind.name() == "sensor_stale"),
+        "{}",
+        log.verdict()
+    );
+}
+
+#[test]
+fn dropped_answers_are_timeouts_that_refuse_the_device_or_trip_the_session() {
+    let _one = one_at_a_time();
+    let p = protocol();
+    for seed in 1..=4 {
+        let (dev, device) = device_sim(
+            &p,
+            SimOptions {
+                drop_rate: 0.05,
+                seed,
+                ..SimOptions::default()
+            },
+        );
+        let scenario = session::plant_scenario(&p).unwrap();
+        let model = scenario.simulation.model.clone();
+        let cfg = SupervisorConfig::default();
+        match ModbusPlant::connect(device, model.clone(), cfg.pressure_range, cfg.angle_range) {
+            // a drop among the checks: refused before any valve moved
+            Err(e) => assert!(e.to_string().contains("response timeout"), "{e}"),
+            Ok(mut plant) => {
+                let mut sup = session::supervisor(&p, model).unwrap();
+                let mut rec = MemoryRecorder::default();
+                let log = session::run_on(&p, &mut plant, &mut sup, &mut rec, &AtomicUsize::new(0))
+                    .unwrap();
+                let t = log.trip().expect("a dropped answer trips");
+                assert_eq!(t.kind.name(), "communication", "{}", log.verdict());
+                assert!(t.cause.contains("response timeout"), "{}", t.cause);
+                // one request in 20 is dropped, three go out every period
+                assert!(t.time < 0.2, "{}", t.time);
+            }
+        }
+        dev.stop();
+    }
+}
+
+#[test]
+fn noise_above_the_residual_threshold_trips_the_supervisor() {
+    // 0.05 bar = 5000 Pa of noise against a 1000 Pa pressure residual threshold
+    let log = with_options(SimOptions {
+        pressure_noise: 0.05e5,
+        ..SimOptions::default()
+    });
+    let t = log.trip().expect("noise this large trips");
+    assert_eq!(t.kind.name(), "pressure_mismatch", "{}", log.verdict());
+    // and a small noise (1 mbar) does not
+    let log = with_options(SimOptions {
+        pressure_noise: 0.001e5,
+        ..SimOptions::default()
+    });
+    assert!(
+        log.completed || log.trip().is_some_and(|t| t.kind.name() == "sensor_stale"),
+        "{}",
+        log.verdict()
+    );
+}
