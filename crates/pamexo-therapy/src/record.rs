@@ -46,6 +46,9 @@ pub struct Row {
     pub shut_off: bool,
     /// The supervisor's reaction in force, if tripped.
     pub reaction: Option<Reaction>,
+    /// Deadlines the real-time loop has missed so far (0 when not paced by the clock); for a
+    /// live display, not written to the trace.
+    pub missed_deadlines: u64,
 }
 
 /// A log entry of the event stream.

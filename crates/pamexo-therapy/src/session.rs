@@ -779,6 +779,7 @@ impl Runner<'_> {
             actual: x.valves,
             shut_off: self.latched.shut_off,
             reaction: self.sup.reaction(),
+            missed_deadlines: self.clock.as_ref().map_or(0, Scheduler::missed),
         };
         self.rec.row(&row).map_err(io)?;
         if let Some(clock) = &mut self.clock {

@@ -235,11 +235,12 @@ fn summary_text(log: &SessionLog) -> String {
     }
     writeln!(
         s,
-        "\npeak torque {:.3} N m (limit {:.2}); peak pressure {:.4} bar abs (limit {:.2}); peak speed fe {:.1}, ru {:.1} deg/s (limit {:.0}); range fe {:.1} .. {:.1} deg, ru {:.1} .. {:.1} deg",
+        "\npeak torque {:.3} N m (limit {:.2}); peak pressure {:.4} bar abs (limit {:.2} + {:.0} mbar margin); peak speed fe {:.1}, ru {:.1} deg/s (limit {:.0}); range fe {:.1} .. {:.1} deg, ru {:.1} .. {:.1} deg",
         k.torque,
         p.profile.torque_limit,
         k.pressure / 1e5,
         p.profile.max_pressure / 1e5,
+        pamexo_therapy::PRESSURE_MARGIN_PA / 100.0,
         k.speed[0].to_degrees(),
         k.speed[1].to_degrees(),
         p.profile.max_speed.to_degrees(),
@@ -337,14 +338,19 @@ impl pamexo_therapy::record::Recorder for Live<'_> {
         if let (Some(pb), 0) = (&self.status, self.rows % 50) {
             let p = row.pressure.iter().fold(0.0f64, |a, b| a.max(*b));
             pb.set_message(format!(
-                "t = {:.2} s, exercise {}, repetition {}: theta_fe {:+.2} deg, theta_ru {:+.2} deg, highest pressure {:.2} bar abs{}",
+                "t = {:.2} s, exercise {}, repetition {}: theta_fe {:+.2} deg, theta_ru {:+.2} deg, highest pressure {:.2} bar abs{}{}",
                 row.time,
                 row.exercise,
                 row.repetition,
                 row.angle[0].to_degrees(),
                 row.angle[1].to_degrees(),
                 p / 1e5,
-                row.reaction.map_or(String::new(), |r| format!(", supervisor: {}", r.name()))
+                row.reaction.map_or(String::new(), |r| format!(", supervisor: {}", r.name())),
+                if row.missed_deadlines > 0 {
+                    format!(", {} missed deadlines", row.missed_deadlines)
+                } else {
+                    String::new()
+                }
             ));
             pb.tick();
         }
