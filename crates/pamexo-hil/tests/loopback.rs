@@ -376,3 +376,36 @@ fn noise_above_the_residual_threshold_trips_the_supervisor() {
         log.verdict()
     );
 }
+
+#[test]
+fn a_stepper_over_the_wire_is_paced_by_the_clock() {
+    use pamexo_model::ValveState::{Block, Charge, Exhaust};
+    let _one = one_at_a_time();
+    let p = protocol();
+    let (dev, device) = device_sim(&p, SimOptions::default());
+    let scenario = session::plant_scenario(&p).unwrap();
+    let model = scenario.simulation.model.clone();
+    let cfg = SupervisorConfig::default();
+    let plant =
+        ModbusPlant::connect(device, model.clone(), cfg.pressure_range, cfg.angle_range).unwrap();
+    let sup = session::supervisor(&p, model).unwrap();
+    let mut stepper = pamexo_therapy::stepper::Stepper::new(Box::new(plant), sup, &p.profile);
+    let started = std::time::Instant::now();
+    // charge the flexor from atmosphere, vent the extensor
+    let out = stepper.step(&[Exhaust, Charge, Block, Block], 0.3).unwrap();
+    let wall = started.elapsed().as_secs_f64();
+    dev.stop();
+    let timing = stepper.timing().expect("paced by the clock");
+    assert_eq!(timing.periods, 300);
+    assert!(wall >= 0.299, "300 periods took {wall} s of wall time");
+    assert!(
+        out.events.is_empty() || out.events[0].kind.name() == "sensor_stale",
+        "{:?}",
+        out.events
+    );
+    if out.events.is_empty() {
+        // the flexor filled (measured over the wire) and started to pull the wrist into flexion
+        assert!(out.sensors.pressure[1] > 2e5, "{:?}", out.sensors.pressure);
+        assert!(out.sensors.angle[0] < 0.0, "{:?}", out.sensors.angle);
+    }
+}

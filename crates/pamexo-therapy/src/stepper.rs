@@ -3,10 +3,13 @@
 //! supervisor checks every period exactly as in a session (the commands pass, or its reaction
 //! replaces them), the plant advances, and the caller sees the sensors, the valves applied, the
 //! supervisor's events and every breach of the patient's limits (from the plant's truth when it
-//! has one). The plant is any [`Plant`]: the simulated one here, hardware later.
+//! has one). The plant is any [`Plant`]. On one whose time passes by itself (hardware,
+//! [`Plant::realtime`]) every period is paced by a [`Scheduler`] from the first step on, so a
+//! call of `dt` s takes `dt` s of wall time.
 
 use crate::ledger::{Breach, Ledger};
 use crate::plant::{apply_output, truth_or_estimate, Latched, Plant, Sensors, SimulatedPlant};
+use crate::realtime::{Scheduler, Timing};
 use crate::supervisor::{Event, Reaction, Supervisor, SupervisorConfig};
 use crate::{Profile, TherapyError};
 use pamexo_model::{ValveState, MAX_MUSCLES, MAX_STATE};
@@ -36,6 +39,7 @@ pub struct Stepper {
     applied: [ValveState; MAX_MUSCLES],
     latched: Latched,
     seen_events: usize,
+    clock: Option<Scheduler>,
 }
 
 /// The longest step one call may take, s.
@@ -54,7 +58,13 @@ impl Stepper {
             applied: [ValveState::Block; MAX_MUSCLES],
             latched: Latched::default(),
             seen_events: 0,
+            clock: None,
         }
+    }
+
+    /// The real-time loop's accounting so far (a plant paced by the clock), else `None`.
+    pub fn timing(&self) -> Option<Timing> {
+        self.clock.as_ref().map(Scheduler::timing)
     }
 
     /// The simulated plant of a scenario (its model, initial state and safety valves; RK4
@@ -153,6 +163,11 @@ impl Stepper {
         self.applied = out.valves;
         let x = truth_or_estimate(&*self.plant, &s, &out.valves);
         let (started, _) = self.ledger.sample(s.time, period, &x);
+        if self.plant.realtime() {
+            self.clock
+                .get_or_insert_with(|| Scheduler::new(period))
+                .wait();
+        }
         let advanced = self.plant.advance(period);
         self.link(s.time, advanced)?;
         Ok(started)
