@@ -39,3 +39,30 @@ pub mod server;
 pub use client::ModbusPlant;
 pub use device::{Device, DeviceError};
 pub use server::{DeviceSim, LinkFault, LinkFaultKind, SimOptions};
+
+/// A [`pamexo_therapy::stepper::Stepper`] over the terminal of `device` (connected and checked,
+/// [`ModbusPlant::connect`]) whose nominal model is `model`, supervised every `period` s against
+/// `profile`'s limits and paced by the clock: a controller of one's own (Python's
+/// `pamexo.Plant.over_device`) on hardware.
+pub fn supervised(
+    device: Device,
+    model: pamexo_model::Model,
+    profile: &pamexo_therapy::Profile,
+    period: f64,
+) -> Result<pamexo_therapy::stepper::Stepper, pamexo_therapy::TherapyError> {
+    let config = pamexo_therapy::supervisor::SupervisorConfig::for_period(period);
+    config.check().map_err(pamexo_therapy::TherapyError::Run)?;
+    let plant = ModbusPlant::connect(
+        device,
+        model.clone(),
+        config.pressure_range,
+        config.angle_range,
+    )?;
+    let sup = pamexo_therapy::supervisor::Supervisor::new(model, profile.clone(), config)
+        .map_err(pamexo_therapy::TherapyError::Run)?;
+    Ok(pamexo_therapy::stepper::Stepper::new(
+        Box::new(plant),
+        sup,
+        profile,
+    ))
+}

@@ -416,13 +416,149 @@ fn identify(
     Ok((json, map.notices.clone()))
 }
 
+/// Where a [`PyPlant`]'s plant is.
+#[derive(Clone)]
+enum Source {
+    /// The scenario's simulated plant.
+    Simulated,
+    /// A valve terminal over Modbus/TCP.
+    Device(pamexo_hil::Device),
+}
+
 /// A plant stepped through the supervisor (Gymnasium style; `pamexo.Plant` wraps it).
 #[pyclass(module = "pamexo._native", name = "Plant", unsendable)]
 struct PyPlant {
     scenario: pamexo_scenario::Scenario,
     profile: pamexo_therapy::Profile,
     period: f64,
+    source: Source,
     stepper: pamexo_therapy::stepper::Stepper,
+}
+
+/// The stepper of a plant source.
+fn build_stepper(
+    scenario: &pamexo_scenario::Scenario,
+    profile: &pamexo_therapy::Profile,
+    period: f64,
+    source: &Source,
+) -> PyResult<pamexo_therapy::stepper::Stepper> {
+    match source {
+        Source::Simulated => {
+            pamexo_therapy::stepper::Stepper::simulated(scenario, profile.clone(), period)
+        }
+        Source::Device(d) => pamexo_hil::supervised(
+            d.clone(),
+            scenario.simulation.model.clone(),
+            profile,
+            period,
+        ),
+    }
+    .map_err(therapy_error)
+}
+
+/// The device file `device` (or `example`) checked against the scenario's muscles and DOFs,
+/// at `address` when given.
+fn load_device(
+    scenario: &pamexo_scenario::Scenario,
+    device: &str,
+    address: Option<&str>,
+) -> PyResult<pamexo_hil::Device> {
+    let m = &scenario.simulation.model;
+    let names: Vec<String> = m.muscles().iter().map(|x| x.name.clone()).collect();
+    let mut d = pamexo_hil::Device::load(device, &names, m.dof_names())
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    if let Some(a) = address {
+        d.address = a.parse().map_err(|_| {
+            PyValueError::new_err(format!(
+                "address {a:?}: expected HOST:PORT with a numeric IP address, like \"127.0.0.1:5020\""
+            ))
+        })?;
+    }
+    Ok(d)
+}
+
+/// The simulated plant of a scenario behind a Modbus/TCP server (`pamexo.DeviceSim`).
+#[pyclass(module = "pamexo._native", name = "DeviceSim", unsendable)]
+struct PyDeviceSim {
+    sim: Option<pamexo_hil::DeviceSim>,
+    address: String,
+}
+
+#[pymethods]
+impl PyDeviceSim {
+    /// Serves the plant of `scenario` (at rest, at atmosphere) with the register map of `device`
+    /// on `listen` (port 0: any free port; see `address`).
+    #[new]
+    #[pyo3(signature = (scenario, device = "example", listen = "127.0.0.1:0", noise_bar = 0.0, latency_ms = 0.0, drop_rate = 0.0, faults = Vec::new(), seed = 1))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        scenario: &PyScenario,
+        device: &str,
+        listen: &str,
+        noise_bar: f64,
+        latency_ms: f64,
+        drop_rate: f64,
+        faults: Vec<String>,
+        seed: u64,
+    ) -> PyResult<Self> {
+        let d = load_device(&scenario.compiled, device, None)?;
+        let listen: std::net::SocketAddr = listen.parse().map_err(|_| {
+            PyValueError::new_err(format!(
+                "listen {listen:?}: expected HOST:PORT with a numeric IP address"
+            ))
+        })?;
+        for (name, v, hi) in [
+            ("noise_bar", noise_bar, 10.0),
+            ("latency_ms", latency_ms, 10_000.0),
+            ("drop_rate", drop_rate, 1.0),
+        ] {
+            if !(v.is_finite() && (0.0..hi).contains(&v)) {
+                return Err(PyValueError::new_err(format!(
+                    "{name} = {v}: must lie in [0, {hi})"
+                )));
+            }
+        }
+        let faults = faults
+            .iter()
+            .map(|f| pamexo_hil::LinkFault::parse(f).map_err(PyValueError::new_err))
+            .collect::<PyResult<Vec<_>>>()?;
+        let options = pamexo_hil::SimOptions {
+            pressure_noise: noise_bar * 1e5,
+            latency: latency_ms * 1e-3,
+            drop_rate,
+            seed,
+            faults,
+        };
+        let plant = pamexo_therapy::plant::SimulatedPlant::at_rest(&scenario.compiled, vec![]);
+        let sim = pamexo_hil::DeviceSim::start(d, plant, listen, options)
+            .map_err(|e| PyValueError::new_err(format!("listen {listen}: {e}")))?;
+        let address = sim.address().to_string();
+        Ok(PyDeviceSim {
+            sim: Some(sim),
+            address,
+        })
+    }
+
+    /// Where it listens, HOST:PORT.
+    #[getter]
+    fn address(&self) -> String {
+        self.address.clone()
+    }
+
+    /// What the terminal did so far: (plant time s, what).
+    fn events(&self) -> Vec<(f64, String)> {
+        self.sim
+            .as_ref()
+            .map(|s| s.events().into_iter().map(|e| (e.time, e.what)).collect())
+            .unwrap_or_default()
+    }
+
+    /// Stops serving (also when the object is collected).
+    fn stop(&mut self) {
+        if let Some(s) = self.sim.take() {
+            s.stop();
+        }
+    }
 }
 
 fn valve_state(item: &Bound<'_, PyAny>, muscle: &str) -> PyResult<ValveState> {
@@ -484,28 +620,46 @@ impl PyPlant {
     fn new(scenario: &PyScenario, profile: &str, period_ms: f64) -> PyResult<Self> {
         let profile = pamexo_therapy::Profile::load(profile).map_err(therapy_error)?;
         let period = period_ms * 1e-3;
-        let stepper = pamexo_therapy::stepper::Stepper::simulated(
-            &scenario.compiled,
-            profile.clone(),
-            period,
-        )
-        .map_err(therapy_error)?;
+        let stepper = build_stepper(&scenario.compiled, &profile, period, &Source::Simulated)?;
         Ok(PyPlant {
             scenario: scenario.compiled.clone(),
             profile,
             period,
+            source: Source::Simulated,
             stepper,
         })
     }
 
-    /// Starts again from the scenario's initial state; returns the first observation.
+    /// The valve terminal of `device` (a device file or `example`, at `address` when given) over
+    /// Modbus/TCP, with the scenario's model as the supervisor's nominal model; connected and
+    /// checked before anything moves, every period paced by the clock.
+    #[staticmethod]
+    #[pyo3(signature = (scenario, device = "example", address = None, profile = "passive", period_ms = 1.0))]
+    fn over_device(
+        scenario: &PyScenario,
+        device: &str,
+        address: Option<&str>,
+        profile: &str,
+        period_ms: f64,
+    ) -> PyResult<Self> {
+        let profile = pamexo_therapy::Profile::load(profile).map_err(therapy_error)?;
+        let period = period_ms * 1e-3;
+        let source = Source::Device(load_device(&scenario.compiled, device, address)?);
+        let stepper = build_stepper(&scenario.compiled, &profile, period, &source)?;
+        Ok(PyPlant {
+            scenario: scenario.compiled.clone(),
+            profile,
+            period,
+            source,
+            stepper,
+        })
+    }
+
+    /// Starts again: the simulated plant from the scenario's initial state; a device
+    /// reconnected (and checked) with a new supervisor, its plant as it is. Returns the first
+    /// observation.
     fn reset<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        self.stepper = pamexo_therapy::stepper::Stepper::simulated(
-            &self.scenario,
-            self.profile.clone(),
-            self.period,
-        )
-        .map_err(therapy_error)?;
+        self.stepper = build_stepper(&self.scenario, &self.profile, self.period, &self.source)?;
         let s = self.stepper.sensors();
         self.observation(py, &s)
     }
@@ -563,7 +717,11 @@ impl PyPlant {
                 .map(|(v, n)| valve_state(v, n))
                 .collect::<PyResult<_>>()?
         };
-        let outcome = self.stepper.step(&states, dt).map_err(therapy_error)?;
+        // a device's periods take wall time: other Python threads run meanwhile
+        let stepper = &mut self.stepper;
+        let outcome = py
+            .detach(|| stepper.step(&states, dt))
+            .map_err(therapy_error)?;
         let obs = self.observation(py, &outcome.sensors)?;
         let info = PyDict::new(py);
         let applied: Vec<&str> = outcome.applied[..names.len()]
@@ -608,6 +766,7 @@ fn builtin_force_map() -> &'static str {
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyScenario>()?;
     m.add_class::<PyPlant>()?;
+    m.add_class::<PyDeviceSim>()?;
     m.add_class::<PyRun>()?;
     m.add_function(wrap_pyfunction!(presets_list, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;

@@ -159,7 +159,7 @@ impl Stepper {
         let s = self.plant.sensors();
         let out = self.supervisor.step(&s, command);
         let applied = apply_output(&mut *self.plant, &out, n_m, &mut self.latched);
-        self.link(s.time, applied)?;
+        self.link(&s, applied)?;
         self.applied = out.valves;
         let x = truth_or_estimate(&*self.plant, &s, &out.valves);
         let (started, _) = self.ledger.sample(s.time, period, &x);
@@ -169,14 +169,25 @@ impl Stepper {
                 .wait();
         }
         let advanced = self.plant.advance(period);
-        self.link(s.time, advanced)?;
+        self.link(&s, advanced)?;
         Ok(started)
     }
 
-    /// A failed link trips the supervisor before its error is returned.
-    fn link(&mut self, time: f64, r: Result<(), TherapyError>) -> Result<(), TherapyError> {
+    /// A failed link trips the supervisor and commands the safe state once more (every safety
+    /// command again; it may not get through, and the device's watchdog then vents) before its
+    /// error is returned.
+    fn link(&mut self, s: &Sensors, r: Result<(), TherapyError>) -> Result<(), TherapyError> {
         if let Err(TherapyError::Device(cause)) = &r {
-            self.supervisor.communication_lost(time, cause);
+            self.supervisor.communication_lost(s.time, cause);
+            let n_m = self.plant.model().muscle_count();
+            let out = self
+                .supervisor
+                .step(s, &[ValveState::Block; MAX_MUSCLES][..n_m]);
+            let mut fresh = Latched::default();
+            if apply_output(&mut *self.plant, &out, n_m, &mut fresh).is_ok() {
+                self.latched = fresh;
+                self.applied = out.valves;
+            }
         }
         r
     }

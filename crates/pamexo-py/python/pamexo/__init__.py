@@ -37,6 +37,7 @@ from ._native import Scenario
 __all__ = [
     "Scenario",
     "Plant",
+    "DeviceSim",
     "Result",
     "Fit",
     "Estimate",
@@ -143,6 +144,23 @@ class Plant:
     def __init__(self, scenario: Union[Scenario, str], profile: str = "passive", period_ms: float = 1.0):
         self._plant = _native.Plant(_scenario(scenario), profile, period_ms)
 
+    @classmethod
+    def over_device(
+        cls,
+        scenario: Union[Scenario, str],
+        device: str = "example",
+        address: Optional[str] = None,
+        profile: str = "passive",
+        period_ms: float = 1.0,
+    ) -> "Plant":
+        """The same supervised plant on a valve terminal over Modbus/TCP (docs/hardware.md):
+        ``device`` is a device file or ``"example"``, ``address`` overrides its HOST:PORT, and
+        the scenario's model is the supervisor's nominal model. The terminal is checked before
+        anything moves, and every period takes its time on the clock."""
+        plant = cls.__new__(cls)
+        plant._plant = _native.Plant.over_device(_scenario(scenario), device, address, profile, period_ms)
+        return plant
+
     @property
     def muscles(self) -> List[str]:
         """The muscle names, in command order."""
@@ -155,6 +173,51 @@ class Plant:
     def step(self, command: Any, dt: float):
         """Proposes ``command`` for ``dt`` s; returns ``(observation, info)``."""
         return self._plant.step(command, dt)
+
+
+class DeviceSim:
+    """The simulated plant of a scenario behind a real Modbus/TCP server, with the register map
+    of a device file (``pamexo device-sim``), for :meth:`Plant.over_device` without hardware.
+
+    ``DeviceSim(scenario, device="example", listen="127.0.0.1:0", noise_bar=0, latency_ms=0,
+    drop_rate=0, faults=[], seed=1)``; ``faults`` are ``"KIND@SECONDS"`` (``connection_lost``,
+    ``timeout``, ``stale``, ``register_error``) after the first period. ``address`` is where it
+    listens; ``events()`` what the terminal did; ``stop()`` ends it (also on ``with`` exit).
+    """
+
+    def __init__(
+        self,
+        scenario: Union[Scenario, str],
+        device: str = "example",
+        listen: str = "127.0.0.1:0",
+        noise_bar: float = 0.0,
+        latency_ms: float = 0.0,
+        drop_rate: float = 0.0,
+        faults: Optional[List[str]] = None,
+        seed: int = 1,
+    ):
+        self._sim = _native.DeviceSim(
+            _scenario(scenario), device, listen, noise_bar, latency_ms, drop_rate, list(faults or []), seed
+        )
+
+    @property
+    def address(self) -> str:
+        """HOST:PORT it listens on."""
+        return self._sim.address
+
+    def events(self) -> List[tuple]:
+        """What the terminal did: (plant time s, what)."""
+        return self._sim.events()
+
+    def stop(self) -> None:
+        """Stops serving."""
+        self._sim.stop()
+
+    def __enter__(self) -> "DeviceSim":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
 
 
 # --- identification ---------------------------------------------------------------------

@@ -27,9 +27,36 @@ class Plant:
     """A simulated plant stepped through the safety supervisor."""
 
     def __init__(self, scenario: Scenario, profile: str = "passive", period_ms: float = 1.0) -> None: ...
+    @staticmethod
+    def over_device(
+        scenario: Scenario,
+        device: str = "example",
+        address: Optional[str] = None,
+        profile: str = "passive",
+        period_ms: float = 1.0,
+    ) -> "Plant": ...
     def reset(self) -> Dict[str, Any]: ...
     def muscles(self) -> List[str]: ...
     def step(self, command: Any, dt: float) -> Tuple[Dict[str, Any], Dict[str, Any]]: ...
+
+class DeviceSim:
+    """The simulated plant of a scenario behind a Modbus/TCP server."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        device: str = "example",
+        listen: str = "127.0.0.1:0",
+        noise_bar: float = 0.0,
+        latency_ms: float = 0.0,
+        drop_rate: float = 0.0,
+        faults: List[str] = ...,
+        seed: int = 1,
+    ) -> None: ...
+    @property
+    def address(self) -> str: ...
+    def events(self) -> List[Tuple[float, str]]: ...
+    def stop(self) -> None: ...
 
 def presets_list() -> List[str]: ...
 class Run:
