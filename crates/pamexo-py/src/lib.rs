@@ -422,7 +422,7 @@ enum Source {
     /// The scenario's simulated plant.
     Simulated,
     /// A valve terminal over Modbus/TCP.
-    Device(pamexo_hil::Device),
+    Device(Box<pamexo_hil::Device>),
 }
 
 /// A plant stepped through the supervisor (Gymnasium style; `pamexo.Plant` wraps it).
@@ -447,7 +447,7 @@ fn build_stepper(
             pamexo_therapy::stepper::Stepper::simulated(scenario, profile.clone(), period)
         }
         Source::Device(d) => pamexo_hil::supervised(
-            d.clone(),
+            (**d).clone(),
             scenario.simulation.model.clone(),
             profile,
             period,
@@ -644,7 +644,7 @@ impl PyPlant {
     ) -> PyResult<Self> {
         let profile = pamexo_therapy::Profile::load(profile).map_err(therapy_error)?;
         let period = period_ms * 1e-3;
-        let source = Source::Device(load_device(&scenario.compiled, device, address)?);
+        let source = Source::Device(Box::new(load_device(&scenario.compiled, device, address)?));
         let stepper = build_stepper(&scenario.compiled, &profile, period, &source)?;
         Ok(PyPlant {
             scenario: scenario.compiled.clone(),
