@@ -141,6 +141,25 @@ pub fn apply_output(
     first.and(plant.apply(&out.valves[..muscles]))
 }
 
+/// After a failed link to `plant`: `sup` trips (`communication`, at `time`) and the safe state
+/// it then commands for the last sample `last` is sent once more, every safety command again
+/// whatever was latched before. Returns what was latched, or why it did not get through (the
+/// device's watchdog must then vent).
+pub fn command_after_link_failure(
+    plant: &mut dyn Plant,
+    sup: &mut crate::supervisor::Supervisor,
+    last: &Sensors,
+    time: f64,
+    cause: &str,
+) -> Result<(Latched, [ValveState; MAX_MUSCLES]), TherapyError> {
+    sup.communication_lost(time, cause);
+    let n_m = plant.model().muscle_count();
+    let out = sup.step(last, &[ValveState::Block; MAX_MUSCLES][..n_m]);
+    let mut fresh = Latched::default();
+    apply_output(plant, &out, n_m, &mut fresh)?;
+    Ok((fresh, out.valves))
+}
+
 /// The plant's true state when it has one (a simulation), else the estimate from its sensors:
 /// the measured angles, rates and pressures, with the torques and forces of the model at them
 /// (a hardware plant has only its sensors).

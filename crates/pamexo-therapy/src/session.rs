@@ -819,26 +819,30 @@ impl Runner<'_> {
             return Err(e);
         };
         let time = self.time();
-        self.sup.communication_lost(time, &cause);
+        let what = match self.last {
+            Some(s) => match crate::plant::command_after_link_failure(
+                &mut *self.plant,
+                self.sup,
+                &s,
+                time,
+                &cause,
+            ) {
+                Ok(_) => "safe state commanded over the link".to_string(),
+                Err(e) => format!(
+                    "the safe state could not be commanded ({e}); the device's watchdog must vent"
+                ),
+            },
+            None => {
+                self.sup.communication_lost(time, &cause);
+                "no sample yet; the device's watchdog must vent".into()
+            }
+        };
         while self.sup_events < self.sup.events.len() {
             let ev = self.sup.events[self.sup_events].clone();
             self.sup_events += 1;
             self.emit(LogEvent::Trip(ev))?;
         }
         self.log.link_lost = Some(cause);
-        let n_m = self.plant.model().muscle_count();
-        let what = match self.last {
-            Some(s) => {
-                let out = self.sup.step(&s, &[ValveState::Block; MAX_MUSCLES][..n_m]);
-                // every safety command again, whatever was latched before the failure
-                let mut fresh = crate::plant::Latched::default();
-                match crate::plant::apply_output(&mut *self.plant, &out, n_m, &mut fresh) {
-                    Ok(()) => "safe state commanded over the link".to_string(),
-                    Err(e) => format!("the safe state could not be commanded ({e}); the device's watchdog must vent"),
-                }
-            }
-            None => "no sample yet; the device's watchdog must vent".into(),
-        };
         self.emit(LogEvent::Link { time, what })?;
         Ok(true)
     }

@@ -178,15 +178,15 @@ impl Stepper {
     /// error is returned.
     fn link(&mut self, s: &Sensors, r: Result<(), TherapyError>) -> Result<(), TherapyError> {
         if let Err(TherapyError::Device(cause)) = &r {
-            self.supervisor.communication_lost(s.time, cause);
-            let n_m = self.plant.model().muscle_count();
-            let out = self
-                .supervisor
-                .step(s, &[ValveState::Block; MAX_MUSCLES][..n_m]);
-            let mut fresh = Latched::default();
-            if apply_output(&mut *self.plant, &out, n_m, &mut fresh).is_ok() {
-                self.latched = fresh;
-                self.applied = out.valves;
+            if let Ok((latched, valves)) = crate::plant::command_after_link_failure(
+                &mut *self.plant,
+                &mut self.supervisor,
+                s,
+                s.time,
+                cause,
+            ) {
+                self.latched = latched;
+                self.applied = valves;
             }
         }
         r
