@@ -228,9 +228,10 @@ impl ModbusPlant {
         self.coils[(self.device.shutoff_coil - lo) as usize] = !self.shut_off;
         // the dump valves are normally open: energised to keep them closed
         self.coils[(self.device.dump_coil - lo) as usize] = !self.dumped;
-        let coils = self.coils.clone();
+        // disjoint fields: the coils are lent to the request, not copied
+        let coils = &self.coils;
         self.ctx
-            .run(async |c| c.write_multiple_coils(lo, &coils).await)
+            .run(async |c| c.write_multiple_coils(lo, coils).await)
             .map_err(|e| link(&self.device, &format!("writing coils {lo}.."), e))?;
         self.watchdog = self.watchdog.wrapping_add(1);
         let (reg, value) = (self.device.watchdog_register, self.watchdog);
