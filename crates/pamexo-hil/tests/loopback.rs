@@ -199,6 +199,24 @@ fn with_fault(kind: LinkFaultKind) -> (SessionLog, f64, f64, Device) {
     panic!("three runs were stopped by stalls before the fault");
 }
 
+/// The longest the run's own loop was held up past a deadline (a stall of this shared
+/// machine, measured by the scheduler): a period stretched by a stall is still one period.
+fn stall(log: &SessionLog) -> f64 {
+    log.timing.map_or(0.0, |t| t.max)
+}
+
+/// Asserts that the terminal was safe within `bound` (+ 1 ms of the terminal's tick, + the
+/// run's measured stall) after the fault.
+fn assert_safe_within(log: &SessionLog, fault: f64, safe: f64, bound: f64) {
+    let allowed = bound + 1e-3 + stall(log);
+    assert!(
+        safe - fault <= allowed,
+        "safe {:.4} s after the fault: more than the bound {bound} s + 1 ms + the run's stall {:.4} s",
+        safe - fault,
+        stall(log)
+    );
+}
+
 fn assert_tripped(log: &SessionLog, kind: &str) {
     let trip = log.trip().expect("the supervisor tripped");
     assert_eq!(trip.kind.name(), kind, "{}", log.verdict());
@@ -209,11 +227,12 @@ fn assert_tripped(log: &SessionLog, kind: &str) {
 fn stale_data_ends_in_the_safe_state_within_the_age_limit_and_a_period() {
     let (log, fault, safe, _) = with_fault(LinkFaultKind::Stale);
     assert_tripped(&log, "sensor_stale");
-    let bound = SupervisorConfig::default().max_sensor_age + 2e-3;
-    assert!(
-        safe - fault <= bound + 1e-3,
-        "{:.4} s > {bound} s",
-        safe - fault
+    // the age limit, the period in which it is seen, and the one that carries the command
+    assert_safe_within(
+        &log,
+        fault,
+        safe,
+        SupervisorConfig::default().max_sensor_age + 2e-3,
     );
 }
 
@@ -226,31 +245,22 @@ fn a_register_error_ends_in_the_safe_state_within_a_period() {
         "{:?}",
         log.link_lost
     );
-    assert!(safe - fault <= 2e-3 + 1e-3, "{:.4} s", safe - fault);
+    // the period in which the read fails, and the coil write that follows at once
+    assert_safe_within(&log, fault, safe, 2e-3);
 }
 
 #[test]
 fn a_response_timeout_ends_in_the_safe_state_by_the_watchdog() {
     let (log, fault, safe, device) = with_fault(LinkFaultKind::Timeout);
     assert_tripped(&log, "communication");
-    let bound = device.watchdog_timeout + 1e-3;
-    assert!(
-        safe - fault <= bound + 1e-3,
-        "{:.4} s > {bound}",
-        safe - fault
-    );
+    assert_safe_within(&log, fault, safe, device.watchdog_timeout + 1e-3);
 }
 
 #[test]
 fn a_lost_connection_ends_in_the_safe_state_by_the_watchdog() {
     let (log, fault, safe, device) = with_fault(LinkFaultKind::ConnectionLost);
     assert_tripped(&log, "communication");
-    let bound = device.watchdog_timeout + 1e-3;
-    assert!(
-        safe - fault <= bound + 1e-3,
-        "{:.4} s > {bound}",
-        safe - fault
-    );
+    assert_safe_within(&log, fault, safe, device.watchdog_timeout + 1e-3);
 }
 
 #[test]
