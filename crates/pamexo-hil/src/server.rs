@@ -145,6 +145,9 @@ struct State {
     rng: ChaCha8Rng,
     options: SimOptions,
     supply_open: bool,
+    /// The longest the tick thread overslept its 1 ms, s: how long the machine held the
+    /// terminal up (the watchdog and the faults wait for the tick).
+    max_stall: f64,
 }
 
 impl State {
@@ -435,6 +438,7 @@ impl DeviceSim {
             events: Vec::new(),
             options,
             supply_open: true,
+            max_stall: 0.0,
         }));
         let stop = Arc::new(AtomicBool::new(false));
         let streams: Arc<Mutex<Vec<StdStream>>> = Arc::default();
@@ -482,6 +486,11 @@ impl DeviceSim {
             .and_then(|e| e.session_time)
     }
 
+    /// The longest the simulator's 1 ms tick was held up so far, s (a stall of the machine).
+    pub fn max_stall(&self) -> f64 {
+        self.state.lock().expect("device state").max_stall
+    }
+
     /// Stops serving; returns the events.
     pub fn stop(mut self) -> Vec<DeviceEvent> {
         self.stop.store(true, Ordering::SeqCst);
@@ -504,9 +513,12 @@ impl Drop for DeviceSim {
 /// Every millisecond: integrate to the present, check the watchdog and the scheduled faults;
 /// a lost connection closes every socket.
 fn tick(state: &Mutex<State>, stop: &AtomicBool, streams: &Mutex<Vec<StdStream>>) {
+    let mut last = Instant::now();
     while !stop.load(Ordering::SeqCst) {
         {
             let mut s = state.lock().expect("device state");
+            let late = last.elapsed().as_secs_f64() - 1e-3;
+            s.max_stall = s.max_stall.max(late);
             if let Err(e) = s.catch_up() {
                 s.log(format!("plant failed: {e}"));
             }
@@ -516,6 +528,7 @@ fn tick(state: &Mutex<State>, stop: &AtomicBool, streams: &Mutex<Vec<StdStream>>
                 }
             }
         }
+        last = Instant::now();
         std::thread::sleep(Duration::from_millis(1));
     }
 }

@@ -158,7 +158,7 @@ fn the_session_over_the_wire_matches_the_simulated_plant() {
 /// fault's start and when the terminal was safe, both in s after the session's start. A run
 /// that a stall of this shared machine stopped before the fault (stale data) is retried, up to
 /// three times, and reported.
-fn with_fault(kind: LinkFaultKind) -> (SessionLog, f64, f64, Device) {
+fn with_fault(kind: LinkFaultKind) -> (SessionLog, f64, f64, Device, f64) {
     let _one = one_at_a_time();
     let p = protocol();
     for attempt in 1..=3 {
@@ -173,14 +173,16 @@ fn with_fault(kind: LinkFaultKind) -> (SessionLog, f64, f64, Device) {
         ));
         let fault = dev.fault_since_session_start(kind);
         let safe = dev.safe_since_session_start();
+        let device_stall = dev.max_stall();
         let events = dev.stop();
         match (fault, safe) {
             (Some(fault), Some(safe)) if safe >= fault => {
                 eprintln!(
-                    "{kind:?}: fault at {fault:.4} s, safe at {safe:.4} s; {}",
+                    "{kind:?}: fault at {fault:.4} s, safe at {safe:.4} s; stalls: host {:.4} s, terminal {device_stall:.4} s; {}",
+                    stall(&log),
                     log.verdict()
                 );
-                return (log, fault, safe, device);
+                return (log, fault, safe, device, device_stall);
             }
             _ => {
                 eprintln!(
@@ -206,14 +208,15 @@ fn stall(log: &SessionLog) -> f64 {
 }
 
 /// Asserts that the terminal was safe within `bound` (+ 1 ms of the terminal's tick, + the
-/// run's measured stall) after the fault.
-fn assert_safe_within(log: &SessionLog, fault: f64, safe: f64, bound: f64) {
-    let allowed = bound + 1e-3 + stall(log);
+/// longest stall the run measured, on the host's loop or the terminal's tick) after the fault.
+fn assert_safe_within(run: &(SessionLog, f64, f64, Device, f64), bound: f64) {
+    let (log, fault, safe, _, device_stall) = run;
+    let measured = stall(log).max(*device_stall);
+    let allowed = bound + 1e-3 + measured;
     assert!(
         safe - fault <= allowed,
-        "safe {:.4} s after the fault: more than the bound {bound} s + 1 ms + the run's stall {:.4} s",
-        safe - fault,
-        stall(log)
+        "safe {:.4} s after the fault: more than the bound {bound} s + 1 ms + the stall {measured:.4} s",
+        safe - fault
     );
 }
 
@@ -225,42 +228,39 @@ fn assert_tripped(log: &SessionLog, kind: &str) {
 
 #[test]
 fn stale_data_ends_in_the_safe_state_within_the_age_limit_and_a_period() {
-    let (log, fault, safe, _) = with_fault(LinkFaultKind::Stale);
-    assert_tripped(&log, "sensor_stale");
+    let run = with_fault(LinkFaultKind::Stale);
+    assert_tripped(&run.0, "sensor_stale");
     // the age limit, the period in which it is seen, and the one that carries the command
-    assert_safe_within(
-        &log,
-        fault,
-        safe,
-        SupervisorConfig::default().max_sensor_age + 2e-3,
-    );
+    assert_safe_within(&run, SupervisorConfig::default().max_sensor_age + 2e-3);
 }
 
 #[test]
 fn a_register_error_ends_in_the_safe_state_within_a_period() {
-    let (log, fault, safe, _) = with_fault(LinkFaultKind::RegisterError);
-    assert_tripped(&log, "communication");
+    let run = with_fault(LinkFaultKind::RegisterError);
+    assert_tripped(&run.0, "communication");
     assert!(
-        log.link_lost.as_deref().unwrap().contains("exception"),
+        run.0.link_lost.as_deref().unwrap().contains("exception"),
         "{:?}",
-        log.link_lost
+        run.0.link_lost
     );
     // the period in which the read fails, and the coil write that follows at once
-    assert_safe_within(&log, fault, safe, 2e-3);
+    assert_safe_within(&run, 2e-3);
 }
 
 #[test]
 fn a_response_timeout_ends_in_the_safe_state_by_the_watchdog() {
-    let (log, fault, safe, device) = with_fault(LinkFaultKind::Timeout);
-    assert_tripped(&log, "communication");
-    assert_safe_within(&log, fault, safe, device.watchdog_timeout + 1e-3);
+    let run = with_fault(LinkFaultKind::Timeout);
+    assert_tripped(&run.0, "communication");
+    let watchdog = run.3.watchdog_timeout;
+    assert_safe_within(&run, watchdog + 1e-3);
 }
 
 #[test]
 fn a_lost_connection_ends_in_the_safe_state_by_the_watchdog() {
-    let (log, fault, safe, device) = with_fault(LinkFaultKind::ConnectionLost);
-    assert_tripped(&log, "communication");
-    assert_safe_within(&log, fault, safe, device.watchdog_timeout + 1e-3);
+    let run = with_fault(LinkFaultKind::ConnectionLost);
+    assert_tripped(&run.0, "communication");
+    let watchdog = run.3.watchdog_timeout;
+    assert_safe_within(&run, watchdog + 1e-3);
 }
 
 #[test]
