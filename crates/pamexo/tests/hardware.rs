@@ -177,8 +177,12 @@ fn a_link_fault_on_the_wire_ends_the_session_in_the_safe_state() {
     );
     assert_eq!(summary["trip"]["kind"], "communication");
     let t = summary["trip"]["time_s"].as_f64().unwrap();
+    // the terminal's clock starts at the first watchdog write, inside the host's period 0, and
+    // the host stamps the trip with the period whose request failed: it may read one period
+    // before the fault's 0.5 s
+    let period = summary["period_ms"].as_f64().unwrap() * 1e-3;
     assert!(
-        (0.5..0.52).contains(&t),
+        (0.5 - period - 1e-9..0.52).contains(&t),
         "tripped {t} s, the fault began at 0.5 s"
     );
 }
