@@ -303,10 +303,7 @@ pub unsafe extern "C" fn fmi2GetReal(
     unsafe {
         with(c, |comp| {
             let (vr, out) = (slice(vr, n), slice_mut(value, n));
-            let r = vr.iter().zip(out.iter_mut()).try_for_each(|(r, o)| {
-                *o = comp.instance.get_real(*r)?;
-                Ok(())
-            });
+            let r = comp.instance.get_reals(vr, out);
             comp.result(r)
         })
     }

@@ -215,18 +215,31 @@ impl Instance {
 
     /// The value of a Real variable: an output or a parameter.
     pub fn get_real(&self, vr: u32) -> Result<f64, String> {
+        let mut v = [0.0];
+        self.get_reals(&[vr], &mut v)?;
+        Ok(v[0])
+    }
+
+    /// The values of Real variables, in order (`fmi2GetReal`): the torques and forces of one
+    /// observation of the model, computed once for the whole call.
+    pub fn get_reals(&self, vrs: &[u32], out: &mut [f64]) -> Result<(), String> {
         let m = &self.scenario.simulation.model;
-        Ok(match &self.variable(vr)?.kind {
-            Kind::Output(o) => match *o {
-                Output::Angle(k) => self.now.y[m.angle_index(k)],
-                Output::Rate(k) => self.now.y[m.rate_index(k)],
-                Output::Pressure(i) => self.now.y[m.pressure_index(i)],
-                Output::Torque(k) => self.observation().torque[k],
-                Output::Force(i) => self.observation().force[i],
-            },
-            Kind::Real(key) => keys::get_f64(&self.scenario.spec, key)?,
-            _ => return Err(format!("value reference {vr} is not Real")),
-        })
+        let mut obs = None;
+        for (&vr, o) in vrs.iter().zip(out.iter_mut()) {
+            let mut observed = || *obs.get_or_insert_with(|| self.observation());
+            *o = match &self.variable(vr)?.kind {
+                Kind::Output(out) => match *out {
+                    Output::Angle(k) => self.now.y[m.angle_index(k)],
+                    Output::Rate(k) => self.now.y[m.rate_index(k)],
+                    Output::Pressure(i) => self.now.y[m.pressure_index(i)],
+                    Output::Torque(k) => observed().torque[k],
+                    Output::Force(i) => observed().force[i],
+                },
+                Kind::Real(key) => keys::get_f64(&self.scenario.spec, key)?,
+                _ => return Err(format!("value reference {vr} is not Real")),
+            };
+        }
+        Ok(())
     }
 
     /// The value of an Integer variable: a valve input or an Integer parameter.

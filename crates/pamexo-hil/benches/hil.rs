@@ -31,8 +31,7 @@ fn device() -> (DeviceSim, ModbusPlant) {
     let (scenario, _) = pamexo_scenario::load("wrist-paper").unwrap();
     let plant = SimulatedPlant::at_rest(&scenario, vec![]);
     let m = plant.model().clone();
-    let muscles: Vec<String> = m.muscles().iter().map(|x| x.name.clone()).collect();
-    let mut dev = Device::load("example", &muscles, m.dof_names()).unwrap();
+    let mut dev = Device::load_for("example", &m).unwrap();
     // the bench pauses between rounds: a long watchdog keeps the terminal out of its safe state
     dev.watchdog_timeout = 10.0;
     let sim = DeviceSim::start(

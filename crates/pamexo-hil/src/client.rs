@@ -166,16 +166,12 @@ impl ModbusPlant {
             return Err(link(&self.device, "refused before any valve moved", "its sample counter did not advance in 20 ms (the input modules deliver no new samples)"));
         }
         let s = self.sensors;
-        let names = self
+        let channels = self
             .model
             .muscles()
             .iter()
-            .map(|m| m.name.clone())
-            .collect::<Vec<_>>();
-        let channels = names
-            .iter()
             .enumerate()
-            .map(|(i, n)| (n.clone(), s.pressure[i], s.stamps.pressure[i].valid));
+            .map(|(i, m)| (m.name.clone(), s.pressure[i], s.stamps.pressure[i].valid));
         for (name, p, valid) in channels.chain(std::iter::once((
             "supply".to_string(),
             s.supply,

@@ -21,6 +21,14 @@ use std::net::SocketAddr;
 /// The shipped example: a Festo-CPX-style terminal layout.
 pub const EXAMPLE_DEVICE: &str = include_str!("../../../examples/cpx-device.toml");
 
+/// A numeric `HOST:PORT` (device files, `--address`, `--listen`); the message quotes what was
+/// given.
+pub fn parse_address(text: &str) -> Result<SocketAddr, String> {
+    text.parse().map_err(|_| {
+        format!("{text:?}: expected HOST:PORT with a numeric IP address, like \"127.0.0.1:5020\"")
+    })
+}
+
 /// An unusable device file: where and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DeviceError {
@@ -282,6 +290,12 @@ impl Device {
         (lo, hi - lo + 1)
     }
 
+    /// [`Device::load`] against the muscles and DOFs of `model`.
+    pub fn load_for(arg: &str, model: &pamexo_model::Model) -> Result<Device, DeviceError> {
+        let muscles: Vec<String> = model.muscles().iter().map(|m| m.name.clone()).collect();
+        Device::load(arg, &muscles, model.dof_names())
+    }
+
     /// Reads and checks a device file, or `example` for the shipped one, against the muscle
     /// and DOF names of the plant.
     pub fn load(arg: &str, muscles: &[String], dofs: &[String]) -> Result<Device, DeviceError> {
@@ -326,15 +340,7 @@ impl Device {
                     message: format!("key {key}: {}", inner.message().trim()),
                 }
             })?;
-        let address: SocketAddr = f.device.address.parse().map_err(|_| {
-            fail(
-                "device.address",
-                format!(
-                    "{:?}: expected HOST:PORT with a numeric IP address, like \"127.0.0.1:5020\"",
-                    f.device.address
-                ),
-            )
-        })?;
+        let address = parse_address(&f.device.address).map_err(|m| fail("device.address", m))?;
         let ms = |path: &str, v: f64, lo: f64, hi: f64| {
             if v.is_finite() && v >= lo && v <= hi {
                 Ok(v * 1e-3)

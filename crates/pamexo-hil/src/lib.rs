@@ -20,8 +20,7 @@
 //! let plant = SimulatedPlant::at_rest(&scenario, vec![]);
 //! let model = plant.model().clone();
 //! let atm = model.environment().atmosphere;
-//! let muscles: Vec<String> = model.muscles().iter().map(|m| m.name.clone()).collect();
-//! let mut device = Device::load("example", &muscles, model.dof_names()).unwrap();
+//! let mut device = Device::load_for("example", &model).unwrap();
 //! let sim = DeviceSim::start(device.clone(), plant, "127.0.0.1:0".parse().unwrap(), SimOptions::default()).unwrap();
 //! device.address = sim.address();
 //! let mut wire = ModbusPlant::connect(device, model, (0.5e5, 12e5), 1.5).unwrap();

@@ -226,7 +226,12 @@ impl State {
 
     /// The input block as the terminal would answer now.
     fn inputs_now(&mut self) -> Vec<u16> {
-        let d = self.device.clone();
+        // the noise first: it needs the generator mutably, the rest only reads
+        let mut noise = [0.0; MAX_MUSCLES];
+        for x in noise.iter_mut().take(self.device.pressure.len()) {
+            *x = self.noise();
+        }
+        let d = &self.device;
         let (lo, n) = d.input_block();
         let mut w = vec![0u16; n as usize];
         let s = self.plant.sensors();
@@ -239,8 +244,7 @@ impl State {
             put(r + 1, us as u16);
         }
         for (i, a) in d.pressure.iter().enumerate() {
-            let noise = self.noise();
-            put(a.register, a.encode(s.pressure[i] - atm + noise));
+            put(a.register, a.encode(s.pressure[i] - atm + noise[i]));
         }
         put(d.supply.register, d.supply.encode(s.supply - atm));
         let mut long = |r: u16, v: i64| {

@@ -41,21 +41,12 @@ fn protocol() -> Protocol {
     Protocol::parse(PROTOCOL, "test protocol", None).unwrap()
 }
 
-fn names(p: &dyn Plant) -> (Vec<String>, Vec<String>) {
-    let m = p.model();
-    (
-        m.muscles().iter().map(|x| x.name.clone()).collect(),
-        m.dof_names().to_vec(),
-    )
-}
-
 /// Starts the simulator for the protocol's plant on a free loopback port; returns it and the
 /// device description pointing at it.
 fn device_sim(protocol: &Protocol, options: SimOptions) -> (DeviceSim, Device) {
     let scenario = session::plant_scenario(protocol).unwrap();
     let plant = SimulatedPlant::at_rest(&scenario, vec![]);
-    let (m, d) = names(&plant);
-    let mut device = Device::load("example", &m, &d).unwrap();
+    let mut device = Device::load_for("example", plant.model()).unwrap();
     let sim = DeviceSim::start(
         device.clone(),
         plant,
@@ -270,8 +261,7 @@ fn a_device_that_does_not_answer_is_refused_before_any_valve_moves() {
     let scenario = session::plant_scenario(&p).unwrap();
     let model = scenario.simulation.model.clone();
     let plant = SimulatedPlant::at_rest(&scenario, vec![]);
-    let (m, d) = names(&plant);
-    let mut device = Device::load("example", &m, &d).unwrap();
+    let mut device = Device::load_for("example", plant.model()).unwrap();
     // nothing listens on this port
     let free = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()

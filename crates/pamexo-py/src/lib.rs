@@ -463,16 +463,11 @@ fn load_device(
     device: &str,
     address: Option<&str>,
 ) -> PyResult<pamexo_hil::Device> {
-    let m = &scenario.simulation.model;
-    let names: Vec<String> = m.muscles().iter().map(|x| x.name.clone()).collect();
-    let mut d = pamexo_hil::Device::load(device, &names, m.dof_names())
+    let mut d = pamexo_hil::Device::load_for(device, &scenario.simulation.model)
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
     if let Some(a) = address {
-        d.address = a.parse().map_err(|_| {
-            PyValueError::new_err(format!(
-                "address {a:?}: expected HOST:PORT with a numeric IP address, like \"127.0.0.1:5020\""
-            ))
-        })?;
+        d.address = pamexo_hil::device::parse_address(a)
+            .map_err(|m| PyValueError::new_err(format!("address {m}")))?;
     }
     Ok(d)
 }
@@ -502,11 +497,8 @@ impl PyDeviceSim {
         seed: u64,
     ) -> PyResult<Self> {
         let d = load_device(&scenario.compiled, device, None)?;
-        let listen: std::net::SocketAddr = listen.parse().map_err(|_| {
-            PyValueError::new_err(format!(
-                "listen {listen:?}: expected HOST:PORT with a numeric IP address"
-            ))
-        })?;
+        let listen = pamexo_hil::device::parse_address(listen)
+            .map_err(|m| PyValueError::new_err(format!("listen {m}")))?;
         for (name, v, hi) in [
             ("noise_bar", noise_bar, 10.0),
             ("latency_ms", latency_ms, 10_000.0),

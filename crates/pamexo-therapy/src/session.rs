@@ -719,6 +719,16 @@ impl Runner<'_> {
         crate::plant::truth_or_estimate(&*self.plant, s, valves)
     }
 
+    /// Logs the supervisor's events not logged yet.
+    fn emit_trips(&mut self) -> Result<(), TherapyError> {
+        while self.sup_events < self.sup.events.len() {
+            let e = self.sup.events[self.sup_events].clone();
+            self.sup_events += 1;
+            self.emit(LogEvent::Trip(e))?;
+        }
+        Ok(())
+    }
+
     /// Checks the stop flag; on the first signal trips the supervisor.
     fn check_stop(&mut self) -> Result<(), TherapyError> {
         let sig = self.stop.load(Ordering::SeqCst);
@@ -746,11 +756,7 @@ impl Runner<'_> {
         let n_m = self.plant.model().muscle_count();
         let s = self.plant.sensors();
         let out = self.sup.step(&s, &command[..n_m]);
-        while self.sup_events < self.sup.events.len() {
-            let e = self.sup.events[self.sup_events].clone();
-            self.sup_events += 1;
-            self.emit(LogEvent::Trip(e))?;
-        }
+        self.emit_trips()?;
         self.last = Some(s);
         if let Err(e) = crate::plant::apply_output(&mut *self.plant, &out, n_m, &mut self.latched) {
             return self.link_failed(e);
@@ -837,11 +843,7 @@ impl Runner<'_> {
                 "no sample yet; the device's watchdog must vent".into()
             }
         };
-        while self.sup_events < self.sup.events.len() {
-            let ev = self.sup.events[self.sup_events].clone();
-            self.sup_events += 1;
-            self.emit(LogEvent::Trip(ev))?;
-        }
+        self.emit_trips()?;
         self.log.link_lost = Some(cause);
         self.emit(LogEvent::Link { time, what })?;
         Ok(true)

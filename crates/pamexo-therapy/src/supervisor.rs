@@ -587,48 +587,47 @@ impl Supervisor {
     /// trips (the angles with the profile's reaction, a pressure or the supply with a vent).
     fn check_stamps(&self, s: &Sensors) -> Option<Finding> {
         let m = &self.model;
-        let profile = self.profile_reaction();
-        let dofs = m
-            .dof_names()
-            .iter()
-            .enumerate()
-            .map(|(k, n)| (format!("{n} angle"), s.stamps.angle[k], profile));
-        let muscles = m.muscles().iter().enumerate().map(|(i, mu)| {
-            (
-                format!("pressure of {}", mu.name),
-                s.stamps.pressure[i],
+        let (n_d, n_m) = (m.dofs(), m.muscle_count());
+        // channel j: the angles, then the pressures, then the supply; named only on a finding,
+        // so a healthy period allocates nothing
+        let stamp = |j: usize| match j {
+            j if j < n_d => s.stamps.angle[j],
+            j if j < n_d + n_m => s.stamps.pressure[j - n_d],
+            _ => s.stamps.supply,
+        };
+        let bad = (0..=n_d + n_m).find(|&j| !self.usable(s, stamp(j)))?;
+        let (what, reaction) = match bad {
+            j if j < n_d => (
+                format!("{} angle", m.dof_names()[j]),
+                self.profile_reaction(),
+            ),
+            j if j < n_d + n_m => (
+                format!("pressure of {}", m.muscles()[j - n_d].name),
                 Reaction::Vent,
-            )
-        });
-        let supply = std::iter::once((
-            "supply pressure".to_string(),
-            s.stamps.supply,
-            Reaction::Vent,
-        ));
-        for (what, stamp, reaction) in dofs.chain(muscles).chain(supply) {
-            let age = s.time - stamp.time;
-            if !stamp.valid {
-                return Some(Finding {
-                    kind: EventKind::SensorInvalid,
-                    cause: format!("{what}: the source reports the value invalid"),
-                    values: vec![(what, f64::NAN)],
-                    reaction,
-                });
+            ),
+            _ => ("supply pressure".to_string(), Reaction::Vent),
+        };
+        let st = stamp(bad);
+        let age = s.time - st.time;
+        Some(if !st.valid {
+            Finding {
+                kind: EventKind::SensorInvalid,
+                cause: format!("{what}: the source reports the value invalid"),
+                values: vec![(what, f64::NAN)],
+                reaction,
             }
-            if !self.usable(s, stamp) {
-                return Some(Finding {
-                    kind: EventKind::SensorStale,
-                    cause: format!(
-                        "{what}: the value is {:.1} ms old (at most {:.1} ms allowed)",
-                        age * 1e3,
-                        self.config.max_sensor_age * 1e3
-                    ),
-                    values: vec![(what, age * 1e3)],
-                    reaction,
-                });
+        } else {
+            Finding {
+                kind: EventKind::SensorStale,
+                cause: format!(
+                    "{what}: the value is {:.1} ms old (at most {:.1} ms allowed)",
+                    age * 1e3,
+                    self.config.max_sensor_age * 1e3
+                ),
+                values: vec![(what, age * 1e3)],
+                reaction,
             }
-        }
-        None
+        })
     }
 
     #[allow(clippy::needless_range_loop)] // k indexes several per-DOF arrays

@@ -2,6 +2,7 @@
 //! simulated plant behind a Modbus/TCP server.
 
 use crate::Failure;
+use pamexo_hil::device::parse_address;
 use pamexo_hil::{Device, DeviceSim, LinkFault, ModbusPlant, SimOptions};
 use pamexo_therapy::plant::SimulatedPlant;
 use pamexo_therapy::record::Recorder;
@@ -50,56 +51,59 @@ pub struct DeviceSimArgs {
     pub duration: Option<f64>,
 }
 
-fn names(model: &pamexo_model::Model) -> (Vec<String>, Vec<String>) {
-    (
-        model.muscles().iter().map(|m| m.name.clone()).collect(),
-        model.dof_names().to_vec(),
-    )
+fn address(arg: &str, what: &str) -> Result<SocketAddr, Failure> {
+    parse_address(arg).map_err(|m| Failure::input(format!("{what} {m}")))
 }
 
-fn address(arg: &str, what: &str) -> Result<SocketAddr, Failure> {
-    arg.parse().map_err(|_| {
-        Failure::input(format!(
-            "{what} {arg:?}: expected HOST:PORT with a numeric IP address, like 127.0.0.1:5020"
-        ))
-    })
+/// A session's device: its file checked against the protocol's plant, at `--address` when
+/// given, with the plant's nominal model.
+pub struct SessionDevice {
+    device: Device,
+    model: pamexo_model::Model,
 }
 
 /// The device file of a session, checked against the protocol's plant, with `--address`.
-pub fn load_device(protocol: &Protocol, arg: &str, addr: Option<&str>) -> Result<Device, Failure> {
+pub fn load_device(
+    protocol: &Protocol,
+    arg: &str,
+    addr: Option<&str>,
+) -> Result<SessionDevice, Failure> {
     let scenario = session::plant_scenario(protocol).map_err(Failure::run)?;
-    let (m, d) = names(&scenario.simulation.model);
-    let mut device = Device::load(arg, &m, &d).map_err(Failure::input)?;
+    let model = scenario.simulation.model;
+    let mut device = Device::load_for(arg, &model).map_err(Failure::input)?;
     if let Some(a) = addr {
         device.address = address(a, "--address")?;
     }
-    Ok(device)
+    Ok(SessionDevice { device, model })
 }
 
 /// Runs `protocol` on the device: connects and checks it (nothing moves before), then the
 /// session paced by the clock.
 pub fn run_on_device(
     protocol: &Protocol,
-    arg: &str,
-    addr: Option<&str>,
+    d: SessionDevice,
     recorder: &mut dyn Recorder,
     stop: &AtomicUsize,
 ) -> Result<SessionLog, Failure> {
-    let device = load_device(protocol, arg, addr)?;
     if !protocol.faults.is_empty() {
         eprintln!(
             "note: the protocol's {} fault(s) are not injected on a device (a simulated plant's faults; `pamexo device-sim --protocol` injects them)",
             protocol.faults.len()
         );
     }
-    let scenario = session::plant_scenario(protocol).map_err(Failure::run)?;
-    let model = scenario.simulation.model.clone();
     let cfg = SupervisorConfig::default();
-    eprintln!("connecting to {} at {} ...", device.name, device.address);
-    let mut plant =
-        ModbusPlant::connect(device, model.clone(), cfg.pressure_range, cfg.angle_range)
-            .map_err(Failure::run)?;
-    let mut sup = session::supervisor(protocol, model).map_err(Failure::run)?;
+    eprintln!(
+        "connecting to {} at {} ...",
+        d.device.name, d.device.address
+    );
+    let mut plant = ModbusPlant::connect(
+        d.device,
+        d.model.clone(),
+        cfg.pressure_range,
+        cfg.angle_range,
+    )
+    .map_err(Failure::run)?;
+    let mut sup = session::supervisor(protocol, d.model).map_err(Failure::run)?;
     session::run_on(protocol, &mut plant, &mut sup, recorder, stop).map_err(Failure::run)
 }
 
@@ -149,8 +153,8 @@ pub fn device_sim(args: &DeviceSimArgs) -> Result<(), Failure> {
             SimulatedPlant::at_rest(&scenario, vec![])
         }
     };
-    let (m, d) = names(pamexo_therapy::plant::Plant::model(&plant));
-    let device = Device::load(&args.device, &m, &d).map_err(Failure::input)?;
+    let device = Device::load_for(&args.device, pamexo_therapy::plant::Plant::model(&plant))
+        .map_err(Failure::input)?;
     let stop = Arc::new(AtomicUsize::new(0));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register_usize(sig, Arc::clone(&stop), sig as usize)

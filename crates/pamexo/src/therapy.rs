@@ -388,10 +388,12 @@ const SESSION_FILES: [&str; 4] = ["trace.csv", "events.jsonl", "summary.json", "
 pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
     crate::output::check_dir_target(&args.out, args.force)?;
     let protocol = Protocol::load(&args.protocol).map_err(Failure::input)?;
-    if let Some(d) = &args.device {
-        // the device file is checked before anything is written
-        crate::hardware::load_device(&protocol, d, args.address.as_deref())?;
-    }
+    // the device file is checked before anything is written
+    let device = args
+        .device
+        .as_deref()
+        .map(|d| crate::hardware::load_device(&protocol, d, args.address.as_deref()))
+        .transpose()?;
     let stop = Arc::new(AtomicUsize::new(0));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register_usize(sig, Arc::clone(&stop), sig as usize)
@@ -408,15 +410,9 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
     }
     let log = {
         let mut live = Live::new(&mut rec);
-        match &args.device {
+        match device {
             None => run(&protocol, &mut live, &stop).map_err(Failure::run)?,
-            Some(device) => crate::hardware::run_on_device(
-                &protocol,
-                device,
-                args.address.as_deref(),
-                &mut live,
-                &stop,
-            )?,
+            Some(device) => crate::hardware::run_on_device(&protocol, device, &mut live, &stop)?,
         }
     };
     let text = summary_text(&log);
