@@ -18,11 +18,18 @@ use tokio_modbus::Slave;
 
 /// A blocking Modbus/TCP client: tokio-modbus's async client on a current-thread runtime of
 /// its own, over a stream with `TCP_NODELAY` (small frames go out at once), every request
-/// bounded by the response timeout.
+/// bounded by the response timeout. After a timeout or a broken stream the connection is out
+/// of step (a late answer would be taken for the next request's), so the next request first
+/// reconnects: the safe-state command after a timed-out period goes over a fresh connection
+/// and its own answer says whether it arrived.
 struct Link {
     rt: tokio::runtime::Runtime,
     ctx: Context,
     timeout: Duration,
+    addr: std::net::SocketAddr,
+    unit: u8,
+    connect: Duration,
+    out_of_step: bool,
 }
 
 impl Link {
@@ -35,6 +42,24 @@ impl Link {
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()?;
+        let ctx = Self::attach(&rt, addr, unit, connect)?;
+        Ok(Link {
+            rt,
+            ctx,
+            timeout,
+            addr,
+            unit,
+            connect,
+            out_of_step: false,
+        })
+    }
+
+    fn attach(
+        rt: &tokio::runtime::Runtime,
+        addr: std::net::SocketAddr,
+        unit: u8,
+        connect: Duration,
+    ) -> std::io::Result<Context> {
         let stream = rt.block_on(async {
             tokio::time::timeout(connect, tokio::net::TcpStream::connect(addr))
                 .await
@@ -43,27 +68,37 @@ impl Link {
                 })?
         })?;
         stream.set_nodelay(true)?;
-        let ctx = tokio_modbus::client::tcp::attach_slave(stream, Slave(unit));
-        Ok(Link { rt, ctx, timeout })
+        Ok(tokio_modbus::client::tcp::attach_slave(stream, Slave(unit)))
     }
 
     fn run<T>(
         &mut self,
         f: impl AsyncFnOnce(&mut Context) -> tokio_modbus::Result<T>,
     ) -> Result<T, String> {
+        if self.out_of_step {
+            self.ctx = Self::attach(&self.rt, self.addr, self.unit, self.connect)
+                .map_err(|e| format!("cannot reconnect after the failed request: {e}"))?;
+            self.out_of_step = false;
+        }
         let timeout = self.timeout;
         let ctx = &mut self.ctx;
         let r = self
             .rt
             .block_on(async move { tokio::time::timeout(timeout, f(ctx)).await });
         match r {
-            Err(_) => Err(format!(
-                "no answer within {:.1} ms (response timeout)",
-                timeout.as_secs_f64() * 1e3
-            )),
+            Err(_) => {
+                self.out_of_step = true;
+                Err(format!(
+                    "no answer within {:.1} ms (response timeout)",
+                    timeout.as_secs_f64() * 1e3
+                ))
+            }
             Ok(Ok(Ok(v))) => Ok(v),
             Ok(Ok(Err(code))) => Err(format!("exception answer {code:?}")),
-            Ok(Err(e)) => Err(e.to_string()),
+            Ok(Err(e)) => {
+                self.out_of_step = true;
+                Err(e.to_string())
+            }
         }
     }
 }

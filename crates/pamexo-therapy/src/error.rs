@@ -38,6 +38,10 @@ pub enum TherapyError {
     /// A simulation failed.
     #[error("{0}")]
     Run(String),
+    /// A protocol or plan that the supervisor could not keep inside the patient's limits
+    /// without any fault: the message names the exercise, the limit and the margin.
+    #[error("{0}")]
+    Unsafe(String),
     /// A hardware link failed (a lost connection, a timeout, a register error): the message
     /// names the device, the request and the cause.
     #[error("{0}")]

@@ -26,10 +26,12 @@
 //! assert!(step.sensors.angle[0] < 0.0); // flexing
 //! ```
 
+pub mod envelope;
 pub mod error;
 pub mod ledger;
 pub mod planner;
 pub mod plant;
+pub mod preflight;
 pub mod profile;
 pub mod realtime;
 pub mod record;
@@ -38,6 +40,9 @@ pub mod stepper;
 pub mod supervisor;
 
 pub use error::TherapyError;
+
+/// The wrist's muscles, in the order of protocol files and traces.
+pub(crate) const MUSCLES: [&str; 4] = ["fe_ext", "fe_flex", "ru_uln", "ru_rad"];
 pub use profile::Profile;
 
 /// The device's own force limit per muscle, N: the paper's stress analysis loads the U-shaped

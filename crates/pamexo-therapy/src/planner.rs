@@ -581,8 +581,22 @@ fn score(request: &Request, p: &Prediction) -> f64 {
     s + 0.01 * p.air_used + 0.05 * p.time_to_target.unwrap_or(10.0)
 }
 
-/// Plans a request for a profile: at most `keep` ranked plans.
+/// Plans a request for a profile: at most `keep` ranked plans, each within the limits on the
+/// model alone (see [`plan_with`] for plans that must also pass a supervised run).
 pub fn plan(profile: &Profile, request: &Request, keep: usize) -> Result<Answer, TherapyError> {
+    plan_with(profile, request, keep, &|_| Ok(()))
+}
+
+/// Plans a request for a profile: at most `keep` ranked plans that are within the limits and
+/// that `verify` accepts (`pamexo_therapy::preflight::plan` verifies each through the
+/// supervisor on the simulated plant). A plan that `verify` refuses is dropped and counted as
+/// a binding cause.
+pub fn plan_with(
+    profile: &Profile,
+    request: &Request,
+    keep: usize,
+    verify: &dyn Fn(&Settings) -> Result<(), String>,
+) -> Result<Answer, TherapyError> {
     let (lo, hi) = profile.range[dof_index(request.direction)];
     let permitted = if request.direction.dof().1 < 0.0 {
         -lo
@@ -632,10 +646,25 @@ pub fn plan(profile: &Profile, request: &Request, keep: usize) -> Result<Answer,
             }
         }
     }
-    if !feasible.is_empty() {
-        feasible.sort_by(|a, b| a.score.total_cmp(&b.score));
-        feasible.truncate(keep);
-        return Ok(Answer::Plans(feasible));
+    feasible.sort_by(|a, b| a.score.total_cmp(&b.score));
+    let mut refused = None;
+    let mut kept = Vec::new();
+    for plan in feasible {
+        if kept.len() >= keep {
+            break;
+        }
+        match verify(&plan.settings) {
+            Ok(()) => kept.push(plan),
+            Err(why) => {
+                *blocked_by
+                    .entry("the supervisor's stopping check".into())
+                    .or_default() += 1;
+                refused.get_or_insert(format!("{}: {why}", plan.settings.describe()));
+            }
+        }
+    }
+    if !kept.is_empty() {
+        return Ok(Answer::Plans(kept));
     }
     within_limits.sort_by(|a, b| a.score.total_cmp(&b.score));
     let closest = within_limits.first().cloned();
@@ -666,6 +695,9 @@ pub fn plan(profile: &Profile, request: &Request, keep: usize) -> Result<Answer,
             "; the binding cause is the plant's capacity, not a limit: no setting reaches the target even outside the limits (the largest angle any setting reaches on this wrist is {:.2} degrees)",
             capacity.to_degrees()
         ));
+    }
+    if let Some(r) = refused {
+        reason.push_str(&format!("; the best refused: {r}"));
     }
     if let Some(h) = request.hold_torque {
         let w = profile.wrist[dof_index(request.direction)];

@@ -5,8 +5,8 @@
 //! flush; [`MemoryRecorder`] keeps them for tests.
 
 use crate::ledger::Breach;
-use crate::session::MUSCLES;
 use crate::supervisor::{Event, Reaction};
+use crate::MUSCLES;
 use pamexo_model::{ValveState, MAX_MUSCLES};
 use serde_json::json;
 use std::io::{self, BufWriter, Write};
@@ -34,6 +34,8 @@ pub struct Row {
     pub supply: f64,
     /// Muscle torque per DOF, N·m.
     pub torque: [f64; 2],
+    /// Tensile force per muscle (one of a bank), N: checked against the device's 300 N.
+    pub force: [f64; MAX_MUSCLES],
     /// External torque per DOF (a spasm; 0 where unknown), N·m.
     pub external: [f64; 2],
     /// Commanded valves.
@@ -152,6 +154,9 @@ impl FileRecorder {
             write!(trace, ",p_{n}_bar_abs")?;
         }
         write!(trace, ",supply_bar_abs")?;
+        for n in MUSCLES {
+            write!(trace, ",force_{n}_n")?;
+        }
         for prefix in ["command", "valve", "actual"] {
             for n in MUSCLES {
                 write!(trace, ",{prefix}_{n}_state")?;
@@ -189,6 +194,9 @@ impl Recorder for FileRecorder {
             write!(w, ",{}", p / 1e5)?;
         }
         write!(w, ",{}", r.supply / 1e5)?;
+        for f in r.force {
+            write!(w, ",{f}")?;
+        }
         for v in [r.command, r.applied, r.actual] {
             for s in v {
                 write!(w, ",{}", s.code())?;

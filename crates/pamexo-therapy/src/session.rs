@@ -18,6 +18,7 @@ use crate::profile::Profile;
 use crate::realtime::Scheduler;
 use crate::record::{LogEvent, Recorder, Row};
 use crate::supervisor::{Event, Supervisor, SupervisorConfig, PERIOD_RANGE};
+use crate::MUSCLES;
 use pamexo_model::{ValveState, MAX_MUSCLES};
 use pamexo_scenario::parse;
 use pamexo_sim::control::{on_off, pressure_command, Controller, MinimumJerk, PressureSource};
@@ -237,9 +238,6 @@ pub struct Protocol {
     /// Faults to inject.
     pub faults: Vec<Fault>,
 }
-
-/// The wrist's muscles, in the order of protocol files and traces.
-pub(crate) const MUSCLES: [&str; 4] = ["fe_ext", "fe_flex", "ru_uln", "ru_rad"];
 
 impl Protocol {
     /// Parses and checks a protocol; `origin` names it; `base_dir` resolves a profile path.
@@ -544,6 +542,9 @@ pub struct SessionLog {
     pub timing: Option<crate::realtime::Timing>,
     /// Per exercise, the tracking error of a tracking exercise.
     pub tracking: Vec<Option<TrackingError>>,
+    /// The largest model residuals the supervisor saw before a trip (the floor its thresholds
+    /// must stand above).
+    pub residuals: crate::supervisor::Residuals,
 }
 
 impl SessionLog {
@@ -635,6 +636,7 @@ fn schedule_for(ia: usize, ib: usize, settings: &Settings) -> Result<Schedule, T
 /// The name of signal `n` (what a stop flag holds).
 pub fn signal_name(n: usize) -> String {
     match n {
+        1 => "SIGHUP".into(),
         2 => "SIGINT".into(),
         15 => "SIGTERM".into(),
         n => format!("signal {n}"),
@@ -779,6 +781,7 @@ impl Runner<'_> {
             pressure: x.pressure,
             supply: x.supply,
             torque: x.torque,
+            force: x.force,
             external: x.external,
             command,
             applied: out.valves,
@@ -1069,6 +1072,7 @@ pub fn run_on(
             link_lost: None,
             timing: None,
             tracking: vec![None; protocol.exercises.len()],
+            residuals: Default::default(),
         },
         periods: 0,
         sup_events: 0,
@@ -1091,6 +1095,7 @@ pub fn run_on(
         r.step([ValveState::Block; MAX_MUSCLES], -1, 0)?;
     }
     r.log.timing = r.clock.as_ref().map(Scheduler::timing);
+    r.log.residuals = r.sup.residual_peaks();
     if realtime && r.log.link_lost.is_none() {
         r.end_on_hardware()?;
     }

@@ -11,11 +11,14 @@
 //!    [`SupervisorConfig::pressure_residual`] (Pa) means a stuck valve, a leak or a supply
 //!    fault. Joints: each period the joints are run from the previous measurement with the
 //!    measured pressures (linear between the two samples, so a pressure fault does not look
-//!    like a torque) and the rate residuals are summed over the window; a sum beyond [`SupervisorConfig::rate_residual`]
-//!    (rad/s) means an external torque (a spasm), about sum × inertia / elapsed time.
+//!    like a torque) and the rate residuals are summed over the window; a sum times the inertia
+//!    beyond [`SupervisorConfig::external_torque`] times the window (an angular impulse) means
+//!    an external torque (a spasm), about sum × inertia / elapsed time.
 //!    Thresholds and window are physical, so detection does not depend on the period;
 //! 4. before a trip, predicts the next period's state under the command and checks every limit
-//!    of the profile on it (torque, range, speed, pressure, 300 N per muscle).
+//!    of the profile on it (torque, range, speed, pressure, 300 N per muscle), and from there
+//!    follows the reaction a trip would take until the wrist is at rest (the stopping check,
+//!    [`stopping`]): a command is allowed only while that reaction keeps every limit.
 //!
 //! On a finding it trips: it commands the supply shut-off / dump valve and takes a safe
 //! reaction chosen by the kind of fault ([`Reaction`]). It keeps checking after the trip and
@@ -32,6 +35,10 @@
 //! range within [`SupervisorConfig::range_lookahead`]; every other muscle exhausts.
 //! A muscle at or above the pressure limit always exhausts.
 
+mod stopping;
+
+pub use stopping::{FINE_STEP, FINE_TIME, REST_SPEED, STOP_HORIZON, STOP_MIN, STOP_STEP};
+
 use crate::plant::Sensors;
 use crate::profile::Profile;
 use crate::DEVICE_FORCE_LIMIT_N;
@@ -47,6 +54,11 @@ pub const PREDICTION_STEP: f64 = 1e-4;
 /// 100 rad/s, so 1 ms keeps RK4's error far below the rate threshold.
 pub const JOINT_STEP: f64 = 1e-3;
 
+/// The default external-torque threshold, N·m: about five times the largest estimate measured
+/// without any fault (0.1 to 10 ms periods, every exercise kind; docs/therapy.md), and a quarter
+/// of the weakest spasm the campaigns inject (0.2 N·m).
+pub const EXTERNAL_TORQUE_N_M: f64 = 0.05;
+
 /// How many periods old a sensor value may be with [`SupervisorConfig::for_period`].
 pub const MAX_SENSOR_AGE_PERIODS: f64 = 3.0;
 
@@ -59,8 +71,11 @@ pub struct SupervisorConfig {
     pub window: f64,
     /// Largest pressure deviation from the model over a window, Pa.
     pub pressure_residual: f64,
-    /// Largest rate deviation from the model over a window, rad/s.
-    pub rate_residual: f64,
+    /// Largest external torque the joint residuals may show, N·m: a DOF trips when its rate
+    /// residuals summed over a window, times its inertia, exceed this torque times the window
+    /// (an angular impulse). A torque, not a rate, so a light joint is not more sensitive than
+    /// a heavy one.
+    pub external_torque: f64,
     /// Largest deviation of the supply line from the regulator's setpoint, Pa.
     pub supply_tolerance: f64,
     /// Time the supply line may take to reach atmosphere after the shut-off command, s.
@@ -76,6 +91,10 @@ pub struct SupervisorConfig {
     /// The staged vent also brakes a joint that would reach the end of its range within this
     /// time at its present rate, s.
     pub range_lookahead: f64,
+    /// Step of the stopping check's RK4, s ([`STOP_STEP`]).
+    pub stop_step: f64,
+    /// Longest reaction the stopping check follows, s ([`STOP_HORIZON`]).
+    pub stop_horizon: f64,
     /// Oldest a sensor value may be when it is used, s (its [`crate::plant::Stamp`] against
     /// the sample's time); at least one period.
     pub max_sensor_age: f64,
@@ -87,7 +106,7 @@ impl Default for SupervisorConfig {
             period: 1e-3,
             window: 20e-3,
             pressure_residual: 1000.0,
-            rate_residual: 0.02,
+            external_torque: EXTERNAL_TORQUE_N_M,
             supply_tolerance: 0.2e5,
             shutoff_timeout: 50e-3,
             pressure_range: (0.5e5, 12e5),
@@ -96,6 +115,8 @@ impl Default for SupervisorConfig {
             balance_torque: 0.05,
             range_lookahead: 0.25,
             max_sensor_age: 3e-3,
+            stop_step: STOP_STEP,
+            stop_horizon: STOP_HORIZON,
         }
     }
 }
@@ -126,11 +147,13 @@ impl SupervisorConfig {
         for (name, v) in [
             ("window", self.window),
             ("pressure_residual", self.pressure_residual),
-            ("rate_residual", self.rate_residual),
+            ("external_torque", self.external_torque),
             ("supply_tolerance", self.supply_tolerance),
             ("shutoff_timeout", self.shutoff_timeout),
             ("balance_torque", self.balance_torque),
             ("max_sensor_age", self.max_sensor_age),
+            ("stop_step", self.stop_step),
+            ("stop_horizon", self.stop_horizon),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!(
@@ -295,6 +318,31 @@ pub struct Supervisor {
     last_angle: [f64; MAX_DOF],
     /// Every trip and escalation so far.
     pub events: Vec<Event>,
+    /// The largest residuals seen so far: |pressure| (Pa) and the external-torque estimate per
+    /// DOF (N·m, impulse over a window); the measured floor the thresholds stand above.
+    peaks: Residuals,
+    /// Steps the stopping check has taken so far, and how many checks.
+    stopping_work: std::cell::Cell<(u64, u64)>,
+    /// The last start the stopping check passed.
+    stop_passed: std::cell::Cell<Option<[f64; MAX_STATE]>>,
+}
+
+/// The largest residuals a supervisor has seen ([`Supervisor::residual_peaks`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Residuals {
+    /// Largest |pressure residual| of any compared muscle, Pa.
+    pub pressure: f64,
+    /// Largest external-torque estimate per DOF, N·m.
+    pub torque: [f64; MAX_DOF],
+}
+
+/// How a limit message names a state on the stopping check's path.
+fn limits_label(r: Reaction, t: f64) -> String {
+    format!(
+        "{:.0} ms into a {} started after the next period",
+        t * 1e3,
+        r.name()
+    )
 }
 
 /// RK4 of the whole model under fixed valves over `h` s in steps of at most
@@ -391,6 +439,9 @@ impl Supervisor {
             angle_failed: [None; MAX_DOF],
             last_angle: [0.0; MAX_DOF],
             events: Vec::new(),
+            peaks: Residuals::default(),
+            stopping_work: std::cell::Cell::new((0, 0)),
+            stop_passed: std::cell::Cell::new(None),
         })
     }
 
@@ -420,6 +471,16 @@ impl Supervisor {
         self.reported.clear();
         self.sensor_failed = false;
         self.angle_failed = [None; MAX_DOF];
+    }
+
+    /// The largest residuals seen while running (before a trip).
+    pub fn residual_peaks(&self) -> Residuals {
+        self.peaks
+    }
+
+    /// The stopping check's work so far: (model steps, checks).
+    pub fn stopping_work(&self) -> (u64, u64) {
+        self.stopping_work.get()
     }
 
     /// The period, s.
@@ -732,12 +793,13 @@ impl Supervisor {
                 (late && s.supply - atm > tol).then(|| Finding {
                     kind: EventKind::Supply,
                     cause: format!(
-                        "supply line still at {:.3} bar abs {:.0} ms after the shut-off command (shut-off valve failed); the directional valves vent",
+                        "supply line still at {:.3} bar abs {:.0} ms after the shut-off command (shut-off valve failed); a directional valve stuck in charge would now feed its muscle, so the dump valves open",
                         s.supply / 1e5,
                         (s.time - at) * 1e3
                     ),
                     values: vec![("supply_after_shutoff_bar_abs".into(), s.supply / 1e5)],
-                    reaction: Reaction::Vent,
+                    // the second fault weakens the reaction: escalate to the strongest one
+                    reaction: Reaction::VentNow,
                 })
             }
         }
@@ -805,6 +867,7 @@ impl Supervisor {
             *sum += y[j] - mechanical[j];
         }
         let elapsed = s.time - w.start;
+        self.note_peaks(&y, &predicted, &rate_sum);
         let findings = self.residual_findings(&y, &predicted, &applied, rate_sum, elapsed);
         self.window = Some(if elapsed >= self.config.window - 1e-12 {
             Window {
@@ -822,6 +885,32 @@ impl Supervisor {
             }
         });
         findings
+    }
+
+    /// Keeps the largest residuals (compared muscles and DOFs only).
+    fn note_peaks(
+        &mut self,
+        y: &[f64; MAX_STATE],
+        predicted: &[f64; MAX_STATE],
+        rate_sum: &[f64; MAX_DOF],
+    ) {
+        if self.reaction.is_some() {
+            return;
+        }
+        let m = &self.model;
+        for (i, mu) in m.muscles().iter().enumerate() {
+            let failed = (0..m.dofs()).any(|k| mu.arms[k] != 0.0 && self.angle_failed[k].is_some());
+            let j = m.pressure_index(i);
+            if !failed {
+                self.peaks.pressure = self.peaks.pressure.max((y[j] - predicted[j]).abs());
+            }
+        }
+        for k in 0..m.dofs() {
+            if self.angle_failed[k].is_none() {
+                let t = (rate_sum[k] * m.joints()[k].inertia / self.config.window).abs();
+                self.peaks.torque[k] = self.peaks.torque[k].max(t);
+            }
+        }
     }
 
     /// The findings of the residuals of one window (pressure first, then the joints).
@@ -867,8 +956,9 @@ impl Supervisor {
             if failed(k) {
                 continue;
             }
-            if r.abs() > self.config.rate_residual {
-                let torque = r / elapsed.max(1e-9) * m.joints()[k].inertia;
+            let impulse = r * m.joints()[k].inertia;
+            if impulse.abs() > self.config.external_torque * self.config.window {
+                let torque = impulse / elapsed.max(1e-9);
                 out.push(Finding {
                     kind: EventKind::ExternalTorque,
                     cause: format!(
@@ -877,6 +967,7 @@ impl Supervisor {
                     ),
                     values: vec![
                         (format!("rate_residual_{}_deg_per_s", names[k]), r.to_degrees()),
+                        ("impulse_n_m_s".into(), impulse),
                         ("torque_n_m".into(), torque),
                     ],
                     reaction: Reaction::VentNow,
@@ -899,7 +990,7 @@ impl Supervisor {
                 return Some(f);
             }
         }
-        None
+        self.stopping(&next)
     }
 
     /// After the trip: would the held or vented state break the range or the torque within a
@@ -936,8 +1027,31 @@ impl Supervisor {
         speed: bool,
     ) -> Option<Finding> {
         let m = &self.model;
-        let names = m.dof_names();
         let obs = m.observe(&valves[..m.muscle_count()], &state[..m.state_len()]);
+        self.limits_with(
+            &|| label.to_string(),
+            state,
+            &obs.torque,
+            &obs.force,
+            reaction,
+            speed,
+        )
+    }
+
+    /// Every limit of the profile on `state`, whose muscle torques and forces are given.
+    /// `label` names the state in a finding (made only then: a healthy period allocates
+    /// nothing).
+    fn limits_with(
+        &self,
+        label: &dyn Fn() -> String,
+        state: &[f64; MAX_STATE],
+        torque: &[f64; MAX_DOF],
+        force: &[f64; MAX_MUSCLES],
+        reaction: Reaction,
+        speed: bool,
+    ) -> Option<Finding> {
+        let m = &self.model;
+        let names = m.dof_names();
         let p = &self.profile;
         let limit = |cause: String, name: String, v: f64, reaction| Finding {
             kind: EventKind::Limit,
@@ -951,8 +1065,9 @@ impl Supervisor {
             if a < lo || a > hi {
                 return Some(limit(
                     format!(
-                        "{} angle {label} {:.2} degrees outside the permitted [{:.1}, {:.1}]",
+                        "{} angle {} {:.2} degrees outside the permitted [{:.1}, {:.1}]",
                         names[k],
+                        label(),
                         a.to_degrees(),
                         lo.to_degrees(),
                         hi.to_degrees()
@@ -966,8 +1081,9 @@ impl Supervisor {
             if speed && w.abs() > p.max_speed {
                 return Some(limit(
                     format!(
-                        "{} speed {label} {:.1} deg/s above {:.1}",
+                        "{} speed {} {:.1} deg/s above {:.1}",
                         names[k],
+                        label(),
                         w.to_degrees(),
                         p.max_speed.to_degrees()
                     ),
@@ -977,18 +1093,19 @@ impl Supervisor {
                 ));
             }
             let trip_torque = (1.0 - 0.5 * crate::TORQUE_GUARD) * p.torque_limit;
-            if obs.torque[k].abs() > trip_torque {
+            if torque[k].abs() > trip_torque {
                 return Some(limit(
                     format!(
-                        "{} torque {label} {:.3} N m above {:.3} ({:.0} % of the limit {:.2})",
+                        "{} torque {} {:.3} N m above {:.3} ({:.0} % of the limit {:.2})",
                         names[k],
-                        obs.torque[k],
+                        label(),
+                        torque[k],
                         trip_torque,
                         100.0 * (1.0 - 0.5 * crate::TORQUE_GUARD),
                         p.torque_limit
                     ),
                     format!("torque_{}_n_m", names[k]),
-                    obs.torque[k],
+                    torque[k],
                     reaction,
                 ));
             }
@@ -998,8 +1115,9 @@ impl Supervisor {
             if pr > p.max_pressure + crate::PRESSURE_MARGIN_PA {
                 return Some(limit(
                     format!(
-                        "pressure of {} {label} {:.4} bar above {:.2} (+{} mbar)",
+                        "pressure of {} {} {:.4} bar above {:.2} (+{} mbar)",
                         mu.name,
+                        label(),
                         pr / 1e5,
                         p.max_pressure / 1e5,
                         crate::PRESSURE_MARGIN_PA / 100.0
@@ -1009,14 +1127,16 @@ impl Supervisor {
                     Reaction::VentNow,
                 ));
             }
-            if obs.force[i] > DEVICE_FORCE_LIMIT_N {
+            if force[i] > DEVICE_FORCE_LIMIT_N {
                 return Some(limit(
                     format!(
-                        "force of {} {label} {:.0} N above the device's {DEVICE_FORCE_LIMIT_N} N",
-                        mu.name, obs.force[i]
+                        "force of {} {} {:.0} N above the device's {DEVICE_FORCE_LIMIT_N} N",
+                        mu.name,
+                        label(),
+                        force[i]
                     ),
                     format!("force_{}_n", mu.name),
-                    obs.force[i],
+                    force[i],
                     Reaction::Vent,
                 ));
             }
@@ -1024,55 +1144,77 @@ impl Supervisor {
         None
     }
 
-    /// The valves of the reaction in force (module docs: the staged vent).
-    #[allow(clippy::needless_range_loop)] // k indexes several per-DOF arrays
+    /// The valves of the reaction in force for the measured sample.
     fn safe_valves(&self, s: &Sensors) -> [ValveState; MAX_MUSCLES] {
+        match self.reaction {
+            None => [ValveState::Block; MAX_MUSCLES],
+            Some(r) => self.valves_for(r, &self.state_of(s)),
+        }
+    }
+
+    /// The valves of reaction `r` in state `y` (module docs: the staged vent); the stopping
+    /// check follows the reaction with the same rule.
+    #[allow(clippy::needless_range_loop)] // k indexes several per-DOF arrays
+    fn valves_for(&self, r: Reaction, y: &[f64; MAX_STATE]) -> [ValveState; MAX_MUSCLES] {
         let m = &self.model;
         let n_m = m.muscle_count();
+        let p = &self.profile;
+        let pressure = |i: usize| y[m.pressure_index(i)];
+        // a muscle at the pressure limit never holds its air
+        let at_limit = |i: usize| pressure(i) >= p.max_pressure || pressure(i).is_nan();
         let mut valves = [ValveState::Block; MAX_MUSCLES];
-        match self.reaction {
-            None => return valves,
-            Some(Reaction::Hold) => {
-                // a muscle at the pressure limit never holds its air
+        match r {
+            Reaction::Hold => {
                 for (i, v) in valves.iter_mut().enumerate().take(n_m) {
-                    if s.pressure[i] >= self.profile.max_pressure || s.pressure[i].is_nan() {
+                    if at_limit(i) {
                         *v = ValveState::Exhaust;
                     }
                 }
                 return valves;
             }
-            Some(Reaction::VentNow) => {
+            Reaction::VentNow => {
                 valves[..n_m].fill(ValveState::Exhaust);
                 return valves;
             }
-            Some(Reaction::Vent) => {}
+            Reaction::Vent => {}
         }
-        let y = self.state_of(s);
         let exhaust = [ValveState::Exhaust; MAX_MUSCLES];
         let torque = if y[..m.state_len()].iter().all(|v| v.is_finite()) {
             m.observe(&exhaust[..n_m], &y[..m.state_len()]).torque
         } else {
             [0.0; MAX_DOF]
         };
+        self.staged_vent(y, &torque)
+    }
+
+    /// The staged vent's valves in state `y` with muscle torques `torque` (module docs).
+    #[allow(clippy::needless_range_loop)] // k indexes several per-DOF arrays
+    fn staged_vent(
+        &self,
+        y: &[f64; MAX_STATE],
+        torque: &[f64; MAX_DOF],
+    ) -> [ValveState; MAX_MUSCLES] {
+        let m = &self.model;
         let p = &self.profile;
+        let pressure = |i: usize| y[m.pressure_index(i)];
+        let at_limit = |i: usize| pressure(i) >= p.max_pressure || pressure(i).is_nan();
+        let mut valves = [ValveState::Block; MAX_MUSCLES];
         let brake = self.config.brake_speed_fraction * p.max_speed;
         for (i, mu) in m.muscles().iter().enumerate() {
             let mut hold = false;
             for k in 0..m.dofs() {
+                let (angle, rate) = (y[m.angle_index(k)], y[m.rate_index(k)]);
                 let a = mu.arms[k];
                 let counterweight =
                     torque[k] * a < 0.0 && torque[k].abs() > self.config.balance_torque;
-                let ahead = s.angle[k] + s.rate[k] * self.config.range_lookahead;
+                let ahead = angle + rate * self.config.range_lookahead;
                 let heading_out = ahead < p.range[k].0 || ahead > p.range[k].1;
-                let braking = s.rate[k] * a < 0.0
-                    && (s.rate[k].abs() > brake || heading_out)
+                let braking = rate * a < 0.0
+                    && (rate.abs() > brake || heading_out)
                     && torque[k].abs() < 0.8 * p.torque_limit;
                 hold |= counterweight || braking;
             }
-            if s.pressure[i] >= p.max_pressure || s.pressure[i].is_nan() {
-                hold = false;
-            }
-            valves[i] = if hold {
+            valves[i] = if hold && !at_limit(i) {
                 ValveState::Block
             } else {
                 ValveState::Exhaust

@@ -80,13 +80,16 @@ fn main() {
     let n = model.muscle_count();
     let steps = if quick { 5_000 } else { 20_000 };
     let mut samples = Vec::with_capacity(steps);
+    let mut path_steps = Vec::with_capacity(steps);
     for k in 0..steps {
+        let before = sup.stopping_work().0;
         let s = plant.sensors();
         let t0 = Instant::now();
         let cmd: [ValveState; MAX_MUSCLES] = *schedule.states_at(k as f64 * 1e-3);
         let applied = sup.step(&s, &cmd[..n]).valves;
         let dt = t0.elapsed();
         samples.push(dt.as_secs_f64());
+        path_steps.push((sup.stopping_work().0 - before) as f64);
         plant.apply(&applied[..n]).unwrap();
         plant.advance(1e-3).unwrap();
     }
@@ -94,6 +97,14 @@ fn main() {
         sup.tripped().is_none(),
         "the benchmark session must not trip: {:?}",
         sup.tripped()
+    );
+    let mean_path = path_steps.iter().sum::<f64>() / steps as f64;
+    path_steps.sort_by(f64::total_cmp);
+    println!(
+        "stopping check: model steps per period mean {mean_path:.1}, p50 {}, p99 {}, max {}",
+        path_steps[steps / 2],
+        path_steps[steps * 99 / 100],
+        path_steps[steps - 1]
     );
     samples.sort_by(f64::total_cmp);
     let q = |p: f64| samples[((samples.len() as f64 - 1.0) * p) as usize] * 1e6;

@@ -1,5 +1,5 @@
 //! Temporary files and folders that must not outlive an interruption: while a command writes
-//! its results, their temporary copies are registered here; on SIGINT or SIGTERM they are
+//! its results, their temporary copies are registered here; on SIGINT, SIGTERM or SIGHUP they are
 //! removed and the program exits with 128 + the signal, having replaced nothing.
 //! (`pamexo session` handles its own signals: it must command the safe state first.)
 
@@ -22,11 +22,11 @@ pub fn unregister(path: &Path) {
     }
 }
 
-/// Installs the handler: a thread waits for SIGINT or SIGTERM, removes every registered path
+/// Installs the handler: a thread waits for SIGINT, SIGTERM or SIGHUP, removes every registered path
 /// and exits.
 pub fn install() -> std::io::Result<()> {
-    use signal_hook::consts::{SIGINT, SIGTERM};
-    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM])?;
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])?;
     std::thread::spawn(move || {
         if let Some(sig) = signals.forever().next() {
             let paths = PATHS.lock().map(|p| p.clone()).unwrap_or_default();
@@ -37,7 +37,7 @@ pub fn install() -> std::io::Result<()> {
                     std::fs::remove_file(p)
                 };
             }
-            eprintln!(
+            crate::console::note!(
                 "interrupted: {} temporary file(s) removed; no result was replaced",
                 paths.len()
             );

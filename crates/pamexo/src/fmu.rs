@@ -80,7 +80,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     outputs.commit()?;
     let n = pamexo_fmu::vars::variables(&scenario).map_err(Failure::run)?;
     let count = |f: fn(&pamexo_fmu::vars::Kind) -> bool| n.iter().filter(|v| f(&v.kind)).count();
-    eprintln!(
+    crate::console::note!(
         "{}: FMI 2.0 co-simulation FMU of {} written: {} inputs (valve states), {} outputs, {} parameters; linux64 binary {}",
         args.out.display(),
         scenario.name,

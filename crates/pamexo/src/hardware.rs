@@ -5,8 +5,7 @@ use crate::Failure;
 use pamexo_hil::device::parse_address;
 use pamexo_hil::{Device, DeviceSim, LinkFault, ModbusPlant, SimOptions};
 use pamexo_therapy::plant::SimulatedPlant;
-use pamexo_therapy::record::Recorder;
-use pamexo_therapy::session::{self, Protocol, SessionLog};
+use pamexo_therapy::session::{self, Protocol};
 use pamexo_therapy::supervisor::SupervisorConfig;
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -77,34 +76,50 @@ pub fn load_device(
     Ok(SessionDevice { device, model })
 }
 
-/// Runs `protocol` on the device: connects and checks it (nothing moves before), then the
-/// session paced by the clock.
-pub fn run_on_device(
+/// The supervisor's settings over a link: a value may be as old as one request may take (the
+/// response timeout) plus two periods (the terminal's sample may be a period old when read, and
+/// the read lands a period after the one it serves). An older value means the terminal's sample
+/// counter stopped, which no healthy link shows; a shorter bound only trips on the host's own
+/// scheduling delays.
+pub fn device_supervisor(period: f64, response_timeout: f64) -> SupervisorConfig {
+    let c = SupervisorConfig::for_period(period);
+    SupervisorConfig {
+        max_sensor_age: c.max_sensor_age.max(response_timeout + 2.0 * period),
+        ..c
+    }
+}
+
+/// Connects to the device of `protocol` and checks it (nothing moves before): the plant and
+/// its supervisor. Nothing is written until this succeeds, so a device that is not there, never
+/// answers or answers garbage leaves an earlier session's folder as it was.
+pub fn connect(
     protocol: &Protocol,
     d: SessionDevice,
-    recorder: &mut dyn Recorder,
-    stop: &AtomicUsize,
-) -> Result<SessionLog, Failure> {
+) -> Result<(ModbusPlant, pamexo_therapy::supervisor::Supervisor), Failure> {
     if !protocol.faults.is_empty() {
-        eprintln!(
+        crate::console::note!(
             "note: the protocol's {} fault(s) are not injected on a device (a simulated plant's faults; `pamexo device-sim --protocol` injects them)",
             protocol.faults.len()
         );
     }
     let cfg = SupervisorConfig::default();
-    eprintln!(
+    let config = device_supervisor(protocol.period, d.device.response_timeout);
+    crate::console::note!(
         "connecting to {} at {} ...",
-        d.device.name, d.device.address
+        d.device.name,
+        d.device.address
     );
-    let mut plant = ModbusPlant::connect(
+    let plant = ModbusPlant::connect(
         d.device,
         d.model.clone(),
         cfg.pressure_range,
         cfg.angle_range,
     )
     .map_err(Failure::run)?;
-    let mut sup = session::supervisor(protocol, d.model).map_err(Failure::run)?;
-    session::run_on(protocol, &mut plant, &mut sup, recorder, stop).map_err(Failure::run)
+    let sup =
+        pamexo_therapy::supervisor::Supervisor::new(d.model, protocol.profile.clone(), config)
+            .map_err(Failure::run)?;
+    Ok((plant, sup))
 }
 
 fn options(args: &DeviceSimArgs) -> Result<SimOptions, Failure> {
@@ -156,20 +171,24 @@ pub fn device_sim(args: &DeviceSimArgs) -> Result<(), Failure> {
     let device = Device::load_for(&args.device, pamexo_therapy::plant::Plant::model(&plant))
         .map_err(Failure::input)?;
     let stop = Arc::new(AtomicUsize::new(0));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    for sig in [
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGHUP,
+    ] {
         signal_hook::flag::register_usize(sig, Arc::clone(&stop), sig as usize)
             .map_err(|e| Failure::run(format!("cannot install the signal handler: {e}")))?;
     }
     let name = device.name.clone();
     let sim = DeviceSim::start(device, plant, listen, options)
         .map_err(|e| Failure::run(format!("--listen {listen}: cannot listen: {e}")))?;
-    eprintln!("{name}: simulated, listening on {}", sim.address());
+    crate::console::note!("{name}: simulated, listening on {}", sim.address());
     let started = Instant::now();
     let mut printed = 0;
     loop {
         let events = sim.events();
         for e in &events[printed..] {
-            eprintln!("{:.4} s: {}", e.time, e.what);
+            crate::console::note!("{:.4} s: {}", e.time, e.what);
         }
         printed = events.len();
         let done = args
@@ -182,7 +201,7 @@ pub fn device_sim(args: &DeviceSimArgs) -> Result<(), Failure> {
     }
     let events = sim.stop();
     for e in &events[printed..] {
-        eprintln!("{:.4} s: {}", e.time, e.what);
+        crate::console::note!("{:.4} s: {}", e.time, e.what);
     }
     Ok(())
 }

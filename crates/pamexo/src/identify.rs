@@ -75,7 +75,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
     .map_err(Failure::input)?;
     for notice in &map.notices {
-        eprintln!("notice: {notice}");
+        crate::console::note!("notice: {notice}");
     }
     let options = FitOptions {
         starts: args.starts,
@@ -135,8 +135,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         }
         Ok(())
     })?;
-    print!("{summary}");
-    eprintln!("wrote {}", args.out.display());
+    crate::console::note!("wrote {}", args.out.display());
+    crate::console::stdout(&summary)?;
     Ok(())
 }
 

@@ -1,9 +1,11 @@
 //! `pamexo`: simulate, identify and control joints driven by pneumatic artificial muscles.
 //!
 //! A thin layer over the library crates: argument parsing, file output and exit codes
-//! (0 success, 1 failure of a run, 2 bad input or usage).
+//! (0 success, 1 failure of a run, 2 bad input or usage; sessions: 4 a limit breached, 5 the
+//! link to the device failed, 128 + signal when interrupted).
 
 mod cleanup;
+mod console;
 mod fmu;
 mod hardware;
 mod identify;
@@ -22,6 +24,8 @@ pub const EXIT_BAD_INPUT: u8 = 2;
 pub const EXIT_FAILURE: u8 = 1;
 /// Exit code of a session in which a limit was breached (not excused by a spasm).
 pub const EXIT_BREACH: u8 = 4;
+/// Exit code of a session that ended because the link to its device failed (no breach).
+pub const EXIT_LINK: u8 = 5;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -160,7 +164,7 @@ fn main() -> ExitCode {
         Command::Session(_) | Command::Sweep(_) | Command::DeviceSim(_)
     ) {
         if let Err(e) = cleanup::install() {
-            eprintln!("error: cannot install the signal handler: {e}");
+            crate::console::note!("error: cannot install the signal handler: {e}");
             return ExitCode::from(EXIT_FAILURE);
         }
     }
@@ -175,27 +179,24 @@ fn main() -> ExitCode {
         Command::DeviceSim(args) => hardware::device_sim(&args),
         Command::Device {
             action: TemplateAction::Show,
-        } => {
-            print!("{}", pamexo_hil::device::EXAMPLE_DEVICE);
-            Ok(())
-        }
+        } => console::stdout(pamexo_hil::device::EXAMPLE_DEVICE),
         Command::Calibrate(args) => reproduce::calibrate_command(&args),
         Command::Presets => {
-            for name in pamexo_scenario::presets::names() {
-                println!(
-                    "{name:<26} {}",
-                    pamexo_scenario::presets::description(name).unwrap_or("")
-                );
-            }
-            Ok(())
+            let lines: String = pamexo_scenario::presets::names()
+                .iter()
+                .map(|name| {
+                    format!(
+                        "{name:<26} {}\n",
+                        pamexo_scenario::presets::description(name).unwrap_or("")
+                    )
+                })
+                .collect();
+            console::stdout(&lines)
         }
         Command::Preset {
             action: PresetAction::Show { name },
         } => match pamexo_scenario::presets::text(&name) {
-            Some(text) => {
-                print!("{text}");
-                Ok(())
-            }
+            Some(text) => console::stdout(&text),
             None => Err(Failure::input(format!(
                 "no preset named {name:?}; presets: {}",
                 pamexo_scenario::presets::names().join(", ")
@@ -203,23 +204,14 @@ fn main() -> ExitCode {
         },
         Command::Protocol {
             action: TemplateAction::Show,
-        } => {
-            print!("{}", pamexo_therapy::session::EXAMPLE_PROTOCOL);
-            Ok(())
-        }
+        } => console::stdout(pamexo_therapy::session::EXAMPLE_PROTOCOL),
         Command::Request {
             action: TemplateAction::Show,
-        } => {
-            print!("{}", pamexo_therapy::planner::EXAMPLE_REQUEST);
-            Ok(())
-        }
+        } => console::stdout(pamexo_therapy::planner::EXAMPLE_REQUEST),
         Command::Patient {
             action: PatientAction::Show { name },
         } => match pamexo_therapy::profile::builtin(&name) {
-            Some(text) => {
-                print!("{text}");
-                Ok(())
-            }
+            Some(text) => console::stdout(text),
             None => Err(Failure::input(format!(
                 "no built-in profile named {name:?}; profiles: {}",
                 pamexo_therapy::profile::BUILTIN.join(", ")
@@ -229,7 +221,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
-            eprintln!("error: {}", f.message);
+            crate::console::note!("error: {}", f.message);
             ExitCode::from(f.code)
         }
     }

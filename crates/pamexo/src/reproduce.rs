@@ -140,13 +140,12 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
     pb.finish_and_clear();
     let (ok, all) = comparison.passed();
     let trends = comparison.trends.iter().filter(|t| t.pass).count();
-    println!(
-        "{ok} of {all} values within tolerance, {trends} of {} trends hold; report in {} ({:.1} s)",
+    crate::console::stdout(&format!(
+        "{ok} of {all} values within tolerance, {trends} of {} trends hold; report in {} ({:.1} s)\n",
         comparison.trends.len(),
         args.out.join("report.html").display(),
         started.elapsed().as_secs_f64()
-    );
-    Ok(())
+    ))
 }
 
 /// The search summary of `--search`, or of the shipped calibration for the shipped file.
@@ -462,7 +461,7 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
         let t = std::fs::read_to_string(&args.targets)
             .map_err(|e| Failure::input(format!("{}: cannot read: {e}", args.targets)))?;
         let trace = RecordedTrace::parse(&t, &args.targets).map_err(Failure::input)?;
-        eprintln!(
+        crate::console::note!(
             "calibrating {} parameters against {} ...",
             params.len(),
             args.targets
@@ -534,8 +533,8 @@ pub fn calibrate_command(args: &CalibrateArgs) -> Result<(), Failure> {
         })?;
     }
     outputs.commit()?;
-    print!("{md}");
-    eprintln!("wrote {}", args.out.display());
+    crate::console::note!("wrote {}", args.out.display());
+    crate::console::stdout(&md)?;
     Ok(())
 }
 

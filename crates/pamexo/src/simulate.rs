@@ -107,7 +107,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         })?;
     }
     outputs.commit()?;
-    eprintln!(
+    crate::console::note!(
         "{}: {} rows x {} columns {} ({} steps, {} rejected, {} rhs evaluations, {:.2} ms)",
         scenario.name,
         trace.len(),
@@ -122,7 +122,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         elapsed.as_secs_f64() * 1e3
     );
     for w in &warnings {
-        eprintln!("warning: {w}");
+        crate::console::note!("warning: {w}");
     }
     Ok(())
 }

@@ -35,7 +35,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         return Err(Failure::input("--threads 0: expected at least 1"));
     }
     let signal = Arc::new(AtomicUsize::new(0));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    for sig in [
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGHUP,
+    ] {
         signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize)
             .map_err(|e| Failure::run(format!("cannot install the signal handler: {e}")))?;
     }
@@ -83,7 +87,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     outputs.stage(&args.out, |w| table.write(format, w))?;
     outputs.commit()?;
     let failed = table.rows.iter().filter(|r| r.status != "ok").count();
-    eprintln!(
+    crate::console::note!(
         "{}: {} of {} runs to {} in {:.2} s ({:.0} runs/s){}",
         args.sweep.display(),
         table.rows.len(),

@@ -3,9 +3,10 @@
 use crate::output::Outputs;
 use crate::Failure;
 use pamexo_therapy::ledger::Breach;
-use pamexo_therapy::planner::{plan, Answer, Plan, Request};
+use pamexo_therapy::planner::{Answer, Plan, Request};
+use pamexo_therapy::preflight::plan;
 use pamexo_therapy::record::{breach_json, FileRecorder, LogEvent};
-use pamexo_therapy::session::{run, Protocol, SessionLog};
+use pamexo_therapy::session::{Protocol, SessionLog};
 use pamexo_therapy::Profile;
 use serde_json::json;
 use std::fmt::Write as _;
@@ -138,7 +139,7 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
         }
         Answer::Infeasible { reason, .. } => {
             // said once, on stderr, and no --out file: there is no plan to write
-            print!("{s}");
+            crate::console::stdout_best_effort(&s);
             return Err(Failure::run(format!("infeasible: {reason}")));
         }
     };
@@ -150,8 +151,7 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
         })?;
         out.commit()?;
     }
-    print!("{s}");
-    Ok(())
+    crate::console::stdout(&s)
 }
 
 fn breach_line(b: &Breach) -> String {
@@ -193,6 +193,7 @@ fn summary_json(log: &SessionLog) -> serde_json::Value {
         "unexcused_breaches": log.unexcused().count(),
         "interrupted": log.interrupted,
         "link_lost": log.link_lost,
+        "residual_peaks": json!({"pressure_pa": log.residuals.pressure, "external_torque_fe_n_m": log.residuals.torque[0], "external_torque_ru_n_m": log.residuals.torque[1]}),
         "timing": log.timing.map(|t| json!({"period_ms": t.period * 1e3, "periods": t.periods, "missed_deadlines": t.missed, "lateness_us": {"p50": t.p50 * 1e6, "p99": t.p99 * 1e6, "p99_9": t.p999 * 1e6, "max": t.max * 1e6}})),
         "completed": log.completed,
         "verdict": log.verdict(),
@@ -361,7 +362,7 @@ impl pamexo_therapy::record::Recorder for Live<'_> {
         if let Some(line) = event_line(event) {
             match &self.status {
                 Some(pb) => pb.println(line),
-                None => eprintln!("{line}"),
+                None => crate::console::note!("{line}"),
             }
         }
         self.inner.event(event)
@@ -383,8 +384,9 @@ impl Drop for Live<'_> {
 /// The files a session writes.
 const SESSION_FILES: [&str; 4] = ["trace.csv", "events.jsonl", "summary.json", "summary.md"];
 
-/// Runs `pamexo session`: the trace and the events are written while the session runs; SIGINT
-/// and SIGTERM command the safe state, the logs are flushed and the exit code is 128 + signal.
+/// Runs `pamexo session`: the trace and the events are written while the session runs; SIGINT,
+/// SIGTERM and SIGHUP (a closed terminal) command the safe state, the logs are flushed and the
+/// exit code is 128 + signal.
 pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
     crate::output::check_dir_target(&args.out, args.force)?;
     let protocol = Protocol::load(&args.protocol).map_err(Failure::input)?;
@@ -395,25 +397,42 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
         .map(|d| crate::hardware::load_device(&protocol, d, args.address.as_deref()))
         .transpose()?;
     let stop = Arc::new(AtomicUsize::new(0));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    for sig in [
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGHUP,
+    ] {
         signal_hook::flag::register_usize(sig, Arc::clone(&stop), sig as usize)
             .map_err(|e| Failure::run(format!("cannot install the signal handler: {e}")))?;
     }
+    // an exercise whose reaction could not stop the wrist inside the limits is refused now
+    pamexo_therapy::preflight::preflight(&protocol)
+        .map_err(|e| Failure::input(format!("{}: {e}", args.protocol)))?;
     let ours: Vec<std::ffi::OsString> = SESSION_FILES.iter().map(|f| (*f).into()).collect();
     crate::output::holds_only(&args.out, &ours, "a session")?;
+    // connected and checked before anything is written: a session that never started leaves
+    // the folder as it was
+    let (mut plant, mut sup): (Box<dyn pamexo_therapy::plant::Plant>, _) = match device {
+        None => {
+            let (p, s) = pamexo_therapy::session::simulated(&protocol).map_err(Failure::run)?;
+            (Box::new(p), s)
+        }
+        Some(device) => {
+            let (p, s) = crate::hardware::connect(&protocol, device)?;
+            (Box::new(p), s)
+        }
+    };
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Failure::run(format!("{}: cannot create: {e}", args.out.display())))?;
     let mut rec = FileRecorder::create(&args.out)
         .map_err(|e| Failure::run(format!("{}: {e}", args.out.display())))?;
     for note in pamexo_therapy::realtime::prepare(args.fifo, args.lock_memory, args.cpu).notes {
-        eprintln!("{note}");
+        crate::console::note!("{note}");
     }
     let log = {
         let mut live = Live::new(&mut rec);
-        match device {
-            None => run(&protocol, &mut live, &stop).map_err(Failure::run)?,
-            Some(device) => crate::hardware::run_on_device(&protocol, device, &mut live, &stop)?,
-        }
+        pamexo_therapy::session::run_on(&protocol, &mut *plant, &mut sup, &mut live, &stop)
+            .map_err(Failure::run)?
     };
     let text = summary_text(&log);
     let write = |name: &str, body: String| {
@@ -425,13 +444,19 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
         serde_json::to_string_pretty(&summary_json(&log)).expect("JSON") + "\n",
     )?;
     write("summary.md", text.clone())?;
-    print!("{text}");
+    crate::console::stdout_best_effort(&text);
     if let Some(sig) = &log.interrupted {
         let code = 128 + stop.load(Ordering::SeqCst).min(127) as u8;
         return Err(Failure::code(code, format!("session interrupted by {sig}")));
     }
     if log.unexcused().next().is_some() {
         return Err(Failure::code(crate::EXIT_BREACH, log.verdict()));
+    }
+    if let Some(cause) = &log.link_lost {
+        return Err(Failure::code(
+            crate::EXIT_LINK,
+            format!("the link to the device failed: {cause}"),
+        ));
     }
     Ok(())
 }

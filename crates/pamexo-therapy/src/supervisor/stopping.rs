@@ -1,0 +1,207 @@
+//! The stopping check (step 4 of the supervisor): a command is allowed only if the reaction
+//! that a trip one period later would take can still stop the wrist inside every limit.
+//!
+//! From the state predicted one period ahead under the command, the profile's reaction (hold
+//! or the staged vent, with the same valve rule as the supervisor after a trip) is followed with
+//! the nominal model (Eqs. 5-8 and 11, the relief valves included) by RK4 in steps of
+//! [`FINE_STEP`] over its first [`FINE_TIME`] and [`STOP_STEP`] after, and every limit of the
+//! profile is checked at each step: range, speed, torque
+//! (99 % of the limit), pressure (+[`crate::PRESSURE_MARGIN_PA`]) and 300 N per muscle. The
+//! reaction is followed for at least [`STOP_MIN`] and until every joint is slower than
+//! [`REST_SPEED`], at most [`STOP_HORIZON`]. A breach on the way trips the supervisor now,
+//! while the reaction from the present state (checked one period earlier) still holds.
+//!
+//! By induction the check holds on the nominal plant: the state a trip starts from was the
+//! start of a stopping check one period before. What a fault adds before it is detected is
+//! what the single-fault campaigns measure.
+
+use super::{limits_label, Finding, Reaction, Supervisor};
+use pamexo_model::{ValveState, MAX_DOF, MAX_MUSCLES, MAX_STATE};
+
+/// Step of the stopping check's RK4 after its first [`FINE_TIME`], s. The held joints
+/// oscillate below 100 rad/s and the muscles empty with time constants above 50 ms; against a
+/// 0.1 ms run, 4 ms moves the largest excursion by 0.2 % (`tests/stopping.rs`).
+pub const STOP_STEP: f64 = 4e-3;
+
+/// The first part of the reaction, where the pressures still drive the wrist and its speed
+/// peaks, is followed in steps of [`FINE_STEP`] for this long, s.
+pub const FINE_TIME: f64 = 4e-3;
+
+/// Step of the first [`FINE_TIME`], s: the speed's peak is sampled at least this finely.
+pub const FINE_STEP: f64 = 1e-3;
+
+/// Shortest reaction the stopping check follows, s: long enough for a held joint (above
+/// 60 rad/s) to turn a torque imbalance into motion.
+pub const STOP_MIN: f64 = 0.03;
+
+/// Longest reaction the stopping check follows, s.
+pub const STOP_HORIZON: f64 = 0.3;
+
+/// Below this speed on every joint (after [`STOP_MIN`]) the reaction has stopped the wrist,
+/// rad/s (1 deg/s).
+pub const REST_SPEED: f64 = std::f64::consts::PI / 180.0;
+
+/// Two starts closer than this in every angle (rad), rate (rad/s) and pressure (Pa) give
+/// paths closer than [`SLACK`]: a start that passed with that much to spare is not followed
+/// again (a wrist at rest, or creeping).
+const SAME_START: [f64; 3] = [1e-5, 1e-4, 1.0];
+
+/// What a passed path must keep from every limit for its start to be reused: range (rad),
+/// speed (rad/s), torque (N·m): 1 degree, 1 deg/s, 0.01 N·m, a hundred times what a start
+/// within [`SAME_START`] can change over the horizon of a damped wrist.
+const SLACK: [f64; 3] = [0.017_453, 0.017_453, 0.01];
+
+impl Supervisor {
+    /// The first limit that the profile's reaction, started in state `start`, would break
+    /// before the wrist comes to rest (module docs).
+    pub(super) fn stopping(&self, start: &[f64; MAX_STATE]) -> Option<Finding> {
+        if self
+            .stop_passed
+            .get()
+            .is_some_and(|p| self.same_start(&p, start))
+        {
+            return None;
+        }
+        let mut slack = [f64::INFINITY; 3];
+        let (f, steps) = self.follow(self.profile_reaction(), start, |_, y, torque| {
+            let s = self.slack(y, torque);
+            for (a, b) in slack.iter_mut().zip(s) {
+                *a = a.min(b);
+            }
+        });
+        let (s, n) = self.stopping_work.get();
+        self.stopping_work.set((s + steps as u64, n + 1));
+        let roomy = slack.iter().zip(SLACK).all(|(s, need)| *s >= need);
+        self.stop_passed
+            .set((f.is_none() && roomy).then_some(*start));
+        f
+    }
+
+    /// How far state `y` (muscle torques `torque`) keeps from the range, the speed limit and
+    /// the torque limit, over every DOF.
+    fn slack(&self, y: &[f64; MAX_STATE], torque: &[f64; MAX_DOF]) -> [f64; 3] {
+        let m = &self.predict;
+        let p = &self.profile;
+        let mut s = [f64::INFINITY; 3];
+        for k in 0..m.dofs() {
+            let (lo, hi) = p.range[k];
+            let a = y[m.angle_index(k)];
+            s[0] = s[0].min(a - lo).min(hi - a);
+            s[1] = s[1].min(p.max_speed - y[m.rate_index(k)].abs());
+            s[2] = s[2].min(p.torque_limit - torque[k].abs());
+        }
+        s
+    }
+
+    fn same_start(&self, a: &[f64; MAX_STATE], b: &[f64; MAX_STATE]) -> bool {
+        let m = &self.predict;
+        let near = |j: usize, tol: f64| (a[j] - b[j]).abs() <= tol;
+        (0..m.dofs())
+            .all(|k| near(m.angle_index(k), SAME_START[0]) && near(m.rate_index(k), SAME_START[1]))
+            && (0..m.muscle_count()).all(|i| near(m.pressure_index(i), SAME_START[2]))
+    }
+
+    /// Follows reaction `r` from `start`; `visit(t, y)` sees every step. Returns the first
+    /// breach and the steps taken.
+    fn follow(
+        &self,
+        r: Reaction,
+        start: &[f64; MAX_STATE],
+        mut visit: impl FnMut(f64, &[f64; MAX_STATE], &[f64; MAX_DOF]),
+    ) -> (Option<Finding>, usize) {
+        let m = &self.predict;
+        let (n, n_m, n_d) = (m.state_len(), m.muscle_count(), m.dofs());
+        let exhaust = [ValveState::Exhaust; MAX_MUSCLES];
+        let mut y = *start;
+        let mut t = 0.0;
+        let mut steps = 0;
+        let horizon = self.config.stop_horizon;
+        loop {
+            if !y[..n].iter().all(|v| v.is_finite()) {
+                // the prediction itself failed: no proof of a safe stop
+                return (Some(self.failed_prediction(r, t)), steps);
+            }
+            // one evaluation per step serves the valve rule and the limits (a muscle's force
+            // does not depend on its valve)
+            let obs = m.observe(&exhaust[..n_m], &y[..n]);
+            visit(t, &y, &obs.torque);
+            if t > 0.0 {
+                let label = || limits_label(r, t);
+                let f = self.limits_with(
+                    &label,
+                    &y,
+                    &obs.torque,
+                    &obs.force,
+                    self.profile_reaction(),
+                    true,
+                );
+                if f.is_some() {
+                    return (f, steps);
+                }
+            }
+            let at_rest = (0..n_d).all(|k| y[m.rate_index(k)].abs() < REST_SPEED);
+            if t >= horizon - 1e-12 || (t >= STOP_MIN - 1e-12 && at_rest) {
+                return (None, steps);
+            }
+            let valves: [ValveState; MAX_MUSCLES] = match r {
+                Reaction::Vent => self.staged_vent(&y, &obs.torque),
+                _ => self.valves_for(r, &y),
+            };
+            let h = if t < FINE_TIME - 1e-12 {
+                FINE_STEP
+            } else {
+                self.config.stop_step
+            };
+            y = midpoint(m, &valves[..n_m], &y, h);
+            t += h;
+            steps += 1;
+        }
+    }
+
+    fn failed_prediction(&self, r: Reaction, t: f64) -> Finding {
+        Finding {
+            kind: super::EventKind::Limit,
+            cause: format!(
+                "the stopping prediction ({}) failed {:.0} ms after the next period",
+                r.name(),
+                t * 1e3
+            ),
+            values: vec![("stopping_time_ms".into(), t * 1e3)],
+            reaction: r,
+        }
+    }
+
+    /// The reaction `r` followed from `start` as the stopping check does: the time and state of
+    /// every step, and the first breach (for tests and figures).
+    pub fn stopping_path(
+        &self,
+        r: Reaction,
+        start: &[f64; MAX_STATE],
+    ) -> (Vec<(f64, [f64; MAX_STATE])>, Option<String>) {
+        let mut path = Vec::new();
+        let (f, _) = self.follow(r, start, |t, y, _| path.push((t, *y)));
+        (path, f.map(|f| f.cause))
+    }
+}
+
+/// One step of the explicit midpoint rule (second order, two evaluations).
+fn midpoint(
+    m: &pamexo_model::Model,
+    valves: &[ValveState],
+    y: &[f64; MAX_STATE],
+    h: f64,
+) -> [f64; MAX_STATE] {
+    let n = m.state_len();
+    let (mut k1, mut k2) = ([0.0; MAX_STATE], [0.0; MAX_STATE]);
+    m.rhs(valves, &y[..n], &mut k1[..n]);
+    let mut mid = *y;
+    for j in 0..n {
+        mid[j] += 0.5 * h * k1[j];
+    }
+    m.rhs(valves, &mid[..n], &mut k2[..n]);
+    let mut out = *y;
+    for j in 0..n {
+        out[j] += h * k2[j];
+    }
+    out
+}

@@ -1,0 +1,292 @@
+//! A randomised campaign over random patients and raw exercises (mode 1, mode 2, tracking) at
+//! random periods, as a hostile user would write them, with no fault or one fault of any kind
+//! (spasms inside the documented envelope). Every protocol first goes through the preflight:
+//! one it refuses must name a limit; one it accepts then runs with its fault and the
+//! independent checker reads its trace and events. The claims: a fault-free protocol that runs
+//! neither trips nor breaks a limit; with one fault no limit breaks outside the spasm rule.
+//!
+//! `PAMEXO_CAMPAIGN_PROTOCOLS` sets the number of protocols (default 300) and
+//! `PAMEXO_CAMPAIGN_SEED` the seed.
+
+mod common;
+
+use common::{check, run_to};
+use pamexo_therapy::planner::{Direction, Settings};
+use pamexo_therapy::plant::{Fault, FaultKind};
+use pamexo_therapy::preflight::preflight;
+use pamexo_therapy::session::{Exercise, Pacing, Protocol};
+use pamexo_therapy::Profile;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn random_profile(rng: &mut ChaCha8Rng, j: usize) -> Profile {
+    let safe = if rng.gen_bool(0.5) {
+        "exhaust"
+    } else {
+        "block"
+    };
+    let mut wrist = String::new();
+    for dof in ["fe", "ru"] {
+        let k = if rng.gen_bool(0.3) {
+            0.0
+        } else {
+            rng.gen_range(0.5..6.0)
+        };
+        let b = 10f64.powf(rng.gen_range(-3.0..-0.3));
+        wrist.push_str(&format!(
+            "[patient.{dof}]\nwrist_stiffness_n_m_per_rad = {k}\nwrist_damping_n_m_s_per_rad = {b}\n"
+        ));
+    }
+    let text = format!(
+        "[patient]\nname = \"random{j}\"\ntorque_limit_n_m = {}\nmax_pressure_bar_abs = {}\nmax_speed_deg_per_s = {}\nsafe_state = \"{safe}\"\n{wrist}[patient.range_deg]\nflexion = {}\nextension = {}\nradial = {}\nulnar = {}\n",
+        rng.gen_range(0.5..4.0),
+        rng.gen_range(3.0..8.0),
+        rng.gen_range(30.0..150.0),
+        rng.gen_range(10.0..70.0),
+        rng.gen_range(10.0..70.0),
+        rng.gen_range(8.0..40.0),
+        rng.gen_range(8.0..40.0),
+    );
+    Profile::parse(&text, "random").unwrap()
+}
+
+fn random_exercise(rng: &mut ChaCha8Rng, profile: &Profile, i: usize) -> Exercise {
+    let direction = [
+        Direction::Flexion,
+        Direction::Extension,
+        Direction::Radial,
+        Direction::Ulnar,
+    ][rng.gen_range(0..4)];
+    let p_max = profile.max_pressure / 1e5;
+    let p_init = rng.gen_range(1.5..p_max.max(1.6)) * 1e5;
+    let settings = match rng.gen_range(0..3) {
+        0 => Settings::Mode1 {
+            p_init,
+            actuation: rng.gen_range(0.1..1.5),
+            hold: rng.gen_range(0.2..1.5),
+        },
+        1 => Settings::Mode2 {
+            p_init,
+            frequency: rng.gen_range(0.25..2.0),
+            cycles: rng.gen_range(1..3),
+        },
+        _ => Settings::Track {
+            p_init,
+            amplitude: rng.gen_range(2.0f64..8.0).to_radians(),
+            duration: rng.gen_range(0.5..2.0),
+            hold: 0.5,
+            bandwidth: 15.0,
+            band: 0.05e5,
+        },
+    };
+    Exercise {
+        name: format!("ex{i}"),
+        direction,
+        settings,
+        repetitions: rng.gen_range(1..3),
+        rest: rng.gen_range(0.2..0.8),
+    }
+}
+
+/// One fault of any kind at a time inside the exercises; a spasm inside the envelope of
+/// docs/therapy.md: its excursion bound 2 |T| d / B (and 2 |T| / k with stiffness) at most
+/// `pamexo_therapy::supervisor::SPASM_EXCURSION_RAD`, and |T| at most the torque limit.
+fn random_fault(rng: &mut ChaCha8Rng, profile: &Profile, horizon: f64, p: f64) -> Fault {
+    let at = rng.gen_range(0.3..horizon);
+    let m = rng.gen_range(0..4);
+    let k = rng.gen_range(0..2);
+    let kind = match rng.gen_range(0..10) {
+        0 => FaultKind::ValveStuckOpen(m),
+        1 => FaultKind::ValveStuckClosed(m),
+        2 => FaultKind::Leak(m, rng.gen_range(0.05..1.0) * 1e-6),
+        3 => {
+            let dp = rng.gen_range(0.3..2.0) * 1e5 * if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
+            FaultKind::SupplyJump((p + dp).clamp(1.05e5, 8e5))
+        }
+        4 => FaultKind::AngleSensorFrozen(k),
+        5 => FaultKind::AngleSensorNan(k),
+        6 | 7 => {
+            let (torque, duration) = pamexo_therapy::supervisor::spasm_in_envelope(
+                profile,
+                k,
+                rng.gen_range(0.0..1.0),
+                rng.gen_range(0.05..0.5),
+            );
+            let sign = if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
+            FaultKind::Spasm(k, sign * torque, duration)
+        }
+        8 => FaultKind::ShutoffStuck,
+        _ => FaultKind::DumpStuck,
+    };
+    Fault { at, kind }
+}
+
+fn random_protocol(rng: &mut ChaCha8Rng, j: usize) -> (Protocol, bool) {
+    let profile = random_profile(rng, j);
+    let exercises: Vec<Exercise> = (0..rng.gen_range(1..3))
+        .map(|i| random_exercise(rng, &profile, i))
+        .collect();
+    let mut protocol = Protocol {
+        profile: profile.clone(),
+        period: 10f64.powf(rng.gen_range(-4.0f64..=-2.0)),
+        pacing: Pacing::Fast,
+        precharge: rng.gen_range(0.3..1.5),
+        settle: rng.gen_range(0.3..1.0),
+        exercises,
+        faults: Vec::new(),
+    };
+    let faulty = rng.gen_bool(0.7);
+    if faulty {
+        let horizon = protocol.duration().min(6.0);
+        let p = protocol.exercises[0].settings.p_init();
+        protocol
+            .faults
+            .push(random_fault(rng, &profile, horizon, p));
+    }
+    (protocol, !faulty)
+}
+
+struct Outcome {
+    label: String,
+    refused: Option<String>,
+    bad: Vec<String>,
+}
+
+fn run_one(label: String, protocol: &Protocol, fault_free: bool) -> Outcome {
+    if let Err(e) = preflight(protocol) {
+        return Outcome {
+            label,
+            refused: Some(e.to_string()),
+            bad: Vec::new(),
+        };
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let _ = run_to(protocol, dir.path());
+    let v = check(dir.path(), &protocol.profile);
+    let spasm = protocol
+        .faults
+        .iter()
+        .any(|f| matches!(f.kind, FaultKind::Spasm(..)));
+    let mut bad = Vec::new();
+    if v.torque_excess > 0.0 {
+        bad.push(format!(
+            "torque beyond the limit by {:.4} N m",
+            v.torque_excess
+        ));
+    }
+    if v.pressure_excess > 0.005 {
+        bad.push(format!(
+            "pressure beyond by {:.2} mbar",
+            v.pressure_excess * 1e3
+        ));
+    }
+    if v.range_excess > 0.0 {
+        bad.push(format!(
+            "range left by {:.3} deg (not by a spasm)",
+            v.range_excess
+        ));
+    }
+    if v.speed_excess_running > 0.0 {
+        bad.push(format!(
+            "speed beyond by {:.2} deg/s before a trip",
+            v.speed_excess_running
+        ));
+    }
+    if !spasm && v.speed_excess_after_trip > 0.0 {
+        bad.push(format!(
+            "speed beyond by {:.2} deg/s after the trip",
+            v.speed_excess_after_trip
+        ));
+    }
+    if fault_free && v.trip.is_some() {
+        bad.push(format!("a fault-free protocol tripped at {:?}", v.trip));
+    }
+    Outcome {
+        label,
+        refused: None,
+        bad,
+    }
+}
+
+#[test]
+fn random_patients_and_exercises_keep_every_limit_or_are_refused() {
+    let n: usize = std::env::var("PAMEXO_CAMPAIGN_PROTOCOLS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(300);
+    let seed: u64 = std::env::var("PAMEXO_CAMPAIGN_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(91_771);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let cases: Vec<(String, Protocol, bool)> = (0..n)
+        .map(|j| {
+            let (p, free) = random_protocol(&mut rng, j);
+            let label = format!(
+                "#{j} {} at {:.3} ms: {:?}; faults {:?}",
+                p.profile.name,
+                p.period * 1e3,
+                p.exercises
+                    .iter()
+                    .map(|e| format!("{} {}", e.direction.name(), e.settings.describe()))
+                    .collect::<Vec<_>>(),
+                p.faults
+            );
+            (label, p, free)
+        })
+        .collect();
+    let chunks: Vec<&[(String, Protocol, bool)]> =
+        cases.chunks(cases.len().div_ceil(2).max(1)).collect();
+    let outcomes: Vec<Outcome> = std::thread::scope(|s| {
+        let handles: Vec<_> = chunks
+            .iter()
+            .map(|chunk| {
+                s.spawn(move || {
+                    chunk
+                        .iter()
+                        .map(|(l, p, f)| run_one(l.clone(), p, *f))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    });
+    let refused = outcomes.iter().filter(|o| o.refused.is_some()).count();
+    let ran_free = outcomes
+        .iter()
+        .zip(&cases)
+        .filter(|(o, c)| o.refused.is_none() && c.2)
+        .count();
+    let mut failures = Vec::new();
+    for o in &outcomes {
+        if let Some(why) = &o.refused {
+            // a refusal names the limit or the trip that made it
+            if !(why.contains("above") || why.contains("outside") || why.contains("break")) {
+                failures.push(format!(
+                    "{}: refused without naming a limit: {why}",
+                    o.label
+                ));
+            }
+        }
+        for b in &o.bad {
+            failures.push(format!("{}: {b}", o.label));
+        }
+    }
+    eprintln!(
+        "random protocols (seed {seed}): {n}, {refused} refused by the preflight, {ran_free} fault-free ones ran, {} with one fault ran",
+        n - refused - ran_free
+    );
+    assert!(
+        n - refused >= n / 3,
+        "the preflight refused {refused} of {n}: the generator must still test sessions"
+    );
+    assert!(
+        failures.is_empty(),
+        "{} failures:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+}
