@@ -9,7 +9,7 @@ use crate::error::TherapyError;
 use crate::planner::{plan_with, Answer, Request, Settings};
 use crate::profile::Profile;
 use crate::record::{LogEvent, Recorder, Row};
-use crate::session::{run, Exercise, Pacing, Protocol};
+use crate::session::{run, Exercise, Pacing, Protocol, SessionLog};
 use std::io;
 use std::sync::atomic::AtomicUsize;
 
@@ -52,8 +52,9 @@ fn where_at(protocol: &Protocol, events: &[LogEvent], time: f64) -> String {
 }
 
 /// Runs the fault-free protocol on the nominal simulated plant; an error names the first
-/// trip or breach (module docs).
-pub fn preflight(protocol: &Protocol) -> Result<(), TherapyError> {
+/// trip or breach (module docs). On success, the dry run's log (its peaks are what the session
+/// will do without a fault).
+pub fn preflight(protocol: &Protocol) -> Result<SessionLog, TherapyError> {
     let mut dry = protocol.clone();
     dry.faults.clear();
     let mut events = Events::default();
@@ -80,7 +81,7 @@ pub fn preflight(protocol: &Protocol) -> Result<(), TherapyError> {
             where_at(protocol, &events.0, b.start)
         ));
     }
-    Ok(())
+    Ok(log)
 }
 
 /// The supervisor period, pre-charge and rest of the dry run of a plan: a session's defaults.
@@ -110,7 +111,7 @@ pub fn check_plan(
         }],
         faults: Vec::new(),
     };
-    preflight(&protocol)
+    preflight(&protocol).map(|_| ())
 }
 
 /// Plans a request (`planner::plan_with`): at most `keep` ranked plans, each of which also ran

@@ -37,7 +37,9 @@
 
 mod stopping;
 
-pub use stopping::{FINE_STEP, FINE_TIME, REST_SPEED, STOP_HORIZON, STOP_MIN, STOP_STEP};
+pub use stopping::{
+    FINE_STEP, FINE_TIME, REST_SPEED, STOP_HORIZON, STOP_MIN, STOP_SPEED_GUARD, STOP_STEP,
+};
 
 use crate::plant::Sensors;
 use crate::profile::Profile;
@@ -1034,7 +1036,11 @@ impl Supervisor {
             &obs.torque,
             &obs.force,
             reaction,
-            speed,
+            if speed {
+                self.profile.max_speed
+            } else {
+                f64::INFINITY
+            },
         )
     }
 
@@ -1048,7 +1054,7 @@ impl Supervisor {
         torque: &[f64; MAX_DOF],
         force: &[f64; MAX_MUSCLES],
         reaction: Reaction,
-        speed: bool,
+        speed: f64,
     ) -> Option<Finding> {
         let m = &self.model;
         let names = m.dof_names();
@@ -1078,14 +1084,23 @@ impl Supervisor {
                 ));
             }
             let w = state[m.rate_index(k)];
-            if speed && w.abs() > p.max_speed {
+            if w.abs() > speed {
                 return Some(limit(
                     format!(
-                        "{} speed {} {:.1} deg/s above {:.1}",
+                        "{} speed {} {:.1} deg/s above {:.1}{}",
                         names[k],
                         label(),
                         w.to_degrees(),
-                        p.max_speed.to_degrees()
+                        speed.to_degrees(),
+                        if speed < p.max_speed {
+                            format!(
+                                " ({:.0} % of the limit {:.1})",
+                                100.0 * speed / p.max_speed,
+                                p.max_speed.to_degrees()
+                            )
+                        } else {
+                            String::new()
+                        }
                     ),
                     format!("omega_{}_deg_per_s", names[k]),
                     w.to_degrees(),

@@ -479,3 +479,90 @@ fn randomised_campaign_over_profiles_faults_and_periods_keeps_every_limit() {
         bad.join("\n")
     );
 }
+
+/// Every pair of single faults (the kinds of the exhaustive campaign, one muscle or DOF of each
+/// where the kind has several) on the passive profile with both safe states, flexion, both
+/// injected while the antagonist exhausts. Two faults are outside the single-fault promise, so
+/// the test does not ask for no breach: it asks that the checker's breaches are the program's,
+/// and prints the pairs that breach (docs/therapy.md lists them and why).
+#[test]
+fn double_fault_campaign_reports_every_breach() {
+    let kinds = |settings: &Settings| -> Vec<FaultKind> {
+        let p = settings.p_init();
+        vec![
+            FaultKind::ValveStuckOpen(0),
+            FaultKind::ValveStuckOpen(1),
+            FaultKind::ValveStuckClosed(0),
+            FaultKind::ValveStuckClosed(1),
+            FaultKind::Leak(0, 0.2e-6),
+            FaultKind::Leak(1, 0.2e-6),
+            FaultKind::SupplyJump((p + 1e5).min(8e5)),
+            FaultKind::SupplyJump(p - 1.5e5),
+            FaultKind::AngleSensorFrozen(0),
+            FaultKind::AngleSensorNan(0),
+            FaultKind::Spasm(0, 1.0, 0.3),
+            FaultKind::Spasm(0, -1.0, 0.3),
+            FaultKind::ShutoffStuck,
+            FaultKind::DumpStuck,
+        ]
+    };
+    let mut cases = Vec::new();
+    for profile in profiles().into_iter().take(2) {
+        let settings = planned(&profile, Direction::Flexion);
+        let actuation = match settings {
+            Settings::Mode1 { actuation, .. } => actuation,
+            _ => 0.3,
+        };
+        let at = 1.0 + 0.5 * actuation;
+        let list = kinds(&settings);
+        for (i, a) in list.iter().enumerate() {
+            for b in &list[i + 1..] {
+                cases.push(Case {
+                    label: format!(
+                        "{} {}: {} {:?} + {} {:?}",
+                        profile.name,
+                        profile.safe_state.name(),
+                        a.name(),
+                        a,
+                        b.name(),
+                        b
+                    ),
+                    profile: profile.clone(),
+                    direction: Direction::Flexion,
+                    settings,
+                    period: 1e-3,
+                    faults: vec![Fault { at, kind: *a }, Fault { at, kind: *b }],
+                });
+            }
+        }
+    }
+    let outcomes = run_all(&cases);
+    let mut breaching = Vec::new();
+    let mut unreported = Vec::new();
+    for o in &outcomes {
+        let v = &o.verdict;
+        if v.torque_excess > 0.0 || v.pressure_excess > 0.005 || v.range_excess > 0.0 {
+            breaching.push(format!(
+                "{}: torque {:+.3} N m, pressure {:+.2} mbar, range {:.2} deg",
+                o.label,
+                v.torque_excess,
+                v.pressure_excess * 1e3,
+                v.range_excess
+            ));
+            if v.reported_breaches.is_empty() {
+                unreported.push(o.label.clone());
+            }
+        }
+    }
+    eprintln!(
+        "double-fault campaign: {} pairs, {} breach a limit:\n{}",
+        outcomes.len(),
+        breaching.len(),
+        breaching.join("\n")
+    );
+    assert!(outcomes.len() >= 150);
+    assert!(
+        unreported.is_empty(),
+        "breaches not reported: {unreported:?}"
+    );
+}

@@ -11,10 +11,11 @@
 mod common;
 
 use common::{check, run_to};
+use pamexo_therapy::envelope;
 use pamexo_therapy::planner::{Direction, Settings};
 use pamexo_therapy::plant::{Fault, FaultKind};
 use pamexo_therapy::preflight::preflight;
-use pamexo_therapy::session::{Exercise, Pacing, Protocol};
+use pamexo_therapy::session::{self, Exercise, Pacing, Protocol};
 use pamexo_therapy::Profile;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -89,9 +90,16 @@ fn random_exercise(rng: &mut ChaCha8Rng, profile: &Profile, i: usize) -> Exercis
 }
 
 /// One fault of any kind at a time inside the exercises; a spasm inside the envelope of
-/// docs/therapy.md: its excursion bound 2 |T| d / B (and 2 |T| / k with stiffness) at most
-/// `pamexo_therapy::supervisor::SPASM_EXCURSION_RAD`, and |T| at most the torque limit.
-fn random_fault(rng: &mut ChaCha8Rng, profile: &Profile, horizon: f64, p: f64) -> Fault {
+/// `pamexo_therapy::envelope`: its torque and duration drawn until the wrist's farthest angle
+/// in the dry run plus the spasm's excursion bound stays inside the containment range.
+fn random_fault(
+    rng: &mut ChaCha8Rng,
+    protocol: &Protocol,
+    model: &pamexo_model::Model,
+    peaks: &pamexo_therapy::session::Peaks,
+) -> Option<Fault> {
+    let horizon = protocol.duration().min(6.0);
+    let p = protocol.exercises[0].settings.p_init();
     let at = rng.gen_range(0.3..horizon);
     let m = rng.gen_range(0..4);
     let k = rng.gen_range(0..2);
@@ -106,19 +114,24 @@ fn random_fault(rng: &mut ChaCha8Rng, profile: &Profile, horizon: f64, p: f64) -
         4 => FaultKind::AngleSensorFrozen(k),
         5 => FaultKind::AngleSensorNan(k),
         6 | 7 => {
-            let (torque, duration) = pamexo_therapy::supervisor::spasm_in_envelope(
-                profile,
-                k,
-                rng.gen_range(0.0..1.0),
-                rng.gen_range(0.05..0.5),
-            );
             let sign = if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
-            FaultKind::Spasm(k, sign * torque, duration)
+            let onset = if sign > 0.0 {
+                peaks.range[k].1
+            } else {
+                peaks.range[k].0
+            };
+            let limit = protocol.profile.torque_limit;
+            let spasm = (0..50).find_map(|_| {
+                let t = sign * rng.gen_range(0.2f64.min(limit)..=limit.min(2.0));
+                let d = rng.gen_range(0.05..0.5);
+                envelope::contained(model, &protocol.profile, k, t, d, onset).then_some((t, d))
+            })?;
+            FaultKind::Spasm(k, spasm.0, spasm.1)
         }
         8 => FaultKind::ShutoffStuck,
         _ => FaultKind::DumpStuck,
     };
-    Fault { at, kind }
+    Some(Fault { at, kind })
 }
 
 fn random_protocol(rng: &mut ChaCha8Rng, j: usize) -> (Protocol, bool) {
@@ -126,7 +139,7 @@ fn random_protocol(rng: &mut ChaCha8Rng, j: usize) -> (Protocol, bool) {
     let exercises: Vec<Exercise> = (0..rng.gen_range(1..3))
         .map(|i| random_exercise(rng, &profile, i))
         .collect();
-    let mut protocol = Protocol {
+    let protocol = Protocol {
         profile: profile.clone(),
         period: 10f64.powf(rng.gen_range(-4.0f64..=-2.0)),
         pacing: Pacing::Fast,
@@ -135,15 +148,7 @@ fn random_protocol(rng: &mut ChaCha8Rng, j: usize) -> (Protocol, bool) {
         exercises,
         faults: Vec::new(),
     };
-    let faulty = rng.gen_bool(0.7);
-    if faulty {
-        let horizon = protocol.duration().min(6.0);
-        let p = protocol.exercises[0].settings.p_init();
-        protocol
-            .faults
-            .push(random_fault(rng, &profile, horizon, p));
-    }
-    (protocol, !faulty)
+    (protocol, !rng.gen_bool(0.7))
 }
 
 struct Outcome {
@@ -152,17 +157,39 @@ struct Outcome {
     bad: Vec<String>,
 }
 
-fn run_one(label: String, protocol: &Protocol, fault_free: bool) -> Outcome {
-    if let Err(e) = preflight(protocol) {
-        return Outcome {
-            label,
-            refused: Some(e.to_string()),
-            bad: Vec::new(),
-        };
+fn run_one(label: String, dry: &Protocol, fault_free: bool, seed: u64) -> Outcome {
+    let peaks = match preflight(dry) {
+        Ok(log) => log.peaks,
+        Err(e) => {
+            return Outcome {
+                label,
+                refused: Some(e.to_string()),
+                bad: Vec::new(),
+            }
+        }
+    };
+    let mut protocol = dry.clone();
+    if !fault_free {
+        let model = session::plant_scenario(dry).unwrap().simulation.model;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        protocol
+            .faults
+            .extend(random_fault(&mut rng, dry, &model, &peaks));
     }
+    let label = format!("{label}; faults {:?}", protocol.faults);
+    let protocol = &protocol;
     let dir = tempfile::tempdir().unwrap();
     let _ = run_to(protocol, dir.path());
     let v = check(dir.path(), &protocol.profile);
+    if std::env::var_os("PAMEXO_CAMPAIGN_ONLY").is_some() {
+        let kept = dir.keep();
+        eprintln!("kept {}", kept.display());
+        return Outcome {
+            label,
+            refused: None,
+            bad: vec![format!("{v:?}")],
+        };
+    }
     let spasm = protocol
         .faults
         .iter()
@@ -219,23 +246,36 @@ fn random_patients_and_exercises_keep_every_limit_or_are_refused() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(91_771);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let cases: Vec<(String, Protocol, bool)> = (0..n)
+    let cases: Vec<(String, Protocol, bool, u64)> = (0..n)
         .map(|j| {
             let (p, free) = random_protocol(&mut rng, j);
             let label = format!(
-                "#{j} {} at {:.3} ms: {:?}; faults {:?}",
+                "#{j} {} (limits {:.2} N m, {:.0} deg/s, {} safe state) at {:.3} ms: {:?}",
                 p.profile.name,
+                p.profile.torque_limit,
+                p.profile.max_speed.to_degrees(),
+                p.profile.safe_state.name(),
                 p.period * 1e3,
                 p.exercises
                     .iter()
                     .map(|e| format!("{} {}", e.direction.name(), e.settings.describe()))
                     .collect::<Vec<_>>(),
-                p.faults
             );
-            (label, p, free)
+            (label, p, free, rng.gen())
         })
         .collect();
-    let chunks: Vec<&[(String, Protocol, bool)]> =
+    // PAMEXO_CAMPAIGN_ONLY=J runs protocol #J alone (to look at one failure)
+    let only: Option<usize> = std::env::var("PAMEXO_CAMPAIGN_ONLY")
+        .ok()
+        .and_then(|v| v.parse().ok());
+    let cases: Vec<_> = cases
+        .into_iter()
+        .enumerate()
+        .filter(|(j, _)| only.is_none_or(|o| o == *j))
+        .map(|(_, c)| c)
+        .collect();
+    let n = cases.len();
+    let chunks: Vec<&[(String, Protocol, bool, u64)]> =
         cases.chunks(cases.len().div_ceil(2).max(1)).collect();
     let outcomes: Vec<Outcome> = std::thread::scope(|s| {
         let handles: Vec<_> = chunks
@@ -244,7 +284,7 @@ fn random_patients_and_exercises_keep_every_limit_or_are_refused() {
                 s.spawn(move || {
                     chunk
                         .iter()
-                        .map(|(l, p, f)| run_one(l.clone(), p, *f))
+                        .map(|(l, p, f, s)| run_one(l.clone(), p, *f, *s))
                         .collect::<Vec<_>>()
                 })
             })
@@ -279,6 +319,10 @@ fn random_patients_and_exercises_keep_every_limit_or_are_refused() {
         "random protocols (seed {seed}): {n}, {refused} refused by the preflight, {ran_free} fault-free ones ran, {} with one fault ran",
         n - refused - ran_free
     );
+    if only.is_some() {
+        eprintln!("{failures:#?}");
+        return;
+    }
     assert!(
         n - refused >= n / 3,
         "the preflight refused {refused} of {n}: the generator must still test sessions"
@@ -289,4 +333,73 @@ fn random_patients_and_exercises_keep_every_limit_or_are_refused() {
         failures.len(),
         failures.join("\n")
     );
+}
+
+const LIGHT_WRIST: &str = r#"
+[patient]
+name = "random41"
+torque_limit_n_m = 1.72
+max_pressure_bar_abs = 5.02
+max_speed_deg_per_s = 62.3
+safe_state = "block"
+[patient.fe]
+wrist_stiffness_n_m_per_rad = 0.0
+wrist_damping_n_m_s_per_rad = 0.465
+[patient.ru]
+wrist_stiffness_n_m_per_rad = 0.0
+wrist_damping_n_m_s_per_rad = 0.001
+[patient.range_deg]
+flexion = 35.2
+extension = 58.5
+radial = 37.8
+ulnar = 28.4
+"#;
+
+/// A 0.48 N m spasm of 0.1 s on the radial/ulnar DOF of a wrist with no stiffness and almost
+/// no damping drives it past its containment range (the torque limit breaks by passive
+/// tension alone): outside the envelope. The same wrist holds a spasm the envelope admits.
+#[test]
+fn the_spasm_envelope_separates_contained_spasms_from_the_rest() {
+    let profile = Profile::parse(LIGHT_WRIST, "light").unwrap();
+    let radial = Exercise {
+        name: "ex0".into(),
+        direction: Direction::Radial,
+        settings: Settings::Mode1 {
+            p_init: 4.8e5,
+            actuation: 0.32,
+            hold: 0.21,
+        },
+        repetitions: 2,
+        rest: 0.42,
+    };
+    let protocol = |faults| Protocol {
+        profile: profile.clone(),
+        period: 1.1799e-3,
+        pacing: Pacing::Fast,
+        precharge: 0.33,
+        settle: 0.44,
+        exercises: vec![radial.clone()],
+        faults,
+    };
+    let dry = preflight(&protocol(vec![])).expect("the exercise itself is safe");
+    let model = session::plant_scenario(&protocol(vec![]))
+        .unwrap()
+        .simulation
+        .model;
+    let onset = dry.peaks.range[1].1;
+    assert!(!envelope::contained(&model, &profile, 1, 0.48, 0.1, onset));
+    let bound = envelope::excursion(&model, 1, 0.48, 0.1);
+    assert!(bound > 1.0, "2 T d / B = {bound} rad");
+    // a brief spasm the envelope admits: contained on the written trace
+    let (t, d) = (0.3, 0.01);
+    assert!(envelope::contained(&model, &profile, 1, t, d, onset));
+    let run = protocol(vec![Fault {
+        at: 0.639,
+        kind: FaultKind::Spasm(1, t, d),
+    }]);
+    let dir = tempfile::tempdir().unwrap();
+    let _ = run_to(&run, dir.path());
+    let v = check(dir.path(), &profile);
+    assert!(v.torque_excess <= 0.0, "torque excess {}", v.torque_excess);
+    assert!(v.range_excess <= 0.0, "range excess {}", v.range_excess);
 }

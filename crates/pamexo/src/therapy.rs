@@ -424,6 +424,18 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
     };
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Failure::run(format!("{}: cannot create: {e}", args.out.display())))?;
+    // the session runs now: an earlier session's summary must not sit beside its new logs
+    for name in ["summary.json", "summary.md"] {
+        match std::fs::remove_file(args.out.join(name)) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(Failure::run(format!(
+                    "{}: {e}",
+                    args.out.join(name).display()
+                )))
+            }
+            _ => {}
+        }
+    }
     let mut rec = FileRecorder::create(&args.out)
         .map_err(|e| Failure::run(format!("{}: {e}", args.out.display())))?;
     for note in pamexo_therapy::realtime::prepare(args.fifo, args.lock_memory, args.cpu).notes {

@@ -82,7 +82,13 @@ fn session(
         );
         let _ = sim.kill();
         let _ = sim.wait();
-        assert!(out.status.success(), "{}", stderr(&out));
+        // 0, or 5 when the link failed
+        assert!(
+            matches!(out.status.code(), Some(0 | 5)),
+            "{:?}: {}",
+            out.status,
+            stderr(&out)
+        );
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("s/summary.json")).unwrap())
                 .unwrap();
@@ -169,6 +175,12 @@ fn a_link_fault_on_the_wire_ends_the_session_in_the_safe_state() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("short.toml"), SHORT).unwrap();
     let (out, summary) = session(dir.path(), "short.toml", &["--fault", "timeout@0.5"], 0.5);
+    assert_eq!(out.status.code(), Some(5), "a failed link exits 5");
+    assert!(
+        stderr(&out).contains("the link to the device failed"),
+        "{}",
+        stderr(&out)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("the link to the plant failed"), "{text}");
     assert!(
@@ -228,6 +240,13 @@ fn bad_device_files_and_unreachable_devices_are_refused_before_anything_moves() 
         .local_addr()
         .unwrap()
         .to_string();
+    // an earlier session's folder survives a session that never started
+    let first = pamexo(&["session", "short.toml", "--out", "s2"], dir.path());
+    assert!(first.status.success(), "{}", stderr(&first));
+    let before: Vec<Vec<u8>> = ["trace.csv", "events.jsonl", "summary.json"]
+        .iter()
+        .map(|f| std::fs::read(dir.path().join("s2").join(f)).unwrap())
+        .collect();
     let out = pamexo(
         &[
             "session",
@@ -238,11 +257,17 @@ fn bad_device_files_and_unreachable_devices_are_refused_before_anything_moves() 
             &free,
             "--out",
             "s2",
+            "--force",
         ],
         dir.path(),
     );
     assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
     assert!(stderr(&out).contains("cannot connect"), "{}", stderr(&out));
+    let after: Vec<Vec<u8>> = ["trace.csv", "events.jsonl", "summary.json"]
+        .iter()
+        .map(|f| std::fs::read(dir.path().join("s2").join(f)).unwrap())
+        .collect();
+    assert!(before == after, "the earlier session's files are untouched");
 
     let out = pamexo(&["device-sim", "--fault", "melt@1"], dir.path());
     assert_eq!(out.status.code(), Some(2));

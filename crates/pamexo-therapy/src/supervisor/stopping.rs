@@ -2,7 +2,9 @@
 //! that a trip one period later would take can still stop the wrist inside every limit.
 //!
 //! From the state predicted one period ahead under the command, the profile's reaction (hold
-//! or the staged vent, with the same valve rule as the supervisor after a trip) is followed with
+//! or the staged vent, with the same valve rule as the supervisor after a trip) and, for a
+//! profile that holds, also the staged vent (the reaction to a pressure or supply fault) are
+//! followed with
 //! the nominal model (Eqs. 5-8 and 11, the relief valves included) by RK4 in steps of
 //! [`FINE_STEP`] over its first [`FINE_TIME`] and [`STOP_STEP`] after, and every limit of the
 //! profile is checked at each step: range, speed, torque
@@ -37,6 +39,11 @@ pub const STOP_MIN: f64 = 0.03;
 /// Longest reaction the stopping check follows, s.
 pub const STOP_HORIZON: f64 = 0.3;
 
+/// Share of the speed limit the stopping path keeps clear: what a fault adds before it is
+/// detected (a leak at a long period on a light joint, measured at 4.5 % in the randomised
+/// protocol campaign) must not carry the reaction over the limit.
+pub const STOP_SPEED_GUARD: f64 = 0.1;
+
 /// Below this speed on every joint (after [`STOP_MIN`]) the reaction has stopped the wrist,
 /// rad/s (1 deg/s).
 pub const REST_SPEED: f64 = std::f64::consts::PI / 180.0;
@@ -63,18 +70,33 @@ impl Supervisor {
             return None;
         }
         let mut slack = [f64::INFINITY; 3];
-        let (f, steps) = self.follow(self.profile_reaction(), start, |_, y, torque| {
-            let s = self.slack(y, torque);
-            for (a, b) in slack.iter_mut().zip(s) {
-                *a = a.min(b);
+        let profile = self.profile_reaction();
+        // the profile's reaction (to a limit, a sensor, a signal) and, for a profile that
+        // holds, the staged vent (to a pressure or supply fault) must both stop the wrist
+        let reactions: &[Reaction] = if profile == Reaction::Vent {
+            &[Reaction::Vent]
+        } else {
+            &[Reaction::Hold, Reaction::Vent]
+        };
+        let mut found = None;
+        for &r in reactions {
+            let (f, steps) = self.follow(r, start, |_, y, torque| {
+                let s = self.slack(y, torque);
+                for (a, b) in slack.iter_mut().zip(s) {
+                    *a = a.min(b);
+                }
+            });
+            let (s, n) = self.stopping_work.get();
+            self.stopping_work.set((s + steps as u64, n + 1));
+            if f.is_some() {
+                found = f;
+                break;
             }
-        });
-        let (s, n) = self.stopping_work.get();
-        self.stopping_work.set((s + steps as u64, n + 1));
+        }
         let roomy = slack.iter().zip(SLACK).all(|(s, need)| *s >= need);
         self.stop_passed
-            .set((f.is_none() && roomy).then_some(*start));
-        f
+            .set((found.is_none() && roomy).then_some(*start));
+        found
     }
 
     /// How far state `y` (muscle torques `torque`) keeps from the range, the speed limit and
@@ -116,6 +138,8 @@ impl Supervisor {
         let mut t = 0.0;
         let mut steps = 0;
         let horizon = self.config.stop_horizon;
+        let mut valves = [ValveState::Block; MAX_MUSCLES];
+        let mut decide_at = 0.0;
         loop {
             if !y[..n].iter().all(|v| v.is_finite()) {
                 // the prediction itself failed: no proof of a safe stop
@@ -133,7 +157,7 @@ impl Supervisor {
                     &obs.torque,
                     &obs.force,
                     self.profile_reaction(),
-                    true,
+                    (1.0 - STOP_SPEED_GUARD) * self.profile.max_speed,
                 );
                 if f.is_some() {
                     return (f, steps);
@@ -143,15 +167,20 @@ impl Supervisor {
             if t >= horizon - 1e-12 || (t >= STOP_MIN - 1e-12 && at_rest) {
                 return (None, steps);
             }
-            let valves: [ValveState; MAX_MUSCLES] = match r {
-                Reaction::Vent => self.staged_vent(&y, &obs.torque),
-                _ => self.valves_for(r, &y),
-            };
-            let h = if t < FINE_TIME - 1e-12 {
+            // the supervisor decides its valves once a period, at the period's start
+            if t >= decide_at - 1e-12 {
+                valves = match r {
+                    Reaction::Vent => self.staged_vent(&y, &obs.torque),
+                    _ => self.valves_for(r, &y),
+                };
+                decide_at += self.config.period;
+            }
+            let step = if t < FINE_TIME - 1e-12 {
                 FINE_STEP
             } else {
                 self.config.stop_step
             };
+            let h = step.min(decide_at - t).max(1e-9);
             y = midpoint(m, &valves[..n_m], &y, h);
             t += h;
             steps += 1;
