@@ -39,6 +39,22 @@ pub use client::ModbusPlant;
 pub use device::{Device, DeviceError};
 pub use server::{DeviceSim, LinkFault, LinkFaultKind, SimOptions};
 
+/// The supervisor's settings over the link to `device` at `period` s: a value may be as old as
+/// one request may take (the response timeout) plus two periods (the terminal's sample may be a
+/// period old when read, and the read lands a period after the one it serves). An older value
+/// means the terminal's sample counter stopped, which no healthy link shows; a tighter bound
+/// trips on the host's own scheduling delays.
+pub fn supervisor_config(
+    period: f64,
+    device: &Device,
+) -> pamexo_therapy::supervisor::SupervisorConfig {
+    let c = pamexo_therapy::supervisor::SupervisorConfig::for_period(period);
+    pamexo_therapy::supervisor::SupervisorConfig {
+        max_sensor_age: c.max_sensor_age.max(device.response_timeout + 2.0 * period),
+        ..c
+    }
+}
+
 /// A [`pamexo_therapy::stepper::Stepper`] over the terminal of `device` (connected and checked,
 /// [`ModbusPlant::connect`]) whose nominal model is `model`, supervised every `period` s against
 /// `profile`'s limits and paced by the clock: a controller of one's own (Python's
@@ -49,7 +65,7 @@ pub fn supervised(
     profile: &pamexo_therapy::Profile,
     period: f64,
 ) -> Result<pamexo_therapy::stepper::Stepper, pamexo_therapy::TherapyError> {
-    let config = pamexo_therapy::supervisor::SupervisorConfig::for_period(period);
+    let config = supervisor_config(period, &device);
     config.check().map_err(pamexo_therapy::TherapyError::Run)?;
     let plant = ModbusPlant::connect(
         device,

@@ -62,9 +62,12 @@ fn run_on_device(protocol: &Protocol, device: Device) -> SessionLog {
     let scenario = session::plant_scenario(protocol).unwrap();
     let model = scenario.simulation.model.clone();
     let cfg = SupervisorConfig::default();
+    let config = pamexo_hil::supervisor_config(protocol.period, &device);
     let mut plant =
         ModbusPlant::connect(device, model.clone(), cfg.pressure_range, cfg.angle_range).unwrap();
-    let mut sup = session::supervisor(protocol, model).unwrap();
+    let mut sup =
+        pamexo_therapy::supervisor::Supervisor::new(model, protocol.profile.clone(), config)
+            .unwrap();
     let mut rec = MemoryRecorder::default();
     session::run_on(
         protocol,
@@ -222,7 +225,8 @@ fn stale_data_ends_in_the_safe_state_within_the_age_limit_and_a_period() {
     let run = with_fault(LinkFaultKind::Stale);
     assert_tripped(&run.0, "sensor_stale");
     // the age limit, the period in which it is seen, and the one that carries the command
-    assert_safe_within(&run, SupervisorConfig::default().max_sensor_age + 2e-3);
+    let age = pamexo_hil::supervisor_config(protocol().period, &run.3).max_sensor_age;
+    assert_safe_within(&run, age + 2e-3);
 }
 
 #[test]

@@ -172,6 +172,12 @@ fn failures(o: &Outcome, period: f64, fault_free: bool) -> Vec<String> {
             v.pressure_excess * 1e3
         ));
     }
+    if v.force_excess > 0.0 {
+        bad.push(format!(
+            "a muscle force beyond 300 N by {:.1} N",
+            v.force_excess
+        ));
+    }
     if v.range_excess > 0.0 {
         bad.push(format!(
             "range left by {:.3} deg (not by a spasm)",

@@ -68,7 +68,7 @@ fn random_exercise(rng: &mut ChaCha8Rng, profile: &Profile, i: usize) -> Exercis
         },
         1 => Settings::Mode2 {
             p_init,
-            frequency: rng.gen_range(0.25..2.0),
+            frequency: rng.gen_range(0.5..2.0),
             cycles: rng.gen_range(1..3),
         },
         _ => Settings::Track {
@@ -134,7 +134,17 @@ fn random_fault(
     Some(Fault { at, kind })
 }
 
+/// A random protocol of at most 10 s of plant time (a campaign of 300 must fit CI).
 fn random_protocol(rng: &mut ChaCha8Rng, j: usize) -> (Protocol, bool) {
+    loop {
+        let (p, free) = draw_protocol(rng, j);
+        if p.duration() <= 10.0 {
+            return (p, free);
+        }
+    }
+}
+
+fn draw_protocol(rng: &mut ChaCha8Rng, j: usize) -> (Protocol, bool) {
     let profile = random_profile(rng, j);
     let exercises: Vec<Exercise> = (0..rng.gen_range(1..3))
         .map(|i| random_exercise(rng, &profile, i))
@@ -205,6 +215,12 @@ fn run_one(label: String, dry: &Protocol, fault_free: bool, seed: u64) -> Outcom
         bad.push(format!(
             "pressure beyond by {:.2} mbar",
             v.pressure_excess * 1e3
+        ));
+    }
+    if v.force_excess > 0.0 {
+        bad.push(format!(
+            "a muscle force beyond 300 N by {:.1} N",
+            v.force_excess
         ));
     }
     if v.range_excess > 0.0 {

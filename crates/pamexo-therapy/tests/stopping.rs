@@ -1,168 +1,167 @@
-//! The stopping check: its coarse path against a fine one, and its cost in model steps.
+//! The stopping check's path: its coarse steps against a 0.1 ms run of the same reaction, and
+//! its sensitivity to the start (what lets a nearby start reuse a passed path); the
+//! containment ranges of the spasm envelope quoted in docs/therapy.md.
 
-use pamexo_model::ValveState;
+use pamexo_model::{Model, ValveState, MAX_STATE};
+use pamexo_therapy::envelope;
 use pamexo_therapy::plant::{Plant, SimulatedPlant};
-use pamexo_therapy::supervisor::{Reaction, Supervisor, SupervisorConfig};
+use pamexo_therapy::supervisor::{Reaction, Supervisor, SupervisorConfig, SAME_START, SLACK};
 use pamexo_therapy::Profile;
+use rand::{Rng, SeedableRng};
 
-fn setup(profile: &str) -> (SimulatedPlant, Supervisor) {
+fn plant() -> SimulatedPlant {
     let (scenario, _) = pamexo_scenario::load("wrist-paper").unwrap();
-    let plant = SimulatedPlant::at_rest(&scenario, vec![]);
-    let profile = Profile::load(profile).unwrap();
-    let sup = Supervisor::new(
-        plant.model().clone(),
-        profile,
-        SupervisorConfig::for_period(1e-3),
-    )
-    .unwrap();
-    (plant, sup)
+    SimulatedPlant::at_rest(&scenario, vec![])
 }
 
-#[test]
-fn work_per_period() {
-    let (mut plant, mut sup) = setup("passive");
-    let mut cmd = [ValveState::Block; 4];
-    let t0 = std::time::Instant::now();
-    for i in 0..3000 {
-        if i == 0 {
-            cmd = [
-                ValveState::Charge,
-                ValveState::Charge,
-                ValveState::Block,
-                ValveState::Block,
-            ];
-        }
-        if i == 1000 {
-            cmd = [
-                ValveState::Exhaust,
-                ValveState::Block,
-                ValveState::Block,
-                ValveState::Block,
-            ];
-        }
-        if i == 1500 {
-            cmd = [ValveState::Block; 4];
-        }
-        let s = plant.sensors();
-        let out = sup.step(&s, &cmd);
-        plant.apply(&out.valves[..4]).unwrap();
-        plant.advance(1e-3).unwrap();
-        if i % 100 == 0 {
-            eprintln!(
-                "{i}: {:?} {:?} {:?}",
-                sup.stopping_work(),
-                s.angle,
-                sup.tripped().map(|t| t.cause.clone())
-            );
-        }
-    }
-    eprintln!("{:?} in {:?}", sup.stopping_work(), t0.elapsed());
-    let _ = Reaction::Hold;
+fn supervisor(model: &Model, config: SupervisorConfig) -> Supervisor {
+    Supervisor::new(model.clone(), Profile::load("passive").unwrap(), config).unwrap()
 }
 
-#[test]
-fn accuracy_of_steps() {
-    let (mut plant, sup0) = setup("passive");
-    // drive the wrist: charge the pair, then vent one muscle for 80 ms (moving)
-    let mut cmd = [
+/// The plant's state after `periods` ms of `cmd`, from the pair charged to 6 bar.
+fn state_after(cmd: [ValveState; 4], periods: usize) -> (Model, [f64; MAX_STATE]) {
+    let mut plant = plant();
+    let charge = [
         ValveState::Charge,
         ValveState::Charge,
         ValveState::Block,
         ValveState::Block,
     ];
-    for i in 0..1080 {
-        if i == 1000 {
-            cmd = [
-                ValveState::Exhaust,
-                ValveState::Block,
-                ValveState::Block,
-                ValveState::Block,
-            ];
-        }
-        plant.apply(&cmd).unwrap();
+    for i in 0..1000 + periods {
+        plant.apply(if i < 1000 { &charge } else { &cmd }).unwrap();
         plant.advance(1e-3).unwrap();
     }
     let s = plant.sensors();
     let m = plant.model().clone();
-    let mut y = [0.0; pamexo_model::MAX_STATE];
+    let mut y = [0.0; MAX_STATE];
     let st = m.state(&s.angle, &s.pressure);
     y[..st.len()].copy_from_slice(&st);
     for k in 0..m.dofs() {
         y[m.rate_index(k)] = s.rate[k];
     }
-    for r in [Reaction::Hold, Reaction::Vent] {
-        for step in [1e-4, 1e-3, 2e-3, 4e-3, 5e-3] {
-            let cfg = SupervisorConfig {
-                stop_step: step,
-                stop_horizon: 0.4,
+    (m, y)
+}
+
+const MOVING: [ValveState; 4] = [
+    ValveState::Exhaust,
+    ValveState::Block,
+    ValveState::Block,
+    ValveState::Block,
+];
+
+fn peaks(m: &Model, path: &[(f64, [f64; MAX_STATE])]) -> (f64, f64) {
+    let a = path
+        .iter()
+        .map(|(_, y)| y[m.angle_index(0)].abs())
+        .fold(0.0f64, f64::max);
+    let w = path
+        .iter()
+        .map(|(_, y)| y[m.rate_index(0)].abs())
+        .fold(0.0f64, f64::max);
+    (a, w)
+}
+
+#[test]
+fn stopping_path_agrees_with_a_fine_step() {
+    for at in [40, 80, 200] {
+        let (m, y) = state_after(MOVING, at);
+        for r in [Reaction::Hold, Reaction::Vent] {
+            let coarse = supervisor(&m, SupervisorConfig::for_period(1e-3))
+                .stopping_path(r, &y)
+                .0;
+            let fine_cfg = SupervisorConfig {
+                stop_step: 1e-4,
                 ..SupervisorConfig::for_period(1e-3)
             };
-            let sup = Supervisor::new(m.clone(), Profile::load("passive").unwrap(), cfg).unwrap();
-            let (path, f) = sup.stopping_path(r, &y);
-            let max_w = path
-                .iter()
-                .map(|(_, y)| y[m.rate_index(0)].abs())
-                .fold(0.0f64, f64::max)
-                .to_degrees();
-            let max_a = path
-                .iter()
-                .map(|(_, y)| y[m.angle_index(0)].abs())
-                .fold(0.0f64, f64::max)
-                .to_degrees();
-            let end = path.last().unwrap();
-            eprintln!("{r:?} step {step}: steps {} max w {max_w:.4} max a {max_a:.4} end t {:.3} a {:.4} {f:?}", path.len(), end.0, end.1[m.angle_index(0)].to_degrees());
+            let fine = supervisor(&m, fine_cfg).stopping_path(r, &y).0;
+            let (ac, wc) = peaks(&m, &coarse);
+            let (af, wf) = peaks(&m, &fine);
+            eprintln!(
+                "{at} ms into the move, {r:?}: largest angle {:.4} vs {:.4} deg, speed {:.3} vs {:.3} deg/s, {} vs {} steps",
+                ac.to_degrees(),
+                af.to_degrees(),
+                wc.to_degrees(),
+                wf.to_degrees(),
+                coarse.len(),
+                fine.len()
+            );
+            // the coarse path decides the staged vent's valves once a step, the supervisor once a
+            // period: within 2 % and 0.02 degrees
+            assert!((ac - af).abs() <= 0.02 * af + 3.5e-4, "angle {ac} vs {af}");
+            assert!((wc - wf).abs() <= 0.01 * wf + 1e-3, "speed {wc} vs {wf}");
         }
     }
-    let _ = sup0;
 }
 
 #[test]
-fn eval_cost() {
-    let (plant, _) = setup("passive");
-    let m = plant.model().clone();
-    let atm = m.environment().atmosphere;
-    let y = m.state(&[0.01, 0.0], &[6e5, 3e5, atm, atm]);
-    let mut dy = vec![0.0; y.len()];
-    let valves = [ValveState::Exhaust; 4];
-    let t0 = std::time::Instant::now();
-    for _ in 0..100_000 {
-        m.rhs(&valves, std::hint::black_box(&y), &mut dy);
+fn a_start_within_the_reuse_tolerance_moves_the_path_by_less_than_half_the_slack() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut worst = [0.0f64; 3];
+    let exhaust = [ValveState::Exhaust; 4];
+    for at in [0, 20, 60, 120, 300, 600] {
+        let (m, y) = state_after(MOVING, at);
+        let sup = supervisor(&m, SupervisorConfig::for_period(1e-3));
+        for r in [Reaction::Hold, Reaction::Vent] {
+            let base = sup.stopping_path(r, &y).0;
+            for _ in 0..6 {
+                let mut z = y;
+                for k in 0..m.dofs() {
+                    z[m.angle_index(k)] += SAME_START[0] * rng.gen_range(-1.0..=1.0);
+                    z[m.rate_index(k)] += SAME_START[1] * rng.gen_range(-1.0..=1.0);
+                }
+                for i in 0..m.muscle_count() {
+                    z[m.pressure_index(i)] += SAME_START[2] * rng.gen_range(-1.0..=1.0);
+                }
+                let other = sup.stopping_path(r, &z).0;
+                for ((_, a), (_, b)) in base.iter().zip(&other) {
+                    let (ta, tb) = (
+                        m.observe(&exhaust, &a[..m.state_len()]),
+                        m.observe(&exhaust, &b[..m.state_len()]),
+                    );
+                    for k in 0..m.dofs() {
+                        worst[0] = worst[0].max((a[m.angle_index(k)] - b[m.angle_index(k)]).abs());
+                        worst[1] = worst[1].max((a[m.rate_index(k)] - b[m.rate_index(k)]).abs());
+                        worst[2] = worst[2].max((ta.torque[k] - tb.torque[k]).abs());
+                    }
+                }
+            }
+        }
     }
-    eprintln!("rhs exhaust {:?}", t0.elapsed() / 100_000);
-    let valves = [ValveState::Block; 4];
-    let t0 = std::time::Instant::now();
-    for _ in 0..100_000 {
-        m.rhs(&valves, std::hint::black_box(&y), &mut dy);
+    eprintln!(
+        "largest path change from a start within the tolerance: {:.4} deg, {:.3} deg/s, {:.4} N m",
+        worst[0].to_degrees(),
+        worst[1].to_degrees(),
+        worst[2]
+    );
+    for j in 0..3 {
+        assert!(
+            worst[j] < 0.5 * SLACK[j],
+            "component {j}: {} against {}",
+            worst[j],
+            SLACK[j]
+        );
     }
-    eprintln!("rhs block {:?}", t0.elapsed() / 100_000);
-    let t0 = std::time::Instant::now();
-    for _ in 0..100_000 {
-        std::hint::black_box(m.observe(&valves, std::hint::black_box(&y)));
-    }
-    eprintln!("observe {:?}", t0.elapsed() / 100_000);
 }
 
 #[test]
-fn passive_tension_table() {
-    let (plant, _) = setup("passive");
-    let m = plant.model().clone();
-    let atm = m.environment().atmosphere;
-    let valves = [ValveState::Exhaust; 4];
-    for k in 0..2 {
-        for sign in [-1.0, 1.0] {
-            let mut out = vec![];
-            for i in 0..=900 {
-                let a = sign * (i as f64 * 0.1f64).to_radians();
-                let mut ang = [0.0, 0.0];
-                ang[k] = a;
-                let y = m.state(&ang, &[atm; 4]);
-                let o = m.observe(&valves, &y);
-                out.push((a.to_degrees(), o.torque[k]));
-            }
-            for lim in [0.5, 1.0, 2.0, 3.0, 4.0] {
-                let first = out.iter().find(|(_, t)| t.abs() > lim).map(|x| x.0);
-                eprintln!("dof {k} sign {sign} limit {lim}: {first:?}");
-            }
-        }
+fn containment_ranges_are_those_of_the_docs() {
+    let m = plant().model().clone();
+    for (dof, limit, deg) in [
+        (0, 1.0, 9.8),
+        (0, 4.0, 13.3),
+        (1, 1.0, 23.3),
+        (1, 4.0, 33.4),
+    ] {
+        let (lo, hi) = envelope::containment(&m, dof, limit);
+        assert!(
+            (hi.to_degrees() - deg).abs() < 0.1,
+            "dof {dof} at {limit} N m: {}",
+            hi.to_degrees()
+        );
+        assert!(
+            (lo.to_degrees() + deg).abs() < 0.1,
+            "dof {dof} at {limit} N m: {}",
+            lo.to_degrees()
+        );
     }
 }

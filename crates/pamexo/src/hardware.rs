@@ -76,19 +76,6 @@ pub fn load_device(
     Ok(SessionDevice { device, model })
 }
 
-/// The supervisor's settings over a link: a value may be as old as one request may take (the
-/// response timeout) plus two periods (the terminal's sample may be a period old when read, and
-/// the read lands a period after the one it serves). An older value means the terminal's sample
-/// counter stopped, which no healthy link shows; a shorter bound only trips on the host's own
-/// scheduling delays.
-pub fn device_supervisor(period: f64, response_timeout: f64) -> SupervisorConfig {
-    let c = SupervisorConfig::for_period(period);
-    SupervisorConfig {
-        max_sensor_age: c.max_sensor_age.max(response_timeout + 2.0 * period),
-        ..c
-    }
-}
-
 /// Connects to the device of `protocol` and checks it (nothing moves before): the plant and
 /// its supervisor. Nothing is written until this succeeds, so a device that is not there, never
 /// answers or answers garbage leaves an earlier session's folder as it was.
@@ -103,7 +90,7 @@ pub fn connect(
         );
     }
     let cfg = SupervisorConfig::default();
-    let config = device_supervisor(protocol.period, d.device.response_timeout);
+    let config = pamexo_hil::supervisor_config(protocol.period, &d.device);
     crate::console::note!(
         "connecting to {} at {} ...",
         d.device.name,

@@ -134,7 +134,7 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
                 )
                 .unwrap();
             }
-            writeln!(s, "\nEvery plan was simulated on the calibrated wrist-paper plant with this patient's wrist (Eq. 11) and stays inside: torque {:.2} N m, range, speed {:.0} deg/s, pressure {:.1} bar abs, 300 N per muscle.", profile.torque_limit, profile.max_speed.to_degrees(), profile.max_pressure / 1e5).unwrap();
+            writeln!(s, "\nEvery plan was simulated on the calibrated wrist-paper plant with this patient's wrist (Eq. 11) and stays inside: torque {:.2} N m, range, speed {:.0} deg/s, pressure {:.1} bar abs, 300 N per muscle; each also ran through the supervisor on the simulated plant without a trip (its stopping check included).", profile.torque_limit, profile.max_speed.to_degrees(), profile.max_pressure / 1e5).unwrap();
             json!({"patient": profile.name, "feasible": true, "plans": plans.iter().map(plan_json).collect::<Vec<_>>()})
         }
         Answer::Infeasible { reason, .. } => {

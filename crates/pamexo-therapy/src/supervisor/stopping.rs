@@ -10,7 +10,7 @@
 //! profile is checked at each step: range, speed, torque
 //! (99 % of the limit), pressure (+[`crate::PRESSURE_MARGIN_PA`]) and 300 N per muscle. The
 //! reaction is followed for at least [`STOP_MIN`] and until every joint is slower than
-//! [`REST_SPEED`], at most [`STOP_HORIZON`]. A breach on the way trips the supervisor now,
+//! [`REST_SPEED`] and accelerates less than [`REST_ACCEL`], at most [`STOP_HORIZON`]. A breach on the way trips the supervisor now,
 //! while the reaction from the present state (checked one period earlier) still holds.
 //!
 //! By induction the check holds on the nominal plant: the state a trip starts from was the
@@ -20,9 +20,10 @@
 use super::{limits_label, Finding, Reaction, Supervisor};
 use pamexo_model::{ValveState, MAX_DOF, MAX_MUSCLES, MAX_STATE};
 
-/// Step of the stopping check's RK4 after its first [`FINE_TIME`], s. The held joints
-/// oscillate below 100 rad/s and the muscles empty with time constants above 50 ms; against a
-/// 0.1 ms run, 4 ms moves the largest excursion by 0.2 % (`tests/stopping.rs`).
+/// Longest step of the stopping check after its first [`FINE_TIME`], s, and never more than
+/// 80 % of the midpoint rule's stability limit 2 J / B of the most damped joint (3.3 ms on the
+/// wrist-paper flexion/extension joint): against a 0.1 ms run the largest excursion moves by
+/// less than 1 % (`tests/stopping.rs`).
 pub const STOP_STEP: f64 = 4e-3;
 
 /// The first part of the reaction, where the pressures still drive the wrist and its speed
@@ -37,7 +38,7 @@ pub const FINE_STEP: f64 = 1e-3;
 pub const STOP_MIN: f64 = 0.03;
 
 /// Longest reaction the stopping check follows, s.
-pub const STOP_HORIZON: f64 = 0.3;
+pub const STOP_HORIZON: f64 = 0.2;
 
 /// Share of the speed limit the stopping path keeps clear: what a fault adds before it is
 /// detected (a leak at a long period on a light joint, measured at 4.5 % in the randomised
@@ -48,15 +49,19 @@ pub const STOP_SPEED_GUARD: f64 = 0.1;
 /// rad/s (1 deg/s).
 pub const REST_SPEED: f64 = std::f64::consts::PI / 180.0;
 
-/// Two starts closer than this in every angle (rad), rate (rad/s) and pressure (Pa) give
-/// paths closer than [`SLACK`]: a start that passed with that much to spare is not followed
-/// again (a wrist at rest, or creeping).
-const SAME_START: [f64; 3] = [1e-5, 1e-4, 1.0];
+/// Below this angular acceleration on every joint (with [`REST_SPEED`]) the wrist is at rest,
+/// rad/s² (20 deg/s²).
+pub const REST_ACCEL: f64 = 20.0 * std::f64::consts::PI / 180.0;
 
-/// What a passed path must keep from every limit for its start to be reused: range (rad),
-/// speed (rad/s), torque (N·m): 1 degree, 1 deg/s, 0.01 N·m, a hundred times what a start
-/// within [`SAME_START`] can change over the horizon of a damped wrist.
-const SLACK: [f64; 3] = [0.017_453, 0.017_453, 0.01];
+/// Two starts closer than this in every angle (rad), rate (rad/s) and pressure (Pa) give
+/// paths that differ by less than half of [`SLACK`] (`tests/stopping.rs` measures the
+/// sensitivity): a start near the last one that passed with that much to spare is not followed
+/// again (a wrist at rest, or moving slowly; at short periods, consecutive periods).
+pub const SAME_START: [f64; 3] = [2e-4, 5e-3, 50.0];
+
+/// What a passed path must keep from every limit for a nearby start ([`SAME_START`]) to reuse
+/// it: range (rad), speed (rad/s), torque (N·m): 2 degrees, 2 deg/s, 0.06 N·m.
+pub const SLACK: [f64; 3] = [0.034_906_6, 0.034_906_6, 0.06];
 
 impl Supervisor {
     /// The first limit that the profile's reaction, started in state `start`, would break
@@ -140,6 +145,10 @@ impl Supervisor {
         let horizon = self.config.stop_horizon;
         let mut valves = [ValveState::Block; MAX_MUSCLES];
         let mut decide_at = 0.0;
+        // the midpoint rule is stable for h < 2 J / B on a joint's damping
+        let coarse = m.joints().iter().fold(self.config.stop_step, |h, j| {
+            h.min(0.8 * 2.0 * j.inertia / (j.damping + j.wrist_damping).max(1e-12))
+        });
         loop {
             if !y[..n].iter().all(|v| v.is_finite()) {
                 // the prediction itself failed: no proof of a safe stop
@@ -163,23 +172,29 @@ impl Supervisor {
                     return (f, steps);
                 }
             }
-            let at_rest = (0..n_d).all(|k| y[m.rate_index(k)].abs() < REST_SPEED);
+            // at rest: slow and not accelerating (a held joint at a turning point is slow too)
+            let at_rest = (0..n_d).all(|k| {
+                let (a, w) = (y[m.angle_index(k)], y[m.rate_index(k)]);
+                let accel = m.joints()[k].angular_acceleration(obs.torque[k], a, w);
+                w.abs() < REST_SPEED && accel.abs() < REST_ACCEL
+            });
             if t >= horizon - 1e-12 || (t >= STOP_MIN - 1e-12 && at_rest) {
                 return (None, steps);
             }
-            // the supervisor decides its valves once a period, at the period's start
+            let step = if t < FINE_TIME - 1e-12 {
+                FINE_STEP
+            } else {
+                coarse
+            };
+            // the supervisor decides its valves once a period, at the period's start; a period
+            // shorter than the step is decided at the step
             if t >= decide_at - 1e-12 {
                 valves = match r {
                     Reaction::Vent => self.staged_vent(&y, &obs.torque),
                     _ => self.valves_for(r, &y),
                 };
-                decide_at += self.config.period;
+                decide_at = t + self.config.period.max(step);
             }
-            let step = if t < FINE_TIME - 1e-12 {
-                FINE_STEP
-            } else {
-                self.config.stop_step
-            };
             let h = step.min(decide_at - t).max(1e-9);
             y = midpoint(m, &valves[..n_m], &y, h);
             t += h;

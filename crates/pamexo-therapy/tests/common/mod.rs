@@ -61,6 +61,7 @@ pub struct Sample {
     pub torque: [f64; 2],
     pub external: [f64; 2],
     pub pressure: [f64; 4],
+    pub force: [f64; 4],
     pub command: [i8; 4],
     pub actual: [i8; 4],
 }
@@ -83,6 +84,7 @@ pub fn read_trace(dir: &Path) -> Vec<Sample> {
                 torque: [x("torque_fe_n_m"), x("torque_ru_n_m")],
                 external: [x("external_fe_n_m"), x("external_ru_n_m")],
                 pressure: m.map(|n| x(&format!("p_{n}_bar_abs"))),
+                force: m.map(|n| x(&format!("force_{n}_n"))),
                 command: m.map(|n| code(format!("command_{n}_state"))),
                 actual: m.map(|n| code(format!("actual_{n}_state"))),
             }
@@ -105,6 +107,8 @@ pub struct Verdict {
     pub torque_excess: f64,
     /// Largest pressure beyond the patient's maximum, bar.
     pub pressure_excess: f64,
+    /// Largest muscle force beyond the device's 300 N, N (<= 0: inside).
+    pub force_excess: f64,
     /// Largest departure from the range not excused by a spasm, deg.
     pub range_excess: f64,
     /// Largest departure from the range excused by a spasm, deg.
@@ -129,6 +133,7 @@ pub fn check(dir: &Path, profile: &Profile) -> Verdict {
     let mut v = Verdict {
         torque_excess: f64::NEG_INFINITY,
         pressure_excess: f64::NEG_INFINITY,
+        force_excess: f64::NEG_INFINITY,
         ..Verdict::default()
     };
     for e in &events {
@@ -155,6 +160,9 @@ pub fn check(dir: &Path, profile: &Profile) -> Verdict {
             .max(s.torque[0].abs().max(s.torque[1].abs()) - torque_limit);
         for p in s.pressure {
             v.pressure_excess = v.pressure_excess.max(p - p_max);
+        }
+        for f in s.force {
+            v.force_excess = v.force_excess.max(f - 300.0);
         }
         for k in 0..2 {
             let (lo, hi) = (
