@@ -908,9 +908,9 @@ impl Supervisor {
                 self.peaks.pressure = self.peaks.pressure.max((y[j] - predicted[j]).abs());
             }
         }
-        for k in 0..m.dofs() {
+        for (k, sum) in rate_sum.iter().enumerate().take(m.dofs()) {
             if self.angle_failed[k].is_none() {
-                let t = (rate_sum[k] * m.joints()[k].inertia / self.config.window).abs();
+                let t = (sum * m.joints()[k].inertia / self.config.window).abs();
                 self.peaks.torque[k] = self.peaks.torque[k].max(t);
             }
         }

@@ -128,7 +128,10 @@ fn a_stuck_shut_off_escalates_to_the_dump_valves_and_nothing_breaks() {
     let out = pamexo(&["session", "p.toml", "--out", "s"], dir.path());
     assert!(out.status.success(), "{}", stderr(&out));
     let ev = events(&dir.path().join("s"));
-    let trips: Vec<_> = ev.iter().filter(|e| e["event"] == "trip").collect();
+    let trips: Vec<_> = ev
+        .iter()
+        .filter(|e| e["event"] == "trip" || e["event"] == "finding_after_trip")
+        .collect();
     assert_eq!(trips[0]["kind"], "pressure_mismatch", "{:?}", trips);
     assert!(
         trips
