@@ -57,6 +57,8 @@ fn where_at(protocol: &Protocol, events: &[LogEvent], time: f64) -> String {
 pub fn preflight(protocol: &Protocol) -> Result<SessionLog, TherapyError> {
     let mut dry = protocol.clone();
     dry.faults.clear();
+    // as fast as it computes: the plant is simulated, whatever the session's pacing
+    dry.pacing = Pacing::Fast;
     let mut events = Events::default();
     let log = run(&dry, &mut events, &AtomicUsize::new(0))?;
     let refuse = |what: String| {

@@ -92,7 +92,7 @@ fn an_exercise_whose_reaction_would_overshoot_is_refused_before_it_starts() {
     assert!(e.contains("cannot be run safely"), "{e}");
     assert!(e.contains("exercise \"ex1\""), "names the exercise: {e}");
     assert!(
-        e.contains("speed") && e.contains("above 60.0"),
+        e.contains("speed") && e.contains("limit 60.0"),
         "names the limit: {e}"
     );
     assert!(!dir.path().join("s").exists(), "nothing written");
