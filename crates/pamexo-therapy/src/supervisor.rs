@@ -18,7 +18,7 @@
 //! 4. before a trip, predicts the next period's state under the command and checks every limit
 //!    of the profile on it (torque, range, speed, pressure, 300 N per muscle), and from there
 //!    follows the reaction a trip would take until the wrist is at rest (the stopping check,
-//!    [`stopping`]): a command is allowed only while that reaction keeps every limit.
+//!    `supervisor/stopping.rs`): a command is allowed only while that reaction keeps every limit.
 //!
 //! On a finding it trips: it commands the supply shut-off / dump valve and takes a safe
 //! reaction chosen by the kind of fault ([`Reaction`]). It keeps checking after the trip and
