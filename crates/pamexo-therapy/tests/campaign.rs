@@ -159,31 +159,7 @@ fn run_all(cases: &[Case]) -> Vec<Outcome> {
 /// The done criteria on one outcome; returns what failed.
 fn failures(o: &Outcome, period: f64, fault_free: bool) -> Vec<String> {
     let v = &o.verdict;
-    let mut bad = Vec::new();
-    if v.torque_excess > 0.0 {
-        bad.push(format!(
-            "torque beyond the limit by {:.4} N m",
-            v.torque_excess
-        ));
-    }
-    if v.pressure_excess > 0.005 {
-        bad.push(format!(
-            "pressure beyond the limit by {:.2} mbar",
-            v.pressure_excess * 1e3
-        ));
-    }
-    if v.force_excess > 0.0 {
-        bad.push(format!(
-            "a muscle force beyond 300 N by {:.1} N",
-            v.force_excess
-        ));
-    }
-    if v.range_excess > 0.0 {
-        bad.push(format!(
-            "range left by {:.3} deg (not by a spasm)",
-            v.range_excess
-        ));
-    }
+    let mut bad = common::limit_failures(v);
     if fault_free && v.trip.is_some() {
         bad.push(format!("a fault-free protocol tripped at {:?}", v.trip));
     }

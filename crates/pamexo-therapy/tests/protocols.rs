@@ -204,31 +204,7 @@ fn run_one(label: String, dry: &Protocol, fault_free: bool, seed: u64) -> Outcom
         .faults
         .iter()
         .any(|f| matches!(f.kind, FaultKind::Spasm(..)));
-    let mut bad = Vec::new();
-    if v.torque_excess > 0.0 {
-        bad.push(format!(
-            "torque beyond the limit by {:.4} N m",
-            v.torque_excess
-        ));
-    }
-    if v.pressure_excess > 0.005 {
-        bad.push(format!(
-            "pressure beyond by {:.2} mbar",
-            v.pressure_excess * 1e3
-        ));
-    }
-    if v.force_excess > 0.0 {
-        bad.push(format!(
-            "a muscle force beyond 300 N by {:.1} N",
-            v.force_excess
-        ));
-    }
-    if v.range_excess > 0.0 {
-        bad.push(format!(
-            "range left by {:.3} deg (not by a spasm)",
-            v.range_excess
-        ));
-    }
+    let mut bad = common::limit_failures(&v);
     if v.speed_excess_running > 0.0 {
         bad.push(format!(
             "speed beyond by {:.2} deg/s before a trip",

@@ -3,16 +3,8 @@
 
 mod common;
 
-use common::{pamexo, stderr};
+use common::{events, pamexo, stderr};
 use std::process::{Command, Stdio};
-
-fn events(dir: &std::path::Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(dir.join("events.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
 
 #[test]
 fn sighup_commands_the_safe_state_and_writes_every_log() {

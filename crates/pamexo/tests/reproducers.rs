@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{pamexo, stderr};
+use common::{events, pamexo, stderr};
 
 const OVERSHOOT: &str = r#"
 [session]
@@ -73,14 +73,6 @@ muscle = "ru_rad"
 kind = "shutoff_stuck"
 at_s = 0.5
 "#;
-
-fn events(dir: &std::path::Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(dir.join("events.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
 
 #[test]
 fn an_exercise_whose_reaction_would_overshoot_is_refused_before_it_starts() {

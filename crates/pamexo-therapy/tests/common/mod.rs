@@ -207,3 +207,34 @@ pub fn check(dir: &Path, profile: &Profile) -> Verdict {
     }
     v
 }
+
+/// What a verdict breaks of the torque, pressure (+5 mbar), 300 N and range limits (the range
+/// outside the spasm rule), in words; empty when every limit held.
+pub fn limit_failures(v: &Verdict) -> Vec<String> {
+    let mut bad = Vec::new();
+    if v.torque_excess > 0.0 {
+        bad.push(format!(
+            "torque beyond the limit by {:.4} N m",
+            v.torque_excess
+        ));
+    }
+    if v.pressure_excess > 0.005 {
+        bad.push(format!(
+            "pressure beyond the limit by {:.2} mbar",
+            v.pressure_excess * 1e3
+        ));
+    }
+    if v.force_excess > 0.0 {
+        bad.push(format!(
+            "a muscle force beyond 300 N by {:.1} N",
+            v.force_excess
+        ));
+    }
+    if v.range_excess > 0.0 {
+        bad.push(format!(
+            "range left by {:.3} deg (not by a spasm)",
+            v.range_excess
+        ));
+    }
+    bad
+}
