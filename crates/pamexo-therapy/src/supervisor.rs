@@ -2,7 +2,8 @@
 //! or controller and the valves. Every period it
 //!
 //! 1. checks sensor health: non-finite readings, stale ones (an angle sensor that delivered no
-//!    new sample since the last period) and readings outside the physically possible range;
+//!    new sample for longer than `max_sensor_age`) and readings outside the physically possible
+//!    range;
 //! 2. checks the supply line against the regulator's setpoint;
 //! 3. checks the plant against its model over a window of fixed length in time
 //!    ([`SupervisorConfig::window`], 20 ms). Pressures: from the measurement at the window's
@@ -326,6 +327,8 @@ pub struct Supervisor {
     peaks: Residuals,
     /// Steps the stopping check has taken so far, and how many checks.
     stopping_work: std::cell::Cell<(u64, u64)>,
+    /// Per DOF, the angle sensor's last sample counter and the time it was first seen.
+    seq_since: [(u64, f64); MAX_DOF],
     /// The last start the stopping check passed.
     stop_passed: std::cell::Cell<Option<[f64; MAX_STATE]>>,
 }
@@ -445,6 +448,7 @@ impl Supervisor {
             peaks: Residuals::default(),
             stopping_work: std::cell::Cell::new((0, 0)),
             stop_passed: std::cell::Cell::new(None),
+            seq_since: [(u64::MAX, f64::NAN); MAX_DOF],
         })
     }
 
@@ -474,6 +478,13 @@ impl Supervisor {
         self.reported.clear();
         self.sensor_failed = false;
         self.angle_failed = [None; MAX_DOF];
+        self.seq_since = [(u64::MAX, f64::NAN); MAX_DOF];
+    }
+
+    /// Whether DOF `k`'s angle sensor has delivered no new sample for longer than
+    /// `max_sensor_age`: a terminal whose tick a read missed once is not frozen.
+    fn frozen(&self, s: &Sensors, k: usize) -> bool {
+        s.time - self.seq_since[k].1 > self.config.max_sensor_age
     }
 
     /// The largest residuals seen while running (before a trip).
@@ -577,6 +588,11 @@ impl Supervisor {
         let mut cmd = [ValveState::Block; MAX_MUSCLES];
         let n_m = self.model.muscle_count().min(command.len());
         cmd[..n_m].copy_from_slice(&command[..n_m]);
+        for k in 0..self.model.dofs() {
+            if s.angle_seq[k] != self.seq_since[k].0 {
+                self.seq_since[k] = (s.angle_seq[k], s.time);
+            }
+        }
         let health = self.check_health(s);
         self.note_failed_sensors(s, health.is_some());
         let mut findings: Vec<Finding> = [health, self.check_supply(s)]
@@ -624,9 +640,7 @@ impl Supervisor {
         }
         let mut any_angle = false;
         for k in 0..self.model.dofs() {
-            let stale = self
-                .previous
-                .is_some_and(|(p, _)| p.angle_seq[k] == s.angle_seq[k]);
+            let stale = self.frozen(s, k);
             let stamp = s.stamps.angle[k];
             let bad = !s.angle[k].is_finite()
                 || !s.rate[k].is_finite()
@@ -726,13 +740,14 @@ impl Supervisor {
                     reaction,
                 });
             }
-            if let Some((prev, _)) = &self.previous {
-                if s.angle_seq[k] == prev.angle_seq[k] {
-                    return Some(Finding {
+            if self.previous.is_some() && self.frozen(s, k) {
+                return Some(Finding {
                         kind: EventKind::SensorStale,
                         cause: format!(
-                            "{} angle sensor delivered no new sample this period (frozen)",
-                            names[k]
+                            "{} angle sensor delivered no new sample for {:.1} ms (frozen; at most {:.1} ms allowed)",
+                            names[k],
+                            (s.time - self.seq_since[k].1) * 1e3,
+                            self.config.max_sensor_age * 1e3
                         ),
                         values: vec![
                             (format!("theta_{}_deg", names[k]), s.angle[k].to_degrees()),
@@ -740,7 +755,6 @@ impl Supervisor {
                         ],
                         reaction,
                     });
-                }
             }
         }
         for (i, mu) in m.muscles().iter().enumerate() {

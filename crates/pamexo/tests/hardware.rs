@@ -56,8 +56,9 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
 }
 
 /// A session of `protocol` over the wire against a fresh simulator with `extra` options;
-/// retried (up to three times, each reported) when a stall of this shared machine stopped it on
-/// stale data before `fault_at` s. Returns the output and the summary.
+/// retried (up to three times, each reported) when a stall of this shared machine stopped it
+/// before `fault_at` s: on stale data, or in the pressure comparison after a period more than a
+/// period late. Returns the output and the summary.
 fn session(
     dir: &std::path::Path,
     protocol: &str,
@@ -92,7 +93,14 @@ fn session(
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("s/summary.json")).unwrap())
                 .unwrap();
-        let stall = summary["trip"]["kind"] == "sensor_stale"
+        // a period that ran later than one period (the run measures its own lateness) may
+        // trip the pressure comparison falsely: the valves acted later than the samples say
+        let late = summary["timing"]["lateness_us"]["max"]
+            .as_f64()
+            .unwrap_or(0.0)
+            > 1000.0;
+        let kind = &summary["trip"]["kind"];
+        let stall = (kind == "sensor_stale" || (late && kind == "pressure_mismatch"))
             && summary["trip"]["time_s"].as_f64().unwrap() < fault_at;
         if !stall {
             return (out, summary);
