@@ -297,7 +297,7 @@ struct Finding {
     reaction: Reaction,
 }
 
-/// The open-loop model prediction of a residual window and the summed rate residuals.
+/// The open-loop model prediction of a residual window and the summed external impulses (N·m·s).
 #[derive(Debug, Clone, Copy)]
 struct Window {
     start: f64,
@@ -349,6 +349,22 @@ fn limits_label(r: Reaction, t: f64) -> String {
         t * 1e3,
         r.name()
     )
+}
+
+/// The angular impulse (N·m·s) of a constant external torque that leaves `joint` with the rate
+/// residual `residual` (rad/s) after `h` s from a state the prediction shared: from
+/// J ω' = τ − B ω, ω(h) = (τ / B)(1 − e^(−B h / J)), so τ h = residual · J · x / (1 − e^(−x))
+/// with x = B h / J (B the bearing and wrist damping). For x → 0 it is J · residual (the light
+/// or briefly sampled joint); on a damped joint at a long period the rate settles at τ / B
+/// within the period, and the factor keeps the estimate the same at every period.
+fn external_impulse(joint: &pamexo_model::joint::Joint, residual: f64, h: f64) -> f64 {
+    let x = (joint.damping + joint.wrist_damping) * h / joint.inertia;
+    let factor = if x < 1e-6 {
+        1.0
+    } else {
+        x / (1.0 - (-x).exp())
+    };
+    residual * joint.inertia * factor
 }
 
 /// RK4 of the whole model under fixed valves over `h` s in steps of at most
@@ -881,7 +897,7 @@ impl Supervisor {
         let mut rate_sum = w.rate_sum;
         for (k, sum) in rate_sum.iter_mut().enumerate().take(m.dofs()) {
             let j = m.rate_index(k);
-            *sum += y[j] - mechanical[j];
+            *sum += external_impulse(&m.joints()[k], y[j] - mechanical[j], h);
         }
         let elapsed = s.time - w.start;
         self.note_peaks(&y, &predicted, &rate_sum);
@@ -924,7 +940,7 @@ impl Supervisor {
         }
         for (k, sum) in rate_sum.iter().enumerate().take(m.dofs()) {
             if self.angle_failed[k].is_none() {
-                let t = (sum * m.joints()[k].inertia / self.config.window).abs();
+                let t = (sum / self.config.window).abs();
                 self.peaks.torque[k] = self.peaks.torque[k].max(t);
             }
         }
@@ -973,7 +989,7 @@ impl Supervisor {
             if failed(k) {
                 continue;
             }
-            let impulse = r * m.joints()[k].inertia;
+            let impulse = *r;
             if impulse.abs() > self.config.external_torque * self.config.window {
                 let torque = impulse / elapsed.max(1e-9);
                 out.push(Finding {
@@ -983,7 +999,6 @@ impl Supervisor {
                         names[k]
                     ),
                     values: vec![
-                        (format!("rate_residual_{}_deg_per_s", names[k]), r.to_degrees()),
                         ("impulse_n_m_s".into(), impulse),
                         ("torque_n_m".into(), torque),
                     ],
