@@ -12,9 +12,10 @@
 //!    [`SupervisorConfig::pressure_residual`] (Pa) means a stuck valve, a leak or a supply
 //!    fault. Joints: each period the joints are run from the previous measurement with the
 //!    measured pressures (linear between the two samples, so a pressure fault does not look
-//!    like a torque) and the rate residuals are summed over the window; a sum times the inertia
-//!    beyond [`SupervisorConfig::external_torque`] times the window (an angular impulse) means
-//!    an external torque (a spasm), about sum × inertia / elapsed time.
+//!    like a torque); each rate residual becomes the impulse of the constant external torque that
+//!    would leave it on the damped joint ([`external_impulse`]), and a sum over the window beyond
+//!    [`SupervisorConfig::external_torque`] times the window means an external torque (a
+//!    spasm), about sum / elapsed time.
 //!    Thresholds and window are physical, so detection does not depend on the period;
 //! 4. before a trip, predicts the next period's state under the command and checks every limit
 //!    of the profile on it (torque, range, speed, pressure, 300 N per muscle), and from there
@@ -75,10 +76,9 @@ pub struct SupervisorConfig {
     pub window: f64,
     /// Largest pressure deviation from the model over a window, Pa.
     pub pressure_residual: f64,
-    /// Largest external torque the joint residuals may show, N·m: a DOF trips when its rate
-    /// residuals summed over a window, times its inertia, exceed this torque times the window
-    /// (an angular impulse). A torque, not a rate, so a light joint is not more sensitive than
-    /// a heavy one.
+    /// Largest external torque the joint residuals may show, N·m: a DOF trips when the impulses
+    /// of its rate residuals ([`external_impulse`]) summed over a window exceed this torque times
+    /// the window. A torque, not a rate, so a light joint is not more sensitive than a heavy one.
     pub external_torque: f64,
     /// Largest deviation of the supply line from the regulator's setpoint, Pa.
     pub supply_tolerance: f64,
@@ -357,7 +357,7 @@ fn limits_label(r: Reaction, t: f64) -> String {
 /// with x = B h / J (B the bearing and wrist damping). For x → 0 it is J · residual (the light
 /// or briefly sampled joint); on a damped joint at a long period the rate settles at τ / B
 /// within the period, and the factor keeps the estimate the same at every period.
-fn external_impulse(joint: &pamexo_model::joint::Joint, residual: f64, h: f64) -> f64 {
+pub fn external_impulse(joint: &pamexo_model::joint::Joint, residual: f64, h: f64) -> f64 {
     let x = (joint.damping + joint.wrist_damping) * h / joint.inertia;
     let factor = if x < 1e-6 {
         1.0
