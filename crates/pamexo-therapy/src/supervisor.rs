@@ -495,6 +495,7 @@ impl Supervisor {
         self.sensor_failed = false;
         self.angle_failed = [None; MAX_DOF];
         self.seq_since = [(u64::MAX, f64::NAN); MAX_DOF];
+        self.stop_passed.set(None);
     }
 
     /// Whether DOF `k`'s angle sensor has delivered no new sample for longer than

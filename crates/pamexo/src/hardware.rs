@@ -6,7 +6,6 @@ use pamexo_hil::device::parse_address;
 use pamexo_hil::{Device, DeviceSim, LinkFault, ModbusPlant, SimOptions};
 use pamexo_therapy::plant::SimulatedPlant;
 use pamexo_therapy::session::{self, Protocol};
-use pamexo_therapy::supervisor::SupervisorConfig;
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -89,7 +88,6 @@ pub fn connect(
             protocol.faults.len()
         );
     }
-    let cfg = SupervisorConfig::default();
     let config = pamexo_hil::supervisor_config(protocol.period, &d.device);
     crate::console::note!(
         "connecting to {} at {} ...",
@@ -99,8 +97,8 @@ pub fn connect(
     let plant = ModbusPlant::connect(
         d.device,
         d.model.clone(),
-        cfg.pressure_range,
-        cfg.angle_range,
+        config.pressure_range,
+        config.angle_range,
     )
     .map_err(Failure::run)?;
     let sup =
