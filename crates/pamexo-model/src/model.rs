@@ -492,7 +492,6 @@ impl Model {
         }
     }
 
-    /// Everything derived from state `y` under `valves`, for traces and controllers.
     /// The joint torques (N·m) at state `y`: the muscle forces (Eqs. 3, 7) times their moment
     /// arms, summed per DOF (Eq. 8, or the coupled sum), without the flows. The same numbers as
     /// [`Model::observe`]'s `torque`, for what needs only those.
@@ -515,6 +514,7 @@ impl Model {
         torque
     }
 
+    /// Everything derived from state `y` under `valves`, for traces and controllers.
     pub fn observe(&self, valves: &[ValveState], y: &[f64]) -> Observation {
         let mut o = Observation::default();
         let n_dof = self.joints.len();

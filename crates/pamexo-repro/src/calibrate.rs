@@ -15,7 +15,7 @@
 //!   on all cores, and the result is the same whatever the thread count (each task is
 //!   deterministic and the best is chosen by a total order).
 
-use crate::experiments::{affected_groups, Measurements, Setup};
+use crate::experiments::{affected_groups, Measurements, Setup, TORQUE_LIMIT_N_M};
 use crate::outcome::Outcome;
 use crate::paper::PaperResults;
 use crate::rows::{self, TIE_BAR};
@@ -232,10 +232,14 @@ fn trend_margins(m: &Measurements) -> Vec<f64> {
             out.push((a - b).abs() / TIE_BAR - 1.0);
         }
     }
-    // Sect. 7.4: the largest mode-2 torque in 2.7-3.3 N m
+    // Sect. 7.4: the largest mode-2 torque in 2.7-3.3 N m, and no experiment above 4 N m
     out.push((rows::mode2_max_torque(m) - 3.0).abs() / 0.3 - 1.0);
     out
 }
+
+/// Weight of the 4 N·m limit's hinge in the objective: a set over the limit costs up to this
+/// many misses, so the polish pulls a strong set under it.
+const TORQUE_WEIGHT: f64 = 3.0;
 
 /// Weight of the plain residual beside its hinge.
 const PLAIN_WEIGHT: f64 = 0.1;
@@ -264,7 +268,7 @@ fn bounded(x: f64) -> f64 {
 /// The least-squares vector of the objective: per row the bounded hinge on |r| - 0.95 and a
 /// bounded plain term (at most 0.1, so the count comes first); per trend margin a bounded
 /// hinge.
-fn objective_vector(rows: &[TargetResidual], margins: &[f64], out: &mut Vec<f64>) {
+fn objective_vector(rows: &[TargetResidual], margins: &[f64], torque: f64, out: &mut Vec<f64>) {
     out.clear();
     for t in rows {
         let r = if t.weighted.is_finite() {
@@ -280,12 +284,28 @@ fn objective_vector(rows: &[TargetResidual], margins: &[f64], out: &mut Vec<f64>
             HINGE_SCALE * hinge(if g.is_finite() { g + 0.05 } else { MISSING }),
         ));
     }
+    let over = (torque - TORQUE_LIMIT_N_M) / 0.3;
+    out.push(
+        TORQUE_WEIGHT
+            * bounded(
+                HINGE_SCALE
+                    * hinge(if over.is_finite() {
+                        over + 0.05
+                    } else {
+                        MISSING
+                    }),
+            ),
+    );
 }
 
-/// The score by which candidates are ranked: more rows within tolerance, then more trends
-/// holding, then the lower cost.
+/// The score by which candidates are ranked: a set that keeps every experiment within the
+/// paper's 4 N·m first (a constraint, not a row to trade), then more of the paper's trends
+/// holding (its statements of how the device behaves), then more rows within tolerance, then
+/// the lower cost.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Score {
+    /// No experiment exceeds 4 N·m ([`TORQUE_LIMIT_N_M`]).
+    pub torque_held: bool,
     /// Value rows within tolerance.
     pub within: usize,
     /// Trends that hold.
@@ -295,10 +315,16 @@ pub struct Score {
 }
 
 impl Score {
+    /// The ranking of the evolution's selection: rows, trends, cost, without the torque limit
+    /// (a set over the limit may hold physics that the knob polish brings under it).
+    fn explores_better(&self, other: &Score) -> bool {
+        let key = |s: &Score| (s.within, s.trends);
+        key(self) > key(other) || (key(self) == key(other) && self.cost < other.cost)
+    }
+
     fn better_than(&self, other: &Score) -> bool {
-        (self.within, self.trends) > (other.within, other.trends)
-            || ((self.within, self.trends) == (other.within, other.trends)
-                && self.cost < other.cost)
+        let key = |s: &Score| (s.torque_held, s.trends, s.within);
+        key(self) > key(other) || (key(self) == key(other) && self.cost < other.cost)
     }
 }
 
@@ -348,8 +374,9 @@ impl<'a> PaperObjective<'a> {
     fn assess(&self, m: &Measurements, vector: &mut Vec<f64>) -> (Score, Vec<TargetResidual>) {
         let outcome = Outcome::rows(self.paper, m);
         let rows = residuals_of(self.paper, &outcome);
-        objective_vector(&rows, &trend_margins(m), vector);
+        objective_vector(&rows, &trend_margins(m), m.largest_torque(), vector);
         let score = Score {
+            torque_held: m.holds_torque_limit(),
             within: rows.iter().filter(|r| r.weighted.abs() <= 1.0).count(),
             trends: outcome.trends.values().filter(|t| t.0).count(),
             cost: 0.5 * vector.iter().map(|v| v * v).sum::<f64>(),
@@ -373,6 +400,7 @@ impl<'a> PaperObjective<'a> {
             Err(e) => {
                 self.error.lock().expect("not poisoned").get_or_insert(e);
                 let failed = Score {
+                    torque_held: false,
                     within: 0,
                     trends: 0,
                     cost: f64::INFINITY,
@@ -396,9 +424,10 @@ impl<'a> PaperObjective<'a> {
     }
 
     /// Length of the objective vector: two entries per value row, and the trend margins (per
-    /// mode-1 timing one for Fig. 19 and four for Fig. 18, one for the torque range).
+    /// mode-1 timing one for Fig. 19 and four for Fig. 18, one for the mode-2 torque range, one
+    /// for the 4 N·m limit).
     fn n_vector(&self) -> usize {
-        2 * self.paper.value_count() + 5 * crate::experiments::TIMINGS.len() + 1
+        2 * self.paper.value_count() + 5 * crate::experiments::TIMINGS.len() + 2
     }
 
     fn fill(&self, m: Result<Measurements, String>, r: &mut [f64]) -> Option<Measurements> {
@@ -636,8 +665,10 @@ pub fn calibrate_paper(
         &|s| report("evolving", n_evolve, s),
         &mut history,
     );
+    // the polish starts: the best of the evolved population by the evolution's own ranking
+    // (count alone); the polish steps and the final choice put the 4 N m limit first
     let mut scored: Vec<(usize, Candidate)> = population.into_iter().enumerate().collect();
-    scored.sort_by(|a, b| rank(&a.1.score, &b.1.score).then(a.0.cmp(&b.0)));
+    scored.sort_by(|a, b| explore_rank(&a.1.score, &b.1.score).then(a.0.cmp(&b.0)));
     let lm_options = LmOptions {
         ftol: 1e-6,
         xtol: 1e-6,
@@ -646,14 +677,19 @@ pub fn calibrate_paper(
     };
     *done.lock().expect("not poisoned") = (0, None);
     let n_polish = options.polish.min(scored.len()).max(1);
-    let budget =
-        n_polish * ((options.max_iterations + 1) * (params.len() + 2) + 8 * KNOB_GRID * KNOB_GRID);
+    // the LM steps, two grid passes of three 9 x 9 grids and the hold, two compass polishes of
+    // five axes (an estimate: a compass search stops when its step is small enough)
+    let budget = n_polish
+        * ((options.max_iterations + 1) * (params.len() + 2)
+            + 8 * KNOB_GRID * KNOB_GRID
+            + 2 * 5 * 4 * (KNOB_HALVINGS + 4));
     let polished: Vec<(Score, Candidate, usize, usize)> = scored[..n_polish]
         .par_iter()
         .map(|(_, start)| {
             let counting = |s| report("polishing", budget, s);
-            // pass 1: the experiment knobs on grids (each moves only its own experiments)
-            let (knobs, evaluations_1) = grid_knobs(&objective, &start.values, &counting)
+            // pass 1: the experiment knobs on grids, then polished (each moves only its own
+            // experiments)
+            let (knobs, evaluations_1) = tune_knobs(&objective, &start.values, &counting)
                 .unwrap_or((start.values.clone(), 0));
             let after_knobs = objective.evaluate(&knobs);
             let from = if after_knobs.score.better_than(&start.score) {
@@ -675,8 +711,8 @@ pub fn calibrate_paper(
                 from
             };
             // pass 3: the knobs again, for the moved physical set
-            let (knobs, _) =
-                grid_knobs(&objective, &best.values, &counting).unwrap_or((best.values.clone(), 0));
+            let (knobs, evaluations_3) =
+                tune_knobs(&objective, &best.values, &counting).unwrap_or((best.values.clone(), 0));
             let again = objective.evaluate(&knobs);
             let best = if again.score.better_than(&best.score) {
                 again
@@ -687,7 +723,7 @@ pub fn calibrate_paper(
                 start.score,
                 best,
                 res.iterations,
-                res.evaluations + evaluations_1,
+                res.evaluations + evaluations_1 + evaluations_3,
             )
         })
         .collect();
@@ -803,7 +839,7 @@ fn evolve(
             .collect();
         for (parent, trial) in population.iter_mut().zip(scored) {
             history.push(trial.clone());
-            if trial.score.better_than(&parent.score) {
+            if trial.score.explores_better(&parent.score) {
                 *parent = trial;
             }
         }
@@ -823,24 +859,12 @@ fn grid_knobs(
     report: &(dyn Fn(Option<Score>) + Sync),
 ) -> Result<(Vec<f64>, usize), String> {
     let params = objective.params;
-    let find = |key: String| params.iter().position(|p| p.key == key);
-    let mut axes: Vec<Vec<usize>> = ["mode2_0p5hz", "mode2_5hz", "mode2_15hz"]
-        .iter()
-        .filter_map(|t| {
-            let c = find(format!("reproduction.{t}.charge_effective_area_mm2"))?;
-            let d = find(format!("reproduction.{t}.discharge_effective_area_mm2"))?;
-            Some(vec![c, d])
-        })
-        .collect();
-    if let Some(h) = find("schedule.hold_time_s".into()) {
-        axes.push(vec![h]);
-    }
     let mut best_values = values.to_vec();
     let mut base = objective.measure(values)?;
     let mut v = Vec::new();
     let mut best = objective.score(&base, &mut v);
     let mut evaluations = 1;
-    for axis in axes {
+    for axis in knob_axes(params, false) {
         let points = grid_points(params, &axis, &best_values);
         let groups = &objective.groups[axis[0]];
         let scored: Vec<(Score, Vec<f64>, Measurements)> = points
@@ -867,19 +891,131 @@ fn grid_knobs(
     Ok((best_values, evaluations))
 }
 
+/// The experiment knobs among `params`, as axes (one or two keys that move the same
+/// experiments): each mode-2 frequency's two openings, the hold time, and with `mode1` the two
+/// mode-1 openings (too costly for a grid: they move every mode-1 experiment).
+fn knob_axes(params: &[Parameter], mode1: bool) -> Vec<Vec<usize>> {
+    let find = |key: String| params.iter().position(|p| p.key == key);
+    let pair = |table: &str| -> Option<Vec<usize>> {
+        let c = find(format!("{table}.charge_effective_area_mm2"))?;
+        let d = find(format!("{table}.discharge_effective_area_mm2"))?;
+        Some(vec![c, d])
+    };
+    let mut axes: Vec<Vec<usize>> = ["mode2_0p5hz", "mode2_5hz", "mode2_15hz"]
+        .iter()
+        .filter_map(|t| pair(&format!("reproduction.{t}")))
+        .collect();
+    if let Some(h) = find("schedule.hold_time_s".into()) {
+        axes.push(vec![h]);
+    }
+    if mode1 {
+        axes.extend(pair("valves"));
+    }
+    axes
+}
+
+/// The knobs' unit coordinate: log-scaled for openings (their boxes span decades), linear for
+/// the hold; and back.
+fn knob_unit(p: &Parameter, x: f64) -> f64 {
+    if p.lo > 0.0 && p.key.ends_with("_mm2") {
+        (x / p.lo).ln() / (p.hi / p.lo).ln()
+    } else {
+        (x - p.lo) / (p.hi - p.lo)
+    }
+}
+
+fn knob_value(p: &Parameter, u: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    if p.lo > 0.0 && p.key.ends_with("_mm2") {
+        p.lo * (p.hi / p.lo).powf(u)
+    } else {
+        p.lo + u * (p.hi - p.lo)
+    }
+}
+
+/// Halvings of the compass step in [`polish_knobs`]: from half a grid spacing down to 1/128 of
+/// one (1/1024 of the box: 2.4 ms of hold, a factor 1.006 on a mode-2 opening).
+const KNOB_HALVINGS: usize = 6;
+
+/// Bounded local polish of the experiment knobs ([`knob_axes`] with the mode-1 openings), the
+/// physical set held at `values`: per axis, a compass search in the knob's unit coordinate
+/// ([`knob_unit`]), clamped to the box. Each round evaluates the 2 x (axis keys) points one step
+/// away (in parallel, each re-running only the axis's experiments) and moves to the best when it
+/// scores better ([`Score`]; the first in order among equals); otherwise the step halves, from
+/// half a grid spacing, [`KNOB_HALVINGS`] times. Deterministic for any thread count. Returns the
+/// values and the count of evaluations.
+fn polish_knobs(
+    objective: &PaperObjective,
+    values: &[f64],
+    report: &(dyn Fn(Option<Score>) + Sync),
+) -> Result<(Vec<f64>, usize), String> {
+    let params = objective.params;
+    let mut current = values.to_vec();
+    let mut base = objective.measure(values)?;
+    let mut v = Vec::new();
+    let mut best = objective.score(&base, &mut v);
+    let mut evaluations = 1;
+    for axis in knob_axes(params, true) {
+        let groups = &objective.groups[axis[0]];
+        let mut step = 0.5 / (KNOB_GRID - 1) as f64;
+        let mut halvings = 0;
+        while halvings <= KNOB_HALVINGS {
+            let points: Vec<Vec<f64>> = axis
+                .iter()
+                .flat_map(|&j| [-step, step].map(|d| (j, d)))
+                .filter_map(|(j, d)| {
+                    let mut w = current.clone();
+                    w[j] = knob_value(&params[j], knob_unit(&params[j], current[j]) + d);
+                    (w[j] != current[j]).then_some(w)
+                })
+                .collect();
+            let scored: Vec<Option<(Score, Measurements)>> = points
+                .par_iter()
+                .map(|p| {
+                    let setup = objective.setup(p).ok()?;
+                    let mut m = base.clone();
+                    m.update(&setup, groups, false).ok()?;
+                    let mut v = Vec::new();
+                    let s = objective.score(&m, &mut v);
+                    report(Some(s));
+                    Some((s, m))
+                })
+                .collect();
+            evaluations += points.len();
+            let mut moved = false;
+            for (p, r) in points.into_iter().zip(scored) {
+                if let Some((s, m)) = r {
+                    if s.better_than(&best) {
+                        (best, current, base, moved) = (s, p, m, true);
+                    }
+                }
+            }
+            if !moved {
+                step *= 0.5;
+                halvings += 1;
+            }
+        }
+    }
+    Ok((current, evaluations))
+}
+
+/// The experiment knobs on their grids ([`grid_knobs`]), then polished ([`polish_knobs`]).
+fn tune_knobs(
+    objective: &PaperObjective,
+    values: &[f64],
+    report: &(dyn Fn(Option<Score>) + Sync),
+) -> Result<(Vec<f64>, usize), String> {
+    let (gridded, n1) = grid_knobs(objective, values, report)?;
+    let (polished, n2) = polish_knobs(objective, &gridded, report)?;
+    Ok((polished, n1 + n2))
+}
+
 /// The grid of one knob axis (one or two parameters), the others at `values`: log-spaced for
 /// openings, linear for the hold.
 fn grid_points(params: &[Parameter], axis: &[usize], values: &[f64]) -> Vec<Vec<f64>> {
     let ticks = |p: &Parameter| -> Vec<f64> {
         (0..KNOB_GRID)
-            .map(|i| {
-                let u = i as f64 / (KNOB_GRID - 1) as f64;
-                if p.lo > 0.0 && p.key.ends_with("_mm2") {
-                    p.lo * (p.hi / p.lo).powf(u)
-                } else {
-                    p.lo + u * (p.hi - p.lo)
-                }
-            })
+            .map(|i| knob_value(p, i as f64 / (KNOB_GRID - 1) as f64))
             .collect()
     };
     let mut out = vec![values.to_vec()];
@@ -896,6 +1032,17 @@ fn grid_points(params: &[Parameter], axis: &[usize], values: &[f64]) -> Vec<Vec<
             .collect();
     }
     out
+}
+
+/// Ascending order by the evolution's ranking ([`Score::explores_better`]).
+fn explore_rank(a: &Score, b: &Score) -> std::cmp::Ordering {
+    if a.explores_better(b) {
+        std::cmp::Ordering::Less
+    } else if b.explores_better(a) {
+        std::cmp::Ordering::Greater
+    } else {
+        std::cmp::Ordering::Equal
+    }
 }
 
 /// Ascending order: the better score first.

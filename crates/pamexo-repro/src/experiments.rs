@@ -261,6 +261,8 @@ pub struct Eq11Run {
     pub eq8: (f64, f64),
     /// Eq. (11): the same.
     pub eq11: (f64, f64),
+    /// Largest |torque| of either DOF over both plants' runs, N·m.
+    pub max_torque: f64,
     /// Eq. (11) angle trace (time s, degrees), for figures.
     pub trace: Option<(Vec<f64>, Vec<f64>)>,
 }
@@ -281,8 +283,12 @@ pub struct Mode2Run {
     /// Mean |F1 - F2| over the samples of the last full period where both pressures lie within
     /// 0.05 bar of their limits (supply and atmosphere), N; NaN when there are none.
     pub plateau_force_difference: f64,
-    /// Largest |torque| of either DOF over the run, N·m.
+    /// Largest |torque| of either DOF over the last full period, N·m (the window of every
+    /// mode-2 reading).
     pub max_torque: f64,
+    /// Largest |torque| of either DOF over the whole run, start-up included, N·m (for the
+    /// 4 N·m statement, which covers every instant of every experiment).
+    pub run_max_torque: f64,
     /// Start and end of the last full period, s.
     pub last_period: (f64, f64),
     /// The trace (kept for figures only).
@@ -296,6 +302,8 @@ pub struct ControlRun {
     pub error_eq8: f64,
     /// The same on the Eq. (11) plant.
     pub error_eq11: f64,
+    /// Largest |torque| of the muscles over both runs, N·m.
+    pub max_torque: f64,
     /// The samples of both runs, for figures.
     pub samples: Option<[Vec<TrackingSample>; 2]>,
     /// For comparison (figures only): (source, Eq. 8 error, Eq. 11 error) of the other sources.
@@ -326,7 +334,56 @@ enum GroupResult {
     Control(ControlRun),
 }
 
+/// The torque the paper permits for passive patients, N·m (Sect. 7.4: "0 to 4 N m"); no
+/// experiment may exceed it.
+pub const TORQUE_LIMIT_N_M: f64 = 4.0;
+
 impl Measurements {
+    /// The largest |torque| of either DOF over the whole of each experiment that has run, N·m:
+    /// (experiment, torque) for mode 1, the P_init sweep, Eq. (11) against (8), mode 2 and the
+    /// controller.
+    pub fn largest_torques(&self) -> Vec<(&'static str, f64)> {
+        let max = |it: &mut dyn Iterator<Item = f64>| it.fold(0.0f64, f64::max);
+        let mut out = Vec::new();
+        if !self.mode1.is_empty() {
+            let t = max(&mut self
+                .mode1
+                .iter()
+                .map(|r| r.fe.max_torque.max(r.ru.max_torque)));
+            out.push(("mode1", t));
+        }
+        if !self.p_init.is_empty() {
+            out.push((
+                "p_init",
+                max(&mut self.p_init.iter().map(|r| r.max_torque_any)),
+            ));
+        }
+        if !self.eq11.is_empty() {
+            out.push(("eq11", max(&mut self.eq11.iter().map(|r| r.max_torque))));
+        }
+        if self.mode2.iter().any(Option::is_some) {
+            let t = max(&mut self.mode2.iter().flatten().map(|r| r.run_max_torque));
+            out.push(("mode2", t));
+        }
+        if let Some(c) = &self.control {
+            out.push(("control", c.max_torque));
+        }
+        out
+    }
+
+    /// The largest |torque| over every experiment that has run, N·m.
+    pub fn largest_torque(&self) -> f64 {
+        self.largest_torques()
+            .iter()
+            .map(|t| t.1)
+            .fold(0.0, f64::max)
+    }
+
+    /// Whether no experiment that has run exceeds [`TORQUE_LIMIT_N_M`].
+    pub fn holds_torque_limit(&self) -> bool {
+        self.largest_torque() <= TORQUE_LIMIT_N_M
+    }
+
     /// Runs every group (in parallel; the result does not depend on the thread count).
     pub fn run(setup: &Setup, keep_traces: bool) -> Result<Self, String> {
         let mut m = Measurements::default();
@@ -475,8 +532,9 @@ fn p_init_run(setup: &Setup, p: f64) -> Result<PInitRun, String> {
 }
 
 /// Steady flexion/extension angles (after discharge, after charge) of one plant, with whether
-/// |omega| < 0.1 deg/s at both readings, and the trace.
-type Steady = ((f64, f64), bool, Vec<f64>, Vec<f64>);
+/// |omega| < 0.1 deg/s at both readings, the largest |torque| of either DOF (N·m), and the
+/// trace.
+type Steady = ((f64, f64), bool, f64, Vec<f64>, Vec<f64>);
 
 fn steady_angles(setup: &Setup, ta: f64, hold: f64, eq11: bool) -> Result<Steady, String> {
     let mut s = setup.mode1(ta, hold, eq11)?;
@@ -490,14 +548,15 @@ fn steady_angles(setup: &Setup, ta: f64, hold: f64, eq11: bool) -> Result<Steady
     let i_a = row(s.simulation.output_interval, ta + hold, th.len());
     let i_b = th.len() - 1;
     let settled = w[i_a].abs() < SETTLED_DEG_PER_S && w[i_b].abs() < SETTLED_DEG_PER_S;
-    Ok(((th[i_a], th[i_b]), settled, t.to_vec(), th.to_vec()))
+    let torque = abs_max(col(&cols, "torque_fe_n_m")?).max(abs_max(col(&cols, "torque_ru_n_m")?));
+    Ok(((th[i_a], th[i_b]), settled, torque, t.to_vec(), th.to_vec()))
 }
 
 fn eq11_run(setup: &Setup, ta: f64, keep: bool) -> Result<Eq11Run, String> {
     let mut hold = setup.hold_time();
     loop {
-        let (eq8, ok8, _, _) = steady_angles(setup, ta, hold, false)?;
-        let (eq11, ok11, t, th) = steady_angles(setup, ta, hold, true)?;
+        let (eq8, ok8, torque8, _, _) = steady_angles(setup, ta, hold, false)?;
+        let (eq11, ok11, torque11, t, th) = steady_angles(setup, ta, hold, true)?;
         let settled = ok8 && ok11;
         if settled || hold >= MAX_SETTLE_HOLD_S {
             return Ok(Eq11Run {
@@ -506,6 +565,7 @@ fn eq11_run(setup: &Setup, ta: f64, keep: bool) -> Result<Eq11Run, String> {
                 settled,
                 eq8,
                 eq11,
+                max_torque: torque8.max(torque11),
                 trace: keep.then_some((t, th)),
             });
         }
@@ -564,7 +624,9 @@ fn mode2_run(setup: &Setup, k: usize, keep: bool) -> Result<Mode2Run, String> {
             .fold(0.0, f64::max),
         max_force_difference: abs_max(&df[i0..i1]),
         plateau_force_difference,
-        max_torque: abs_max(col(&cols, "torque_fe_n_m")?)
+        max_torque: abs_max(&col(&cols, "torque_fe_n_m")?[i0..i1])
+            .max(abs_max(&col(&cols, "torque_ru_n_m")?[i0..i1])),
+        run_max_torque: abs_max(col(&cols, "torque_fe_n_m")?)
             .max(abs_max(col(&cols, "torque_ru_n_m")?)),
         last_period: (t_end - 1.0 / f, t_end),
         columns: keep.then_some(cols),
@@ -604,9 +666,14 @@ fn control_run(setup: &Setup, keep: bool) -> Result<ControlRun, String> {
             ));
         }
     }
+    let torque = a
+        .iter()
+        .chain(&b)
+        .fold(0.0f64, |m, s| m.max(s.torque.abs()));
     Ok(ControlRun {
         error_eq8: largest_error(&a),
         error_eq11: largest_error(&b),
+        max_torque: torque,
         samples: keep.then_some([a, b]),
         others,
     })

@@ -1,8 +1,9 @@
 //! Reproduction of the paper's Sect. 7 with pamexo: the experiments and their readings
 //! ([`experiments`]), one function per paper row ([`rows`]), the paper's numbers and the
 //! tolerance rules ([`paper`]), the figures with the paper's values marked ([`outcome`]), the
-//! global calibration ([`calibrate`]), the evidence for the rows still missed ([`evidence`]),
-//! and the report files ([`report`]).
+//! global calibration ([`calibrate`]), the evidence for the rows still missed ([`evidence`],
+//! and the computed demonstrations of the stated reasons, [`arguments`]), and the report files
+//! ([`report`]).
 //!
 //! # Example
 //!
@@ -18,6 +19,7 @@
 //! assert!((angle + 9.45).abs() < 0.945);
 //! ```
 
+pub mod arguments;
 pub mod calibrate;
 pub mod evidence;
 pub mod experiments;
@@ -28,5 +30,5 @@ pub mod report;
 pub mod rows;
 
 pub use experiments::{Measurements, Setup};
-pub use outcome::{run_all, Outcome};
+pub use outcome::{run_all, run_measured, Outcome};
 pub use paper::{PaperResult, PaperResults};

@@ -23,6 +23,8 @@ pub struct Outcome {
     pub settings: Vec<String>,
     /// Further sections of the report: (title, lines).
     pub sections: Vec<(String, Vec<String>)>,
+    /// The largest |torque| of each experiment over its whole run, N·m, by experiment.
+    pub torques: Vec<(String, f64)>,
 }
 
 impl Outcome {
@@ -38,18 +40,31 @@ impl Outcome {
                 out.values.insert(r.id.clone(), v);
             }
         }
+        out.torques = m
+            .largest_torques()
+            .into_iter()
+            .map(|(e, t)| (e.to_string(), t))
+            .collect();
         out
     }
 }
 
 /// Runs every experiment of `setup` and compares with `paper`, with every figure.
 pub fn run_all(setup: &Setup, paper: &PaperResults) -> Result<Outcome, String> {
+    run_measured(setup, paper).map(|(out, _)| out)
+}
+
+/// [`run_all`], and the measurements it read (with their traces), for further computations.
+pub fn run_measured(
+    setup: &Setup,
+    paper: &PaperResults,
+) -> Result<(Outcome, Measurements), String> {
     let m = Measurements::run(setup, true)?;
     let mut out = Outcome::rows(paper, &m);
     out.figures = figures(&m, paper)?;
     out.figures.push(identification_figure(&mut out.settings)?);
     out.settings.extend(settings(setup, &m));
-    Ok(out)
+    Ok((out, m))
 }
 
 fn settings(setup: &Setup, m: &Measurements) -> Vec<String> {

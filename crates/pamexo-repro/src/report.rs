@@ -11,9 +11,9 @@ use std::path::Path;
 /// The stated argument for a row the shipped calibration misses, by row id (shown with the
 /// computed profiles of the row's residual, [`crate::evidence`]).
 pub const ARGUMENTS: &[(&str, &str)] = &[
-    ("mode1.ru.angle_end_discharge", "Argument: the four muscles are alike and the radial/ulnar pressures equal the flexion/extension ones (the paper's Fig. 18 statement), so where the joint comes to rest both pairs have shortened by the same travel: r_ru theta_ru = r_fe theta_fe, theta_ru = 2.07 theta_fe with r_fe = 0.06 m and r_ru = 0.029 m (both radii come from the paper's own force/torque pairs). The paper's theta_ru is 0.48 theta_fe. Only a joint still far from rest at the start of re-charge escapes the 1/r scaling, and such a joint carries a large force difference (B omega / r), which loses the rows of Fig. 20."),
-    ("mode1.fe.max_force_difference", "Argument: the largest |F1 - F2| comes in the first instants of the discharge, before the joint follows; it grows with the force-law scale s and the muscle's stiffness. The same strength is what the Eq. (11) - (8) row needs (that difference falls as 1/s) and what mode 2's 52 N needs, so the small 3.62 N trades against them."),
-    ("mode1.fe.max_torque", "Argument: it is the force difference times r_fe = 0.06 m; it moves with the force-difference row and trades the same way."),
+    ("mode1.ru.angle_end_discharge", "Argument: the four muscles are alike and the radial/ulnar pressures equal the flexion/extension ones (the paper's Fig. 18 statement). The blocked muscle is isothermal, so p V is constant and equal pressures mean equal volumes, hence equal length changes of alike muscles at every instant, whatever the dynamics: r_ru theta_ru = r_fe theta_fe, so theta_ru / theta_fe = r_fe / r_ru = 2.07 at t = t_a (r_fe = 0.06 m, r_ru = 0.029 m, both from the paper's own force/torque pairs), not only once the joint has come to rest. The paper's own ratio is 0.48 to 0.51, close to r_ru / r_fe = 0.47: its angles scale like r. That is a finding about the paper; the section on the radial/ulnar angles computes it, and what the paper's angles would ask of the radial/ulnar muscles' own geometry."),
+    ("mode1.fe.max_force_difference", "Argument: the largest |F1 - F2| comes where the joint moves fastest (about 0.15 s into the re-charge at the long timings, not at the start of the discharge), and it is the joint's own damping: by Eq. (8) F1 - F2 = (J theta'' + B theta') / r, and there B omega / r of the moving joint is almost all of it. It barely follows the force-law scale. The conflict is the one bearing damping of the flexion/extension joint: mode 1's 3.62 N wants it small, mode 2's 52 N once oscillating wants it large (the section on the force difference computes the split, the scale profile and the damping profile)."),
+    ("mode1.fe.max_torque", "Argument: it is the force difference times r_fe = 0.06 m; it moves with the force-difference row and trades the same way (the bearing damping)."),
     ("mode1.ru.max_force_difference", "Argument: the radial/ulnar pair has the same muscles and pressures, so its force difference at the start of the discharge follows the flexion/extension one; the paper's 2.8 N against 3.62 N needs the two joints to differ, which only their damping and inertia allow."),
     ("mode1.ru.max_torque", "Argument: the force difference times r_ru = 0.029 m; it trades with the row above."),
     ("mode1.fe.eq11_vs_eq8_max_steady_state_error", "Argument: the wrist's k_j = 3 N m/rad shifts the settled angle by about k_j theta / (k_j + K_m), K_m the muscles' stiffness about the joint (proportional to s r²). The difference falls as 1/s while the mode-1 force difference grows with s: the two rows trade."),
@@ -71,6 +71,8 @@ pub struct Comparison {
     pub rows: Vec<Row>,
     /// Trend rows.
     pub trends: Vec<TrendRow>,
+    /// The largest |torque| of each experiment over its whole run, N·m.
+    pub torques: Vec<(String, f64)>,
 }
 
 impl Comparison {
@@ -123,7 +125,11 @@ impl Comparison {
                 });
             }
         }
-        Comparison { rows, trends }
+        Comparison {
+            rows,
+            trends,
+            torques: outcome.torques.clone(),
+        }
     }
 
     /// Whether the row named `id[index]` (or any index of `id`) misses.
@@ -334,7 +340,8 @@ pub fn html(
 }
 
 /// `results.json`: every value row with the keys `id`, `index`, `paper`, `pamexo`, `unit`,
-/// `pass` (and more), and the trends.
+/// `pass` (and more), the trends, and the largest torque of each experiment
+/// (`largest_torque_n_m`, beside `torque_limit_n_m`).
 pub fn json(c: &Comparison) -> serde_json::Value {
     let num = |v: f64| {
         if v.is_finite() {
@@ -354,7 +361,16 @@ pub fn json(c: &Comparison) -> serde_json::Value {
         })
         .collect();
     let (ok, all) = c.passed();
-    serde_json::json!({ "values": rows, "trends": c.trends, "within": ok, "total": all })
+    let torques: serde_json::Map<String, serde_json::Value> = c
+        .torques
+        .iter()
+        .map(|(e, t)| (e.clone(), num(*t)))
+        .collect();
+    serde_json::json!({
+        "values": rows, "trends": c.trends, "within": ok, "total": all,
+        "largest_torque_n_m": torques,
+        "torque_limit_n_m": crate::experiments::TORQUE_LIMIT_N_M,
+    })
 }
 
 /// Writes every report file into `dir` (which must exist).

@@ -2,6 +2,7 @@
 //! `data/paper-results.toml` (version 2), each named after and citing its row id. Values come
 //! in the order of the row's inputs (t_a = 1.5, 1, 0.5, 0.3 s; 0.5, 5, 15 Hz).
 
+use crate::experiments::TORQUE_LIMIT_N_M;
 use crate::experiments::{Measurements, Mode1Run, Mode2Run, PairReadings};
 
 /// pamexo's value(s) of row `id`, or None when the row is not a value row or its experiments
@@ -163,7 +164,8 @@ pub fn fig19_is_tie(ta: f64) -> bool {
     ta == 1.5
 }
 
-/// The largest torque of either DOF over the mode-2 runs that have run, N·m.
+/// The largest torque of either DOF over the last full period of the mode-2 runs that have
+/// run (the window of every mode-2 reading), N·m.
 pub fn mode2_max_torque(m: &Measurements) -> f64 {
     m.mode2
         .iter()
@@ -240,18 +242,22 @@ pub fn mode1_ru_max_force_difference_rises_with_p_init(m: &Measurements) -> Verd
     (holds, detail)
 }
 
-/// `torque_range` (Sect. 7.4): the largest torque over the mode-2 runs lies in 2.7-3.3 N·m,
-/// and no experiment exceeds 4 N·m.
+/// `torque_range` (Sect. 7.4): the largest torque over the last full period of the mode-2
+/// runs lies in 2.7-3.3 N·m, and no experiment (mode 1, the P_init sweep, Eq. (11) against
+/// (8), mode 2 from its start, the controller) exceeds 4 N·m at any instant.
 pub fn torque_range(m: &Measurements) -> Verdict {
     let mode2 = mode2_max_torque(m);
-    let all = m
-        .mode1
+    let all = m.largest_torque();
+    let each = m
+        .largest_torques()
         .iter()
-        .map(|r| r.fe.max_torque.max(r.ru.max_torque))
-        .chain(m.p_init.iter().map(|r| r.max_torque_any))
-        .fold(mode2, f64::max);
+        .map(|(e, t)| format!("{e} {t:.2}"))
+        .collect::<Vec<_>>()
+        .join(", ");
     (
-        (2.7..=3.3).contains(&mode2) && all <= 4.0 && m.mode2.iter().all(Option::is_some),
-        format!("largest torque over the mode-2 runs {mode2:.2} N m (2.7-3.3 wanted); over every experiment {all:.2} N m (limit 4)"),
+        (2.7..=3.3).contains(&mode2)
+            && m.holds_torque_limit()
+            && m.mode2.iter().all(Option::is_some),
+        format!("largest torque over the last period of the mode-2 runs {mode2:.2} N m (2.7-3.3 wanted); over every experiment {all:.2} N m (limit {TORQUE_LIMIT_N_M}: {each})"),
     )
 }

@@ -43,6 +43,7 @@ fn mode2(f: f64, amp: f64, pmax: f64, df: f64, plateau: f64, torque: f64) -> Mod
         max_force_difference: df,
         plateau_force_difference: plateau,
         max_torque: torque,
+        run_max_torque: torque + 0.2,
         last_period: (0.0, 1.0 / f),
         columns: None,
     }
@@ -80,6 +81,7 @@ fn made_up() -> Measurements {
                 settled: true,
                 eq8: (-9.0, 0.0),
                 eq11: (-9.0 + 0.1 * ta, 0.05),
+                max_torque: 0.4,
                 trace: None,
             })
             .collect(),
@@ -153,6 +155,15 @@ fn trend_criteria_follow_their_definitions() {
     assert!(t(&m, "torque_range"));
     m.p_init[0].max_torque_any = 4.2;
     assert!(!t(&m, "torque_range"), "any experiment above 4 N m fails");
+    m.p_init[0].max_torque_any = 0.1;
+    // the mode-2 start-up counts for the limit, not for the 2.7-3.3 N m of the last period
+    m.mode2[1].as_mut().unwrap().run_max_torque = 4.1;
+    assert!(!t(&m, "torque_range"), "a start-up above 4 N m fails");
+    m.mode2[1].as_mut().unwrap().run_max_torque = 3.9;
+    assert!(t(&m, "torque_range"));
+    m.eq11[2].max_torque = 4.5;
+    assert!(!t(&m, "torque_range"), "the Eq. (11) runs count");
+    assert_eq!(m.largest_torques().len(), 4, "the controller has not run");
 }
 
 #[test]

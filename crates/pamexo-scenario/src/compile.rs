@@ -367,14 +367,24 @@ fn muscle_indices(
         .collect()
 }
 
-/// The braid of Eq. (7), from B and n or from the rest shape (alpha0, D0):
-/// B = L0 / cos(alpha0), n = B sin(alpha0) / (pi D0).
+/// The geometry of one muscle from its keys under `prefix` (`muscle` or
+/// `muscle.muscles.<name>`): the rest length L0 (Eq. 4), the braid of Eq. (7) from B and n or
+/// from the rest shape (alpha0, D0) with B = L0 / cos(alpha0), n = B sin(alpha0) / (pi D0),
+/// the dead volume, and the mount contraction eps_mount (fraction).
 fn muscle_geometry(
     c: &Checker,
-    m: &MuscleSpecToml,
-    rest_length: f64,
-) -> Result<Geometry, ScenarioError> {
-    let dead_volume = c.non_negative("muscle.dead_volume_ml", m.dead_volume_ml, "ml")? * 1e-6;
+    prefix: &str,
+    m: &MuscleShape,
+) -> Result<(Geometry, f64), ScenarioError> {
+    let key = |leaf: &str| format!("{prefix}.{leaf}");
+    let rest_length = c.range(
+        &key("rest_length_m"),
+        m.rest_length_m,
+        (0.0, false),
+        (5.0, true),
+        "m",
+    )?;
+    let dead_volume = c.non_negative(&key("dead_volume_ml"), m.dead_volume_ml, "ml")? * 1e-6;
     let both =
         "give either thread_length_m and turns, or rest_braid_angle_deg and rest_diameter_mm";
     let mut g = match (
@@ -385,25 +395,25 @@ fn muscle_geometry(
     ) {
         (Some(b), Some(n), None, None) => {
             if !(b.is_finite() && b > rest_length) {
-                return Err(c.err("muscle.thread_length_m", b, format!("must exceed the rest length muscle.rest_length_m = {rest_length} m (B <= L leaves no volume)")));
+                return Err(c.err(key("thread_length_m"), b, format!("must exceed the rest length {} = {rest_length} m (B <= L leaves no volume)", key("rest_length_m"))));
             }
             Geometry {
                 rest_length,
                 thread_length: b,
-                turns: c.positive("muscle.turns", n, "turns")?,
+                turns: c.positive(&key("turns"), n, "turns")?,
                 dead_volume,
             }
         }
         (None, None, Some(angle), Some(d)) => {
             let angle = c.range(
-                "muscle.rest_braid_angle_deg",
+                &key("rest_braid_angle_deg"),
                 angle,
                 (0.0, false),
                 (54.7356, false),
                 "deg (below the braid's 54.7-degree limit, where the muscle cannot contract)",
             )?;
             let d = c.range(
-                "muscle.rest_diameter_mm",
+                &key("rest_diameter_mm"),
                 d,
                 (0.0, false),
                 (1000.0, true),
@@ -422,11 +432,43 @@ fn muscle_geometry(
             .filter(|(_, v)| v.is_some())
             .map(|(k, _)| *k)
             .collect();
-            return Err(c.err("muscle", format!("[{}]", given.join(", ")), both));
+            return Err(c.err(prefix, format!("[{}]", given.join(", ")), both));
         }
     };
     g.dead_volume = dead_volume;
-    Ok(g)
+    let mount = c.range(
+        &key("mount_contraction_percent"),
+        m.mount_contraction_percent,
+        (0.0, true),
+        (100.0 * g.max_geometric_contraction(), false),
+        "% (up to the braid's 54.7-degree limit)",
+    )? / 100.0;
+    Ok((g, mount))
+}
+
+/// The geometry and mount contraction of every muscle of `names`: the shared `[muscle]` one,
+/// or its `[muscle.muscles.<name>]` keys laid over it. A table that names no muscle is refused.
+fn muscle_geometries(
+    c: &Checker,
+    m: &MuscleSpecToml,
+    names: &[String],
+) -> Result<Vec<(Geometry, f64)>, ScenarioError> {
+    for name in m.muscles.keys() {
+        if !names.contains(name) {
+            return Err(c.err(
+                format!("muscle.muscles.{name}"),
+                "(table)",
+                format!("names no muscle of the plant: {}", names.join(", ")),
+            ));
+        }
+    }
+    names
+        .iter()
+        .map(|name| match m.muscles.contains_key(name) {
+            true => muscle_geometry(c, &format!("muscle.muscles.{name}"), &m.shape_of(name)),
+            false => muscle_geometry(c, "muscle", &m.shape()),
+        })
+        .collect()
 }
 
 /// Most rows of a trace (about 600 MB of CSV).
@@ -657,21 +699,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
 
     // [muscle]
     let m = &spec.muscle;
-    let rest_length = c.range(
-        "muscle.rest_length_m",
-        m.rest_length_m,
-        (0.0, false),
-        (5.0, true),
-        "m",
-    )?;
-    let geometry = muscle_geometry(&c, m, rest_length)?;
-    let mount = c.range(
-        "muscle.mount_contraction_percent",
-        m.mount_contraction_percent,
-        (0.0, true),
-        (100.0 * geometry.max_geometric_contraction(), false),
-        "% (up to the braid's 54.7-degree limit)",
-    )? / 100.0;
+    let (geometry, _) = muscle_geometry(&c, "muscle", &m.shape())?;
     let force_law = match m.force_law {
         ForceLawName::Sarosi => {
             let s = m.sarosi.as_ref().ok_or_else(|| {
@@ -821,7 +849,10 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
     }
     let shared = v.shared();
     let mut muscles = Vec::new();
-    for (name, dirs) in layout(plant.structure, &plant.dofs) {
+    let shapes = muscle_geometries(&c, m, &names)?;
+    for ((name, dirs), (geometry, mount)) in
+        layout(plant.structure, &plant.dofs).into_iter().zip(shapes)
+    {
         let valve = flow_laws(
             &c,
             v.law,
@@ -1113,7 +1144,74 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
 
 #[cfg(test)]
 mod tests {
-    use super::locate;
+    use super::{compile, locate, parse};
+    use crate::keys::set_f64;
+
+    fn wrist() -> crate::spec::ScenarioSpec {
+        let text = crate::presets::text("wrist-paper").unwrap();
+        parse(&text, "wrist-paper").unwrap().spec
+    }
+
+    #[test]
+    fn one_muscle_takes_its_own_geometry() {
+        let spec = set_f64(&wrist(), "muscle.muscles.ru_uln.rest_length_m", 0.2).unwrap();
+        let spec = set_f64(&spec, "muscle.muscles.ru_uln.dead_volume_ml", 3.0).unwrap();
+        let spec = set_f64(&spec, "muscle.muscles.fe_flex.rest_braid_angle_deg", 25.0).unwrap();
+        let spec = set_f64(
+            &spec,
+            "muscle.muscles.fe_flex.mount_contraction_percent",
+            7.0,
+        )
+        .unwrap();
+        let shared = compile(wrist(), "shared").unwrap();
+        let mixed = compile(spec, "mixed").unwrap();
+        let (a, b) = (&shared.simulation.model, &mixed.simulation.model);
+        let m = |model: &pamexo_model::Model, name: &str| {
+            model.muscles()[model.muscle_index(name).unwrap()].clone()
+        };
+        let (uln, uln0) = (m(b, "ru_uln"), m(a, "ru_uln"));
+        assert_eq!(uln.geometry.rest_length, 0.2);
+        assert!((uln.geometry.dead_volume - 3e-6).abs() < 1e-12);
+        // the same rest shape on a shorter muscle: its braid scales with it
+        assert!(uln.geometry.thread_length < uln0.geometry.thread_length);
+        let (flex, flex0) = (m(b, "fe_flex"), m(a, "fe_flex"));
+        // alpha0 alone: the shared diameter kept, another braid
+        assert!(flex.geometry.turns != flex0.geometry.turns);
+        assert_eq!(flex.geometry.rest_length, flex0.geometry.rest_length);
+        assert!((flex.mount_contraction - 0.07).abs() < 1e-12);
+        for name in ["fe_ext", "ru_rad"] {
+            assert_eq!(m(a, name), m(b, name), "{name} keeps the shared geometry");
+        }
+    }
+
+    #[test]
+    fn bad_per_muscle_geometry_names_its_key() {
+        let err = |key: &str, v: f64| {
+            let spec = set_f64(&wrist(), key, v).unwrap();
+            compile(spec, "w").unwrap_err().to_string()
+        };
+        let e = err("muscle.muscles.nobody.rest_length_m", 0.2);
+        assert!(
+            e.contains("muscle.muscles.nobody") && e.contains("fe_ext"),
+            "{e}"
+        );
+        let e = err("muscle.muscles.ru_rad.rest_length_m", -0.2);
+        assert!(
+            e.contains("muscle.muscles.ru_rad.rest_length_m") && e.contains("-0.2"),
+            "{e}"
+        );
+        // the other braid form, given half: the shared rest shape is replaced, so it is incomplete
+        let e = err("muscle.muscles.ru_rad.turns", 2.0);
+        assert!(
+            e.contains("muscle.muscles.ru_rad") && e.contains("thread_length_m and turns"),
+            "{e}"
+        );
+        let e = err("muscle.muscles.ru_rad.mount_contraction_percent", 60.0);
+        assert!(
+            e.contains("muscle.muscles.ru_rad.mount_contraction_percent"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn keys_are_located_by_line() {

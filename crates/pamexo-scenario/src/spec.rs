@@ -298,6 +298,10 @@ pub struct MuscleSpecToml {
     /// Per-muscle factors on top of `force_scale` (muscle-to-muscle scatter), by muscle name.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub force_scale_per_muscle: BTreeMap<String, f64>,
+    /// Per-muscle geometry (`[muscle.muscles.<muscle>]`), overriding the keys above for one
+    /// muscle (mixed muscles).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub muscles: BTreeMap<String, MuscleGeometrySpec>,
     /// V_dead, ml.
     #[serde(default)]
     pub dead_volume_ml: f64,
@@ -309,6 +313,108 @@ pub struct MuscleSpecToml {
     pub sarosi: Option<SarosiSpec>,
     /// Tondu-Lopez parameters (required when `force_law = "tondu-lopez"`).
     pub tondu_lopez: Option<TonduLopezSpec>,
+}
+
+/// `[muscle.muscles.<muscle>]`: the geometry of one muscle where it differs from `[muscle]`'s.
+/// A key left out keeps the shared value. The braid has two forms, (B, n) and the rest shape
+/// (alpha0, D0): a key of the shared form replaces that key alone; keys of the other form
+/// replace the shared braid and must then give their form whole.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MuscleGeometrySpec {
+    /// L0, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rest_length_m: Option<f64>,
+    /// B, m (with `turns`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thread_length_m: Option<f64>,
+    /// n (with `thread_length_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turns: Option<f64>,
+    /// alpha0, degrees (with `rest_diameter_mm`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rest_braid_angle_deg: Option<f64>,
+    /// D0, mm (with `rest_braid_angle_deg`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rest_diameter_mm: Option<f64>,
+    /// V_dead, ml.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_volume_ml: Option<f64>,
+    /// eps_mount, percent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mount_contraction_percent: Option<f64>,
+}
+
+/// The geometry keys of one muscle, after the per-muscle keys are laid over the shared ones.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MuscleShape {
+    /// L0, m.
+    pub rest_length_m: f64,
+    /// B, m.
+    pub thread_length_m: Option<f64>,
+    /// n.
+    pub turns: Option<f64>,
+    /// alpha0, degrees.
+    pub rest_braid_angle_deg: Option<f64>,
+    /// D0, mm.
+    pub rest_diameter_mm: Option<f64>,
+    /// V_dead, ml.
+    pub dead_volume_ml: f64,
+    /// eps_mount, percent.
+    pub mount_contraction_percent: f64,
+}
+
+impl MuscleSpecToml {
+    /// The shared geometry of `[muscle]`.
+    pub fn shape(&self) -> MuscleShape {
+        MuscleShape {
+            rest_length_m: self.rest_length_m,
+            thread_length_m: self.thread_length_m,
+            turns: self.turns,
+            rest_braid_angle_deg: self.rest_braid_angle_deg,
+            rest_diameter_mm: self.rest_diameter_mm,
+            dead_volume_ml: self.dead_volume_ml,
+            mount_contraction_percent: self.mount_contraction_percent,
+        }
+    }
+
+    /// The geometry of muscle `name`: the shared one with its `[muscle.muscles.<name>]` keys
+    /// laid over it.
+    pub fn shape_of(&self, name: &str) -> MuscleShape {
+        let shared = self.shape();
+        let Some(o) = self.muscles.get(name) else {
+            return shared;
+        };
+        // the braid's two forms: (B, n) and the rest shape (alpha0, D0)
+        let threads = o.thread_length_m.is_some() || o.turns.is_some();
+        let shape = o.rest_braid_angle_deg.is_some() || o.rest_diameter_mm.is_some();
+        let keep = |own: Option<f64>, shared: Option<f64>, other_form_only: bool| {
+            if other_form_only {
+                own
+            } else {
+                own.or(shared)
+            }
+        };
+        MuscleShape {
+            rest_length_m: o.rest_length_m.unwrap_or(shared.rest_length_m),
+            thread_length_m: keep(o.thread_length_m, shared.thread_length_m, shape && !threads),
+            turns: keep(o.turns, shared.turns, shape && !threads),
+            rest_braid_angle_deg: keep(
+                o.rest_braid_angle_deg,
+                shared.rest_braid_angle_deg,
+                threads && !shape,
+            ),
+            rest_diameter_mm: keep(
+                o.rest_diameter_mm,
+                shared.rest_diameter_mm,
+                threads && !shape,
+            ),
+            dead_volume_ml: o.dead_volume_ml.unwrap_or(shared.dead_volume_ml),
+            mount_contraction_percent: o
+                .mount_contraction_percent
+                .unwrap_or(shared.mount_contraction_percent),
+        }
+    }
 }
 
 /// Flow law names.

@@ -118,6 +118,24 @@ impl Loop<'_> {
             y,
         )
     }
+
+    /// The state the muscles act with at `t`: `y`, with the agonist at its command (ideal
+    /// source) and the antagonist at atmosphere (every source but the on/off valve, which
+    /// integrates both pressures).
+    fn acting(&self, t: f64, y: &[f64]) -> [f64; MAX_STATE] {
+        let m = self.model;
+        let n = m.state_len();
+        let mut ys = [0.0; MAX_STATE];
+        ys[..n].copy_from_slice(&y[..n]);
+        if let PressureSource::OnOff { .. } = self.controller.source {
+            return ys;
+        }
+        if self.controller.source == PressureSource::Ideal {
+            ys[m.pressure_index(self.agonist)] = self.command(t, y);
+        }
+        ys[m.pressure_index(self.antagonist)] = m.environment().atmosphere;
+        ys
+    }
 }
 
 /// The agonist pressure (Pa abs) that makes the torque of the PD law with acceleration
@@ -187,13 +205,8 @@ impl OdeSystem for Loop<'_> {
             return;
         }
         let p_cmd = self.command(t, y);
-        let mut ys = [0.0; MAX_STATE];
-        ys[..n].copy_from_slice(&y[..n]);
+        let ys = self.acting(t, y);
         let pa = m.pressure_index(self.agonist);
-        if self.controller.source == PressureSource::Ideal {
-            ys[pa] = p_cmd;
-        }
-        ys[m.pressure_index(self.antagonist)] = m.environment().atmosphere;
         let valves = [ValveState::Block; MAX_MUSCLES];
         m.rhs(&valves[..m.muscle_count()], &ys[..n], dy);
         for i in 0..m.muscle_count() {
@@ -218,6 +231,8 @@ pub struct TrackingSample {
     pub pressure: f64,
     /// Commanded agonist pressure, Pa abs.
     pub command: f64,
+    /// Torque of the muscles on the DOF (Eq. 8's tau), N·m.
+    pub torque: f64,
 }
 
 struct Collect<'a> {
@@ -246,6 +261,7 @@ impl Sink for Collect<'_> {
             angle: y[m.angle_index(self.lp.dof)],
             pressure,
             command,
+            torque: m.torques(&self.lp.acting(t, y)[..m.state_len()])[self.lp.dof],
         });
         self.next += 1;
     }

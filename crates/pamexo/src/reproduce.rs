@@ -9,7 +9,7 @@ use pamexo_repro::calibrate::{
 };
 use pamexo_repro::evidence;
 use pamexo_repro::report::{write_all, Comparison};
-use pamexo_repro::{run_all, PaperResults, Setup};
+use pamexo_repro::{run_measured, PaperResults, Setup};
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -111,7 +111,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
     let summary = search_summary(args)?;
     let pb = spinner("{spinner} {msg}");
     pb.set_message("running the experiments of Sect. 7");
-    let mut outcome = run_all(&setup, &paper).map_err(Failure::run)?;
+    let (mut outcome, measured) = run_measured(&setup, &paper).map_err(Failure::run)?;
     let comparison = Comparison::new(&paper, &outcome);
     // without the profiles, each missed row still gets its stated argument
     let mut notes: Vec<(String, String)> = pamexo_repro::report::ARGUMENTS
@@ -123,6 +123,13 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<(), Failure> {
         let (figs, found) = evidence_of(&setup, &paper)?;
         notes = found;
         outcome.figures.extend(figs);
+        pb.set_message("computing the demonstrations of the stated reasons");
+        let shown =
+            pamexo_repro::arguments::all(&setup, &measured, &paper).map_err(Failure::run)?;
+        for d in shown {
+            outcome.sections.push((d.title, d.lines));
+            outcome.figures.extend(d.figures);
+        }
     }
     if let Some(summary) = summary {
         outcome.figures.push(evidence::front_figure(&summary));

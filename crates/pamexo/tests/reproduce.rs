@@ -245,3 +245,71 @@ fn calibrate_from_the_shipped_file_and_reproduce_its_output() {
         "{said} vs {within}"
     );
 }
+
+/// The reduced budget that `scripts/check-calibration.sh --quick` runs (the same arguments:
+/// the files name the command that wrote them).
+const QUICK: [&str; 13] = [
+    "calibrate",
+    "--samples",
+    "6",
+    "--generations",
+    "2",
+    "--polish",
+    "1",
+    "--max-iterations",
+    "2",
+    "--out",
+    "quick.toml",
+    "--report",
+    "quick.json",
+];
+
+#[test]
+fn the_reduced_budget_calibration_is_the_checked_in_one() {
+    // a change that moves the calibration fails here until the shipped files are regenerated
+    // (scripts/check-calibration.sh --write, and --quick --write for these), in the same commit
+    let dir = tempfile::tempdir().unwrap();
+    let mut threads = Vec::new();
+    for n in ["1", "2"] {
+        let sub = dir.path().join(n);
+        std::fs::create_dir(&sub).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
+            .args(QUICK)
+            .env("RAYON_NUM_THREADS", n)
+            .current_dir(&sub)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        threads.push(sub);
+    }
+    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    for (file, shipped) in [
+        ("quick.toml", "calibration-quick.toml"),
+        ("quick.json", "calibration-quick.json"),
+    ] {
+        let want = std::fs::read_to_string(data.join(shipped)).unwrap();
+        for sub in &threads {
+            let got = std::fs::read_to_string(sub.join(file)).unwrap();
+            assert!(
+                got == want,
+                "{} differs from tests/data/{shipped}: regenerate with scripts/check-calibration.sh --quick --write\n{}",
+                sub.join(file).display(),
+                first_difference(&want, &got)
+            );
+        }
+    }
+}
+
+fn first_difference(a: &str, b: &str) -> String {
+    a.lines()
+        .zip(b.lines())
+        .enumerate()
+        .find(|(_, (x, y))| x != y)
+        .map_or("(one is a prefix of the other)".into(), |(i, (x, y))| {
+            format!("line {}:\n- {x}\n+ {y}", i + 1)
+        })
+}
