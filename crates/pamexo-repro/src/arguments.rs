@@ -166,6 +166,31 @@ fn damping_profile(
         .collect()
 }
 
+/// Where along the damping profile the mode-1 force difference (3.62 N ± 10 %) and all three
+/// mode-2 force differences (52 N ± 10 %) are met, in words.
+fn damping_conclusion(points: &[DampingPoint]) -> String {
+    let band = |ok: &dyn Fn(&DampingPoint) -> bool| {
+        let v: Vec<String> = points
+            .iter()
+            .filter(|p| ok(p))
+            .map(|p| format!("{:.3}", p.0))
+            .collect();
+        if v.is_empty() {
+            "no point of the profile".to_string()
+        } else {
+            v.join(", ")
+        }
+    };
+    let mode1 = |p: &DampingPoint| (p.1 - 3.62).abs() <= 0.362;
+    let mode2 = |p: &DampingPoint| p.2.iter().all(|f| (f - 52.0).abs() <= 5.2);
+    format!(
+        "The one bearing damping of the flexion/extension joint sets both: the joint that moves in mode 1 carries B omega / r, so its force difference rises with B, while the mode-2 force differences move with B too. Mode 1's 3.62 N is met at B_fe = {} N m s/rad, mode 2's 52 N at all three frequencies at {}, both at {}.",
+        band(&mode1),
+        band(&mode2),
+        band(&|p| mode1(p) && mode2(p))
+    )
+}
+
 fn damping_figure(points: &[DampingPoint]) -> Figure {
     let line = |label: &str, color: usize, f: &dyn Fn(&DampingPoint) -> f64| Series {
         label: label.into(),
@@ -213,9 +238,10 @@ pub fn fe_force_difference(
             p.0, p.1, p.2[0], p.2[1], p.2[2], p.3, p.4, p.5
         ));
     }
-    lines.push("So the one bearing damping of the flexion/extension joint sets both force differences: the joint that moves in mode 1 carries B omega / r, which wants B small for 3.62 N, while mode 2's 52 N once oscillating wants it large. The force-law scale cannot take that role.".into());
+    lines.push(damping_conclusion(&points));
     Ok(Demonstration {
-        title: "Why the mode-1 flexion/extension force difference is missed (computed)".into(),
+        title: "The mode-1 flexion/extension force difference and the bearing damping (computed)"
+            .into(),
         lines,
         figures: vec![damping_figure(&points)],
     })

@@ -867,24 +867,13 @@ fn grid_knobs(
     for axis in knob_axes(params, false) {
         let points = grid_points(params, &axis, &best_values);
         let groups = &objective.groups[axis[0]];
-        let scored: Vec<(Score, Vec<f64>, Measurements)> = points
-            .par_iter()
-            .filter_map(|p| {
-                let setup = objective.setup(p).ok()?;
-                let mut m = base.clone();
-                m.update(&setup, groups, false).ok()?;
-                let mut v = Vec::new();
-                let s = objective.score(&m, &mut v);
-                report(Some(s));
-                Some((s, p.clone(), m))
-            })
-            .collect();
+        let scored = score_moved(objective, &base, groups, &points, report);
         evaluations += points.len();
-        for (s, p, m) in scored {
-            if s.better_than(&best) {
-                best = s;
-                best_values = p;
-                base = m;
+        for (p, r) in points.into_iter().zip(scored) {
+            if let Some((s, m)) = r {
+                if s.better_than(&best) {
+                    (best, best_values, base) = (s, p, m);
+                }
             }
         }
     }
@@ -969,18 +958,7 @@ fn polish_knobs(
                     (w[j] != current[j]).then_some(w)
                 })
                 .collect();
-            let scored: Vec<Option<(Score, Measurements)>> = points
-                .par_iter()
-                .map(|p| {
-                    let setup = objective.setup(p).ok()?;
-                    let mut m = base.clone();
-                    m.update(&setup, groups, false).ok()?;
-                    let mut v = Vec::new();
-                    let s = objective.score(&m, &mut v);
-                    report(Some(s));
-                    Some((s, m))
-                })
-                .collect();
+            let scored = score_moved(objective, &base, groups, &points, report);
             evaluations += points.len();
             let mut moved = false;
             for (p, r) in points.into_iter().zip(scored) {
@@ -997,6 +975,29 @@ fn polish_knobs(
         }
     }
     Ok((current, evaluations))
+}
+
+/// The score of each of `points` (in order, in parallel), re-running only `groups` from the
+/// measurement `base`; None where a point fails to simulate.
+fn score_moved(
+    objective: &PaperObjective,
+    base: &Measurements,
+    groups: &[crate::experiments::Group],
+    points: &[Vec<f64>],
+    report: &(dyn Fn(Option<Score>) + Sync),
+) -> Vec<Option<(Score, Measurements)>> {
+    points
+        .par_iter()
+        .map(|p| {
+            let setup = objective.setup(p).ok()?;
+            let mut m = base.clone();
+            m.update(&setup, groups, false).ok()?;
+            let mut v = Vec::new();
+            let s = objective.score(&m, &mut v);
+            report(Some(s));
+            Some((s, m))
+        })
+        .collect()
 }
 
 /// The experiment knobs on their grids ([`grid_knobs`]), then polished ([`polish_knobs`]).

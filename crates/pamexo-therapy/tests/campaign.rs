@@ -230,36 +230,11 @@ fn figures(outcomes: &[Outcome]) -> String {
     )
 }
 
-/// Whether a spasm of `torque` on DOF `k` for 0.3 s lies inside the envelope of `profile` on
-/// the plant of exercise `settings`, from the furthest angle the exercise reaches toward it
-/// (its dry run's peak).
-fn inside_envelope(
-    profile: &Profile,
-    direction: Direction,
-    settings: Settings,
-    k: usize,
-    torque: f64,
-) -> bool {
-    let p = protocol(profile, 1e-3, vec![exercise(direction, settings)], vec![]);
-    let peaks = pamexo_therapy::preflight::preflight(&p).unwrap().peaks;
-    let model = pamexo_therapy::session::plant_scenario(&p)
-        .unwrap()
-        .simulation
-        .model;
-    let onset = if torque > 0.0 {
-        peaks.range[k].1
-    } else {
-        peaks.range[k].0
-    };
-    pamexo_therapy::envelope::contained(&model, profile, k, torque, 0.3, onset)
-}
-
 fn single_faults(
     settings: &Settings,
     dof: usize,
     torque_limit: f64,
     stiffness: f64,
-    inside: &dyn Fn(usize, f64) -> bool,
 ) -> Vec<FaultKind> {
     let p = settings.p_init();
     let mut out = Vec::new();
@@ -285,13 +260,8 @@ fn single_faults(
         if tq.abs() > 1.0 && stiffness == 0.0 {
             continue; // beyond the envelope of a wrist without stiffness (docs/therapy.md)
         }
-        // only spasms inside the envelope (docs/therapy.md): a stronger one drives the wrist
-        // where a vented muscle's passive tension alone exceeds the limit
-        for k in [dof, 1 - dof] {
-            if inside(k, tq) {
-                out.push(FaultKind::Spasm(k, tq, 0.3));
-            }
-        }
+        out.push(FaultKind::Spasm(dof, tq, 0.3));
+        out.push(FaultKind::Spasm(1 - dof, tq, 0.3));
     }
     out.push(FaultKind::ShutoffStuck);
     out.push(FaultKind::DumpStuck);
@@ -325,7 +295,6 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
                     profile.wrist[1 - dof]
                         .stiffness
                         .min(profile.wrist[dof].stiffness),
-                    &|k, tq| inside_envelope(&profile, direction, settings, k, tq),
                 ) {
                     cases.push(Case {
                         label: format!(

@@ -347,9 +347,10 @@ radial = 37.8
 ulnar = 28.4
 "#;
 
-/// A 0.48 N m spasm of 0.1 s on the radial/ulnar DOF of a wrist with no stiffness and almost
-/// no damping drives it past its containment range (the torque limit breaks by passive
-/// tension alone): outside the envelope. The same wrist holds a spasm the envelope admits.
+/// A 0.48 N m spasm of 2 s on the radial/ulnar DOF of a wrist with no stiffness and almost
+/// no damping of its own (the joint's bearing damping only) drives it past its containment
+/// range (the torque limit breaks by passive tension alone): outside the envelope. The same
+/// wrist holds a spasm the envelope admits.
 #[test]
 fn the_spasm_envelope_separates_contained_spasms_from_the_rest() {
     let profile = Profile::parse(LIGHT_WRIST, "light").unwrap();
@@ -379,8 +380,8 @@ fn the_spasm_envelope_separates_contained_spasms_from_the_rest() {
         .simulation
         .model;
     let onset = dry.peaks.range[1].1;
-    assert!(!envelope::contained(&model, &profile, 1, 0.48, 0.1, onset));
-    let bound = envelope::excursion(&model, 1, 0.48, 0.1);
+    assert!(!envelope::contained(&model, &profile, 1, 0.48, 2.0, onset));
+    let bound = envelope::excursion(&model, 1, 0.48, 2.0);
     assert!(bound > 1.0, "2 T d / B = {bound} rad");
     // a brief spasm the envelope admits: contained on the written trace
     let (t, d) = (0.3, 0.01);

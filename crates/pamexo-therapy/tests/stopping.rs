@@ -145,23 +145,36 @@ fn a_start_within_the_reuse_tolerance_moves_the_path_by_less_than_half_the_slack
 
 #[test]
 fn containment_ranges_are_those_of_the_docs() {
+    // the table of docs/therapy.md ("The spasm envelope"), read from the docs themselves
+    let docs = include_str!("../../../docs/therapy.md");
+    let limits = [0.5, 1.0, 2.0, 3.0, 4.0];
     let m = plant().model().clone();
-    for (dof, limit, deg) in [
-        (0, 1.0, 9.8),
-        (0, 4.0, 13.3),
-        (1, 1.0, 23.3),
-        (1, 4.0, 33.4),
+    for (dof, row) in [
+        (0, "| flexion/extension, ± degrees |"),
+        (1, "| radial/ulnar, ± degrees |"),
     ] {
-        let (lo, hi) = envelope::containment(&m, dof, limit);
-        assert!(
-            (hi.to_degrees() - deg).abs() < 0.1,
-            "dof {dof} at {limit} N m: {}",
-            hi.to_degrees()
-        );
-        assert!(
-            (lo.to_degrees() + deg).abs() < 0.1,
-            "dof {dof} at {limit} N m: {}",
-            lo.to_degrees()
-        );
+        let line = docs
+            .lines()
+            .find(|l| l.starts_with(row))
+            .unwrap_or_else(|| panic!("docs/therapy.md has no row {row}"));
+        let quoted: Vec<f64> = line[row.len()..]
+            .split('|')
+            .filter_map(|c| c.trim().parse().ok())
+            .collect();
+        let computed: Vec<f64> = limits
+            .iter()
+            .map(|&limit| {
+                let (lo, hi) = envelope::containment(&m, dof, limit);
+                assert!((lo + hi).to_degrees().abs() < 0.1, "symmetric in sign");
+                hi.to_degrees()
+            })
+            .collect();
+        assert_eq!(quoted.len(), limits.len(), "{line}");
+        for (q, c) in quoted.iter().zip(&computed) {
+            assert!(
+                (q - c).abs() < 0.1,
+                "dof {dof}: docs quote {quoted:?}, computed {computed:?}"
+            );
+        }
     }
 }

@@ -410,12 +410,22 @@ fn calibrated_text(
             None => format!("cost {:.4} (from {:.4}).", c.cost, c.initial_cost),
         }
     );
-    // the header replaces an earlier one, so a file calibrated twice says how it was made once
-    let body = text
-        .strip_prefix("# Written by `")
-        .and_then(|t| t.split_once('\n').map(|x| x.1))
-        .unwrap_or(&text);
-    Ok(header + body)
+    Ok(header + provenance_stripped(&text))
+}
+
+/// `text` without an earlier calibration's provenance: the header this command writes, or
+/// every comment line above a shipped preset's own description (`# pamexo scenario: ...`), so
+/// a file calibrated again says how it was made once and carries no note of another set.
+fn provenance_stripped(text: &str) -> &str {
+    let mut rest = text;
+    while rest.starts_with('#') && !rest.starts_with("# pamexo scenario") {
+        let next = rest.split_once('\n').map_or("", |x| x.1);
+        if !text.contains("\n# pamexo scenario") && !rest.starts_with("# Written by `") {
+            break;
+        }
+        rest = next;
+    }
+    rest
 }
 
 /// Seven significant digits: what a file needs, without the float noise.
@@ -575,4 +585,22 @@ fn report_json(result: &Calibration, against: &str) -> serde_json::Value {
         "residuals": result.residuals.iter().map(|r| json!({"target": r.name, "value": r.target, "model": finite(r.model), "scaled": finite(r.weighted)})).collect::<Vec<_>>(),
         "search": search,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::provenance_stripped;
+
+    #[test]
+    fn an_earlier_calibrations_provenance_is_not_copied() {
+        let preset = "# Written by `pamexo calibrate`: 3 rows.\n# Calibrated with another law.\n# pamexo scenario: the wrist\n[scenario]\n";
+        assert_eq!(
+            provenance_stripped(preset),
+            "# pamexo scenario: the wrist\n[scenario]\n"
+        );
+        let mine = "# Written by `pamexo calibrate`: 3 rows.\n# my own note\n[scenario]\n";
+        assert_eq!(provenance_stripped(mine), "# my own note\n[scenario]\n");
+        let plain = "# my own note\n[scenario]\n";
+        assert_eq!(provenance_stripped(plain), plain);
+    }
 }

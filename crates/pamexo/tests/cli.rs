@@ -92,7 +92,8 @@ fn simulate_a_preset_writes_a_trace_with_units_and_a_summary() {
         .unwrap();
     let p_min = p["min"].as_f64().unwrap();
     assert!(
-        (1.0..1.3).contains(&p_min),
+        // (a vented muscle may end a pascal below atmosphere: the solver's tolerance)
+        (0.9999..1.3).contains(&p_min),
         "the active muscle vents towards 1 bar abs: {p_min}"
     );
 }
@@ -174,7 +175,7 @@ const BAD: &[(&str, &str, &str, &[&str])] = &[
     ("unknown-muscle.toml", "active = [\"fe_ext\", \"ru_uln\"]", "active = [\"fe_ext\", \"biceps\"]", &["schedule.active[1]", "biceps", "fe_ext, fe_flex, ru_uln, ru_rad"]),
     ("tiny-step.toml", "method = \"auto\"", "method = \"rk4\"\nfixed_step_ms = 1e-6", &["solver.fixed_step_ms", "1e-6", "at most 1e9"]),
     ("tinier-step.toml", "method = \"auto\"", "method = \"rk4\"\nfixed_step_ms = 1e-300", &["solver.fixed_step_ms", "at most 1e9"]),
-    ("rows.toml", "output_interval_ms = 1.0", "output_interval_ms = 0.001", &["simulation.output_interval_ms", "0.001", "at most 5e6"]),
+    ("rows.toml", "output_interval_ms = 1.0", "output_interval_ms = 0.0001", &["simulation.output_interval_ms", "0.0001", "at most 5e6"]),
     ("schedule-type.toml", "actuation_time_s = ", "actuation_time_s = \"fast\"", &["schedule.actuation_time_s", "invalid type"]),
     (
         "blocked-extra.toml",
