@@ -10,7 +10,7 @@
 //!   alike), and what the paper's angles would ask of the radial/ulnar muscles' own geometry,
 //!   profiled along each per-muscle key (`muscle.muscles.<muscle>.<key>`).
 
-use crate::calibrate::paper_residuals;
+use crate::calibrate::{paper_residuals, TargetResidual};
 use crate::experiments::{col, Group, Measurements, Setup, ALL_GROUPS, TIMINGS};
 use crate::paper::PaperResults;
 use pamexo_report::{Figure, Series, Style};
@@ -32,16 +32,14 @@ fn get(setup: &Setup, key: &str) -> Result<f64, String> {
     keys::get_f64(&setup.spec, key)
 }
 
-/// The rows of `paper` within tolerance for a measurement, and the value of row `id[i]`.
-fn within(paper: &PaperResults, m: &Measurements) -> usize {
-    paper_residuals(paper, m)
-        .iter()
-        .filter(|r| r.weighted.abs() <= 1.0)
-        .count()
+/// How many value rows are within tolerance.
+fn within(residuals: &[TargetResidual]) -> usize {
+    residuals.iter().filter(|r| r.weighted.abs() <= 1.0).count()
 }
 
-fn row(paper: &PaperResults, m: &Measurements, name: &str) -> f64 {
-    paper_residuals(paper, m)
+/// pamexo's value of row `name` (`id[index]`), NaN when it has none.
+fn row(residuals: &[TargetResidual], name: &str) -> f64 {
+    residuals
         .iter()
         .find(|r| r.name == name)
         .map_or(f64::NAN, |r| r.model)
@@ -113,7 +111,8 @@ fn scale_line(setup: &Setup, m: &Measurements, paper: &PaperResults) -> Result<S
         .par_iter()
         .map(|&s| {
             let at = moved(setup, m, &[(key.clone(), s)], &[Group::Mode1])?;
-            Ok((s, row(paper, &at, "mode1.fe.max_force_difference[0]")))
+            let res = paper_residuals(paper, &at);
+            Ok((s, row(&res, "mode1.fe.max_force_difference[0]")))
         })
         .collect::<Result<_, String>>()?;
     let text = points
@@ -153,14 +152,15 @@ fn damping_profile(
         .par_iter()
         .map(|&b| {
             let at = moved(setup, m, &[(key.clone(), b)], &groups)?;
-            let v = |name: &str| row(paper, &at, name);
+            let res = paper_residuals(paper, &at);
+            let v = |name: &str| row(&res, name);
             Ok((
                 b,
                 v("mode1.fe.max_force_difference[0]"),
                 [0, 1, 2].map(|k| v(&format!("mode2.fe.max_force_difference[{k}]"))),
                 v("mode2.fe.angle_amplitude[1]"),
                 v("mode2.max_pressure[1]"),
-                within(paper, &at),
+                within(&res),
             ))
         })
         .collect()
@@ -332,7 +332,7 @@ pub fn ru_geometry(
                         ["ru_uln", "ru_rad"].map(|n| (format!("muscle.muscles.{n}.{key}"), v));
                     let at = moved(setup, m, &pairs, &[Group::Mode1])?;
                     let res = paper_residuals(paper, &at);
-                    let angles: Vec<&crate::calibrate::TargetResidual> = res
+                    let angles: Vec<&TargetResidual> = res
                         .iter()
                         .filter(|r| r.name.starts_with("mode1.ru.angle_end_discharge["))
                         .collect();
@@ -343,7 +343,7 @@ pub fn ru_geometry(
                         [0, 1, 2, 3].map(|i| angles[i].model),
                         worst,
                         equal,
-                        within(paper, &at),
+                        within(&res),
                     ))
                 })
                 .collect::<Result<Vec<_>, String>>()?;
@@ -399,12 +399,7 @@ fn ru_figure(profiles: &[(&str, Vec<RuPoint>)]) -> Figure {
             }
         })
         .collect();
-    series.push(Series {
-        label: "|r| = 1: within tolerance below".into(),
-        points: vec![(0.0, 1.0), (1.0, 1.0)],
-        style: Style::ThinLine,
-        color: 7,
-    });
+    series.push(crate::evidence::tolerance_line());
     Figure {
         name: "argument-ru-geometry".into(),
         title: "Radial/ulnar angles along the radial/ulnar muscles' own geometry".into(),

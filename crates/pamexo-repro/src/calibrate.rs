@@ -1037,20 +1037,19 @@ fn grid_points(params: &[Parameter], axis: &[usize], values: &[f64]) -> Vec<Vec<
 
 /// Ascending order by the evolution's ranking ([`Score::explores_better`]).
 fn explore_rank(a: &Score, b: &Score) -> std::cmp::Ordering {
-    if a.explores_better(b) {
-        std::cmp::Ordering::Less
-    } else if b.explores_better(a) {
-        std::cmp::Ordering::Greater
-    } else {
-        std::cmp::Ordering::Equal
-    }
+    order_by(a, b, Score::explores_better)
 }
 
 /// Ascending order: the better score first.
 fn rank(a: &Score, b: &Score) -> std::cmp::Ordering {
-    if a.better_than(b) {
+    order_by(a, b, Score::better_than)
+}
+
+/// The order of `better`: Less when `a` is better, Greater when `b` is, else Equal.
+fn order_by(a: &Score, b: &Score, better: fn(&Score, &Score) -> bool) -> std::cmp::Ordering {
+    if better(a, b) {
         std::cmp::Ordering::Less
-    } else if b.better_than(a) {
+    } else if better(b, a) {
         std::cmp::Ordering::Greater
     } else {
         std::cmp::Ordering::Equal

@@ -180,12 +180,7 @@ pub fn figures(paper: &PaperResults, findings: &[Finding], profiles: &[Profile])
                     color: c,
                 });
             }
-            series.push(Series {
-                label: "|r| = 1: within tolerance below".into(),
-                points: vec![(0.0, 1.0), (1.0, 1.0)],
-                style: Style::ThinLine,
-                color: 7,
-            });
+            series.push(tolerance_line());
             Figure {
                 name: format!("evidence-{k:02}"),
                 title: format!(
@@ -198,6 +193,16 @@ pub fn figures(paper: &PaperResults, findings: &[Finding], profiles: &[Profile])
             }
         })
         .collect()
+}
+
+/// The edge of the tolerance in a figure of |r| over the position in a box (0 to 1).
+pub fn tolerance_line() -> Series {
+    Series {
+        label: "|r| = 1: within tolerance below".into(),
+        points: vec![(0.0, 1.0), (1.0, 1.0)],
+        style: Style::ThinLine,
+        color: 7,
+    }
 }
 
 /// A finding in words, pointing at its figure.

@@ -417,15 +417,14 @@ fn calibrated_text(
 /// every comment line above a shipped preset's own description (`# pamexo scenario: ...`), so
 /// a file calibrated again says how it was made once and carries no note of another set.
 fn provenance_stripped(text: &str) -> &str {
-    let mut rest = text;
-    while rest.starts_with('#') && !rest.starts_with("# pamexo scenario") {
-        let next = rest.split_once('\n').map_or("", |x| x.1);
-        if !text.contains("\n# pamexo scenario") && !rest.starts_with("# Written by `") {
-            break;
+    if let Some(i) = text.find("\n# pamexo scenario") {
+        if text[..i].lines().all(|l| l.starts_with('#')) {
+            return &text[i + 1..];
         }
-        rest = next;
     }
-    rest
+    text.strip_prefix("# Written by `")
+        .and_then(|t| t.split_once('\n').map(|x| x.1))
+        .unwrap_or(text)
 }
 
 /// Seven significant digits: what a file needs, without the float noise.
