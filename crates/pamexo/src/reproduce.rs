@@ -207,8 +207,20 @@ fn evidence_of(setup: &Setup, paper: &PaperResults) -> Result<Evidence, Failure>
     Ok((figs, notes))
 }
 
+/// The calibration's output in Markdown: the outcome, the estimates, the correlations, the
+/// search's evidence and every residual.
 fn calibration_markdown(c: &Calibration, against: &str) -> String {
     let mut s = String::new();
+    markdown_outcome(&mut s, c, against);
+    markdown_estimates(&mut s, c);
+    markdown_correlations(&mut s, c);
+    markdown_search(&mut s, c);
+    markdown_residuals(&mut s, c);
+    s
+}
+
+/// The count, the objective and each polished start.
+fn markdown_outcome(s: &mut String, c: &Calibration, against: &str) {
     writeln!(s, "# Calibration against {against}\n").unwrap();
     if let Some(sc) = c.score {
         writeln!(
@@ -239,6 +251,10 @@ fn calibration_markdown(c: &Calibration, against: &str) -> String {
         )
         .unwrap();
     }
+}
+
+/// The table of estimates.
+fn markdown_estimates(s: &mut String, c: &Calibration) {
     writeln!(
         s,
         "| parameter | box | start | calibrated | standard error | note |"
@@ -265,6 +281,10 @@ fn calibration_markdown(c: &Calibration, against: &str) -> String {
         )
         .unwrap();
     }
+}
+
+/// The strong correlations and the keys the targets do not determine.
+fn markdown_correlations(s: &mut String, c: &Calibration) {
     if let Some(corr) = &c.correlation {
         let n = c.estimates.len();
         let mut strong: Vec<(usize, usize)> = (0..n)
@@ -325,6 +345,10 @@ fn calibration_markdown(c: &Calibration, against: &str) -> String {
         )
         .unwrap();
     }
+}
+
+/// What the global search shows about the missed rows.
+fn markdown_search(s: &mut String, c: &Calibration) {
     if let Some(summary) = &c.summary {
         writeln!(
             s,
@@ -350,6 +374,10 @@ fn calibration_markdown(c: &Calibration, against: &str) -> String {
             .unwrap();
         }
     }
+}
+
+/// Every residual (the largest alone when there are many).
+fn markdown_residuals(s: &mut String, c: &Calibration) {
     if c.residuals.len() <= 200 {
         writeln!(s, "\n| target | target value | model | scaled residual |").unwrap();
         writeln!(s, "|---|---|---|---|").unwrap();
@@ -377,7 +405,6 @@ fn calibration_markdown(c: &Calibration, against: &str) -> String {
             .unwrap();
         }
     }
-    s
 }
 
 /// The calibrated file: the start's text with every calibrated key set, each marked with its
