@@ -175,6 +175,7 @@ impl ModbusPlant {
                 pressure: [atm; MAX_MUSCLES],
                 supply: atm,
                 stamps: Stamps::all(f64::NEG_INFINITY),
+                switched: None,
             },
             previous_angle: None,
         };
@@ -183,7 +184,11 @@ impl ModbusPlant {
         plant.last_seq = None;
         plant.clock = DeviceClock::default();
         plant.previous_angle = None;
-        plant.read_inputs()?;
+        // the clock's offset is the least delayed of these answers: one slow first answer
+        // would otherwise stamp the session's first samples late
+        for _ in 0..CLOCK_READS {
+            plant.read_inputs()?;
+        }
         Ok(plant)
     }
 
@@ -261,9 +266,13 @@ impl ModbusPlant {
         self.coils[(self.device.dump_coil - lo) as usize] = !self.dumped;
         // disjoint fields: the coils are lent to the request, not copied
         let coils = &self.coils;
+        let sent = self.now();
         self.ctx
             .run(async |c| c.write_multiple_coils(lo, coils).await)
             .map_err(|e| link(&self.device, &format!("writing coils {lo}.."), e))?;
+        // the terminal switched its outputs between sending and its answer; the supervisor
+        // predicts the pressures with that switch (a loaded host may send late)
+        self.sensors.switched = Some((sent, self.now()));
         self.watchdog = self.watchdog.wrapping_add(1);
         let (reg, value) = (self.device.watchdog_register, self.watchdog);
         self.ctx
@@ -329,6 +338,9 @@ impl ModbusPlant {
         Ok(())
     }
 }
+
+/// Reads of the inputs that start the clock mapping when a plant connects.
+const CLOCK_READS: usize = 8;
 
 /// The terminal's sample clock mapped onto the host's: a sample taken at device time d µs was
 /// taken at host time d + offset, where offset is the smallest (arrival - device time) seen,

@@ -137,6 +137,11 @@ struct State {
     holding: std::collections::BTreeMap<u16, u16>,
     watchdog_last: Option<Instant>,
     armed_at: Option<Instant>,
+    /// The terminal's own clock runs from power-up, free of the session: the sample times it
+    /// reports (`time_register`) are on it.
+    powered: Instant,
+    /// The terminal's clock at the latest sample, s.
+    sampled_at: f64,
     tripped: bool,
     seq: u16,
     frozen: Option<Vec<u16>>,
@@ -170,7 +175,12 @@ impl State {
 
     /// Integrates the plant to the present and checks the watchdog; a new sample.
     fn catch_up(&mut self) -> Result<(), String> {
-        let now = self.plant_time();
+        // one instant for the plant's state and the sample's time stamp: the thread may be
+        // held up between the two
+        let wall = Instant::now();
+        let now = self
+            .armed_at
+            .map_or(0.0, |a| wall.duration_since(a).as_secs_f64());
         let t = self.plant.sensors().time;
         if now > t + 1e-6 {
             self.plant.advance(now - t).map_err(|e| e.to_string())?;
@@ -178,6 +188,7 @@ impl State {
         // the input modules sample continuously, also while the plant rests before the session
         if self.frozen.is_none() {
             self.seq = self.seq.wrapping_add(1);
+            self.sampled_at = wall.duration_since(self.powered).as_secs_f64();
         }
         self.check_faults();
         if let (Some(last), false) = (self.watchdog_last, self.tripped) {
@@ -239,7 +250,7 @@ impl State {
         let mut put = |r: u16, v: u16| w[(r - lo) as usize] = v;
         put(d.sequence_register, self.seq);
         if let Some(r) = d.time_register {
-            let us = (s.time * 1e6).round() as u64 as u32;
+            let us = (self.sampled_at * 1e6).round() as u64 as u32;
             put(r, (us >> 16) as u16);
             put(r + 1, us as u16);
         }
@@ -391,7 +402,10 @@ impl tokio_modbus::server::Service for Service {
         };
         Box::pin(async move {
             if latency > 0.0 {
-                tokio::time::sleep(Duration::from_secs_f64(latency)).await;
+                // tokio's timers count whole milliseconds (0.1 ms would wait 1-2 ms); the
+                // thread's sleep keeps a sub-millisecond latency what it says
+                let wait = Duration::from_secs_f64(latency);
+                let _ = tokio::task::spawn_blocking(move || std::thread::sleep(wait)).await;
             }
             answer
         })
@@ -436,6 +450,8 @@ impl DeviceSim {
             holding: Default::default(),
             watchdog_last: None,
             armed_at: None,
+            powered: Instant::now(),
+            sampled_at: 0.0,
             tripped: false,
             seq: 0,
             frozen: None,

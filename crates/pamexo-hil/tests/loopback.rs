@@ -42,11 +42,26 @@ fn protocol() -> Protocol {
 }
 
 /// Starts the simulator for the protocol's plant on a free loopback port; returns it and the
-/// device description pointing at it.
+/// device description pointing at it: the example device with its link bounds widened for a
+/// loaded loopback (response timeout 25 ms, watchdog 100 ms). On two shared cores a 5 ms stall
+/// is common, and it is not what these tests test: every bound they check is read from the
+/// device, and the example's own 5 ms are for a real terminal beside a real-time host.
 fn device_sim(protocol: &Protocol, options: SimOptions) -> (DeviceSim, Device) {
+    device_sim_with(protocol, options, |d| {
+        d.response_timeout = 0.025;
+        d.watchdog_timeout = 0.1;
+    })
+}
+
+fn device_sim_with(
+    protocol: &Protocol,
+    options: SimOptions,
+    adjust: impl FnOnce(&mut Device),
+) -> (DeviceSim, Device) {
     let scenario = session::plant_scenario(protocol).unwrap();
     let plant = SimulatedPlant::at_rest(&scenario, vec![]);
     let mut device = Device::load_for("example", plant.model()).unwrap();
+    adjust(&mut device);
     let sim = DeviceSim::start(
         device.clone(),
         plant,
@@ -88,9 +103,9 @@ fn the_session_over_the_wire_matches_the_simulated_plant() {
     let sim = session::run(&fast, &mut MemoryRecorder::default(), &AtomicUsize::new(0)).unwrap();
     assert!(sim.completed, "{}", sim.verdict());
     // a shared machine can stall this process for tens of ms; the supervisor then rightly
-    // stops on stale data. Up to three tries, each stop reported; one clean run is required.
+    // stops on stale data or a late answer. Up to five tries, each stop reported; one clean run is required.
     let mut wire = None;
-    for attempt in 1..=3 {
+    for attempt in 1..=5 {
         let (dev, device) = device_sim(&p, SimOptions::default());
         let log = run_on_device(&p, device);
         let events = dev.stop();
@@ -98,11 +113,19 @@ fn the_session_over_the_wire_matches_the_simulated_plant() {
             wire = Some(log);
             break;
         }
-        eprintln!("attempt {attempt} stopped: {}\n{events:?}", log.verdict());
-        let stale = log.trip().is_some_and(|t| t.kind.name() == "sensor_stale");
-        assert!(stale, "only a stall may stop it: {}", log.verdict());
+        eprintln!(
+            "attempt {attempt} stopped: {}\ntrip: {:?}\ntiming: {:?}\ndevice: {events:?}",
+            log.verdict(),
+            log.trip(),
+            log.timing
+        );
+        // a stall shows as data too old or an answer later than the response timeout
+        let stall = log
+            .trip()
+            .is_some_and(|t| matches!(t.kind.name(), "sensor_stale" | "communication"));
+        assert!(stall, "only a stall may stop it: {}", log.verdict());
     }
-    let wire = wire.expect("one of three runs over the wire completes");
+    let wire = wire.expect("one of five runs over the wire completes");
     let timing = wire.timing.expect("a device session is paced by the clock");
     eprintln!("wire timing: {timing:?}");
     // the same motion: range and peaks within what the latency of one period (1 ms of a move
@@ -150,12 +173,12 @@ fn the_session_over_the_wire_matches_the_simulated_plant() {
 
 /// Runs the protocol with one link fault at 0.8 s (during the pre-charge); returns the log, the
 /// fault's start and when the terminal was safe, both in s after the session's start. A run
-/// that a stall of this shared machine stopped before the fault (stale data) is retried, up to
-/// three times, and reported.
+/// that a stall of this shared machine stopped before the fault (stale data or a late answer) is
+/// retried, up to five times, and reported.
 fn with_fault(kind: LinkFaultKind) -> (SessionLog, f64, f64, Device, f64) {
     let _one = one_at_a_time();
     let p = protocol();
-    for attempt in 1..=3 {
+    for attempt in 1..=5 {
         let options = SimOptions {
             faults: vec![LinkFault { at: 0.8, kind }],
             ..SimOptions::default()
@@ -183,16 +206,22 @@ fn with_fault(kind: LinkFaultKind) -> (SessionLog, f64, f64, Device, f64) {
                     "attempt {attempt}: stopped before the fault: {}\n{events:?}",
                     log.verdict()
                 );
-                let stale = log.trip().is_some_and(|t| t.kind.name() == "sensor_stale");
+                // a period later than a period may also trip the pressure comparison
+                let late = stall(&log) > p.period;
+                let stall = log.trip().is_some_and(|t| match t.kind.name() {
+                    "sensor_stale" | "communication" => true,
+                    "pressure_mismatch" => late,
+                    _ => false,
+                });
                 assert!(
-                    stale,
+                    stall,
                     "only a stall may stop it before the fault: {}",
                     log.verdict()
                 );
             }
         }
     }
-    panic!("three runs were stopped by stalls before the fault");
+    panic!("five runs were stopped by stalls before the fault");
 }
 
 /// The longest the run's own loop was held up past a deadline (a stall of this shared
@@ -313,24 +342,31 @@ fn with_options(options: SimOptions) -> SessionLog {
 
 #[test]
 fn latency_below_the_period_leaves_the_session_intact() {
-    let log = with_options(SimOptions {
-        latency: 0.1e-3,
-        ..SimOptions::default()
-    });
-    // each of the three requests waits 0.1 ms: the period still fits in 1 ms. Known false
-    // trip (docs/hardware.md): the added latency moves the valves' action against the sample
-    // times, and the pressure comparison trips about 2.4 s in; the trip is safe and no limit
-    // breaks
-    eprintln!("{}", log.verdict());
-    assert!(
-        log.completed
-            || log
-                .trip()
-                .is_some_and(|t| ["sensor_stale", "pressure_mismatch"].contains(&t.kind.name())),
-        "{}",
-        log.verdict()
-    );
-    assert!(log.unexcused().next().is_none(), "{}", log.verdict());
+    let _one = one_at_a_time();
+    let p = protocol();
+    // each of the three requests waits 0.1 ms: the period still fits in 1 ms, and the
+    // pressure comparison takes the valves' switch from each write's answer. The link's bounds
+    // are widened (a stall of this shared machine is not what this tests); a run a stall
+    // stopped is reported and retried, and one must complete
+    for attempt in 1..=5 {
+        let options = SimOptions {
+            latency: 0.1e-3,
+            ..SimOptions::default()
+        };
+        let (dev, device) = device_sim(&p, options);
+        let log = run_on_device(&p, device);
+        dev.stop();
+        assert!(log.unexcused().next().is_none(), "{}", log.verdict());
+        if log.completed {
+            return;
+        }
+        eprintln!("attempt {attempt}: {}; {:?}", log.verdict(), log.trip());
+        let stall = log
+            .trip()
+            .is_some_and(|t| matches!(t.kind.name(), "sensor_stale" | "communication"));
+        assert!(stall, "only a stall may stop it: {}", log.verdict());
+    }
+    panic!("five runs with 0.1 ms of latency were stopped by stalls");
 }
 
 #[test]

@@ -73,6 +73,11 @@ pub struct Sensors {
     /// When each value was sampled, and its validity: the supervisor trips on an invalid value
     /// and on one older than its `max_sensor_age`.
     pub stamps: Stamps,
+    /// When the valves commanded after the previous sample took effect, s on the plant's clock:
+    /// between the two times (a terminal: the write sent and acknowledged). `None` where they
+    /// took effect at the previous sample itself (a simulation holds still between its sample
+    /// and the command).
+    pub switched: Option<(f64, f64)>,
 }
 
 impl Sensors {
@@ -654,6 +659,7 @@ impl Plant for SimulatedPlant {
             pressure: [0.0; MAX_MUSCLES],
             supply: self.supply_line(),
             stamps: Stamps::all(self.t),
+            switched: None,
         };
         for k in 0..m.dofs() {
             if let Some(at) = self.frozen_at[k] {

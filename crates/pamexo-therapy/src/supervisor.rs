@@ -10,7 +10,8 @@
 //!    start the chamber equations run open loop under the valves really commanded, the measured
 //!    supply line and the measured joint motion; a pressure that departs from it by more than
 //!    [`SupervisorConfig::pressure_residual`] (Pa) means a stuck valve, a leak or a supply
-//!    fault. Joints: each period the joints are run from the previous measurement with the
+//!    fault. Where the plant reports when the valves switched ([`Sensors::switched`]), the
+//!    prediction switches then, with an allowance for the interval's width. Joints: each period the joints are run from the previous measurement with the
 //!    measured pressures (linear between the two samples, so a pressure fault does not look
 //!    like a torque); each rate residual becomes the impulse of the constant external torque that
 //!    would leave it on the damped joint ([`external_impulse`]), and a sum over the window beyond
@@ -304,6 +305,21 @@ struct Window {
     time: f64,
     state: [f64; MAX_STATE],
     rate_sum: [f64; MAX_DOF],
+    /// Per muscle, the part of the pressure residual that the unknown moment of the valves'
+    /// switches within the window can explain, Pa (see [`Supervisor::predict_pressures`]).
+    allowance: [f64; MAX_MUSCLES],
+}
+
+/// One window's comparison of the plant with its model, at a sample.
+struct Compared<'a> {
+    /// The measured state.
+    measured: &'a [f64; MAX_STATE],
+    /// The prediction (pressures open loop from the window's start).
+    predicted: &'a [f64; MAX_STATE],
+    /// Per muscle, the residual the valves' switch times can explain, Pa.
+    allowance: &'a [f64; MAX_MUSCLES],
+    /// Per DOF, the summed external impulses, N·m·s.
+    rate_sum: [f64; MAX_DOF],
 }
 
 /// The supervisor.
@@ -316,6 +332,8 @@ pub struct Supervisor {
     shut_off_at: Option<f64>,
     window: Option<Window>,
     previous: Option<(Sensors, [ValveState; MAX_MUSCLES])>,
+    /// The valves in force before those of `previous` took effect.
+    earlier: [ValveState; MAX_MUSCLES],
     reported: Vec<(EventKind, String)>,
     sensor_failed: bool,
     angle_failed: [Option<f64>; MAX_DOF],
@@ -456,6 +474,7 @@ impl Supervisor {
             shut_off_at: None,
             window: None,
             previous: None,
+            earlier: [ValveState::Block; MAX_MUSCLES],
             reported: Vec::new(),
             sensor_failed: false,
             angle_failed: [None; MAX_DOF],
@@ -640,6 +659,9 @@ impl Supervisor {
                 self.safe_valves(s)
             }
         };
+        if let Some((_, before)) = self.previous {
+            self.earlier = before;
+        }
         self.previous = Some((*s, valves));
         Output {
             valves,
@@ -867,24 +889,19 @@ impl Supervisor {
                 time: prev.time,
                 state: anchor,
                 rate_sum: [0.0; MAX_DOF],
+                allowance: [0.0; MAX_MUSCLES],
             },
         };
         let y = self.state_of(s);
-        let (joints, pressures) = (0..m.pressure_index(0), m.pressure_index(0)..m.state_len());
+        let joints = 0..m.pressure_index(0);
         // the pressures over the period with the measured joints (Eqs. 5-7), open loop from the
         // window's start; the joints with the measured pressures (Eqs. 8, 11) from the previous
         // sample: a joint fault never reads as a pressure fault, nor the other way round
+        let (predicted, switch) =
+            self.predict_pressures((&prev, s), &applied, &w.state, &anchor, &y);
+        let mut allowance = w.allowance;
+        allowance.iter_mut().zip(switch).for_each(|(a, b)| *a += b);
         let p = &self.predict;
-        let predicted = predict_part(
-            p,
-            &applied[..n_m],
-            &w.state,
-            &anchor,
-            &y,
-            h,
-            PREDICTION_STEP,
-            pressures,
-        );
         let mechanical = predict_part(
             p,
             &applied[..n_m],
@@ -902,13 +919,20 @@ impl Supervisor {
         }
         let elapsed = s.time - w.start;
         self.note_peaks(&y, &predicted, &rate_sum);
-        let findings = self.residual_findings(&y, &predicted, &applied, rate_sum, elapsed);
+        let compared = Compared {
+            measured: &y,
+            predicted: &predicted,
+            allowance: &allowance,
+            rate_sum,
+        };
+        let findings = self.residual_findings(&compared, &applied, elapsed);
         self.window = Some(if elapsed >= self.config.window - 1e-12 {
             Window {
                 start: s.time,
                 time: s.time,
                 state: y,
                 rate_sum: [0.0; MAX_DOF],
+                allowance: [0.0; MAX_MUSCLES],
             }
         } else {
             Window {
@@ -916,9 +940,71 @@ impl Supervisor {
                 time: s.time,
                 state: predicted,
                 rate_sum,
+                allowance,
             }
         });
         findings
+    }
+
+    /// The pressures at sample `s` (of `samples = (previous, s)`), open loop from the window's
+    /// `start` under the valves (Eqs. 5-7) with the measured joints, linear from `anchor` (the
+    /// previous sample) to `y`, and per muscle the residual that the unknown moment of the
+    /// valves' switch can explain, Pa. Where a plant reports when this period's valves took
+    /// effect ([`Sensors::switched`], a terminal), the earlier valves hold until the middle of
+    /// that interval; the switch may lie half the interval to either side, which moves a
+    /// pressure by at most that time times the difference of its rates under the two valve
+    /// states.
+    fn predict_pressures(
+        &self,
+        samples: (&Sensors, &Sensors),
+        applied: &[ValveState; MAX_MUSCLES],
+        start: &[f64; MAX_STATE],
+        anchor: &[f64; MAX_STATE],
+        y: &[f64; MAX_STATE],
+    ) -> ([f64; MAX_STATE], [f64; MAX_MUSCLES]) {
+        let m = &self.predict;
+        let (n, n_m) = (m.state_len(), m.muscle_count());
+        let pressures = m.pressure_index(0)..n;
+        let t0 = samples.0.sampled(m.dofs(), n_m);
+        let h = samples.1.sampled(m.dofs(), n_m) - t0;
+        let (earlier, applied) = (&self.earlier[..n_m], &applied[..n_m]);
+        let mut allowance = [0.0; MAX_MUSCLES];
+        let (a, b) = match samples.1.switched {
+            Some((a, b)) if earlier != applied => ((a - t0).clamp(0.0, h), (b - t0).clamp(0.0, h)),
+            _ => (0.0, 0.0),
+        };
+        let mid = 0.5 * (a + b);
+        if mid <= 0.0 {
+            let p = predict_part(m, applied, start, anchor, y, h, PREDICTION_STEP, pressures);
+            return (p, allowance);
+        }
+        let (mut before, mut after) = ([0.0; MAX_STATE], [0.0; MAX_STATE]);
+        m.rhs(earlier, &anchor[..n], &mut before[..n]);
+        m.rhs(applied, &anchor[..n], &mut after[..n]);
+        for (i, slot) in allowance.iter_mut().enumerate().take(n_m) {
+            let j = m.pressure_index(i);
+            *slot = 0.5 * (b - a) * (after[j] - before[j]).abs();
+        }
+        let mut at_switch = *anchor;
+        for j in 0..pressures.start {
+            at_switch[j] = anchor[j] + (y[j] - anchor[j]) * (mid / h);
+        }
+        let step = PREDICTION_STEP;
+        let first = predict_part(
+            m,
+            earlier,
+            start,
+            anchor,
+            &at_switch,
+            mid,
+            step,
+            pressures.clone(),
+        );
+        if h - mid <= 0.0 {
+            return (first, allowance);
+        }
+        let rest = predict_part(m, applied, &first, &at_switch, y, h - mid, step, pressures);
+        (rest, allowance)
     }
 
     /// Keeps the largest residuals (compared muscles and DOFs only).
@@ -950,12 +1036,11 @@ impl Supervisor {
     /// The findings of the residuals of one window (pressure first, then the joints).
     fn residual_findings(
         &self,
-        y: &[f64; MAX_STATE],
-        predicted: &[f64; MAX_STATE],
+        compared: &Compared,
         applied: &[ValveState; MAX_MUSCLES],
-        rate_sum: [f64; MAX_DOF],
         elapsed: f64,
     ) -> Vec<Finding> {
+        let (y, predicted, rate_sum) = (compared.measured, compared.predicted, compared.rate_sum);
         let m = &self.model;
         let mut out = Vec::new();
         let failed = |k: usize| self.angle_failed[k].is_some();
@@ -965,7 +1050,7 @@ impl Supervisor {
             }
             let j = m.pressure_index(i);
             let r = y[j] - predicted[j];
-            if r.abs() > self.config.pressure_residual {
+            if r.abs() > self.config.pressure_residual + compared.allowance[i] {
                 out.push(Finding {
                     kind: EventKind::PressureMismatch,
                     cause: format!(
@@ -979,6 +1064,7 @@ impl Supervisor {
                         (format!("p_{}_bar_abs", mu.name), y[j] / 1e5),
                         ("predicted_bar_abs".into(), predicted[j] / 1e5),
                         ("residual_pa".into(), r),
+                        ("allowed_pa".into(), self.config.pressure_residual + compared.allowance[i]),
                     ],
                     reaction: Reaction::Vent,
                 });

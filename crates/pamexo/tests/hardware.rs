@@ -65,15 +65,18 @@ fn session(
     extra: &[&str],
     fault_at: f64,
 ) -> (std::process::Output, serde_json::Value) {
-    for attempt in 1..=3 {
-        let (mut sim, address) = device_sim(dir, protocol, extra);
+    let device = tolerant_device(dir);
+    let device = device.as_str();
+    for attempt in 1..=ATTEMPTS {
+        let sim_args: Vec<&str> = ["--device", device].iter().chain(extra).copied().collect();
+        let (mut sim, address) = device_sim(dir, protocol, &sim_args);
         let _ = std::fs::remove_dir_all(dir.join("s"));
         let out = pamexo(
             &[
                 "session",
                 protocol,
                 "--device",
-                "example",
+                device,
                 "--address",
                 &address,
                 "--out",
@@ -113,7 +116,28 @@ fn session(
             summary["verdict"]
         );
     }
-    panic!("three sessions were stopped by stalls");
+    panic!("{ATTEMPTS} sessions were stopped by stalls");
+}
+
+/// Sessions tried before a test gives up on this machine's stalls.
+const ATTEMPTS: usize = 5;
+
+/// The example device with the link's bounds widened for a loaded loopback (response timeout
+/// 25 ms, watchdog 100 ms), written into `dir`: on two shared cores a 5 ms stall is common, and
+/// it is not what these tests test; the example's own 5 ms are for a real terminal beside a
+/// real-time host.
+fn tolerant_device(dir: &std::path::Path) -> String {
+    let example = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/cpx-device.toml"
+    );
+    let text = std::fs::read_to_string(example).unwrap();
+    let text = text
+        .replace("response_timeout_ms = 5 ", "response_timeout_ms = 25 ")
+        .replace("timeout_ms = 50 ", "timeout_ms = 100 ");
+    assert!(text.contains("response_timeout_ms = 25 ") && text.contains("\ntimeout_ms = 100 "));
+    std::fs::write(dir.join("tolerant.toml"), text).unwrap();
+    "tolerant.toml".into()
 }
 
 #[test]
@@ -195,7 +219,7 @@ fn a_link_fault_on_the_wire_ends_the_session_in_the_safe_state() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("the link to the plant failed"), "{text}");
     assert!(
-        text.contains("no answer within 5.0 ms (response timeout)"),
+        text.contains("no answer within 25.0 ms (response timeout)"),
         "{text}"
     );
     assert_eq!(summary["trip"]["kind"], "communication");

@@ -137,20 +137,32 @@ fn an_interrupted_sweep_keeps_the_finished_rows_in_a_valid_file() {
             "distribution = \"uniform\"\nlow = 0.0\nhigh = 3.0",
         );
     std::fs::write(dir.path().join("long.toml"), long).unwrap();
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
-        .args(["sweep", "long.toml", "--out", "t.csv", "--threads", "1"])
-        .current_dir(dir.path())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
-    // SAFETY: kill(2) on the child's own pid with a valid signal number
-    assert_eq!(
-        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) },
-        0
-    );
-    let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    // interrupted after 1.5 s, or later where a loaded machine was still checking the sweep
+    // (then nothing ran and nothing was written, as it says)
+    let mut out = None;
+    for wait_ms in [1500, 3000, 6000, 12000] {
+        let child = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
+            .args(["sweep", "long.toml", "--out", "t.csv", "--threads", "1"])
+            .current_dir(dir.path())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(wait_ms));
+        // SAFETY: kill(2) on the child's own pid with a valid signal number
+        assert_eq!(
+            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) },
+            0
+        );
+        let o = child.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+        if !stderr(&o).contains("nothing ran, nothing was written") {
+            out = Some(o);
+            break;
+        }
+        assert!(!dir.path().join("t.csv").exists(), "nothing was written");
+        eprintln!("interrupted after {wait_ms} ms while still checking the sweep; again");
+    }
+    let out = out.expect("one of the runs got past checking the sweep");
     let rows = csv_rows(&dir.path().join("t.csv"));
     assert!(rows.len() > 2 && rows.len() < 20_001, "{} rows", rows.len());
     for (i, r) in rows[1..].iter().enumerate() {
