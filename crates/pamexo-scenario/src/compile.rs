@@ -7,7 +7,7 @@ use pamexo_model::muscle::TonduLopezParameters;
 use pamexo_model::{
     Environment, FlowControlValve, FlowLaw, ForceLaw, Gas, Geometry, Joint, Model, MuscleSpec,
     Polytropic, Regularisation, ReliefValve, SarosiCoefficients, ValveState, BAR, MAX_DOF,
-    MAX_MUSCLES,
+    MAX_MUSCLES, MAX_STATE,
 };
 use pamexo_sim::schedule::Switch;
 use pamexo_sim::{Method, Schedule, Simulation, SolverOptions};
@@ -544,12 +544,79 @@ fn safety(
     Ok((model, valves))
 }
 
-/// Checks every key of `spec` and compiles it. `origin` names the file in errors.
+/// Checks every key of `spec` and compiles it, section by section in the file's order (so the
+/// first error reported is the first in the file). `origin` names the file in errors.
 pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioError> {
     let c = Checker { origin };
+    let amb = environment(&c, &spec.environment)?;
+    let polytropic = chamber(&c, &spec.chamber, amb.gamma)?;
+    let plant = &spec.plant;
+    let count = plant_layout(&c, plant)?;
+    let joints = joints(&c, &spec.joints, plant)?;
+    let m = &spec.muscle;
+    let force_law = force_law(&c, m)?;
+    if let Some(r) = &spec.reproduction {
+        reproduction_openings(&c, r)?;
+    }
+    let force_scale = c.range(
+        "muscle.force_scale",
+        m.force_scale,
+        (0.0, false),
+        (100.0, true),
+        "(a factor on the force law)",
+    )?;
+    let names = muscle_names(plant);
+    let (regularisation, delay) = valve_settings(&c, &spec.valves, &names)?;
+    force_scales_per_muscle(&c, m, &names)?;
+    let muscles = muscle_specs(&c, &spec, &names, &joints, force_law, (force_scale, count))?;
+    let model = Model::new(
+        Gas {
+            gas_constant: amb.r_gas,
+            gamma: amb.gamma,
+        },
+        Environment {
+            atmosphere: amb.atmosphere * BAR,
+            supply: amb.supply * BAR,
+            temperature: amb.temperature,
+        },
+        polytropic,
+        regularisation,
+        joints,
+        muscles,
+    )
+    .map_err(|e| c.err("(model)", "-", e.to_string()))?;
+    let (model, safety_valves) = safety(&c, &spec.safety, model, amb.atmosphere)?;
+    let initial_state = initial_state(&c, &spec.initial, plant, &names, &model)?;
+    let schedule = schedule(&c, &spec.schedule, &names, delay)?;
+    let (end_time, output_interval) = output_grid(&c, &spec.simulation, &schedule)?;
+    let solver = solver_options(&c, &spec.solver, end_time)?;
+    Ok(Scenario {
+        name: spec.scenario.name.clone(),
+        description: spec.scenario.description.clone(),
+        simulation: Simulation {
+            model,
+            schedule,
+            initial_state,
+            end_time,
+            output_interval,
+        },
+        solver,
+        safety: safety_valves,
+        spec,
+    })
+}
 
-    // [environment]
-    let e = &spec.environment;
+/// `[environment]`: the ambient air and the gas, as checked (bar abs, K, J/(kg·K)).
+struct Ambient {
+    atmosphere: f64,
+    supply: f64,
+    temperature: f64,
+    r_gas: f64,
+    gamma: f64,
+}
+
+/// Checks `[environment]`.
+fn environment(c: &Checker, e: &EnvironmentSpec) -> Result<Ambient, ScenarioError> {
     let atmosphere = c.range(
         "environment.atmosphere_bar_abs",
         e.atmosphere_bar_abs,
@@ -571,9 +638,17 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         "J/(kg·K)",
     )?;
     let gamma = c.range("environment.gamma", e.gamma, (1.0, false), (2.0, true), "")?;
+    Ok(Ambient {
+        atmosphere,
+        supply,
+        temperature,
+        r_gas,
+        gamma,
+    })
+}
 
-    // [chamber]
-    let ch = &spec.chamber;
+/// Checks `[chamber]`: each polytropic index between isothermal (1) and adiabatic (`gamma`).
+fn chamber(c: &Checker, ch: &ChamberSpec, gamma: f64) -> Result<Polytropic, ScenarioError> {
     let idx = |key: &str, v: f64| {
         c.range(
             key,
@@ -583,14 +658,15 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             "(between isothermal 1 and adiabatic gamma)",
         )
     };
-    let polytropic = Polytropic {
+    Ok(Polytropic {
         charging: idx("chamber.charging_index", ch.charging_index.unwrap_or(gamma))?,
         discharging: idx("chamber.discharging_index", ch.discharging_index)?,
         blocked: idx("chamber.blocked_index", ch.blocked_index)?,
-    };
+    })
+}
 
-    // [plant]
-    let plant = &spec.plant;
+/// Checks `[plant]`: its DOFs and structure; returns the muscles per side.
+fn plant_layout(c: &Checker, plant: &PlantSpec) -> Result<f64, ScenarioError> {
     if plant.dofs.is_empty() || plant.dofs.len() > MAX_DOF {
         return Err(c.err(
             "plant.dofs",
@@ -638,9 +714,16 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             "must be 1 for structure = \"coupled\" (each of its four muscles is one real muscle)",
         ));
     }
+    Ok(count)
+}
 
-    // [joints.<dof>]
-    for name in spec.joints.keys() {
+/// Checks `[joints.<dof>]`: one table per DOF of `plant` and none other (the joint of Eq. 11).
+fn joints(
+    c: &Checker,
+    joints_spec: &std::collections::BTreeMap<String, JointSpec>,
+    plant: &PlantSpec,
+) -> Result<Vec<(String, Joint)>, ScenarioError> {
+    for name in joints_spec.keys() {
         if !plant.dofs.contains(name) {
             return Err(c.err(
                 format!("joints.{name}"),
@@ -651,7 +734,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
     }
     let mut joints = Vec::new();
     for d in &plant.dofs {
-        let j = spec.joints.get(d).ok_or_else(|| {
+        let j = joints_spec.get(d).ok_or_else(|| {
             c.err(
                 format!("joints.{d}"),
                 "(missing)",
@@ -696,10 +779,13 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             },
         ));
     }
+    Ok(joints)
+}
 
-    // [muscle]
-    let m = &spec.muscle;
-    let (geometry, _) = muscle_geometry(&c, "muscle", &m.shape())?;
+/// Checks `[muscle]`'s force law: its coefficients, and a finite force over 0-10 bar and
+/// 0-40 % contraction of the shared geometry.
+fn force_law(c: &Checker, m: &MuscleSpecToml) -> Result<ForceLaw, ScenarioError> {
+    let (geometry, _) = muscle_geometry(c, "muscle", &m.shape())?;
     let force_law = match m.force_law {
         ForceLawName::Sarosi => {
             let s = m.sarosi.as_ref().ok_or_else(|| {
@@ -771,37 +857,38 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             }
         }
     }
+    Ok(force_law)
+}
 
-    if let Some(r) = &spec.reproduction {
-        for (table, _, o) in r.mode2() {
-            for (leaf, v) in [
-                ("charge_effective_area_mm2", o.charge_effective_area_mm2),
-                (
-                    "discharge_effective_area_mm2",
-                    o.discharge_effective_area_mm2,
-                ),
-            ] {
-                c.range(
-                    &format!("reproduction.{table}.{leaf}"),
-                    v,
-                    (0.0, false),
-                    (100.0, true),
-                    "mm² (an opening of a flow-control valve)",
-                )?;
-            }
+/// Checks `[reproduction]`'s mode-2 openings (mm²).
+fn reproduction_openings(c: &Checker, r: &ReproductionSpec) -> Result<(), ScenarioError> {
+    for (table, _, o) in r.mode2() {
+        for (leaf, v) in [
+            ("charge_effective_area_mm2", o.charge_effective_area_mm2),
+            (
+                "discharge_effective_area_mm2",
+                o.discharge_effective_area_mm2,
+            ),
+        ] {
+            c.range(
+                &format!("reproduction.{table}.{leaf}"),
+                v,
+                (0.0, false),
+                (100.0, true),
+                "mm² (an opening of a flow-control valve)",
+            )?;
         }
     }
-    let force_scale = c.range(
-        "muscle.force_scale",
-        m.force_scale,
-        (0.0, false),
-        (100.0, true),
-        "(a factor on the force law)",
-    )?;
+    Ok(())
+}
 
-    // [valves]
-    let v = &spec.valves;
-    let names = muscle_names(plant);
+/// Checks `[valves]`' shared keys and its per-muscle table names; returns the regularisation and
+/// the switching delay (s).
+fn valve_settings(
+    c: &Checker,
+    v: &ValvesSpec,
+    names: &[String],
+) -> Result<(Regularisation, f64), ScenarioError> {
     for name in v.muscles.keys() {
         if !names.contains(name) {
             return Err(c.err(
@@ -830,6 +917,15 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         (1000.0, true),
         "ms",
     )? * 1e-3;
+    Ok((regularisation, delay))
+}
+
+/// Checks `muscle.force_scale_per_muscle`: each names a muscle and is a factor in (0, 10].
+fn force_scales_per_muscle(
+    c: &Checker,
+    m: &MuscleSpecToml,
+    names: &[String],
+) -> Result<(), ScenarioError> {
     for (name, factor) in &m.force_scale_per_muscle {
         let key = format!("muscle.force_scale_per_muscle.{name}");
         if !names.contains(name) {
@@ -847,14 +943,30 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             "(a factor on force_scale)",
         )?;
     }
+    Ok(())
+}
+
+/// Checks the per-muscle tables and builds the muscles of the layout, one per name in `names`:
+/// geometry, force law and scale, valve and moment arms; `scale` = (force scale, muscles per
+/// side).
+fn muscle_specs(
+    c: &Checker,
+    spec: &ScenarioSpec,
+    names: &[String],
+    joints: &[(String, Joint)],
+    force_law: ForceLaw,
+    scale: (f64, f64),
+) -> Result<Vec<MuscleSpec>, ScenarioError> {
+    let (force_scale, count) = scale;
+    let (m, v, plant) = (&spec.muscle, &spec.valves, &spec.plant);
     let shared = v.shared();
     let mut muscles = Vec::new();
-    let shapes = muscle_geometries(&c, m, &names)?;
+    let shapes = muscle_geometries(c, m, names)?;
     for ((name, dirs), (geometry, mount)) in
         layout(plant.structure, &plant.dofs).into_iter().zip(shapes)
     {
         let valve = flow_laws(
-            &c,
+            c,
             v.law,
             &shared,
             v.muscles.get(&name),
@@ -877,27 +989,17 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             valve,
         });
     }
+    Ok(muscles)
+}
 
-    let model = Model::new(
-        Gas {
-            gas_constant: r_gas,
-            gamma,
-        },
-        Environment {
-            atmosphere: atmosphere * BAR,
-            supply: supply * BAR,
-            temperature,
-        },
-        polytropic,
-        regularisation,
-        joints,
-        muscles,
-    )
-    .map_err(|e| c.err("(model)", "-", e.to_string()))?;
-    let (model, safety_valves) = safety(&c, &spec.safety, model, atmosphere)?;
-
-    // [initial]
-    let init = &spec.initial;
+/// Checks `[initial]`: the state at t = 0 (pressures in bar abs, angles in degrees).
+fn initial_state(
+    c: &Checker,
+    init: &InitialSpec,
+    plant: &PlantSpec,
+    names: &[String],
+    model: &Model,
+) -> Result<[f64; MAX_STATE], ScenarioError> {
     let p0 = c.range(
         "initial.pressure_bar_abs",
         init.pressure_bar_abs,
@@ -937,105 +1039,34 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             .range(&key, *a, (-90.0, false), (90.0, false), "deg")?
             .to_radians();
     }
-    let initial_state = model.state(&angles, &pressures);
+    Ok(model.state(&angles, &pressures))
+}
 
-    // [schedule]
-    let schedule_err = |key: &str, e: pamexo_sim::ScheduleError| c.err(key, "-", e.to_string());
-    let mut schedule = match &spec.schedule {
+/// A schedule error at `key`.
+fn schedule_err(c: &Checker, key: &str, e: pamexo_sim::ScheduleError) -> ScenarioError {
+    c.err(key, "-", e.to_string())
+}
+
+/// Checks `[schedule]` and builds it, delayed by the valves' switching `delay` (s).
+fn schedule(
+    c: &Checker,
+    spec: &ScheduleSpec,
+    names: &[String],
+    delay: f64,
+) -> Result<Schedule, ScenarioError> {
+    let mut schedule = match spec {
         ScheduleSpec::Mode1 {
             active,
             actuation_time_s,
             hold_time_s,
-        } => {
-            let idx = muscle_indices(&c, "schedule.active", active, &names)?;
-            if idx.is_empty() {
-                return Err(c.err("schedule.active", "[]", "must name at least one muscle"));
-            }
-            let ta = c.range(
-                "schedule.actuation_time_s",
-                *actuation_time_s,
-                (0.0, false),
-                (3600.0, true),
-                "s",
-            )?;
-            let th = c.range(
-                "schedule.hold_time_s",
-                *hold_time_s,
-                (0.0, true),
-                (3600.0, true),
-                "s",
-            )?;
-            Schedule::mode1(&idx, ta, th).map_err(|e| schedule_err("schedule", e))?
-        }
+        } => mode1_schedule(c, active, (*actuation_time_s, *hold_time_s), names)?,
         ScheduleSpec::Mode2 {
             first,
             second,
             frequency_hz,
             cycles,
-        } => {
-            let a = muscle_indices(&c, "schedule.first", first, &names)?;
-            let b = muscle_indices(&c, "schedule.second", second, &names)?;
-            for (key, group) in [("schedule.first", &a), ("schedule.second", &b)] {
-                if group.is_empty() {
-                    return Err(c.err(
-                        key,
-                        "[]",
-                        "must name at least one muscle (mode 2 swaps two groups)",
-                    ));
-                }
-            }
-            if let Some(x) = a.iter().find(|i| b.contains(i)) {
-                return Err(c.err(
-                    "schedule.second",
-                    format!("{:?}", names[*x]),
-                    "a muscle cannot be in both groups",
-                ));
-            }
-            let f = c.range(
-                "schedule.frequency_hz",
-                *frequency_hz,
-                (0.0, false),
-                (1000.0, true),
-                "Hz",
-            )?;
-            if *cycles == 0 || *cycles > 100_000 {
-                return Err(c.err("schedule.cycles", cycles, "must lie in [1, 100000]"));
-            }
-            Schedule::mode2(&a, &b, f, *cycles).map_err(|e| schedule_err("schedule", e))?
-        }
-        ScheduleSpec::Timeline { entries } => {
-            let mut states = [ValveState::Block; MAX_MUSCLES];
-            let mut switches = Vec::with_capacity(entries.len());
-            let mut previous = 0.0;
-            for (j, entry) in entries.iter().enumerate() {
-                let key = format!("schedule.entries[{j}].time_s");
-                let t = c.range(&key, entry.time_s, (0.0, true), (1e6, true), "s")?;
-                if t < previous {
-                    return Err(c.err(
-                        key,
-                        t,
-                        format!("must not go backwards: the previous entry is at {previous} s"),
-                    ));
-                }
-                previous = t;
-                for (name, s) in &entry.valves {
-                    let i = names.iter().position(|n| n == name).ok_or_else(|| {
-                        c.err(
-                            format!("schedule.entries[{j}].valves.{name}"),
-                            format!("{s:?}").to_lowercase(),
-                            format!("names no muscle of the plant: {}", names.join(", ")),
-                        )
-                    })?;
-                    states[i] = match s {
-                        ValveStateName::Charge => ValveState::Charge,
-                        ValveStateName::Block => ValveState::Block,
-                        ValveStateName::Exhaust => ValveState::Exhaust,
-                    };
-                }
-                switches.push(Switch { time: t, states });
-            }
-            Schedule::new(switches).map_err(|e| schedule_err("schedule.entries", e))?
-        }
+        } => mode2_schedule(c, (first, second), *frequency_hz, *cycles, names)?,
+        ScheduleSpec::Timeline { entries } => timeline_schedule(c, entries, names)?,
         ScheduleSpec::Blocked {} => Schedule::all_blocked(),
     };
     if delay > 0.0 {
@@ -1048,11 +1079,127 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             })
             .collect();
         schedule =
-            Schedule::new(shifted).map_err(|e| schedule_err("valves.switching_delay_ms", e))?;
+            Schedule::new(shifted).map_err(|e| schedule_err(c, "valves.switching_delay_ms", e))?;
     }
+    Ok(schedule)
+}
 
-    // [simulation]
-    let sim = &spec.simulation;
+/// Checks a mode-1 schedule (`docs/model.md`, Operation modes) and builds it: the `active`
+/// muscles exhaust, block and charge again; `times` = (actuation, hold), s.
+fn mode1_schedule(
+    c: &Checker,
+    active: &[String],
+    times: (f64, f64),
+    names: &[String],
+) -> Result<Schedule, ScenarioError> {
+    let (actuation_time_s, hold_time_s) = times;
+    let idx = muscle_indices(c, "schedule.active", active, names)?;
+    if idx.is_empty() {
+        return Err(c.err("schedule.active", "[]", "must name at least one muscle"));
+    }
+    let ta = c.range(
+        "schedule.actuation_time_s",
+        actuation_time_s,
+        (0.0, false),
+        (3600.0, true),
+        "s",
+    )?;
+    let th = c.range(
+        "schedule.hold_time_s",
+        hold_time_s,
+        (0.0, true),
+        (3600.0, true),
+        "s",
+    )?;
+    Schedule::mode1(&idx, ta, th).map_err(|e| schedule_err(c, "schedule", e))
+}
+
+/// Checks a mode-2 schedule (`docs/model.md`, Operation modes) and builds it: the two `groups`
+/// swap charging and exhausting at `frequency_hz` for `cycles` periods.
+fn mode2_schedule(
+    c: &Checker,
+    groups: (&[String], &[String]),
+    frequency_hz: f64,
+    cycles: u32,
+    names: &[String],
+) -> Result<Schedule, ScenarioError> {
+    let (first, second) = groups;
+    let a = muscle_indices(c, "schedule.first", first, names)?;
+    let b = muscle_indices(c, "schedule.second", second, names)?;
+    for (key, group) in [("schedule.first", &a), ("schedule.second", &b)] {
+        if group.is_empty() {
+            return Err(c.err(
+                key,
+                "[]",
+                "must name at least one muscle (mode 2 swaps two groups)",
+            ));
+        }
+    }
+    if let Some(x) = a.iter().find(|i| b.contains(i)) {
+        return Err(c.err(
+            "schedule.second",
+            format!("{:?}", names[*x]),
+            "a muscle cannot be in both groups",
+        ));
+    }
+    let f = c.range(
+        "schedule.frequency_hz",
+        frequency_hz,
+        (0.0, false),
+        (1000.0, true),
+        "Hz",
+    )?;
+    if cycles == 0 || cycles > 100_000 {
+        return Err(c.err("schedule.cycles", cycles, "must lie in [1, 100000]"));
+    }
+    Schedule::mode2(&a, &b, f, cycles).map_err(|e| schedule_err(c, "schedule", e))
+}
+
+/// Checks a timeline schedule and builds it: each entry's valve states hold from its time on.
+fn timeline_schedule(
+    c: &Checker,
+    entries: &[TimelineEntry],
+    names: &[String],
+) -> Result<Schedule, ScenarioError> {
+    let mut states = [ValveState::Block; MAX_MUSCLES];
+    let mut switches = Vec::with_capacity(entries.len());
+    let mut previous = 0.0;
+    for (j, entry) in entries.iter().enumerate() {
+        let key = format!("schedule.entries[{j}].time_s");
+        let t = c.range(&key, entry.time_s, (0.0, true), (1e6, true), "s")?;
+        if t < previous {
+            return Err(c.err(
+                key,
+                t,
+                format!("must not go backwards: the previous entry is at {previous} s"),
+            ));
+        }
+        previous = t;
+        for (name, s) in &entry.valves {
+            let i = names.iter().position(|n| n == name).ok_or_else(|| {
+                c.err(
+                    format!("schedule.entries[{j}].valves.{name}"),
+                    format!("{s:?}").to_lowercase(),
+                    format!("names no muscle of the plant: {}", names.join(", ")),
+                )
+            })?;
+            states[i] = match s {
+                ValveStateName::Charge => ValveState::Charge,
+                ValveStateName::Block => ValveState::Block,
+                ValveStateName::Exhaust => ValveState::Exhaust,
+            };
+        }
+        switches.push(Switch { time: t, states });
+    }
+    Schedule::new(switches).map_err(|e| schedule_err(c, "schedule.entries", e))
+}
+
+/// Checks `[simulation]`: the run's end and output interval (s).
+fn output_grid(
+    c: &Checker,
+    sim: &SimulationSpec,
+    schedule: &Schedule,
+) -> Result<(f64, f64), ScenarioError> {
     let settle = c.non_negative("simulation.settle_time_s", sim.settle_time_s, "s")?;
     let end_time = match sim.end_time_s {
         Some(t) => c.range("simulation.end_time_s", t, (0.0, false), (1e6, true), "s")?,
@@ -1081,9 +1228,15 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             ),
         ));
     }
+    Ok((end_time, output_interval))
+}
 
-    // [solver]
-    let s = &spec.solver;
+/// Checks `[solver]` for a run of `end_time` s.
+fn solver_options(
+    c: &Checker,
+    s: &SolverSpec,
+    end_time: f64,
+) -> Result<SolverOptions, ScenarioError> {
     let method = match s.method {
         MethodName::Dopri5 => Method::Dopri5,
         MethodName::Rodas4 => Method::Rodas4,
@@ -1109,7 +1262,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
             Method::Rk4 { step }
         }
     };
-    let solver = SolverOptions {
+    Ok(SolverOptions {
         method,
         rtol: c.range("solver.rtol", s.rtol, (1e-14, true), (0.1, true), "")?,
         atol_angle: c.positive("solver.atol_angle_rad", s.atol_angle_rad, "rad")?,
@@ -1124,21 +1277,6 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         } else {
             s.max_steps
         },
-    };
-
-    Ok(Scenario {
-        name: spec.scenario.name.clone(),
-        description: spec.scenario.description.clone(),
-        simulation: Simulation {
-            model,
-            schedule,
-            initial_state,
-            end_time,
-            output_interval,
-        },
-        solver,
-        safety: safety_valves,
-        spec,
     })
 }
 
