@@ -239,6 +239,205 @@ pub struct Protocol {
     pub faults: Vec<Fault>,
 }
 
+/// The protocol's patient profile: `session.profile` beside the protocol file, else a built-in
+/// profile or a path.
+fn session_profile(
+    c: &Check,
+    s: &SessionSpec,
+    base_dir: Option<&std::path::Path>,
+) -> Result<Profile, TherapyError> {
+    match base_dir.map(|d| d.join(&s.profile)).filter(|p| p.exists()) {
+        Some(p) => Profile::load(&p.to_string_lossy()),
+        None => Profile::load(&s.profile).map_err(|e| match e {
+            TherapyError::Read { message, .. } => {
+                c.err("session.profile", format!("{:?}", s.profile), message)
+            }
+            other => other,
+        }),
+    }
+}
+
+/// Checks `[[exercise]]` number `j` (0-based) for `profile`'s patient.
+fn exercise(
+    c: &Check,
+    profile: &Profile,
+    (j, e): (usize, &ExerciseSpec),
+    origin: &str,
+) -> Result<Exercise, TherapyError> {
+    let key = |k: &str| format!("exercise[{j}].{k}");
+    let given = [
+        e.request.is_some(),
+        e.mode1.is_some(),
+        e.mode2.is_some(),
+        e.track.is_some(),
+    ]
+    .iter()
+    .filter(|b| **b)
+    .count();
+    if given != 1 {
+        return Err(c.err(
+            &format!("exercise[{j}]"),
+            format!("{given} of request/mode1/mode2/track"),
+            "each exercise needs exactly one of `request`, `mode1`, `mode2` or `track`",
+        ));
+    }
+    if e.repetitions == 0 || e.repetitions > 1000 {
+        return Err(c.err(&key("repetitions"), e.repetitions, "must lie in [1, 1000]"));
+    }
+    let rest = c.range(&key("rest_s"), e.rest_s, 0.0, true, 600.0, "s")?;
+    let (direction, settings) = exercise_settings(c, profile, (j, e), origin)?;
+    Ok(Exercise {
+        name: if e.name.is_empty() {
+            format!("exercise {}", j + 1)
+        } else {
+            e.name.clone()
+        },
+        direction,
+        settings,
+        repetitions: e.repetitions,
+        rest,
+    })
+}
+
+/// An exercise's direction and settings: planned from its `request`, or given as `mode1`,
+/// `mode2` or `track` (each checked against the patient's maximum pressure).
+fn exercise_settings(
+    c: &Check,
+    profile: &Profile,
+    (j, e): (usize, &ExerciseSpec),
+    origin: &str,
+) -> Result<(Direction, Settings), TherapyError> {
+    let key = |k: &str| format!("exercise[{j}].{k}");
+    let p_max = profile.max_pressure / 1e5;
+    let chosen = if let Some(r) = &e.request {
+        let text = format!(
+            "[request]\n{}",
+            toml::to_string(r).map_err(|x| c.err(&key("request"), "-", x.to_string()))?
+        );
+        let request = Request::parse(&text, &format!("{origin}: {}", key("request")))?;
+        match plan(profile, &request, 1)? {
+            Answer::Plans(p) => (request.direction, p[0].settings),
+            Answer::Infeasible { reason, .. } => {
+                return Err(c.err(
+                    &key("request"),
+                    "-",
+                    format!("cannot be planned for this patient: {reason}"),
+                ))
+            }
+        }
+    } else if let Some(m) = &e.mode1 {
+        (
+            m.direction,
+            Settings::Mode1 {
+                p_init: c.range(
+                    &key("mode1.p_init_bar_abs"),
+                    m.p_init_bar_abs,
+                    1.0,
+                    false,
+                    p_max,
+                    "bar abs (up to the patient's maximum)",
+                )? * 1e5,
+                actuation: c.range(
+                    &key("mode1.actuation_time_s"),
+                    m.actuation_time_s,
+                    0.0,
+                    false,
+                    60.0,
+                    "s",
+                )?,
+                hold: c.range(
+                    &key("mode1.hold_time_s"),
+                    m.hold_time_s,
+                    0.0,
+                    true,
+                    600.0,
+                    "s",
+                )?,
+            },
+        )
+    } else if let Some(t) = &e.track {
+        (t.direction, track_settings(c, &key, t, p_max)?)
+    } else {
+        let m = e.mode2.as_ref().expect("one of four");
+        if m.cycles == 0 || m.cycles > 10_000 {
+            return Err(c.err(&key("mode2.cycles"), m.cycles, "must lie in [1, 10000]"));
+        }
+        (
+            m.direction,
+            Settings::Mode2 {
+                p_init: c.range(
+                    &key("mode2.p_init_bar_abs"),
+                    m.p_init_bar_abs,
+                    1.0,
+                    false,
+                    p_max,
+                    "bar abs (up to the patient's maximum)",
+                )? * 1e5,
+                frequency: c.range(
+                    &key("mode2.frequency_hz"),
+                    m.frequency_hz,
+                    0.0,
+                    false,
+                    20.0,
+                    "Hz",
+                )?,
+                cycles: m.cycles,
+            },
+        )
+    };
+    Ok(chosen)
+}
+
+/// Checks `[[fault]]` number `j` (0-based): its time and its kind's keys.
+fn fault(c: &Check, (j, fs): (usize, &FaultSpec)) -> Result<Fault, TherapyError> {
+    let key = |k: &str| format!("fault[{j}].{k}");
+    let at = c.range(&key("at_s"), fs.at_s, 0.0, true, 1e6, "s")?;
+    let muscle = || -> Result<usize, TherapyError> {
+        let m = fs.muscle.as_deref().ok_or_else(|| {
+            c.err(
+                &key("muscle"),
+                "(missing)",
+                format!(
+                    "required for kind = {:?}: one of {}",
+                    fs.kind,
+                    MUSCLES.join(", ")
+                ),
+            )
+        })?;
+        MUSCLES.iter().position(|x| *x == m).ok_or_else(|| {
+            c.err(
+                &key("muscle"),
+                format!("{m:?}"),
+                format!("must be one of {}", MUSCLES.join(", ")),
+            )
+        })
+    };
+    let dof = || -> Result<usize, TherapyError> {
+        match fs.dof.as_deref() {
+            Some("fe") => Ok(0),
+            Some("ru") => Ok(1),
+            other => Err(c.err(
+                &key("dof"),
+                format!("{other:?}"),
+                "must be \"fe\" or \"ru\"",
+            )),
+        }
+    };
+    let kind = match fs.kind.as_str() {
+        "valve_stuck_open" => FaultKind::ValveStuckOpen(muscle()?),
+        "valve_stuck_closed" => FaultKind::ValveStuckClosed(muscle()?),
+        "supply_jump" => FaultKind::SupplyJump(c.range(&key("supply_bar_abs"), fs.supply_bar_abs.unwrap_or(f64::NAN), 1.0, false, 12.0, "bar abs")? * 1e5),
+        "leak" => FaultKind::Leak(muscle()?, c.range(&key("leak_area_mm2"), fs.leak_area_mm2.unwrap_or(f64::NAN), 0.0, false, 10.0, "mm²")? * 1e-6),
+        "angle_sensor_frozen" => FaultKind::AngleSensorFrozen(dof()?),
+        "angle_sensor_nan" => FaultKind::AngleSensorNan(dof()?),
+        "shutoff_stuck" => FaultKind::ShutoffStuck,
+        "dump_stuck" => FaultKind::DumpStuck,
+        "spasm" => FaultKind::Spasm(dof()?, c.range(&key("torque_n_m"), fs.torque_n_m.unwrap_or(f64::NAN), -20.0, false, 20.0, "N m")?, c.range(&key("duration_s"), fs.duration_s.unwrap_or(f64::NAN), 0.0, false, 60.0, "s")?),
+        other => return Err(c.err(&key("kind"), format!("{other:?}"), "must be one of valve_stuck_open, valve_stuck_closed, supply_jump, leak, angle_sensor_frozen, angle_sensor_nan, spasm, shutoff_stuck, dump_stuck")),
+    };
+    Ok(Fault { at, kind })
+}
+
 impl Protocol {
     /// Parses and checks a protocol; `origin` names it; `base_dir` resolves a profile path.
     pub fn parse(
@@ -249,15 +448,7 @@ impl Protocol {
         let f: ProtocolFile = parse_toml(text, origin)?;
         let c = Check { origin };
         let s = &f.session;
-        let profile = match base_dir.map(|d| d.join(&s.profile)).filter(|p| p.exists()) {
-            Some(p) => Profile::load(&p.to_string_lossy())?,
-            None => Profile::load(&s.profile).map_err(|e| match e {
-                TherapyError::Read { message, .. } => {
-                    c.err("session.profile", format!("{:?}", s.profile), message)
-                }
-                other => other,
-            })?,
-        };
+        let profile = session_profile(&c, s, base_dir)?;
         let period = c.range(
             "session.period_ms",
             s.period_ms,
@@ -275,167 +466,18 @@ impl Protocol {
                 "a protocol needs at least one [[exercise]]",
             ));
         }
-        let mut exercises = Vec::new();
-        for (j, e) in f.exercise.iter().enumerate() {
-            let key = |k: &str| format!("exercise[{j}].{k}");
-            let given = [
-                e.request.is_some(),
-                e.mode1.is_some(),
-                e.mode2.is_some(),
-                e.track.is_some(),
-            ]
+        let exercises = f
+            .exercise
             .iter()
-            .filter(|b| **b)
-            .count();
-            if given != 1 {
-                return Err(c.err(
-                    &format!("exercise[{j}]"),
-                    format!("{given} of request/mode1/mode2/track"),
-                    "each exercise needs exactly one of `request`, `mode1`, `mode2` or `track`",
-                ));
-            }
-            if e.repetitions == 0 || e.repetitions > 1000 {
-                return Err(c.err(&key("repetitions"), e.repetitions, "must lie in [1, 1000]"));
-            }
-            let rest = c.range(&key("rest_s"), e.rest_s, 0.0, true, 600.0, "s")?;
-            let p_max = profile.max_pressure / 1e5;
-            let (direction, settings) = if let Some(r) = &e.request {
-                let text = format!(
-                    "[request]\n{}",
-                    toml::to_string(r).map_err(|x| c.err(&key("request"), "-", x.to_string()))?
-                );
-                let request = Request::parse(&text, &format!("{origin}: {}", key("request")))?;
-                match plan(&profile, &request, 1)? {
-                    Answer::Plans(p) => (request.direction, p[0].settings),
-                    Answer::Infeasible { reason, .. } => {
-                        return Err(c.err(
-                            &key("request"),
-                            "-",
-                            format!("cannot be planned for this patient: {reason}"),
-                        ))
-                    }
-                }
-            } else if let Some(m) = &e.mode1 {
-                (
-                    m.direction,
-                    Settings::Mode1 {
-                        p_init: c.range(
-                            &key("mode1.p_init_bar_abs"),
-                            m.p_init_bar_abs,
-                            1.0,
-                            false,
-                            p_max,
-                            "bar abs (up to the patient's maximum)",
-                        )? * 1e5,
-                        actuation: c.range(
-                            &key("mode1.actuation_time_s"),
-                            m.actuation_time_s,
-                            0.0,
-                            false,
-                            60.0,
-                            "s",
-                        )?,
-                        hold: c.range(
-                            &key("mode1.hold_time_s"),
-                            m.hold_time_s,
-                            0.0,
-                            true,
-                            600.0,
-                            "s",
-                        )?,
-                    },
-                )
-            } else if let Some(t) = &e.track {
-                (t.direction, track_settings(&c, &key, t, p_max)?)
-            } else {
-                let m = e.mode2.as_ref().expect("one of four");
-                if m.cycles == 0 || m.cycles > 10_000 {
-                    return Err(c.err(&key("mode2.cycles"), m.cycles, "must lie in [1, 10000]"));
-                }
-                (
-                    m.direction,
-                    Settings::Mode2 {
-                        p_init: c.range(
-                            &key("mode2.p_init_bar_abs"),
-                            m.p_init_bar_abs,
-                            1.0,
-                            false,
-                            p_max,
-                            "bar abs (up to the patient's maximum)",
-                        )? * 1e5,
-                        frequency: c.range(
-                            &key("mode2.frequency_hz"),
-                            m.frequency_hz,
-                            0.0,
-                            false,
-                            20.0,
-                            "Hz",
-                        )?,
-                        cycles: m.cycles,
-                    },
-                )
-            };
-            exercises.push(Exercise {
-                name: if e.name.is_empty() {
-                    format!("exercise {}", j + 1)
-                } else {
-                    e.name.clone()
-                },
-                direction,
-                settings,
-                repetitions: e.repetitions,
-                rest,
-            });
-        }
-        let mut faults = Vec::new();
-        for (j, fs) in f.fault.iter().enumerate() {
-            let key = |k: &str| format!("fault[{j}].{k}");
-            let at = c.range(&key("at_s"), fs.at_s, 0.0, true, 1e6, "s")?;
-            let muscle = || -> Result<usize, TherapyError> {
-                let m = fs.muscle.as_deref().ok_or_else(|| {
-                    c.err(
-                        &key("muscle"),
-                        "(missing)",
-                        format!(
-                            "required for kind = {:?}: one of {}",
-                            fs.kind,
-                            MUSCLES.join(", ")
-                        ),
-                    )
-                })?;
-                MUSCLES.iter().position(|x| *x == m).ok_or_else(|| {
-                    c.err(
-                        &key("muscle"),
-                        format!("{m:?}"),
-                        format!("must be one of {}", MUSCLES.join(", ")),
-                    )
-                })
-            };
-            let dof = || -> Result<usize, TherapyError> {
-                match fs.dof.as_deref() {
-                    Some("fe") => Ok(0),
-                    Some("ru") => Ok(1),
-                    other => Err(c.err(
-                        &key("dof"),
-                        format!("{other:?}"),
-                        "must be \"fe\" or \"ru\"",
-                    )),
-                }
-            };
-            let kind = match fs.kind.as_str() {
-                "valve_stuck_open" => FaultKind::ValveStuckOpen(muscle()?),
-                "valve_stuck_closed" => FaultKind::ValveStuckClosed(muscle()?),
-                "supply_jump" => FaultKind::SupplyJump(c.range(&key("supply_bar_abs"), fs.supply_bar_abs.unwrap_or(f64::NAN), 1.0, false, 12.0, "bar abs")? * 1e5),
-                "leak" => FaultKind::Leak(muscle()?, c.range(&key("leak_area_mm2"), fs.leak_area_mm2.unwrap_or(f64::NAN), 0.0, false, 10.0, "mm²")? * 1e-6),
-                "angle_sensor_frozen" => FaultKind::AngleSensorFrozen(dof()?),
-                "angle_sensor_nan" => FaultKind::AngleSensorNan(dof()?),
-                "shutoff_stuck" => FaultKind::ShutoffStuck,
-                "dump_stuck" => FaultKind::DumpStuck,
-                "spasm" => FaultKind::Spasm(dof()?, c.range(&key("torque_n_m"), fs.torque_n_m.unwrap_or(f64::NAN), -20.0, false, 20.0, "N m")?, c.range(&key("duration_s"), fs.duration_s.unwrap_or(f64::NAN), 0.0, false, 60.0, "s")?),
-                other => return Err(c.err(&key("kind"), format!("{other:?}"), "must be one of valve_stuck_open, valve_stuck_closed, supply_jump, leak, angle_sensor_frozen, angle_sensor_nan, spasm, shutoff_stuck, dump_stuck")),
-            };
-            faults.push(Fault { at, kind });
-        }
+            .enumerate()
+            .map(|je| exercise(&c, &profile, je, origin))
+            .collect::<Result<Vec<_>, _>>()?;
+        let faults = f
+            .fault
+            .iter()
+            .enumerate()
+            .map(|jf| fault(&c, jf))
+            .collect::<Result<Vec<_>, _>>()?;
         let protocol = Protocol {
             profile,
             period,
