@@ -322,11 +322,7 @@ impl Device {
         muscles: &[String],
         dofs: &[String],
     ) -> Result<Device, DeviceError> {
-        let fail = |path: &str, message: String| DeviceError {
-            origin: origin.to_string(),
-            line: line_of_key(text, path),
-            message: format!("{path}: {message}"),
-        };
+        let fail = Fail { text, origin };
         let f: File =
             serde_path_to_error::deserialize(toml::Deserializer::new(text)).map_err(|e| {
                 let key = e.path().to_string();
@@ -340,12 +336,12 @@ impl Device {
                     message: format!("key {key}: {}", inner.message().trim()),
                 }
             })?;
-        let address = parse_address(&f.device.address).map_err(|m| fail("device.address", m))?;
+        let address = parse_address(&f.device.address).map_err(|m| fail.at("device.address", m))?;
         let ms = |path: &str, v: f64, lo: f64, hi: f64| {
             if v.is_finite() && v >= lo && v <= hi {
                 Ok(v * 1e-3)
             } else {
-                Err(fail(path, format!("{v}: must lie in [{lo}, {hi}] ms")))
+                Err(fail.at(path, format!("{v}: must lie in [{lo}, {hi}] ms")))
             }
         };
         let connect_timeout = ms(
@@ -361,118 +357,12 @@ impl Device {
             10_000.0,
         )?;
         let watchdog_timeout = ms("watchdog.timeout_ms", f.watchdog.timeout_ms, 1.0, 10_000.0)?;
-        let mut valves = Vec::new();
-        for m in muscles {
-            let v = f.valves.get(m).ok_or_else(|| {
-                fail(
-                    "valves",
-                    format!(
-                        "no valve for muscle {m:?}: the plant's muscles are {}",
-                        muscles.join(", ")
-                    ),
-                )
-            })?;
-            valves.push((v.charge_coil, v.exhaust_coil));
-        }
-        if let Some(extra) = f.valves.keys().find(|k| !muscles.contains(k)) {
-            return Err(fail(
-                &format!("valves.{extra}"),
-                format!("not a muscle of the plant ({})", muscles.join(", ")),
-            ));
-        }
-        let mut analog = BTreeMap::new();
-        for (j, p) in f.inputs.pressure.iter().enumerate() {
-            let path = format!("inputs.pressure[{j}]");
-            if p.raw_max <= p.raw_min {
-                return Err(fail(
-                    &format!("{path}.raw_max"),
-                    format!("{}: must exceed raw_min ({})", p.raw_max, p.raw_min),
-                ));
-            }
-            if !(p.bar_at_raw_min.is_finite()
-                && p.bar_at_raw_max.is_finite()
-                && p.bar_at_raw_max > p.bar_at_raw_min)
-            {
-                return Err(fail(
-                    &format!("{path}.bar_at_raw_max"),
-                    format!(
-                        "{}: must be finite and exceed bar_at_raw_min ({})",
-                        p.bar_at_raw_max, p.bar_at_raw_min
-                    ),
-                ));
-            }
-            if analog
-                .insert(
-                    p.name.clone(),
-                    Analog {
-                        register: p.register,
-                        raw_min: p.raw_min,
-                        raw_max: p.raw_max,
-                        bar_min: p.bar_at_raw_min,
-                        bar_max: p.bar_at_raw_max,
-                    },
-                )
-                .is_some()
-            {
-                return Err(fail(
-                    &format!("{path}.name"),
-                    format!("{:?} appears twice", p.name),
-                ));
-            }
-        }
-        let mut pressure = Vec::new();
-        for m in muscles {
-            pressure.push(*analog.get(m).ok_or_else(|| {
-                fail("inputs.pressure", format!("no pressure input named {m:?}: one per muscle ({}) and one named \"supply\"", muscles.join(", ")))
-            })?);
-        }
-        let supply = *analog.get("supply").ok_or_else(|| {
-            fail(
-                "inputs.pressure",
-                "no pressure input named \"supply\" (the supply line)".into(),
-            )
-        })?;
-        let mut encoders = Vec::new();
-        for d in dofs {
-            let (j, e) = f
-                .inputs
-                .encoder
-                .iter()
-                .enumerate()
-                .find(|(_, e)| &e.dof == d)
-                .ok_or_else(|| {
-                    fail(
-                        "inputs.encoder",
-                        format!(
-                            "no encoder for DOF {d:?}: one per DOF ({})",
-                            dofs.join(", ")
-                        ),
-                    )
-                })?;
-            let path = format!("inputs.encoder[{j}]");
-            if !(e.counts_per_rev.is_finite() && e.counts_per_rev >= 4.0) {
-                return Err(fail(
-                    &format!("{path}.counts_per_rev"),
-                    format!("{}: must be at least 4", e.counts_per_rev),
-                ));
-            }
-            if e.direction != 1 && e.direction != -1 {
-                return Err(fail(
-                    &format!("{path}.direction"),
-                    format!("{}: must be 1 or -1", e.direction),
-                ));
-            }
-            encoders.push(Encoder {
-                register: e.register,
-                counts_per_rev: e.counts_per_rev,
-                zero_counts: e.zero_counts,
-                direction: f64::from(e.direction),
-                rate_register: e.rate_register,
-            });
-        }
+        let valves = valve_coils(&fail, &f.valves, muscles)?;
+        let (pressure, supply) = pressure_inputs(&fail, &f.inputs.pressure, muscles)?;
+        let encoders = encoders(&fail, &f.inputs.encoder, dofs)?;
         let bpc = f.supply.regulator_bar_per_count;
         if !(bpc.is_finite() && bpc > 0.0) {
-            return Err(fail(
+            return Err(fail.at(
                 "supply.regulator_bar_per_count",
                 format!("{bpc}: must be finite and positive"),
             ));
@@ -500,7 +390,9 @@ impl Device {
             supply,
             encoders,
         };
-        device.check_layout().map_err(|(path, m)| fail(&path, m))?;
+        device
+            .check_layout()
+            .map_err(|(path, m)| fail.at(&path, m))?;
         Ok(device)
     }
 
@@ -563,6 +455,162 @@ fn line_of_key(text: &str, path: &str) -> Option<usize> {
         span = item.span().or(span);
     }
     span.map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
+}
+
+/// An error in a device file at a key path, with the key's line.
+struct Fail<'a> {
+    text: &'a str,
+    origin: &'a str,
+}
+
+impl Fail<'_> {
+    fn at(&self, path: &str, message: String) -> DeviceError {
+        DeviceError {
+            origin: self.origin.to_string(),
+            line: line_of_key(self.text, path),
+            message: format!("{path}: {message}"),
+        }
+    }
+}
+
+/// `[valves.<muscle>]`: (charge, exhaust) coils of each of `muscles`, in order, and no other.
+fn valve_coils(
+    fail: &Fail,
+    specs: &BTreeMap<String, ValveSpec>,
+    muscles: &[String],
+) -> Result<Vec<(u16, u16)>, DeviceError> {
+    let mut valves = Vec::new();
+    for m in muscles {
+        let v = specs.get(m).ok_or_else(|| {
+            fail.at(
+                "valves",
+                format!(
+                    "no valve for muscle {m:?}: the plant's muscles are {}",
+                    muscles.join(", ")
+                ),
+            )
+        })?;
+        valves.push((v.charge_coil, v.exhaust_coil));
+    }
+    if let Some(extra) = specs.keys().find(|k| !muscles.contains(k)) {
+        return Err(fail.at(
+            &format!("valves.{extra}"),
+            format!("not a muscle of the plant ({})", muscles.join(", ")),
+        ));
+    }
+    Ok(valves)
+}
+
+/// `[[inputs.pressure]]`: one analog input per muscle of `muscles` (in order) and the supply's.
+fn pressure_inputs(
+    fail: &Fail,
+    inputs: &[PressureSpec],
+    muscles: &[String],
+) -> Result<(Vec<Analog>, Analog), DeviceError> {
+    let mut analog = BTreeMap::new();
+    for (j, p) in inputs.iter().enumerate() {
+        let path = format!("inputs.pressure[{j}]");
+        if p.raw_max <= p.raw_min {
+            return Err(fail.at(
+                &format!("{path}.raw_max"),
+                format!("{}: must exceed raw_min ({})", p.raw_max, p.raw_min),
+            ));
+        }
+        if !(p.bar_at_raw_min.is_finite()
+            && p.bar_at_raw_max.is_finite()
+            && p.bar_at_raw_max > p.bar_at_raw_min)
+        {
+            return Err(fail.at(
+                &format!("{path}.bar_at_raw_max"),
+                format!(
+                    "{}: must be finite and exceed bar_at_raw_min ({})",
+                    p.bar_at_raw_max, p.bar_at_raw_min
+                ),
+            ));
+        }
+        if analog
+            .insert(
+                p.name.clone(),
+                Analog {
+                    register: p.register,
+                    raw_min: p.raw_min,
+                    raw_max: p.raw_max,
+                    bar_min: p.bar_at_raw_min,
+                    bar_max: p.bar_at_raw_max,
+                },
+            )
+            .is_some()
+        {
+            return Err(fail.at(
+                &format!("{path}.name"),
+                format!("{:?} appears twice", p.name),
+            ));
+        }
+    }
+    let mut pressure = Vec::new();
+    for m in muscles {
+        pressure.push(*analog.get(m).ok_or_else(|| {
+            fail.at(
+                "inputs.pressure",
+                format!(
+                    "no pressure input named {m:?}: one per muscle ({}) and one named \"supply\"",
+                    muscles.join(", ")
+                ),
+            )
+        })?);
+    }
+    let supply = *analog.get("supply").ok_or_else(|| {
+        fail.at(
+            "inputs.pressure",
+            "no pressure input named \"supply\" (the supply line)".into(),
+        )
+    })?;
+    Ok((pressure, supply))
+}
+
+/// `[[inputs.encoder]]`: one encoder per DOF of `dofs`, in order.
+fn encoders(
+    fail: &Fail,
+    inputs: &[EncoderSpec],
+    dofs: &[String],
+) -> Result<Vec<Encoder>, DeviceError> {
+    let mut encoders = Vec::new();
+    for d in dofs {
+        let (j, e) = inputs
+            .iter()
+            .enumerate()
+            .find(|(_, e)| &e.dof == d)
+            .ok_or_else(|| {
+                fail.at(
+                    "inputs.encoder",
+                    format!(
+                        "no encoder for DOF {d:?}: one per DOF ({})",
+                        dofs.join(", ")
+                    ),
+                )
+            })?;
+        let path = format!("inputs.encoder[{j}]");
+        if !(e.counts_per_rev.is_finite() && e.counts_per_rev >= 4.0) {
+            return Err(fail.at(
+                &format!("{path}.counts_per_rev"),
+                format!("{}: must be at least 4", e.counts_per_rev),
+            ));
+        }
+        if e.direction != 1 && e.direction != -1 {
+            return Err(fail.at(
+                &format!("{path}.direction"),
+                format!("{}: must be 1 or -1", e.direction),
+            ));
+        }
+        encoders.push(Encoder {
+            register: e.register,
+            counts_per_rev: e.counts_per_rev,
+            zero_counts: e.zero_counts,
+            direction: f64::from(e.direction),
+            rate_register: e.rate_register,
+        });
+    }
+    Ok(encoders)
 }
 
 #[cfg(test)]

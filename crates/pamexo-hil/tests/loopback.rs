@@ -47,21 +47,11 @@ fn protocol() -> Protocol {
 /// is common, and it is not what these tests test: every bound they check is read from the
 /// device, and the example's own 5 ms are for a real terminal beside a real-time host.
 fn device_sim(protocol: &Protocol, options: SimOptions) -> (DeviceSim, Device) {
-    device_sim_with(protocol, options, |d| {
-        d.response_timeout = 0.025;
-        d.watchdog_timeout = 0.1;
-    })
-}
-
-fn device_sim_with(
-    protocol: &Protocol,
-    options: SimOptions,
-    adjust: impl FnOnce(&mut Device),
-) -> (DeviceSim, Device) {
     let scenario = session::plant_scenario(protocol).unwrap();
     let plant = SimulatedPlant::at_rest(&scenario, vec![]);
     let mut device = Device::load_for("example", plant.model()).unwrap();
-    adjust(&mut device);
+    device.response_timeout = 0.025;
+    device.watchdog_timeout = 0.1;
     let sim = DeviceSim::start(
         device.clone(),
         plant,

@@ -453,15 +453,7 @@ fn muscle_geometries(
     m: &MuscleSpecToml,
     names: &[String],
 ) -> Result<Vec<(Geometry, f64)>, ScenarioError> {
-    for name in m.muscles.keys() {
-        if !names.contains(name) {
-            return Err(c.err(
-                format!("muscle.muscles.{name}"),
-                "(table)",
-                format!("names no muscle of the plant: {}", names.join(", ")),
-            ));
-        }
-    }
+    tables_name_muscles(c, "muscle.muscles", m.muscles.keys(), names)?;
     names
         .iter()
         .map(|name| match m.muscles.contains_key(name) {
@@ -613,6 +605,23 @@ struct Ambient {
     temperature: f64,
     r_gas: f64,
     gamma: f64,
+}
+
+/// Every key under `table` must name a muscle of the plant.
+fn tables_name_muscles<'k>(
+    c: &Checker,
+    table: &str,
+    mut keys: impl Iterator<Item = &'k String>,
+    names: &[String],
+) -> Result<(), ScenarioError> {
+    match keys.find(|k| !names.contains(k)) {
+        Some(name) => Err(c.err(
+            format!("{table}.{name}"),
+            "(table)",
+            format!("names no muscle of the plant: {}", names.join(", ")),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// Checks `[environment]`.
@@ -889,15 +898,7 @@ fn valve_settings(
     v: &ValvesSpec,
     names: &[String],
 ) -> Result<(Regularisation, f64), ScenarioError> {
-    for name in v.muscles.keys() {
-        if !names.contains(name) {
-            return Err(c.err(
-                format!("valves.muscles.{name}"),
-                "(table)",
-                format!("names no muscle of the plant: {}", names.join(", ")),
-            ));
-        }
-    }
+    tables_name_muscles(c, "valves.muscles", v.muscles.keys(), names)?;
     let regularisation = match v.regularisation {
         RegularisationName::Off => Regularisation::Off,
         RegularisationName::Linear => Regularisation::Linear {
@@ -926,15 +927,10 @@ fn force_scales_per_muscle(
     m: &MuscleSpecToml,
     names: &[String],
 ) -> Result<(), ScenarioError> {
-    for (name, factor) in &m.force_scale_per_muscle {
+    let per_muscle = &m.force_scale_per_muscle;
+    tables_name_muscles(c, "muscle.force_scale_per_muscle", per_muscle.keys(), names)?;
+    for (name, factor) in per_muscle {
         let key = format!("muscle.force_scale_per_muscle.{name}");
-        if !names.contains(name) {
-            return Err(c.err(
-                key,
-                "(table)",
-                format!("names no muscle of the plant: {}", names.join(", ")),
-            ));
-        }
         c.range(
             &key,
             *factor,

@@ -166,14 +166,7 @@ fn track_settings(
     p_max: f64,
 ) -> Result<Settings, TherapyError> {
     Ok(Settings::Track {
-        p_init: c.range(
-            &key("track.p_init_bar_abs"),
-            t.p_init_bar_abs,
-            1.0,
-            false,
-            p_max,
-            "bar abs (up to the patient's maximum)",
-        )? * 1e5,
+        p_init: p_init(c, &key("track.p_init_bar_abs"), t.p_init_bar_abs, p_max)?,
         amplitude: c
             .range(
                 &key("track.amplitude_deg"),
@@ -329,14 +322,7 @@ fn exercise_settings(
         (
             m.direction,
             Settings::Mode1 {
-                p_init: c.range(
-                    &key("mode1.p_init_bar_abs"),
-                    m.p_init_bar_abs,
-                    1.0,
-                    false,
-                    p_max,
-                    "bar abs (up to the patient's maximum)",
-                )? * 1e5,
+                p_init: p_init(c, &key("mode1.p_init_bar_abs"), m.p_init_bar_abs, p_max)?,
                 actuation: c.range(
                     &key("mode1.actuation_time_s"),
                     m.actuation_time_s,
@@ -365,14 +351,7 @@ fn exercise_settings(
         (
             m.direction,
             Settings::Mode2 {
-                p_init: c.range(
-                    &key("mode2.p_init_bar_abs"),
-                    m.p_init_bar_abs,
-                    1.0,
-                    false,
-                    p_max,
-                    "bar abs (up to the patient's maximum)",
-                )? * 1e5,
+                p_init: p_init(c, &key("mode2.p_init_bar_abs"), m.p_init_bar_abs, p_max)?,
                 frequency: c.range(
                     &key("mode2.frequency_hz"),
                     m.frequency_hz,
@@ -386,6 +365,19 @@ fn exercise_settings(
         )
     };
     Ok(chosen)
+}
+
+/// An initial pressure at `key`, bar abs, up to the patient's maximum `p_max`; in Pa abs.
+fn p_init(c: &Check, key: &str, bar: f64, p_max: f64) -> Result<f64, TherapyError> {
+    let p = c.range(
+        key,
+        bar,
+        1.0,
+        false,
+        p_max,
+        "bar abs (up to the patient's maximum)",
+    )?;
+    Ok(p * 1e5)
 }
 
 /// Checks `[[fault]]` number `j` (0-based): its time and its kind's keys.

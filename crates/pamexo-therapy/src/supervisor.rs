@@ -869,7 +869,8 @@ impl Supervisor {
         let m = &self.model;
         let n_m = m.muscle_count();
         // between the samples' own times (on hardware the answers' delays jitter)
-        let h = s.sampled(m.dofs(), n_m) - prev.sampled(m.dofs(), n_m);
+        let t0 = prev.sampled(m.dofs(), n_m);
+        let h = s.sampled(m.dofs(), n_m) - t0;
         if h.is_nan() || h <= 0.0 {
             return Vec::new();
         }
@@ -897,8 +898,9 @@ impl Supervisor {
         // the pressures over the period with the measured joints (Eqs. 5-7), open loop from the
         // window's start; the joints with the measured pressures (Eqs. 8, 11) from the previous
         // sample: a joint fault never reads as a pressure fault, nor the other way round
+        let switched = s.switched.map(|(a, b)| (a - t0, b - t0));
         let (predicted, switch) =
-            self.predict_pressures((&prev, s), &applied, &w.state, &anchor, &y);
+            self.predict_pressures((h, switched), &applied, &w.state, &anchor, &y);
         let mut allowance = w.allowance;
         allowance.iter_mut().zip(switch).for_each(|(a, b)| *a += b);
         let p = &self.predict;
@@ -946,17 +948,18 @@ impl Supervisor {
         findings
     }
 
-    /// The pressures at sample `s` (of `samples = (previous, s)`), open loop from the window's
-    /// `start` under the valves (Eqs. 5-7) with the measured joints, linear from `anchor` (the
-    /// previous sample) to `y`, and per muscle the residual that the unknown moment of the
-    /// valves' switch can explain, Pa. Where a plant reports when this period's valves took
-    /// effect ([`Sensors::switched`], a terminal), the earlier valves hold until the middle of
+    /// The pressures `h` s after the previous sample, open loop from the window's `start` under
+    /// the valves (Eqs. 5-7) with the measured joints, linear from `anchor` (the previous
+    /// sample) to `y`, and per muscle the residual that the unknown moment of the valves' switch
+    /// can explain, Pa. Where a plant reports when this period's valves took effect
+    /// (`switched`, s after the previous sample; [`Sensors::switched`], a terminal), the
+    /// earlier valves hold until the middle of
     /// that interval; the switch may lie half the interval to either side, which moves a
     /// pressure by at most that time times the difference of its rates under the two valve
     /// states.
     fn predict_pressures(
         &self,
-        samples: (&Sensors, &Sensors),
+        (h, switched): (f64, Option<(f64, f64)>),
         applied: &[ValveState; MAX_MUSCLES],
         start: &[f64; MAX_STATE],
         anchor: &[f64; MAX_STATE],
@@ -965,12 +968,10 @@ impl Supervisor {
         let m = &self.predict;
         let (n, n_m) = (m.state_len(), m.muscle_count());
         let pressures = m.pressure_index(0)..n;
-        let t0 = samples.0.sampled(m.dofs(), n_m);
-        let h = samples.1.sampled(m.dofs(), n_m) - t0;
         let (earlier, applied) = (&self.earlier[..n_m], &applied[..n_m]);
         let mut allowance = [0.0; MAX_MUSCLES];
-        let (a, b) = match samples.1.switched {
-            Some((a, b)) if earlier != applied => ((a - t0).clamp(0.0, h), (b - t0).clamp(0.0, h)),
+        let (a, b) = match switched {
+            Some((a, b)) if earlier != applied => (a.clamp(0.0, h), b.clamp(0.0, h)),
             _ => (0.0, 0.0),
         };
         let mid = 0.5 * (a + b);
