@@ -136,80 +136,12 @@ fn slot_name(model: &Model, slot: usize) -> String {
 pub fn simulate(sim: &Simulation, options: &SolverOptions) -> Result<Trace, SimError> {
     let model = &sim.model;
     let n = model.state_len();
-    if !(sim.end_time.is_finite() && sim.end_time > 0.0) {
-        return Err(SimError::Invalid(format!(
-            "end time {} s must be finite and > 0",
-            sim.end_time
-        )));
-    }
-    if !(sim.output_interval.is_finite() && sim.output_interval > 0.0) {
-        return Err(SimError::Invalid(format!(
-            "output interval {} s must be finite and > 0",
-            sim.output_interval
-        )));
-    }
-    if let Some(i) = sim.initial_state[..n].iter().position(|v| !v.is_finite()) {
-        return Err(SimError::Invalid(format!(
-            "initial state {} is not finite",
-            slot_name(model, i)
-        )));
-    }
+    check_run(sim)?;
     let count = (sim.end_time / sim.output_interval * (1.0 + 1e-12)).floor() as usize + 1;
     let mut trace = Trace::with_capacity(n, count);
     let mut y = [0.0; MAX_STATE];
     y[..n].copy_from_slice(&sim.initial_state[..n]);
-
-    let mut atol = vec![0.0; n];
-    for k in 0..model.dofs() {
-        atol[model.angle_index(k)] = options.atol_angle;
-        atol[model.rate_index(k)] = options.atol_rate;
-    }
-    for i in 0..model.muscle_count() {
-        atol[model.pressure_index(i)] = options.atol_pressure;
-    }
-    enum Stepper {
-        Adaptive(Box<Dopri5>),
-        Fixed(Box<Rk4>),
-        Stiff(Box<Rodas4>),
-        Auto(Box<Dopri5>, Box<Rodas4>),
-    }
-    let tolerances = Tolerances {
-        rtol: options.rtol,
-        atol: atol.clone(),
-    };
-    let rodas = || {
-        let mut r = Rodas4::new(n, tolerances.clone());
-        r.max_step = options.max_step;
-        r.max_steps = options.max_steps;
-        Box::new(r)
-    };
-    let mut stepper = match options.method {
-        Method::Dopri5 => {
-            let mut d = Dopri5::new(n, tolerances.clone());
-            d.max_step = options.max_step;
-            d.max_steps = options.max_steps;
-            Stepper::Adaptive(Box::new(d))
-        }
-        Method::Rk4 { step } => {
-            if !(step.is_finite() && step > 0.0) {
-                return Err(SimError::Invalid(format!(
-                    "fixed step {step} s must be finite and > 0"
-                )));
-            }
-            let mut r = Rk4::new(n, step);
-            r.max_steps = options.max_steps;
-            Stepper::Fixed(Box::new(r))
-        }
-        Method::Rodas4 => Stepper::Stiff(rodas()),
-        Method::Auto => {
-            let mut d = Dopri5::new(n, tolerances.clone());
-            d.max_step = options.max_step;
-            d.max_steps = options.max_steps;
-            d.detect_stiffness = true;
-            Stepper::Auto(Box::new(d), rodas())
-        }
-    };
-
+    let mut stepper = Stepper::new(options, n, absolute_tolerances(model, options))?;
     let switches = sim.schedule.switches();
     let mut sink = GridSink {
         dt: sim.output_interval,
@@ -238,34 +170,139 @@ pub fn simulate(sim: &Simulation, options: &SolverOptions) -> Result<Trace, SimE
             model,
             valves: &valves[..model.muscle_count()],
         };
-        let result = match &mut stepper {
-            Stepper::Adaptive(d) => d.integrate(&system, t0, t1, &mut y[..n], &mut sink, end),
-            Stepper::Fixed(r) => r.integrate(&system, t0, t1, &mut y[..n], &mut sink, end),
-            Stepper::Stiff(r) => r.integrate(&system, t0, t1, &mut y[..n], &mut sink, end),
-            Stepper::Auto(d, r) => {
-                match d.integrate(&system, t0, t1, &mut y[..n], &mut sink, end) {
-                    // the explicit method stopped at `time` with y there and the sink served
-                    // up to it: RODAS4 finishes the segment
-                    Err(StepFailure::Stiff { time }) | Err(StepFailure::TooManySteps { time }) => {
-                        r.integrate(&system, time, t1, &mut y[..n], &mut sink, end)
-                    }
-                    other => other,
-                }
-            }
-        };
+        let result = stepper.integrate(&system, (t0, t1), &mut y[..n], &mut sink, end);
         result.map_err(|f| failure(model, f, &y[..n], options.max_steps))?;
         if end == SegmentEnd::Closed {
             break;
         }
     }
-    let stats: Stats = match &stepper {
-        Stepper::Adaptive(d) => d.stats,
-        Stepper::Fixed(r) => r.stats,
-        Stepper::Stiff(r) => r.stats,
-        Stepper::Auto(d, r) => d.stats.plus(r.stats),
-    };
-    trace.stats = stats;
+    trace.stats = stepper.stats();
     Ok(trace)
+}
+
+/// The run's end, output interval and initial state must be finite (and the first two > 0).
+fn check_run(sim: &Simulation) -> Result<(), SimError> {
+    let (model, n) = (&sim.model, sim.model.state_len());
+    if !(sim.end_time.is_finite() && sim.end_time > 0.0) {
+        return Err(SimError::Invalid(format!(
+            "end time {} s must be finite and > 0",
+            sim.end_time
+        )));
+    }
+    if !(sim.output_interval.is_finite() && sim.output_interval > 0.0) {
+        return Err(SimError::Invalid(format!(
+            "output interval {} s must be finite and > 0",
+            sim.output_interval
+        )));
+    }
+    if let Some(i) = sim.initial_state[..n].iter().position(|v| !v.is_finite()) {
+        return Err(SimError::Invalid(format!(
+            "initial state {} is not finite",
+            slot_name(model, i)
+        )));
+    }
+    Ok(())
+}
+
+/// The absolute tolerance of each state slot: angles, rates and pressures.
+fn absolute_tolerances(model: &Model, options: &SolverOptions) -> Vec<f64> {
+    let n = model.state_len();
+    let mut atol = vec![0.0; n];
+    for k in 0..model.dofs() {
+        atol[model.angle_index(k)] = options.atol_angle;
+        atol[model.rate_index(k)] = options.atol_rate;
+    }
+    for i in 0..model.muscle_count() {
+        atol[model.pressure_index(i)] = options.atol_pressure;
+    }
+    atol
+}
+
+/// The integrator of a run ([`Method`]).
+enum Stepper {
+    Adaptive(Box<Dopri5>),
+    Fixed(Box<Rk4>),
+    Stiff(Box<Rodas4>),
+    Auto(Box<Dopri5>, Box<Rodas4>),
+}
+
+impl Stepper {
+    /// The integrator of `options` for `n` states with absolute tolerances `atol`.
+    fn new(options: &SolverOptions, n: usize, atol: Vec<f64>) -> Result<Self, SimError> {
+        let tolerances = Tolerances {
+            rtol: options.rtol,
+            atol,
+        };
+        let rodas = || {
+            let mut r = Rodas4::new(n, tolerances.clone());
+            r.max_step = options.max_step;
+            r.max_steps = options.max_steps;
+            Box::new(r)
+        };
+        Ok(match options.method {
+            Method::Dopri5 => {
+                let mut d = Dopri5::new(n, tolerances.clone());
+                d.max_step = options.max_step;
+                d.max_steps = options.max_steps;
+                Stepper::Adaptive(Box::new(d))
+            }
+            Method::Rk4 { step } => {
+                if !(step.is_finite() && step > 0.0) {
+                    return Err(SimError::Invalid(format!(
+                        "fixed step {step} s must be finite and > 0"
+                    )));
+                }
+                let mut r = Rk4::new(n, step);
+                r.max_steps = options.max_steps;
+                Stepper::Fixed(Box::new(r))
+            }
+            Method::Rodas4 => Stepper::Stiff(rodas()),
+            Method::Auto => {
+                let mut d = Dopri5::new(n, tolerances.clone());
+                d.max_step = options.max_step;
+                d.max_steps = options.max_steps;
+                d.detect_stiffness = true;
+                Stepper::Auto(Box::new(d), rodas())
+            }
+        })
+    }
+
+    /// Integrates `sys` over the segment `(t0, t1)`; the automatic method finishes with
+    /// RODAS4 where the explicit one finds the problem stiff or runs out of steps.
+    fn integrate<S: OdeSystem>(
+        &mut self,
+        system: &S,
+        (t0, t1): (f64, f64),
+        y: &mut [f64],
+        sink: &mut dyn Sink,
+        end: SegmentEnd,
+    ) -> Result<(), StepFailure> {
+        match self {
+            Stepper::Adaptive(d) => d.integrate(system, t0, t1, y, sink, end),
+            Stepper::Fixed(r) => r.integrate(system, t0, t1, y, sink, end),
+            Stepper::Stiff(r) => r.integrate(system, t0, t1, y, sink, end),
+            Stepper::Auto(d, r) => {
+                match d.integrate(system, t0, t1, y, sink, end) {
+                    // the explicit method stopped at `time` with y there and the sink served
+                    // up to it: RODAS4 finishes the segment
+                    Err(StepFailure::Stiff { time }) | Err(StepFailure::TooManySteps { time }) => {
+                        r.integrate(system, time, t1, y, sink, end)
+                    }
+                    other => other,
+                }
+            }
+        }
+    }
+
+    /// The counts of the run.
+    fn stats(&self) -> Stats {
+        match self {
+            Stepper::Adaptive(d) => d.stats,
+            Stepper::Fixed(r) => r.stats,
+            Stepper::Stiff(r) => r.stats,
+            Stepper::Auto(d, r) => d.stats.plus(r.stats),
+        }
+    }
 }
 
 fn failure(model: &Model, f: StepFailure, y: &[f64], max_steps: usize) -> SimError {
