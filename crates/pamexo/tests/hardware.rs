@@ -56,9 +56,10 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
 }
 
 /// A session of `protocol` over the wire against a fresh simulator with `extra` options;
-/// retried (up to three times, each reported) when a stall of this shared machine stopped it
-/// before `fault_at` s: on stale data, on an answer later than the response timeout, or in the
-/// pressure comparison after a period more than a period late. Returns the output and the summary.
+/// retried (up to [`ATTEMPTS`] times, each reported) when a stall of this shared machine stopped
+/// it: before `fault_at` s on stale data, on an answer later than the response timeout, or in
+/// the pressure comparison after a period more than a period late; at any time on stale data
+/// after such a late period. Returns the output and the summary.
 fn session(
     dir: &std::path::Path,
     protocol: &str,
@@ -103,11 +104,14 @@ fn session(
             .unwrap_or(0.0)
             > 1000.0;
         let kind = &summary["trip"]["kind"];
-        // a stall of the simulator's process past the response timeout ends the link
-        let stall = (kind == "sensor_stale"
-            || kind == "communication"
-            || (late && kind == "pressure_mismatch"))
-            && summary["trip"]["time_s"].as_f64().unwrap() < fault_at;
+        // a stall of the simulator's process past the response timeout ends the link; a
+        // stall of the host's loop leaves its last sample too old, after the fault too
+        let before = summary["trip"]["time_s"].as_f64().unwrap() < fault_at;
+        let stall = (late && kind == "sensor_stale")
+            || (before
+                && (kind == "sensor_stale"
+                    || kind == "communication"
+                    || (late && kind == "pressure_mismatch")));
         if !stall {
             return (out, summary);
         }
