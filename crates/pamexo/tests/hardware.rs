@@ -106,7 +106,9 @@ fn session(
         let kind = &summary["trip"]["kind"];
         // a stall of the simulator's process past the response timeout ends the link; a
         // stall of the host's loop leaves its last sample too old, after the fault too
-        let before = summary["trip"]["time_s"].as_f64().unwrap() < fault_at;
+        let before = summary["trip"]["time_s"]
+            .as_f64()
+            .is_some_and(|t| t < fault_at);
         let stall = (late && kind == "sensor_stale")
             || (before
                 && (kind == "sensor_stale"
