@@ -498,7 +498,9 @@ pub struct GlobalOptions {
     pub samples: usize,
     /// Generations of differential evolution (DE/rand/1/bin).
     pub generations: usize,
-    /// How many of the best samples are polished by LM.
+    /// How many of the evolution's best are polished (knob grids, LM, knob grids again). The
+    /// default 2 keeps one start per core on two cores; on the paper, the 6 further starts of a
+    /// polish of 8 doubled the time and none of them beat the best of the first 2.
     pub polish: usize,
     /// LM iteration budget per polished start.
     pub max_iterations: usize,
@@ -513,7 +515,7 @@ impl Default for GlobalOptions {
         GlobalOptions {
             samples: 60,
             generations: 60,
-            polish: 8,
+            polish: 2,
             max_iterations: 10,
             seed: 1,
             rtol: 1e-8,

@@ -385,6 +385,25 @@ pub fn external_impulse(joint: &pamexo_model::joint::Joint, residual: f64, h: f6
     residual * joint.inertia * factor
 }
 
+/// A joint's angle (rad) and rate (rad/s) at `t` s into a period of `h` s between two
+/// measurements `(angle, rate)`: the cubic Hermite curve through both angles with both rates as
+/// slopes, and its derivative. The valves switch at samples, so within a period the joint's
+/// acceleration is smooth and the cubic follows it; a straight line would not: a chamber near
+/// its supply pressure, whose inflow is steep in the pressure, turns the line's volume-rate
+/// error at a fast turn of the joint into a pressure residual above the threshold.
+fn joint_between(y0: (f64, f64), y1: (f64, f64), h: f64, t: f64) -> (f64, f64) {
+    let s = (t / h).clamp(0.0, 1.0);
+    let (s2, s3) = (s * s, s * s * s);
+    let angle = (2.0 * s3 - 3.0 * s2 + 1.0) * y0.0
+        + (s3 - 2.0 * s2 + s) * h * y0.1
+        + (3.0 * s2 - 2.0 * s3) * y1.0
+        + (s3 - s2) * h * y1.1;
+    let rate = (6.0 * s2 - 6.0 * s) * (y0.0 - y1.0) / h
+        + (3.0 * s2 - 4.0 * s + 1.0) * y0.1
+        + (3.0 * s2 - 2.0 * s) * y1.1;
+    (angle, rate)
+}
+
 /// RK4 of the whole model under fixed valves over `h` s in steps of at most
 /// [`PREDICTION_STEP`] (the plant's own step rule), no allocation.
 fn predict(model: &Model, valves: &[ValveState], y: &[f64; MAX_STATE], h: f64) -> [f64; MAX_STATE] {
@@ -401,9 +420,9 @@ fn predict(model: &Model, valves: &[ValveState], y: &[f64; MAX_STATE], h: f64) -
 }
 
 /// RK4 over `h` s of the slots in `advance` alone, from `start`, in steps of at most `step`;
-/// every other slot moves linearly from its value in `y0` to that in `y1` (the two
-/// measurements). The joints run this way with the measured pressures, the pressures with the
-/// measured joints, so each residual answers for its own element.
+/// every other slot moves from its value in `y0` to that in `y1` (the two measurements). The
+/// joints run this way with the measured pressures (linear between the samples), the pressures
+/// with the measured joints ([`joint_between`]), so each residual answers for its own element.
 #[allow(clippy::too_many_arguments)]
 fn predict_part(
     model: &Model,
@@ -422,6 +441,12 @@ fn predict_part(
         let mut y = *x;
         for j in (0..n).filter(|j| !advance.contains(j)) {
             y[j] = y0[j] + (y1[j] - y0[j]) * (t / h);
+        }
+        for k in 0..model.dofs() {
+            let (a, w) = (model.angle_index(k), model.rate_index(k));
+            if !advance.contains(&a) && !advance.contains(&w) {
+                (y[a], y[w]) = joint_between((y0[a], y0[w]), (y1[a], y1[w]), h, t);
+            }
         }
         y
     };
@@ -987,8 +1012,10 @@ impl Supervisor {
             *slot = 0.5 * (b - a) * (after[j] - before[j]).abs();
         }
         let mut at_switch = *anchor;
-        for j in 0..pressures.start {
-            at_switch[j] = anchor[j] + (y[j] - anchor[j]) * (mid / h);
+        for k in 0..m.dofs() {
+            let (a, w) = (m.angle_index(k), m.rate_index(k));
+            (at_switch[a], at_switch[w]) =
+                joint_between((anchor[a], anchor[w]), (y[a], y[w]), h, mid);
         }
         let step = PREDICTION_STEP;
         let first = predict_part(
@@ -1354,5 +1381,29 @@ impl Supervisor {
             };
         }
         valves
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::joint_between;
+
+    #[test]
+    fn the_joint_between_two_samples_follows_a_cubic_exactly() {
+        // theta(t) = 0.1 + 2 t - 30 t^2 + 400 t^3 over a 6 ms period; a line would be off by
+        // up to 0.03 rad/s in rate
+        let f = |t: f64| {
+            (
+                0.1 + 2.0 * t - 30.0 * t * t + 400.0 * t.powi(3),
+                2.0 - 60.0 * t + 1200.0 * t * t,
+            )
+        };
+        let h = 6e-3;
+        for i in 0..=12 {
+            let t = h * i as f64 / 12.0;
+            let (a, w) = joint_between(f(0.0), f(h), h, t);
+            assert!((a - f(t).0).abs() < 1e-12, "angle at {t}");
+            assert!((w - f(t).1).abs() < 1e-9, "rate at {t}");
+        }
     }
 }

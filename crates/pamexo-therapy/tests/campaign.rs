@@ -302,7 +302,10 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
                             profile.name,
                             profile.safe_state.name(),
                             direction.name(),
-                            kind.name()
+                            match kind {
+                                FaultKind::Spasm(k, t, d) => format!("spasm ({k}, {t} N m, {d} s)"),
+                                _ => kind.name().to_string(),
+                            }
                         ),
                         profile: profile.clone(),
                         direction,
@@ -314,6 +317,10 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
             }
         }
     }
+    // PAMEXO_EXHAUSTIVE_ONLY=TEXT runs only the cases whose label contains TEXT (to look at
+    // one failure); the count is not asserted then
+    let only = std::env::var("PAMEXO_EXHAUSTIVE_ONLY").ok();
+    cases.retain(|c| only.as_ref().is_none_or(|o| c.label.contains(o.as_str())));
     let outcomes = run_all(&cases);
     let mut bad = Vec::new();
     for o in &outcomes {
@@ -336,7 +343,7 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
         outcomes.len()
     );
     eprintln!("exhaustive campaign figures: {}", figures(&outcomes));
-    assert!(outcomes.len() >= 300);
+    assert!(only.is_some() || outcomes.len() >= 300);
     assert!(
         bad.is_empty(),
         "{} failures:\n{}",

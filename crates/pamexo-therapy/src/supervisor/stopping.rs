@@ -60,8 +60,11 @@ pub const REST_ACCEL: f64 = 20.0 * std::f64::consts::PI / 180.0;
 pub const SAME_START: [f64; 3] = [2e-4, 5e-3, 50.0];
 
 /// What a passed path must keep from every limit for a nearby start ([`SAME_START`]) to reuse
-/// it: range (rad), speed (rad/s), torque (N·m): 2 degrees, 2 deg/s, 0.06 N·m.
-pub const SLACK: [f64; 3] = [0.034_906_6, 0.034_906_6, 0.06];
+/// it: range (rad), speed (rad/s), torque (N·m): 2 degrees, 4 deg/s, 0.1 N·m. The staged
+/// vent's valve rule decides on thresholds, so a nearby start can take another valve step and
+/// its path moves by more than a smooth sensitivity would say (up to 1.6 deg/s and 0.032 N·m
+/// on the wrist-paper plant, `tests/stopping.rs`).
+pub const SLACK: [f64; 3] = [0.034_906_6, 0.069_813_2, 0.1];
 
 impl Supervisor {
     /// The first limit that the profile's reaction, started in state `start`, would break
