@@ -58,14 +58,16 @@ pub fn supervisor_config(
 /// A [`pamexo_therapy::stepper::Stepper`] over the terminal of `device` (connected and checked,
 /// [`ModbusPlant::connect`]) whose nominal model is `model`, supervised every `period` s against
 /// `profile`'s limits and paced by the clock: a controller of one's own (Python's
-/// `pamexo.Plant.over_device`) on hardware.
+/// `pamexo.Plant.over_device`) on hardware. `safety` gives the dump valves the supervisor's
+/// stopping check follows (the plant scenario's `[safety]`).
 pub fn supervised(
     device: Device,
     model: pamexo_model::Model,
+    safety: &pamexo_scenario::SafetyValves,
     profile: &pamexo_therapy::Profile,
     period: f64,
 ) -> Result<pamexo_therapy::stepper::Stepper, pamexo_therapy::TherapyError> {
-    let config = supervisor_config(period, &device);
+    let config = supervisor_config(period, &device).with_safety(safety);
     config.check().map_err(pamexo_therapy::TherapyError::Run)?;
     let plant = ModbusPlant::connect(
         device,

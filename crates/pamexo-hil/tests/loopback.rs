@@ -379,7 +379,7 @@ fn dropped_answers_are_timeouts_that_refuse_the_device_or_trip_the_session() {
             // a drop among the checks: refused before any valve moved
             Err(e) => assert!(e.to_string().contains("response timeout"), "{e}"),
             Ok(mut plant) => {
-                let mut sup = session::supervisor(&p, model).unwrap();
+                let mut sup = session::supervisor(&p, &scenario).unwrap();
                 let mut rec = MemoryRecorder::default();
                 let log = session::run_on(&p, &mut plant, &mut sup, &mut rec, &AtomicUsize::new(0))
                     .unwrap();
@@ -426,7 +426,7 @@ fn a_stepper_over_the_wire_is_paced_by_the_clock() {
     let cfg = SupervisorConfig::default();
     let plant =
         ModbusPlant::connect(device, model.clone(), cfg.pressure_range, cfg.angle_range).unwrap();
-    let sup = session::supervisor(&p, model).unwrap();
+    let sup = session::supervisor(&p, &scenario).unwrap();
     let mut stepper = pamexo_therapy::stepper::Stepper::new(Box::new(plant), sup, &p.profile);
     let started = std::time::Instant::now();
     // charge the flexor from atmosphere, vent the extensor

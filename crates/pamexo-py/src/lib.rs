@@ -449,6 +449,7 @@ fn build_stepper(
         Source::Device(d) => pamexo_hil::supervised(
             (**d).clone(),
             scenario.simulation.model.clone(),
+            &scenario.safety,
             profile,
             period,
         ),

@@ -4,7 +4,7 @@
 //! out of reach along a parameter when no point of its profile brings |r| <= 1 without losing
 //! at least as many other rows; the figures show where it trades.
 
-use crate::calibrate::{paper_residuals, Parameter};
+use crate::candidate::{paper_residuals, Candidate, Parameter};
 use crate::experiments::{affected_groups, Group, Measurements, Setup};
 use crate::paper::PaperResults;
 use pamexo_report::{Figure, Series, Style};
@@ -253,19 +253,14 @@ pub struct Tradeoff {
 /// For every row the best candidate misses: how many evaluated candidates meet it and the most
 /// rows any of them meets in all; the best set's count minus that is what meeting the row costs
 /// everywhere the search has been (the slice of the Pareto front through that row).
-pub fn tradeoffs(
-    paper: &PaperResults,
-    history: &[crate::calibrate::Candidate],
-    best: &crate::calibrate::Candidate,
-) -> Vec<Tradeoff> {
+pub fn tradeoffs(paper: &PaperResults, history: &[Candidate], best: &Candidate) -> Vec<Tradeoff> {
     let names = row_names(paper);
     let within = |r: &[f64], i: usize| r.get(i).is_some_and(|v| v.abs() <= 1.0);
     let count = |r: &[f64]| (0..names.len()).filter(|&i| within(r, i)).count();
     (0..names.len())
         .filter(|&i| !within(&best.rows, i))
         .map(|i| {
-            let meeting: Vec<&crate::calibrate::Candidate> =
-                history.iter().filter(|c| within(&c.rows, i)).collect();
+            let meeting: Vec<&Candidate> = history.iter().filter(|c| within(&c.rows, i)).collect();
             let top = meeting.iter().max_by_key(|c| count(&c.rows));
             Tradeoff {
                 row: names[i].clone(),
@@ -303,11 +298,7 @@ pub struct SearchSummary {
 }
 
 /// The search summary of a calibration's history around its best candidate.
-pub fn summarize(
-    paper: &PaperResults,
-    history: &[crate::calibrate::Candidate],
-    best: &crate::calibrate::Candidate,
-) -> SearchSummary {
+pub fn summarize(paper: &PaperResults, history: &[Candidate], best: &Candidate) -> SearchSummary {
     let names = row_names(paper);
     let within = |r: &[f64], i: usize| r.get(i).is_some_and(|v| v.abs() <= 1.0);
     let missed: Vec<usize> = (0..names.len())

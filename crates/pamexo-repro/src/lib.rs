@@ -1,7 +1,7 @@
 //! Reproduction of the paper's Sect. 7 with pamexo: the experiments and their readings
 //! ([`experiments`]), one function per paper row ([`rows`]), the paper's numbers and the
 //! tolerance rules ([`paper`]), the figures with the paper's values marked ([`outcome`]), the
-//! global calibration ([`calibrate`]), the evidence for the rows still missed ([`evidence`],
+//! global calibration ([`calibrate`], its candidates and their ranking in [`candidate`]), the evidence for the rows still missed ([`evidence`],
 //! and the computed demonstrations of the stated reasons, [`arguments`]), and the report files
 //! ([`report`]).
 //!
@@ -21,6 +21,7 @@
 
 pub mod arguments;
 pub mod calibrate;
+pub mod candidate;
 pub mod evidence;
 pub mod experiments;
 pub mod figures;

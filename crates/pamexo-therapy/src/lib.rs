@@ -29,12 +29,14 @@
 pub mod envelope;
 pub mod error;
 pub mod ledger;
+pub mod link;
 pub mod planner;
 pub mod plant;
 pub mod preflight;
 pub mod profile;
 pub mod realtime;
 pub mod record;
+pub mod sensors;
 pub mod session;
 pub mod stepper;
 pub mod supervisor;

@@ -11,87 +11,11 @@
 //! atmosphere, bypassing the directional and flow control valves.
 
 use crate::error::TherapyError;
+pub use crate::sensors::{Sensors, Stamp, Stamps};
 use pamexo_model::orifice::Restriction;
 use pamexo_model::{FlowLaw, Model, ValveState, MAX_DOF, MAX_MUSCLES, MAX_STATE};
 use pamexo_sim::integrate::rk4::Rk4;
 use pamexo_sim::integrate::{OdeSystem, SegmentEnd, Sink};
-
-/// When one sensor value was sampled and whether its source vouches for it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Stamp {
-    /// Sample time, s, on the clock of [`Sensors::time`].
-    pub time: f64,
-    /// False when the source reports the value unusable (a wire break, an encoder error, a
-    /// reading outside the converter's range).
-    pub valid: bool,
-}
-
-impl Stamp {
-    /// A valid value sampled at `time`.
-    pub fn fresh(time: f64) -> Self {
-        Stamp { time, valid: true }
-    }
-}
-
-/// The stamps of every value of a [`Sensors`] sample.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Stamps {
-    /// Angle (and rate) per DOF.
-    pub angle: [Stamp; MAX_DOF],
-    /// Pressure per muscle.
-    pub pressure: [Stamp; MAX_MUSCLES],
-    /// Supply line pressure.
-    pub supply: Stamp,
-}
-
-impl Stamps {
-    /// Every value valid and sampled at `time`.
-    pub fn all(time: f64) -> Self {
-        Stamps {
-            angle: [Stamp::fresh(time); MAX_DOF],
-            pressure: [Stamp::fresh(time); MAX_MUSCLES],
-            supply: Stamp::fresh(time),
-        }
-    }
-}
-
-/// One sample of the sensors.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sensors {
-    /// Plant time of the sample, s.
-    pub time: f64,
-    /// Angle per DOF, rad.
-    pub angle: [f64; MAX_DOF],
-    /// Sample counter of each angle sensor: it advances with every new reading.
-    pub angle_seq: [u64; MAX_DOF],
-    /// Angular rate per DOF, rad/s.
-    pub rate: [f64; MAX_DOF],
-    /// Muscle pressures, Pa abs.
-    pub pressure: [f64; MAX_MUSCLES],
-    /// Supply line pressure downstream of the shut-off valve, Pa abs.
-    pub supply: f64,
-    /// When each value was sampled, and its validity: the supervisor trips on an invalid value
-    /// and on one older than its `max_sensor_age`.
-    pub stamps: Stamps,
-    /// When the valves commanded after the previous sample took effect, s on the plant's clock:
-    /// between the two times (a terminal: the write sent and acknowledged). `None` where they
-    /// took effect at the previous sample itself (a simulation holds still between its sample
-    /// and the command).
-    pub switched: Option<(f64, f64)>,
-}
-
-impl Sensors {
-    /// When the values were sampled, s: the latest stamp of the first `dofs` angles and
-    /// `muscles` pressures (a terminal samples a block at once; a simulation at [`Sensors::time`]).
-    pub fn sampled(&self, dofs: usize, muscles: usize) -> f64 {
-        let angles = self.stamps.angle[..dofs].iter();
-        let pressures = self.stamps.pressure[..muscles].iter();
-        angles
-            .chain(pressures)
-            .map(|s| s.time)
-            .fold(f64::NEG_INFINITY, f64::max)
-    }
-}
 
 /// The true state of a simulated plant, for logs and independent checks (a hardware plant has
 /// only its sensors).
@@ -122,47 +46,6 @@ pub struct Latched {
     pub shut_off: bool,
     /// The muscles' dump valves are open.
     pub dumped: bool,
-}
-
-/// Applies a supervisor's output to a plant, as every supervised period does: the shut-off and
-/// the dump valves once when first asked for, then the valves of the first `muscles`.
-/// The first failure is returned once every command has been tried, so a failed shut-off
-/// still leaves the valves commanded.
-pub fn apply_output(
-    plant: &mut dyn Plant,
-    out: &crate::supervisor::Output,
-    muscles: usize,
-    latched: &mut Latched,
-) -> Result<(), TherapyError> {
-    let mut first = Ok(());
-    if out.shut_off && !latched.shut_off {
-        first = first.and(plant.shut_off_supply());
-        latched.shut_off = true;
-    }
-    if out.dump_muscles && !latched.dumped {
-        first = first.and(plant.dump_muscles());
-        latched.dumped = true;
-    }
-    first.and(plant.apply(&out.valves[..muscles]))
-}
-
-/// After a failed link to `plant`: `sup` trips (`communication`, at `time`) and the safe state
-/// it then commands for the last sample `last` is sent once more, every safety command again
-/// whatever was latched before. Returns what was latched, or why it did not get through (the
-/// device's watchdog must then vent).
-pub fn command_after_link_failure(
-    plant: &mut dyn Plant,
-    sup: &mut crate::supervisor::Supervisor,
-    last: &Sensors,
-    time: f64,
-    cause: &str,
-) -> Result<(Latched, [ValveState; MAX_MUSCLES]), TherapyError> {
-    sup.communication_lost(time, cause);
-    let n_m = plant.model().muscle_count();
-    let out = sup.step(last, &[ValveState::Block; MAX_MUSCLES][..n_m]);
-    let mut fresh = Latched::default();
-    apply_output(plant, &out, n_m, &mut fresh)?;
-    Ok((fresh, out.valves))
 }
 
 /// The plant's true state when it has one (a simulation), else the estimate from its sensors:

@@ -12,11 +12,11 @@
 use crate::error::{parse_toml, read_arg, Check, TherapyError};
 use crate::ledger::{Breach, Ledger};
 use crate::planner::{plan, scenario_text, Answer, Direction, Request, Settings};
-use crate::plant::Sensors;
 use crate::plant::{Fault, FaultKind, Plant, SimulatedPlant, Truth};
 use crate::profile::Profile;
 use crate::realtime::Scheduler;
 use crate::record::{LogEvent, Recorder, Row};
+use crate::sensors::Sensors;
 use crate::supervisor::{Event, Supervisor, SupervisorConfig, PERIOD_RANGE};
 use crate::MUSCLES;
 use pamexo_model::{ValveState, MAX_MUSCLES};
@@ -686,15 +686,16 @@ pub fn plant_scenario(protocol: &Protocol) -> Result<pamexo_scenario::Scenario, 
     parse(&text, "session plant").map_err(|e| TherapyError::Run(e.to_string()))
 }
 
-/// The supervisor of a protocol over the nominal `model`.
+/// The supervisor of a protocol over the nominal model of its plant `scenario` (its dump
+/// valves included).
 pub fn supervisor(
     protocol: &Protocol,
-    model: pamexo_model::Model,
+    scenario: &pamexo_scenario::Scenario,
 ) -> Result<Supervisor, TherapyError> {
     Supervisor::new(
-        model,
+        scenario.simulation.model.clone(),
         protocol.profile.clone(),
-        SupervisorConfig::for_period(protocol.period),
+        SupervisorConfig::for_period(protocol.period).with_safety(&scenario.safety),
     )
     .map_err(TherapyError::Run)
 }
@@ -704,7 +705,7 @@ pub fn supervisor(
 pub fn simulated(protocol: &Protocol) -> Result<(SimulatedPlant, Supervisor), TherapyError> {
     let scenario = plant_scenario(protocol)?;
     let plant = SimulatedPlant::at_rest(&scenario, protocol.faults.clone());
-    let sup = supervisor(protocol, scenario.simulation.model.clone())?;
+    let sup = supervisor(protocol, &scenario)?;
     Ok((plant, sup))
 }
 
@@ -751,7 +752,7 @@ impl Runner<'_> {
 
     /// What happened this period: the plant's truth, or (on hardware) the sensors with the
     /// model's torque.
-    fn truth(&self, s: &crate::plant::Sensors, valves: &[ValveState; MAX_MUSCLES]) -> Truth {
+    fn truth(&self, s: &Sensors, valves: &[ValveState; MAX_MUSCLES]) -> Truth {
         crate::plant::truth_or_estimate(&*self.plant, s, valves)
     }
 
@@ -794,7 +795,7 @@ impl Runner<'_> {
         let out = self.sup.step(&s, &command[..n_m]);
         self.emit_trips()?;
         self.last = Some(s);
-        if let Err(e) = crate::plant::apply_output(&mut *self.plant, &out, n_m, &mut self.latched) {
+        if let Err(e) = crate::link::apply_output(&mut *self.plant, &out, n_m, &mut self.latched) {
             return self.link_failed(e);
         }
         let x = self.truth(&s, &out.valves);
@@ -863,7 +864,7 @@ impl Runner<'_> {
         };
         let time = self.time();
         let what = match self.last {
-            Some(s) => match crate::plant::command_after_link_failure(
+            Some(s) => match crate::link::command_after_link_failure(
                 &mut *self.plant,
                 self.sup,
                 &s,

@@ -8,7 +8,8 @@
 //! call of `dt` s takes `dt` s of wall time.
 
 use crate::ledger::{Breach, Ledger};
-use crate::plant::{apply_output, truth_or_estimate, Latched, Plant, Sensors, SimulatedPlant};
+use crate::link::{apply_output, command_after_link_failure};
+use crate::plant::{truth_or_estimate, Latched, Plant, Sensors, SimulatedPlant};
 use crate::realtime::{Scheduler, Timing};
 use crate::supervisor::{Event, Reaction, Supervisor, SupervisorConfig};
 use crate::{Profile, TherapyError};
@@ -79,9 +80,9 @@ impl Stepper {
         let init = &scenario.simulation.initial_state;
         y0[..init.len()].copy_from_slice(init);
         let plant = SimulatedPlant::new(model.clone(), y0, 1e-4, Vec::new(), scenario.safety);
+        let config = SupervisorConfig::for_period(period).with_safety(&scenario.safety);
         let supervisor =
-            Supervisor::new(model, profile.clone(), SupervisorConfig::for_period(period))
-                .map_err(TherapyError::Run)?;
+            Supervisor::new(model, profile.clone(), config).map_err(TherapyError::Run)?;
         Ok(Stepper::new(Box::new(plant), supervisor, &profile))
     }
 
@@ -178,13 +179,9 @@ impl Stepper {
     /// error is returned.
     fn link(&mut self, s: &Sensors, r: Result<(), TherapyError>) -> Result<(), TherapyError> {
         if let Err(TherapyError::Device(cause)) = &r {
-            if let Ok((latched, valves)) = crate::plant::command_after_link_failure(
-                &mut *self.plant,
-                &mut self.supervisor,
-                s,
-                s.time,
-                cause,
-            ) {
+            if let Ok((latched, valves)) =
+                command_after_link_failure(&mut *self.plant, &mut self.supervisor, s, s.time, cause)
+            {
                 self.latched = latched;
                 self.applied = valves;
             }

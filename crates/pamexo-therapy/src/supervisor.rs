@@ -45,8 +45,8 @@ pub use stopping::{
     STOP_SPEED_GUARD, STOP_STEP,
 };
 
-use crate::plant::Sensors;
 use crate::profile::Profile;
+use crate::sensors::Sensors;
 use crate::DEVICE_FORCE_LIMIT_N;
 use pamexo_model::{Model, ValveState, MAX_DOF, MAX_MUSCLES, MAX_STATE};
 
@@ -100,9 +100,15 @@ pub struct SupervisorConfig {
     pub stop_step: f64,
     /// Longest reaction the stopping check follows, s ([`STOP_HORIZON`]).
     pub stop_horizon: f64,
-    /// Oldest a sensor value may be when it is used, s (its [`crate::plant::Stamp`] against
+    /// Oldest a sensor value may be when it is used, s (its [`crate::sensors::Stamp`] against
     /// the sample's time); at least one period.
     pub max_sensor_age: f64,
+    /// The muscles' dump valves that [`Reaction::VentNow`] opens: (effective area m², time
+    /// from the command until they are open s), from the plant's `[safety]`; `None`: the plant
+    /// has none, and the reaction vents through the directional valves alone.
+    /// [`Supervisor::stopping_path`] follows that reaction with them; the stopping check does
+    /// not follow the dump yet (docs/therapy.md).
+    pub muscle_dump: Option<(f64, f64)>,
 }
 
 impl Default for SupervisorConfig {
@@ -122,6 +128,7 @@ impl Default for SupervisorConfig {
             max_sensor_age: 3e-3,
             stop_step: STOP_STEP,
             stop_horizon: STOP_HORIZON,
+            muscle_dump: None,
         }
     }
 }
@@ -135,6 +142,15 @@ impl SupervisorConfig {
             period,
             max_sensor_age: d.max_sensor_age.max(MAX_SENSOR_AGE_PERIODS * period),
             ..d
+        }
+    }
+
+    /// These settings with the dump valves of a plant's `[safety]` (none when its area is 0).
+    pub fn with_safety(self, safety: &pamexo_scenario::SafetyValves) -> Self {
+        SupervisorConfig {
+            muscle_dump: (safety.muscle_dump_area > 0.0)
+                .then_some((safety.muscle_dump_area, safety.muscle_dump_response)),
+            ..self
         }
     }
 
@@ -172,6 +188,13 @@ impl SupervisorConfig {
                 self.max_sensor_age * 1e3,
                 self.period * 1e3
             ));
+        }
+        if let Some((area, response)) = self.muscle_dump {
+            if !(area.is_finite() && area > 0.0 && response.is_finite() && response >= 0.0) {
+                return Err(format!(
+                    "supervisor muscle_dump = ({area} m², {response} s): the area must be finite and positive, the response finite and not negative"
+                ));
+            }
         }
         if self.window < self.period {
             return Err(format!(
@@ -349,6 +372,8 @@ pub struct Supervisor {
     seq_since: [(u64, f64); MAX_DOF],
     /// The last start the stopping check passed.
     stop_passed: std::cell::Cell<Option<[f64; MAX_STATE]>>,
+    /// The muscles' dump valves as an orifice (Eqs. 1-2), with their response time, s.
+    dump: Option<(pamexo_model::orifice::Restriction, f64)>,
 }
 
 /// The largest residuals a supervisor has seen ([`Supervisor::residual_peaks`]).
@@ -490,7 +515,20 @@ impl Supervisor {
     /// the configuration is checked.
     pub fn new(model: Model, profile: Profile, config: SupervisorConfig) -> Result<Self, String> {
         config.check()?;
+        let dump = config.muscle_dump.map(|(area, response)| {
+            let law = pamexo_model::FlowLaw::Orifice {
+                effective_area: area,
+            };
+            let r = pamexo_model::orifice::Restriction::new(
+                &law,
+                model.gas(),
+                model.environment().temperature,
+                model.regularisation(),
+            );
+            (r, response)
+        });
         Ok(Supervisor {
+            dump,
             predict: model.clone(),
             model,
             profile,
@@ -720,7 +758,7 @@ impl Supervisor {
     }
 
     /// A value its source vouches for, no older than `max_sensor_age` (NaN times are not).
-    fn usable(&self, s: &Sensors, stamp: crate::plant::Stamp) -> bool {
+    fn usable(&self, s: &Sensors, stamp: crate::sensors::Stamp) -> bool {
         let age = s.time - stamp.time;
         stamp.valid && age <= self.config.max_sensor_age
     }

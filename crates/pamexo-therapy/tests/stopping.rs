@@ -178,3 +178,58 @@ fn containment_ranges_are_those_of_the_docs() {
         }
     }
 }
+
+/// The largest pressure difference, Pa, between `path` and the simulated plant started in `y`
+/// with every muscle exhausting and its dump valves commanded at the start, at the path's times.
+fn against_dumping_plant(
+    m: &Model,
+    y: [f64; MAX_STATE],
+    safety: pamexo_scenario::SafetyValves,
+    path: &[(f64, [f64; MAX_STATE])],
+) -> f64 {
+    let mut plant = SimulatedPlant::new(m.clone(), y, 1e-4, vec![], safety);
+    plant.dump_muscles().unwrap();
+    let mut now = 0.0;
+    let mut worst = 0.0f64;
+    for (t, z) in path {
+        if *t > now {
+            plant.apply(&[ValveState::Exhaust; 4]).unwrap();
+            plant.advance(t - now).unwrap();
+            now = *t;
+        }
+        let s = plant.sensors();
+        for i in 0..m.muscle_count() {
+            worst = worst.max((z[m.pressure_index(i)] - s.pressure[i]).abs());
+        }
+    }
+    worst
+}
+
+#[test]
+fn the_dump_path_agrees_with_the_plants_dump_valves() {
+    // 120 ms into a move from the pair charged to 6 bar: the check's dump reaction (every
+    // muscle exhausting, the dump valves open after their response) against the simulated
+    // plant with its dump valves commanded at the same instant; without the dump valves the
+    // check would be far off
+    let (m, y) = state_after(MOVING, 120);
+    let (scenario, _) = pamexo_scenario::load("wrist-paper").unwrap();
+    let with = SupervisorConfig::for_period(1e-3).with_safety(&scenario.safety);
+    let path = supervisor(&m, with).stopping_path(Reaction::VentNow, &y).0;
+    let without = supervisor(&m, SupervisorConfig::for_period(1e-3))
+        .stopping_path(Reaction::VentNow, &y)
+        .0;
+    let worst = against_dumping_plant(&m, y, scenario.safety, &path);
+    let dump_matters = against_dumping_plant(&m, y, scenario.safety, &without);
+    eprintln!(
+        "dump reaction over {:.0} ms: largest pressure difference to the plant {:.1} mbar (without the dump valves {:.0} mbar)",
+        path.last().unwrap().0 * 1e3,
+        worst / 100.0,
+        dump_matters / 100.0
+    );
+    assert!(path.last().unwrap().0 >= 0.03);
+    assert!(worst < 20.0 * 100.0, "{worst} Pa");
+    assert!(
+        dump_matters > 10.0 * worst,
+        "{dump_matters} against {worst}"
+    );
+}

@@ -58,6 +58,7 @@ fn address(arg: &str, what: &str) -> Result<SocketAddr, Failure> {
 pub struct SessionDevice {
     device: Device,
     model: pamexo_model::Model,
+    safety: pamexo_scenario::SafetyValves,
 }
 
 /// The device file of a session, checked against the protocol's plant, with `--address`.
@@ -72,7 +73,11 @@ pub fn load_device(
     if let Some(a) = addr {
         device.address = address(a, "--address")?;
     }
-    Ok(SessionDevice { device, model })
+    Ok(SessionDevice {
+        device,
+        model,
+        safety: scenario.safety,
+    })
 }
 
 /// Connects to the device of `protocol` and checks it (nothing moves before): the plant and
@@ -88,7 +93,7 @@ pub fn connect(
             protocol.faults.len()
         );
     }
-    let config = pamexo_hil::supervisor_config(protocol.period, &d.device);
+    let config = pamexo_hil::supervisor_config(protocol.period, &d.device).with_safety(&d.safety);
     crate::console::note!(
         "connecting to {} at {} ...",
         d.device.name,

@@ -138,11 +138,12 @@ fn an_interrupted_sweep_keeps_the_finished_rows_in_a_valid_file() {
         );
     std::fs::write(dir.path().join("long.toml"), long).unwrap();
     // interrupted after 1.5 s, or later where a loaded machine was still checking the sweep
-    // (then nothing ran and nothing was written, as it says)
-    let mut out = None;
+    // (then nothing ran and nothing was written, as it says) or had finished only one run
+    let mut found = None;
     for wait_ms in [1500, 3000, 6000, 12000] {
+        let name = format!("t{wait_ms}.csv");
         let child = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
-            .args(["sweep", "long.toml", "--out", "t.csv", "--threads", "1"])
+            .args(["sweep", "long.toml", "--out", &name, "--threads", "1"])
             .current_dir(dir.path())
             .stderr(std::process::Stdio::piped())
             .spawn()
@@ -155,15 +156,23 @@ fn an_interrupted_sweep_keeps_the_finished_rows_in_a_valid_file() {
         );
         let o = child.wait_with_output().unwrap();
         assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
-        if !stderr(&o).contains("nothing ran, nothing was written") {
-            out = Some(o);
+        let path = dir.path().join(&name);
+        if stderr(&o).contains("nothing ran, nothing was written") {
+            assert!(!path.exists(), "nothing was written");
+            eprintln!("interrupted after {wait_ms} ms while still checking the sweep; again");
+            continue;
+        }
+        let rows = csv_rows(&path);
+        if rows.len() > 2 {
+            found = Some((o, rows));
             break;
         }
-        assert!(!dir.path().join("t.csv").exists(), "nothing was written");
-        eprintln!("interrupted after {wait_ms} ms while still checking the sweep; again");
+        eprintln!(
+            "interrupted after {wait_ms} ms with {} finished run(s); again",
+            rows.len().saturating_sub(1)
+        );
     }
-    let out = out.expect("one of the runs got past checking the sweep");
-    let rows = csv_rows(&dir.path().join("t.csv"));
+    let (out, rows) = found.expect("one of the runs finished at least two rows");
     assert!(rows.len() > 2 && rows.len() < 20_001, "{} rows", rows.len());
     for (i, r) in rows[1..].iter().enumerate() {
         assert_eq!(r.len(), rows[0].len());

@@ -18,6 +18,7 @@
 //! what the single-fault campaigns measure.
 
 use super::{limits_label, Finding, Reaction, Supervisor};
+use pamexo_model::orifice::Restriction;
 use pamexo_model::{ValveState, MAX_DOF, MAX_MUSCLES, MAX_STATE};
 
 /// Longest step of the stopping check after its first [`FINE_TIME`], s, and never more than
@@ -42,7 +43,9 @@ pub const STOP_HORIZON: f64 = 0.2;
 
 /// Share of the speed limit the stopping path keeps clear: what a fault adds before it is
 /// detected (a leak at a long period on a light joint, measured at 4.5 % in the randomised
-/// protocol campaign) must not carry the reaction over the limit.
+/// protocol campaign) must not carry the reaction over the limit. Not kept on the dump path
+/// ([`Supervisor::stopping_path`] with [`Reaction::VentNow`]): the faults that trip into it add
+/// none of the device's speed.
 pub const STOP_SPEED_GUARD: f64 = 0.1;
 
 /// Below this speed on every joint (after [`STOP_MIN`]) the reaction has stopped the wrist,
@@ -80,7 +83,10 @@ impl Supervisor {
         let mut slack = [f64::INFINITY; 3];
         let profile = self.profile_reaction();
         // the profile's reaction (to a limit, a sensor, a signal) and, for a profile that
-        // holds, the staged vent (to a pressure or supply fault) must both stop the wrist
+        // holds, the staged vent (to a pressure or supply fault) must both stop the wrist. The
+        // dump (to a spasm or an overpressure) is not followed here yet: on the shipped plant it
+        // swings the light radial/ulnar joint to its speed limit from planned holds, and a check
+        // that refuses those holds needs the planner to agree (docs/therapy.md)
         let reactions: &[Reaction] = if profile == Reaction::Vent {
             &[Reaction::Vent]
         } else {
@@ -148,6 +154,14 @@ impl Supervisor {
         let horizon = self.config.stop_horizon;
         let mut valves = [ValveState::Block; MAX_MUSCLES];
         let mut decide_at = 0.0;
+        // the guard keeps room for what an undetected fault adds; the faults that trip into the
+        // dump add none of the device's own (a spasm's speed is the patient's, an overpressure
+        // adds none), so the dump keeps the full limit
+        let speed_limit = if r == Reaction::VentNow {
+            self.profile.max_speed
+        } else {
+            (1.0 - STOP_SPEED_GUARD) * self.profile.max_speed
+        };
         // the midpoint rule is stable for h < 2 J / B on a joint's damping
         let coarse = m.joints().iter().fold(self.config.stop_step, |h, j| {
             h.min(0.8 * 2.0 * j.inertia / (j.damping + j.wrist_damping).max(1e-12))
@@ -169,7 +183,7 @@ impl Supervisor {
                     &obs.torque,
                     &obs.force,
                     self.profile_reaction(),
-                    (1.0 - STOP_SPEED_GUARD) * self.profile.max_speed,
+                    speed_limit,
                 );
                 if f.is_some() {
                     return (f, steps);
@@ -198,8 +212,20 @@ impl Supervisor {
                 };
                 decide_at = t + self.config.period.max(step);
             }
+            // the dump valves open their response time after the trip, a step boundary
+            let dump = match (r, &self.dump) {
+                (Reaction::VentNow, Some((orifice, response))) => {
+                    if t < response - 1e-12 {
+                        decide_at = decide_at.min(*response);
+                        None
+                    } else {
+                        Some(orifice)
+                    }
+                }
+                _ => None,
+            };
             let h = step.min(decide_at - t).max(1e-9);
-            y = midpoint(m, &valves[..n_m], &y, h);
+            y = midpoint(m, &valves[..n_m], dump, &y, h);
             t += h;
             steps += 1;
         }
@@ -218,8 +244,9 @@ impl Supervisor {
         }
     }
 
-    /// The reaction `r` followed from `start` as the stopping check does: the time and state of
-    /// every step, and the first breach (for tests and figures).
+    /// The reaction `r` followed from `start` as the stopping check does (the dump,
+    /// [`Reaction::VentNow`], with the dump valves of [`super::SupervisorConfig::muscle_dump`]):
+    /// the time and state of every step, and the first breach (for tests and figures).
     pub fn stopping_path(
         &self,
         r: Reaction,
@@ -235,20 +262,42 @@ impl Supervisor {
 fn midpoint(
     m: &pamexo_model::Model,
     valves: &[ValveState],
+    dump: Option<&Restriction>,
     y: &[f64; MAX_STATE],
     h: f64,
 ) -> [f64; MAX_STATE] {
     let n = m.state_len();
     let (mut k1, mut k2) = ([0.0; MAX_STATE], [0.0; MAX_STATE]);
-    m.rhs(valves, &y[..n], &mut k1[..n]);
+    rhs(m, valves, dump, &y[..n], &mut k1[..n]);
     let mut mid = *y;
     for j in 0..n {
         mid[j] += 0.5 * h * k1[j];
     }
-    m.rhs(valves, &mid[..n], &mut k2[..n]);
+    rhs(m, valves, dump, &mid[..n], &mut k2[..n]);
     let mut out = *y;
     for j in 0..n {
         out[j] += h * k2[j];
     }
     out
+}
+
+/// The model's right-hand side (Eqs. 5-8, 11) with, when given, every muscle's dump valve open:
+/// an isothermal outflow to atmosphere through its orifice (Eq. 6 with the flow of Eqs. 1-2),
+/// as the simulated plant has it.
+fn rhs(
+    m: &pamexo_model::Model,
+    valves: &[ValveState],
+    dump: Option<&Restriction>,
+    y: &[f64],
+    dy: &mut [f64],
+) {
+    m.rhs(valves, y, dy);
+    if let Some(orifice) = dump {
+        let atm = m.environment().atmosphere;
+        let volume = m.observe(valves, y).volume;
+        for (i, v) in volume.iter().enumerate().take(m.muscle_count()) {
+            let j = m.pressure_index(i);
+            dy[j] -= m.rt() * orifice.mass_flow(y[j], atm) / v;
+        }
+    }
 }
