@@ -329,24 +329,19 @@ pub fn fit(map: &ForceMap, law: Law, options: &FitOptions) -> Result<FitResult, 
     Ok(result)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn statistics(
-    map: &ForceMap,
+/// The normal matrix JᵀJ of the active points (reported units), the predictions (clamped at
+/// zero), how many points are active, and how many zero-force points the model predicts slack.
+fn normal_matrix(
     law: Law,
     l0: f64,
     problem: &FitProblem,
     theta: &[f64],
-    best: &lm::LmResult,
-    starts: usize,
-    starts_at_best: usize,
-) -> FitResult {
+) -> (Vec<f64>, Vec<f64>, usize, usize) {
     let n = law.len();
-    let m = problem.points.len();
-    // Jacobian in reported units, and predictions
     let mut jtj = vec![0.0; n * n];
     let mut g = vec![0.0; n];
     let mut active_points = 0usize;
-    let mut predicted = Vec::with_capacity(m);
+    let mut predicted = Vec::with_capacity(problem.points.len());
     let mut slack_zero = 0;
     for (i, &(eps, p, f)) in problem.points.iter().enumerate() {
         let (active, model) = problem.active(theta, i);
@@ -364,10 +359,24 @@ fn statistics(
             }
         }
     }
-    let forces: Vec<f64> = problem.points.iter().map(|q| q.2).collect();
+    (jtj, predicted, active_points, slack_zero)
+}
+
+/// Goodness of fit of `predicted` against `forces` with `n` parameters.
+struct Goodness {
+    sse: f64,
+    sst: f64,
+    r: f64,
+    max_error: f64,
+    rmse: f64,
+    aic: f64,
+}
+
+fn goodness(predicted: &[f64], forces: &[f64], n: usize) -> Goodness {
+    let m = forces.len();
     let sse: f64 = predicted
         .iter()
-        .zip(&forces)
+        .zip(forces)
         .map(|(a, b)| (a - b) * (a - b))
         .sum();
     let mean = forces.iter().sum::<f64>() / m as f64;
@@ -375,20 +384,27 @@ fn statistics(
     let pmean = predicted.iter().sum::<f64>() / m as f64;
     let cov_fp: f64 = predicted
         .iter()
-        .zip(&forces)
+        .zip(forces)
         .map(|(a, b)| (a - pmean) * (b - mean))
         .sum();
     let var_p: f64 = predicted.iter().map(|a| (a - pmean) * (a - pmean)).sum();
-    let r = cov_fp / (var_p * sst).sqrt();
     let max_error = predicted
         .iter()
-        .zip(&forces)
+        .zip(forces)
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
-    let rmse = (sse / m as f64).sqrt();
-    let aic = m as f64 * (sse / m as f64).max(1e-300).ln() + 2.0 * n as f64;
+    Goodness {
+        sse,
+        sst,
+        r: cov_fp / (var_p * sst).sqrt(),
+        max_error,
+        rmse: (sse / m as f64).sqrt(),
+        aic: m as f64 * (sse / m as f64).max(1e-300).ln() + 2.0 * n as f64,
+    }
+}
 
-    // conditioning of the column-scaled normal matrix
+/// Condition number of the column-scaled normal matrix (infinite when singular).
+fn scaled_condition(jtj: &[f64], n: usize) -> f64 {
     let diag: Vec<f64> = (0..n).map(|i| jtj[i * n + i]).collect();
     let mut scaled = vec![0.0; n * n];
     for a in 0..n {
@@ -397,13 +413,24 @@ fn statistics(
         }
     }
     let eig = symmetric_eigenvalues(&scaled, n);
-    let condition_number = if eig[0] > 0.0 {
+    if eig[0] > 0.0 {
         eig[n - 1] / eig[0]
     } else {
         f64::INFINITY
-    };
-    let dof = active_points.saturating_sub(n);
-    let inverse = spd_inverse(&jtj, n).filter(|_| dof > 0 && condition_number.is_finite());
+    }
+}
+
+/// Each parameter's estimate with its standard error and 95 % interval (Student's t on
+/// `dof` degrees of freedom, variance `sse / dof`), and the correlation matrix, from the
+/// inverse normal matrix when it exists.
+fn estimates(
+    law: Law,
+    theta: &[f64],
+    inverse: Option<Vec<f64>>,
+    dof: usize,
+    sse: f64,
+) -> (Vec<Estimate>, Option<Vec<f64>>) {
+    let n = law.len();
     let sigma2 = if dof > 0 { sse / dof as f64 } else { f64::NAN };
     let t = if dof > 0 {
         student_t_975(dof as f64)
@@ -437,6 +464,28 @@ fn statistics(
         }
         c
     });
+    (estimates, correlation)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn statistics(
+    map: &ForceMap,
+    law: Law,
+    l0: f64,
+    problem: &FitProblem,
+    theta: &[f64],
+    best: &lm::LmResult,
+    starts: usize,
+    starts_at_best: usize,
+) -> FitResult {
+    let n = law.len();
+    let (jtj, predicted, active_points, slack_zero) = normal_matrix(law, l0, problem, theta);
+    let forces: Vec<f64> = problem.points.iter().map(|q| q.2).collect();
+    let fit = goodness(&predicted, &forces, n);
+    let condition_number = scaled_condition(&jtj, n);
+    let dof = active_points.saturating_sub(n);
+    let inverse = spd_inverse(&jtj, n).filter(|_| dof > 0 && condition_number.is_finite());
+    let (estimates, correlation) = estimates(law, theta, inverse, dof, fit.sse);
     FitResult {
         law,
         nominal_length: l0,
@@ -444,12 +493,12 @@ fn statistics(
         ill_conditioned: correlation.is_none() || condition_number > ILL_CONDITIONED,
         correlation,
         cost: best.cost,
-        rmse,
-        max_error,
-        r,
-        r2: 1.0 - sse / sst,
-        aic,
-        points: m,
+        rmse: fit.rmse,
+        max_error: fit.max_error,
+        r: fit.r,
+        r2: 1.0 - fit.sse / fit.sst,
+        aic: fit.aic,
+        points: problem.points.len(),
         active_points,
         zero_force_points: map.zero_force_points(),
         zero_force_predicted_slack: slack_zero,
