@@ -99,50 +99,21 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
     let mut evaluations = 1;
     let mut cost = half_norm2(&r);
     if !cost.is_finite() {
-        return LmResult {
-            z,
-            cost,
-            iterations: 0,
-            evaluations,
-            termination: Termination::Stalled,
-        };
+        return finish(z, cost, 0, evaluations, Termination::Stalled);
     }
     let mut lambda = -1.0;
     let mut nu = 2.0;
     for iteration in 1..=options.max_iterations {
         // JᵀJ and Jᵀr, accumulated row by row (cache-friendly), lower triangle then mirrored
-        g.iter_mut().for_each(|v| *v = 0.0);
-        jtj.iter_mut().for_each(|v| *v = 0.0);
-        for k in 0..m {
-            let row = &jac[k * n..(k + 1) * n];
-            for i in 0..n {
-                let ji = row[i];
-                if ji == 0.0 {
-                    continue;
-                }
-                g[i] += ji * r[k];
-                for j in 0..=i {
-                    jtj[i * n + j] += ji * row[j];
-                }
-            }
-        }
+        normal_equations(&jac, &r, n, &mut jtj, &mut g);
         for i in 0..n {
-            for j in 0..i {
-                jtj[j * n + i] = jtj[i * n + j];
-            }
             scale[i] = scale[i].max(jtj[i * n + i]).max(1e-300);
         }
         let gmax = (0..n)
             .map(|i| g[i].abs() / scale[i].sqrt())
             .fold(0.0, f64::max);
         if gmax <= options.gtol * (2.0 * cost).sqrt().max(1e-300) || cost == 0.0 {
-            return LmResult {
-                z,
-                cost,
-                iterations: iteration,
-                evaluations,
-                termination: Termination::Gradient,
-            };
+            return finish(z, cost, iteration, evaluations, Termination::Gradient);
         }
         if lambda < 0.0 {
             lambda = LAMBDA0
@@ -169,14 +140,7 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
                 evaluations += 1;
                 let cost_new = half_norm2(&r_new);
                 // predicted reduction of the quadratic model: -(g·s + 0.5 sᵀ JᵀJ s)
-                let mut pred = 0.0;
-                for i in 0..n {
-                    let mut js = 0.0;
-                    for j in 0..n {
-                        js += jtj[i * n + j] * step[j];
-                    }
-                    pred -= g[i] * step[i] + 0.5 * step[i] * js;
-                }
+                let pred = predicted_reduction(&jtj, &g, &step);
                 let rho = if pred > 0.0 {
                     (cost - cost_new) / pred
                 } else {
@@ -193,22 +157,10 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
                     let znorm = z.iter().map(|v| v * v).sum::<f64>().sqrt();
                     let snorm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
                     if reduction <= options.ftol * cost.max(1e-300) {
-                        return LmResult {
-                            z,
-                            cost,
-                            iterations: iteration,
-                            evaluations,
-                            termination: Termination::Cost,
-                        };
+                        return finish(z, cost, iteration, evaluations, Termination::Cost);
                     }
                     if snorm <= options.xtol * (znorm + options.xtol) {
-                        return LmResult {
-                            z,
-                            cost,
-                            iterations: iteration,
-                            evaluations,
-                            termination: Termination::Step,
-                        };
+                        return finish(z, cost, iteration, evaluations, Termination::Step);
                     }
                     break;
                 }
@@ -216,23 +168,73 @@ pub fn solve(problem: &dyn Problem, z0: &[f64], options: &LmOptions) -> LmResult
             lambda *= nu;
             nu *= 2.0;
             if !lambda.is_finite() || lambda > 1e30 {
-                return LmResult {
-                    z,
-                    cost,
-                    iterations: iteration,
-                    evaluations,
-                    termination: Termination::Stalled,
-                };
+                return finish(z, cost, iteration, evaluations, Termination::Stalled);
             }
         }
     }
+    finish(
+        z,
+        cost,
+        options.max_iterations,
+        evaluations,
+        Termination::MaxIterations,
+    )
+}
+
+/// The result of [`solve`] at `z`.
+fn finish(
+    z: Vec<f64>,
+    cost: f64,
+    iterations: usize,
+    evaluations: usize,
+    termination: Termination,
+) -> LmResult {
     LmResult {
         z,
         cost,
-        iterations: options.max_iterations,
+        iterations,
         evaluations,
-        termination: Termination::MaxIterations,
+        termination,
     }
+}
+
+/// JᵀJ and Jᵀr of the `n`-column Jacobian `jac` and residuals `r`, accumulated row by row
+/// (cache-friendly), the lower triangle then mirrored.
+fn normal_equations(jac: &[f64], r: &[f64], n: usize, jtj: &mut [f64], g: &mut [f64]) {
+    g.iter_mut().for_each(|v| *v = 0.0);
+    jtj.iter_mut().for_each(|v| *v = 0.0);
+    for (k, rk) in r.iter().enumerate() {
+        let row = &jac[k * n..(k + 1) * n];
+        for i in 0..n {
+            let ji = row[i];
+            if ji == 0.0 {
+                continue;
+            }
+            g[i] += ji * rk;
+            for j in 0..=i {
+                jtj[i * n + j] += ji * row[j];
+            }
+        }
+    }
+    for i in 0..n {
+        for j in 0..i {
+            jtj[j * n + i] = jtj[i * n + j];
+        }
+    }
+}
+
+/// The reduction of the quadratic model that step `s` predicts: -(g·s + 0.5 sᵀ JᵀJ s).
+fn predicted_reduction(jtj: &[f64], g: &[f64], s: &[f64]) -> f64 {
+    let n = s.len();
+    let mut pred = 0.0;
+    for i in 0..n {
+        let mut js = 0.0;
+        for j in 0..n {
+            js += jtj[i * n + j] * s[j];
+        }
+        pred -= g[i] * s[i] + 0.5 * s[i] * js;
+    }
+    pred
 }
 
 #[cfg(test)]

@@ -143,130 +143,18 @@ impl Model {
         joints: Vec<(String, Joint)>,
         muscles: Vec<MuscleSpec>,
     ) -> Result<Model, ModelError> {
-        if joints.is_empty() || joints.len() > MAX_DOF {
-            return Err(ModelError::Structure(format!(
-                "a model has 1 to {MAX_DOF} degrees of freedom, not {}",
-                joints.len()
-            )));
-        }
-        if muscles.is_empty() || muscles.len() > MAX_MUSCLES {
-            return Err(ModelError::Structure(format!(
-                "a model has 1 to {MAX_MUSCLES} muscles, not {}",
-                muscles.len()
-            )));
-        }
-        positive("gas.gas_constant", gas.gas_constant)?;
-        if !(gas.gamma > 1.0 && gas.gamma.is_finite()) {
-            return Err(ModelError::range("gas.gamma", gas.gamma, "must be > 1"));
-        }
-        positive("environment.atmosphere", environment.atmosphere)?;
-        positive("environment.temperature", environment.temperature)?;
-        if !(environment.supply >= environment.atmosphere && environment.supply.is_finite()) {
-            return Err(ModelError::range(
-                "environment.supply",
-                environment.supply,
-                format!("must be >= the atmosphere ({} Pa)", environment.atmosphere),
-            ));
-        }
-        for (name, k) in [
-            ("polytropic.charging", polytropic.charging),
-            ("polytropic.discharging", polytropic.discharging),
-            ("polytropic.blocked", polytropic.blocked),
-        ] {
-            if !(k.is_finite() && (1.0..=gas.gamma).contains(&k)) {
-                return Err(ModelError::range(
-                    name,
-                    k,
-                    format!("must lie in [1, gamma = {}]", gas.gamma),
-                ));
-            }
-        }
-        if let Regularisation::Linear { ratio } = regularisation {
-            if !(ratio > 0.5 && ratio < 1.0) {
-                return Err(ModelError::range(
-                    "regularisation.ratio",
-                    ratio,
-                    "must lie in (0.5, 1)",
-                ));
-            }
-        }
-        for (name, j) in &joints {
-            positive(&format!("joints.{name}.inertia"), j.inertia)?;
-            non_negative(&format!("joints.{name}.damping"), j.damping)?;
-            non_negative(&format!("joints.{name}.wrist_damping"), j.wrist_damping)?;
-            non_negative(&format!("joints.{name}.wrist_stiffness"), j.wrist_stiffness)?;
-            positive(&format!("joints.{name}.radius"), j.radius)?;
-        }
+        check_structure(
+            &gas,
+            &environment,
+            &polytropic,
+            regularisation,
+            &joints,
+            muscles.len(),
+        )?;
         let mut compiled = Vec::with_capacity(muscles.len());
         for m in &muscles {
-            let p = |f: &str| format!("muscles.{}.{f}", m.name);
-            let g = &m.geometry;
-            positive(&p("geometry.rest_length"), g.rest_length)?;
-            positive(&p("geometry.turns"), g.turns)?;
-            non_negative(&p("geometry.dead_volume"), g.dead_volume)?;
-            if !(g.thread_length > g.rest_length && g.thread_length.is_finite()) {
-                return Err(ModelError::range(
-                    p("geometry.thread_length"),
-                    g.thread_length,
-                    format!("must exceed the rest length ({} m)", g.rest_length),
-                ));
-            }
-            if !(m.mount_contraction.is_finite() && (0.0..1.0).contains(&m.mount_contraction)) {
-                return Err(ModelError::range(
-                    p("mount_contraction"),
-                    m.mount_contraction,
-                    "must lie in [0, 1)",
-                ));
-            }
-            if !(m.force_scale.is_finite() && m.force_scale > 0.0) {
-                return Err(ModelError::range(
-                    p("force_scale"),
-                    m.force_scale,
-                    "must be finite and positive",
-                ));
-            }
-            if !(m.count.is_finite() && m.count >= 1.0) {
-                return Err(ModelError::range(p("count"), m.count, "must be >= 1"));
-            }
-            for (k, a) in m.arms.iter().enumerate() {
-                if !a.is_finite() || (k >= joints.len() && *a != 0.0) {
-                    return Err(ModelError::range(
-                        p(&format!("arms[{k}]")),
-                        *a,
-                        "must be finite, and zero on a DOF the model does not have",
-                    ));
-                }
-            }
-            if m.arms.iter().all(|a| *a == 0.0) {
-                return Err(ModelError::range(
-                    p("arms"),
-                    0.0,
-                    "a muscle must act on at least one DOF",
-                ));
-            }
-            for (path, law) in [
-                ("valve.charge", &m.valve.charge),
-                ("valve.discharge", &m.valve.discharge),
-            ] {
-                check_flow_law(&p(path), law)?;
-            }
-            compiled.push(CompiledMuscle {
-                mount_length: g.length(m.mount_contraction),
-                volume_floor: MIN_VOLUME_FRACTION * (g.volume(g.rest_length) - g.dead_volume)
-                    + g.dead_volume,
-                charge: Restriction::new(
-                    &m.valve.charge,
-                    &gas,
-                    environment.temperature,
-                    regularisation,
-                ),
-                discharge: Restriction::new(
-                    &m.valve.discharge,
-                    &gas,
-                    environment.temperature,
-                    regularisation,
-                ),
-            });
+            check_muscle(m, joints.len())?;
+            compiled.push(compile_muscle(m, &gas, &environment, regularisation));
         }
         let (dof_names, joints) = joints.into_iter().unzip();
         Ok(Model {
@@ -554,5 +442,153 @@ fn check_flow_law(path: &str, law: &crate::orifice::FlowLaw) -> Result<(), Model
                 ))
             }
         }
+    }
+}
+
+/// The checks of [`Model::new`] on everything but the muscles (`muscles`: how many).
+fn check_structure(
+    gas: &Gas,
+    environment: &Environment,
+    polytropic: &Polytropic,
+    regularisation: Regularisation,
+    joints: &[(String, Joint)],
+    muscles: usize,
+) -> Result<(), ModelError> {
+    if joints.is_empty() || joints.len() > MAX_DOF {
+        return Err(ModelError::Structure(format!(
+            "a model has 1 to {MAX_DOF} degrees of freedom, not {}",
+            joints.len()
+        )));
+    }
+    if muscles == 0 || muscles > MAX_MUSCLES {
+        return Err(ModelError::Structure(format!(
+            "a model has 1 to {MAX_MUSCLES} muscles, not {muscles}"
+        )));
+    }
+    positive("gas.gas_constant", gas.gas_constant)?;
+    if !(gas.gamma > 1.0 && gas.gamma.is_finite()) {
+        return Err(ModelError::range("gas.gamma", gas.gamma, "must be > 1"));
+    }
+    positive("environment.atmosphere", environment.atmosphere)?;
+    positive("environment.temperature", environment.temperature)?;
+    if !(environment.supply >= environment.atmosphere && environment.supply.is_finite()) {
+        return Err(ModelError::range(
+            "environment.supply",
+            environment.supply,
+            format!("must be >= the atmosphere ({} Pa)", environment.atmosphere),
+        ));
+    }
+    for (name, k) in [
+        ("polytropic.charging", polytropic.charging),
+        ("polytropic.discharging", polytropic.discharging),
+        ("polytropic.blocked", polytropic.blocked),
+    ] {
+        if !(k.is_finite() && (1.0..=gas.gamma).contains(&k)) {
+            return Err(ModelError::range(
+                name,
+                k,
+                format!("must lie in [1, gamma = {}]", gas.gamma),
+            ));
+        }
+    }
+    if let Regularisation::Linear { ratio } = regularisation {
+        if !(ratio > 0.5 && ratio < 1.0) {
+            return Err(ModelError::range(
+                "regularisation.ratio",
+                ratio,
+                "must lie in (0.5, 1)",
+            ));
+        }
+    }
+    for (name, j) in joints {
+        positive(&format!("joints.{name}.inertia"), j.inertia)?;
+        non_negative(&format!("joints.{name}.damping"), j.damping)?;
+        non_negative(&format!("joints.{name}.wrist_damping"), j.wrist_damping)?;
+        non_negative(&format!("joints.{name}.wrist_stiffness"), j.wrist_stiffness)?;
+        positive(&format!("joints.{name}.radius"), j.radius)?;
+    }
+    Ok(())
+}
+
+/// The checks of [`Model::new`] on one muscle of a model of `dofs` DOFs.
+fn check_muscle(m: &MuscleSpec, dofs: usize) -> Result<(), ModelError> {
+    let p = |f: &str| format!("muscles.{}.{f}", m.name);
+    let g = &m.geometry;
+    positive(&p("geometry.rest_length"), g.rest_length)?;
+    positive(&p("geometry.turns"), g.turns)?;
+    non_negative(&p("geometry.dead_volume"), g.dead_volume)?;
+    if !(g.thread_length > g.rest_length && g.thread_length.is_finite()) {
+        return Err(ModelError::range(
+            p("geometry.thread_length"),
+            g.thread_length,
+            format!("must exceed the rest length ({} m)", g.rest_length),
+        ));
+    }
+    if !(m.mount_contraction.is_finite() && (0.0..1.0).contains(&m.mount_contraction)) {
+        return Err(ModelError::range(
+            p("mount_contraction"),
+            m.mount_contraction,
+            "must lie in [0, 1)",
+        ));
+    }
+    if !(m.force_scale.is_finite() && m.force_scale > 0.0) {
+        return Err(ModelError::range(
+            p("force_scale"),
+            m.force_scale,
+            "must be finite and positive",
+        ));
+    }
+    if !(m.count.is_finite() && m.count >= 1.0) {
+        return Err(ModelError::range(p("count"), m.count, "must be >= 1"));
+    }
+    for (k, a) in m.arms.iter().enumerate() {
+        if !a.is_finite() || (k >= dofs && *a != 0.0) {
+            return Err(ModelError::range(
+                p(&format!("arms[{k}]")),
+                *a,
+                "must be finite, and zero on a DOF the model does not have",
+            ));
+        }
+    }
+    if m.arms.iter().all(|a| *a == 0.0) {
+        return Err(ModelError::range(
+            p("arms"),
+            0.0,
+            "a muscle must act on at least one DOF",
+        ));
+    }
+    for (path, law) in [
+        ("valve.charge", &m.valve.charge),
+        ("valve.discharge", &m.valve.discharge),
+    ] {
+        check_flow_law(&p(path), law)?;
+    }
+    Ok(())
+}
+
+/// What a muscle's equations need precomputed: its mount length, volume floor and orifices.
+fn compile_muscle(
+    m: &MuscleSpec,
+    gas: &Gas,
+    environment: &Environment,
+    regularisation: Regularisation,
+) -> CompiledMuscle {
+    let g = &m.geometry;
+    CompiledMuscle {
+        mount_length: g.length(m.mount_contraction),
+        volume_floor: MIN_VOLUME_FRACTION * (g.volume(g.rest_length) - g.dead_volume)
+            + g.dead_volume,
+        charge: Restriction::new(
+            &m.valve.charge,
+            gas,
+            environment.temperature,
+            regularisation,
+        ),
+        discharge: Restriction::new(
+            &m.valve.discharge,
+            gas,
+            environment.temperature,
+            regularisation,
+        ),
     }
 }

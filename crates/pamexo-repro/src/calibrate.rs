@@ -568,44 +568,7 @@ pub fn calibrate_paper(
         .par_iter()
         .map(|(_, start)| {
             let counting = |s| report("polishing", budget, s);
-            // pass 1: the experiment knobs on grids, then polished (each moves only its own
-            // experiments)
-            let (knobs, evaluations_1) = tune_knobs(&objective, &start.values, &counting)
-                .unwrap_or((start.values.clone(), 0));
-            let after_knobs = objective.evaluate(&knobs);
-            let from = if after_knobs.score.better_than(&start.score) {
-                after_knobs
-            } else {
-                start.clone()
-            };
-            // pass 2: everything, under the bounded (count-like) loss
-            let counted = CountingProblem {
-                inner: &objective,
-                report: &counting,
-            };
-            let res = lm::solve(&counted, &objective.zeta(&from.values), &lm_options);
-            let end = objective.evaluate(&objective.theta(&res.z));
-            // LM minimises the cost; keep the earlier point when it scored better by count
-            let best = if end.score.better_than(&from.score) {
-                end
-            } else {
-                from
-            };
-            // pass 3: the knobs again, for the moved physical set
-            let (knobs, evaluations_3) =
-                tune_knobs(&objective, &best.values, &counting).unwrap_or((best.values.clone(), 0));
-            let again = objective.evaluate(&knobs);
-            let best = if again.score.better_than(&best.score) {
-                again
-            } else {
-                best
-            };
-            (
-                start.score,
-                best,
-                res.iterations,
-                res.evaluations + evaluations_1 + evaluations_3,
-            )
+            polish_start(&objective, start, &lm_options, &counting)
         })
         .collect();
     if let Some(e) = objective.error.lock().expect("not poisoned").clone() {
@@ -643,6 +606,46 @@ pub fn calibrate_paper(
         history,
         summary: Some(summary),
     })
+}
+
+/// The better of two candidates by [`Score`] (`a` when neither is).
+fn better(a: Candidate, b: Candidate) -> Candidate {
+    if b.score.better_than(&a.score) {
+        b
+    } else {
+        a
+    }
+}
+
+/// One polished start: the experiment knobs on grids and polished (each moves only its own
+/// experiments), then LM on everything under the bounded (count-like) loss, then the knobs
+/// again for the moved physical set; each pass kept only when it scores better. Returns the
+/// start's score, the result, the LM iterations and the evaluations.
+fn polish_start(
+    objective: &PaperObjective,
+    start: &Candidate,
+    lm_options: &LmOptions,
+    counting: &(dyn Fn(Option<Score>) + Sync),
+) -> (Score, Candidate, usize, usize) {
+    let (knobs, evaluations_1) =
+        tune_knobs(objective, &start.values, counting).unwrap_or((start.values.clone(), 0));
+    let from = better(start.clone(), objective.evaluate(&knobs));
+    let counted = CountingProblem {
+        inner: objective,
+        report: counting,
+    };
+    let res = lm::solve(&counted, &objective.zeta(&from.values), lm_options);
+    // LM minimises the cost; keep the earlier point when it scored better by count
+    let best = better(from, objective.evaluate(&objective.theta(&res.z)));
+    let (knobs, evaluations_3) =
+        tune_knobs(objective, &best.values, counting).unwrap_or((best.values.clone(), 0));
+    let best = better(best, objective.evaluate(&knobs));
+    (
+        start.score,
+        best,
+        res.iterations,
+        res.evaluations + evaluations_1 + evaluations_3,
+    )
 }
 
 /// Differential evolution (DE/rand/1/bin, F = 0.6, CR = 0.9) in the box's unit cube: each

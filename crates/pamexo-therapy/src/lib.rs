@@ -40,6 +40,7 @@ pub mod sensors;
 pub mod session;
 pub mod stepper;
 pub mod supervisor;
+pub mod vent;
 
 pub use error::TherapyError;
 

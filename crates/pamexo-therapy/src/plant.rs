@@ -13,7 +13,7 @@
 use crate::error::TherapyError;
 pub use crate::sensors::{Sensors, Stamp, Stamps};
 use pamexo_model::orifice::Restriction;
-use pamexo_model::{FlowLaw, Model, ValveState, MAX_DOF, MAX_MUSCLES, MAX_STATE};
+use pamexo_model::{Model, ValveState, MAX_DOF, MAX_MUSCLES, MAX_STATE};
 use pamexo_sim::integrate::rk4::Rk4;
 use pamexo_sim::integrate::{OdeSystem, SegmentEnd, Sink};
 
@@ -231,20 +231,10 @@ impl OdeSystem for PlantOde<'_> {
         let n = m.muscle_count();
         m.rhs(&self.valves[..n], y, dy);
         if self.leak.iter().any(Option::is_some) || self.dump.is_some() {
-            let atm = m.environment().atmosphere;
             // only a leaking or dumping plant pays for the volumes (a second pass)
-            let obs = m.observe(&self.valves[..n], y);
-            for i in 0..n {
-                let p = y[m.pressure_index(i)];
-                // isothermal outflow through the leak and the dump valve (Eq. 6 with their
-                // flows, Eqs. 1-2)
-                let out: f64 = [self.leak[i].as_ref(), self.dump]
-                    .into_iter()
-                    .flatten()
-                    .map(|r| r.mass_flow(p, atm))
-                    .sum();
-                dy[m.pressure_index(i)] -= m.rt() * out / obs.volume[i];
-            }
+            crate::vent::subtract_outflow(m, &self.valves[..n], y, dy, |i| {
+                [self.leak[i].as_ref(), self.dump].into_iter().flatten()
+            });
         }
         for k in 0..m.dofs() {
             dy[m.rate_index(k)] += self.torque[k] / m.joints()[k].inertia;
@@ -288,16 +278,8 @@ impl SimulatedPlant {
         safety: pamexo_scenario::SafetyValves,
     ) -> Self {
         let n = model.state_len();
-        let dump = (safety.muscle_dump_area > 0.0).then(|| {
-            Restriction::new(
-                &FlowLaw::Orifice {
-                    effective_area: safety.muscle_dump_area,
-                },
-                model.gas(),
-                model.environment().temperature,
-                model.regularisation(),
-            )
-        });
+        let dump = (safety.muscle_dump_area > 0.0)
+            .then(|| crate::vent::orifice(&model, safety.muscle_dump_area));
         SimulatedPlant {
             dump,
             dump_response: safety.muscle_dump_response,
@@ -382,14 +364,7 @@ impl SimulatedPlant {
                 self.update_supply()?;
             }
             FaultKind::Leak(i, area) => {
-                self.leak[i] = Some(Restriction::new(
-                    &FlowLaw::Orifice {
-                        effective_area: area,
-                    },
-                    self.model.gas(),
-                    self.model.environment().temperature,
-                    self.model.regularisation(),
-                ));
+                self.leak[i] = Some(crate::vent::orifice(&self.model, area));
             }
             FaultKind::AngleSensorFrozen(k) => {
                 self.frozen[k] = Some(self.y[self.model.angle_index(k)]);

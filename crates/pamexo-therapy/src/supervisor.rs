@@ -464,7 +464,7 @@ fn predict_part(
     let dt = h / steps as f64;
     let at = |x: &[f64; MAX_STATE], t: f64| {
         let mut y = *x;
-        for j in (0..n).filter(|j| !advance.contains(j)) {
+        for j in (model.pressure_index(0)..n).filter(|j| !advance.contains(j)) {
             y[j] = y0[j] + (y1[j] - y0[j]) * (t / h);
         }
         for k in 0..model.dofs() {
@@ -515,18 +515,9 @@ impl Supervisor {
     /// the configuration is checked.
     pub fn new(model: Model, profile: Profile, config: SupervisorConfig) -> Result<Self, String> {
         config.check()?;
-        let dump = config.muscle_dump.map(|(area, response)| {
-            let law = pamexo_model::FlowLaw::Orifice {
-                effective_area: area,
-            };
-            let r = pamexo_model::orifice::Restriction::new(
-                &law,
-                model.gas(),
-                model.environment().temperature,
-                model.regularisation(),
-            );
-            (r, response)
-        });
+        let dump = config
+            .muscle_dump
+            .map(|(area, response)| (crate::vent::orifice(&model, area), response));
         Ok(Supervisor {
             dump,
             predict: model.clone(),

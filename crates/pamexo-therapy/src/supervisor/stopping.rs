@@ -65,8 +65,9 @@ pub const SAME_START: [f64; 3] = [2e-4, 5e-3, 50.0];
 /// What a passed path must keep from every limit for a nearby start ([`SAME_START`]) to reuse
 /// it: range (rad), speed (rad/s), torque (N·m): 2 degrees, 4 deg/s, 0.1 N·m. The staged
 /// vent's valve rule decides on thresholds, so a nearby start can take another valve step and
-/// its path moves by more than a smooth sensitivity would say (up to 1.6 deg/s and 0.032 N·m
-/// on the wrist-paper plant, `tests/stopping.rs`).
+/// its path moves by more than a smooth sensitivity would say (`tests/stopping.rs`: up to
+/// 0.28 deg/s and 0.013 N·m on the wrist-paper plant, up to 1.6 deg/s and 0.032 N·m on the
+/// five times less damped set that `pamexo calibrate` writes).
 pub const SLACK: [f64; 3] = [0.034_906_6, 0.069_813_2, 0.1];
 
 impl Supervisor {
@@ -292,12 +293,7 @@ fn rhs(
     dy: &mut [f64],
 ) {
     m.rhs(valves, y, dy);
-    if let Some(orifice) = dump {
-        let atm = m.environment().atmosphere;
-        let volume = m.observe(valves, y).volume;
-        for (i, v) in volume.iter().enumerate().take(m.muscle_count()) {
-            let j = m.pressure_index(i);
-            dy[j] -= m.rt() * orifice.mass_flow(y[j], atm) / v;
-        }
+    if dump.is_some() {
+        crate::vent::subtract_outflow(m, valves, y, dy, |_| dump);
     }
 }
