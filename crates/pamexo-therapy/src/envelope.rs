@@ -12,8 +12,14 @@
 //! - with k > 0 a step of T overshoots its static deflection |T| / k at most twice: 2 |T| / k.
 //!
 //! [`excursion`] is the smaller of the two. A spasm is inside the envelope when the wrist's
-//! angle at its onset plus that excursion stays inside the containment range, and |T| is at
-//! most the patient's torque limit ([`contained`]). A wrist with little damping and no stiffness
+//! angle at its onset plus that excursion stays inside the containment range, and |T| plus the
+//! device's torque at its onset |τ₀| is at most the patient's torque limit ([`contained`]).
+//! The second rule is the muscles' own: until they have vented, a charged antagonist pair
+//! resists the spasm like a spring, so the device's torque heads for τ₀ plus the spasm's; and
+//! the dump vents the pair unevenly (the stretched muscle, at the lower pressure, has the larger
+//! force gain and loses its force first), which releases the holding torque in the direction it
+//! already pulls. Neither is bounded in closed form; the rule is the measured one
+//! (docs/therapy.md, "Venting against a spasm"). A wrist with little damping and no stiffness
 //! (a spasm of 0.48 N·m for 0.1 s on radial/ulnar with B = 0.019 N·m·s/rad moves it up to 5 rad)
 //! has a small envelope: no valve can stop a spasm that drives the wrist beyond it; end stops
 //! at the range of motion can.
@@ -64,8 +70,9 @@ pub fn excursion(model: &Model, dof: usize, torque: f64, duration: f64) -> f64 {
 }
 
 /// Whether a spasm of `torque` (N·m, signed) lasting `duration` (s) on DOF `dof` of a session's
-/// plant `model`, starting with the joint at `onset` (rad), is inside the envelope of
-/// `profile`'s torque limit (module docs).
+/// plant `model`, starting with the joint at `onset` (rad) and the device's torque at
+/// `onset_torque` (N·m; the largest of the exercise where the onset is not known), is inside
+/// the envelope of `profile`'s torque limit (module docs).
 pub fn contained(
     model: &Model,
     profile: &Profile,
@@ -73,8 +80,9 @@ pub fn contained(
     torque: f64,
     duration: f64,
     onset: f64,
+    onset_torque: f64,
 ) -> bool {
-    if torque.abs() > profile.torque_limit {
+    if torque.abs() + onset_torque.abs() > profile.torque_limit {
         return false;
     }
     let (lo, hi) = containment(model, dof, profile.torque_limit);

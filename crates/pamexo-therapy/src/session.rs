@@ -142,7 +142,7 @@ fn bandwidth() -> f64 {
     15.0
 }
 fn band() -> f64 {
-    0.05
+    0.02
 }
 
 #[derive(Debug, Deserialize)]

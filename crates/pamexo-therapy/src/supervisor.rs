@@ -36,7 +36,10 @@
 //! muscle torque on a DOF, or while it brakes a joint moving faster than
 //! [`SupervisorConfig::brake_speed_fraction`] of the speed limit or heading for the end of its
 //! range within [`SupervisorConfig::range_lookahead`]; every other muscle exhausts.
-//! A muscle at or above the pressure limit always exhausts.
+//! A muscle at or above the pressure limit always exhausts. [`Reaction::VentNow`] opens the
+//! dump valves and sets the directional valves by the counterweight rule alone: the dump vents
+//! every muscle, and until it is open a counterweight that exhausted while a spasm shortens it
+//! would let the other muscle's torque grow (docs/therapy.md, "Venting against a spasm").
 
 mod stopping;
 
@@ -269,8 +272,11 @@ pub enum Reaction {
     Hold,
     /// The staged vent: exhaust every muscle except a counterweight or a brake (module docs).
     Vent,
-    /// Exhaust every muscle at once and open the dump valves: nothing may keep air in a
-    /// muscle (a spasm, an overpressure).
+    /// Open the dump valves, which vent every muscle: nothing may keep air in a muscle (a
+    /// spasm, an overpressure). Until they are open, and beside them, the directional valves
+    /// exhaust every muscle but the counterweights of the staged vent, without its brakes: a
+    /// counterweight exhausting while a spasm shortens it would let the other muscle's torque
+    /// grow (module docs).
     VentNow,
 }
 
@@ -1361,11 +1367,7 @@ impl Supervisor {
                 }
                 return valves;
             }
-            Reaction::VentNow => {
-                valves[..n_m].fill(ValveState::Exhaust);
-                return valves;
-            }
-            Reaction::Vent => {}
+            Reaction::Vent | Reaction::VentNow => {}
         }
         let exhaust = [ValveState::Exhaust; MAX_MUSCLES];
         let torque = if y[..m.state_len()].iter().all(|v| v.is_finite()) {
@@ -1373,15 +1375,18 @@ impl Supervisor {
         } else {
             [0.0; MAX_DOF]
         };
-        self.staged_vent(y, &torque)
+        self.staged_vent(y, &torque, r == Reaction::Vent)
     }
 
-    /// The staged vent's valves in state `y` with muscle torques `torque` (module docs).
+    /// The staged vent's valves in state `y` with muscle torques `torque` (module docs); with
+    /// `brakes` false only the counterweights stay blocked (the directional valves under
+    /// [`Reaction::VentNow`], while the dump valves open).
     #[allow(clippy::needless_range_loop)] // k indexes several per-DOF arrays
     fn staged_vent(
         &self,
         y: &[f64; MAX_STATE],
         torque: &[f64; MAX_DOF],
+        brakes: bool,
     ) -> [ValveState; MAX_MUSCLES] {
         let m = &self.model;
         let p = &self.profile;
@@ -1398,7 +1403,8 @@ impl Supervisor {
                     torque[k] * a < 0.0 && torque[k].abs() > self.config.balance_torque;
                 let ahead = angle + rate * self.config.range_lookahead;
                 let heading_out = ahead < p.range[k].0 || ahead > p.range[k].1;
-                let braking = rate * a < 0.0
+                let braking = brakes
+                    && rate * a < 0.0
                     && (rate.abs() > brake || heading_out)
                     && torque[k].abs() < 0.8 * p.torque_limit;
                 hold |= counterweight || braking;

@@ -180,10 +180,6 @@ fn failures(o: &Outcome, period: f64, fault_free: bool) -> Vec<String> {
     bad
 }
 
-/// Spasm torques of the campaigns: within the envelope of docs/therapy.md, 1 N m for every
-/// wrist and 2 N m for a wrist with stiffness, at most the patient's torque limit. A stronger spasm
-/// drives the wrist where a stretched muscle's passive tension alone, at atmospheric pressure,
-/// exceeds the limit: no valve changes that (the sweep there shows it).
 /// One line of measured figures of a campaign (for docs/therapy.md).
 fn figures(outcomes: &[Outcome]) -> String {
     let max = |f: &dyn Fn(&Verdict) -> f64| {
@@ -230,10 +226,17 @@ fn figures(outcomes: &[Outcome]) -> String {
     )
 }
 
+/// The single faults of the exhaustive campaign; `room[k]` is the patient's torque limit less
+/// the largest device torque on DOF k while the spasm would act in the fault-free run (N·m), the
+/// spasms' share of the envelope (`envelope::contained`).
+/// Spasm torques: within the envelope of docs/therapy.md, 1 N m for every wrist and 2 N m for a
+/// wrist with stiffness, at most `room`. A stronger spasm drives the wrist where a stretched
+/// muscle's passive tension alone, at atmospheric pressure, exceeds the limit: no valve changes
+/// that (the sweep there shows it).
 fn single_faults(
     settings: &Settings,
     dof: usize,
-    torque_limit: f64,
+    room: [f64; 2],
     stiffness: f64,
 ) -> Vec<FaultKind> {
     let p = settings.p_init();
@@ -251,17 +254,24 @@ fn single_faults(
         out.push(FaultKind::AngleSensorFrozen(k));
         out.push(FaultKind::AngleSensorNan(k));
     }
-    for tq in [
-        -2.0f64.min(torque_limit),
-        -1.0,
-        1.0,
-        2.0f64.min(torque_limit),
-    ] {
-        if tq.abs() > 1.0 && stiffness == 0.0 {
-            continue; // beyond the envelope of a wrist without stiffness (docs/therapy.md)
+    for k in [dof, 1 - dof] {
+        let mut magnitudes: Vec<f64> = Vec::new();
+        for m in [1.0f64, 2.0] {
+            if m > 1.0 && stiffness == 0.0 {
+                continue; // beyond the envelope of a wrist without stiffness (docs/therapy.md)
+            }
+            // at the envelope's edge where it is narrower; below twice the detection
+            // threshold a spasm is hardly a fault
+            let m = m.min(room[k]);
+            if m >= 2.0 * pamexo_therapy::supervisor::EXTERNAL_TORQUE_N_M
+                && !magnitudes.contains(&m)
+            {
+                magnitudes.push(m);
+            }
         }
-        out.push(FaultKind::Spasm(dof, tq, 0.3));
-        out.push(FaultKind::Spasm(1 - dof, tq, 0.3));
+        for tq in magnitudes.iter().flat_map(|&m| [-m, m]) {
+            out.push(FaultKind::Spasm(k, tq, SPASM_S));
+        }
     }
     out.push(FaultKind::ShutoffStuck);
     out.push(FaultKind::DumpStuck);
@@ -274,6 +284,12 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
     for profile in profiles() {
         for direction in [Direction::Flexion, Direction::Ulnar] {
             let settings = planned(&profile, direction);
+            let dry = tempfile::tempdir().unwrap();
+            let _ = run_to(
+                &protocol(&profile, 1e-3, vec![exercise(direction, settings)], vec![]),
+                dry.path(),
+            );
+            let dry = common::read_trace(dry.path());
             let dof = if direction == Direction::Flexion {
                 0
             } else {
@@ -288,10 +304,23 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
                 ("exhaust", 1.0 + 0.5 * actuation),
                 ("hold", 1.0 + actuation + 0.2),
             ] {
+                let room = [0, 1].map(|k| {
+                    let during = dry
+                        .iter()
+                        .filter(|s| s.time >= at && s.time <= at + SPASM_S);
+                    profile.torque_limit - during.map(|s| s.torque[k].abs()).fold(0.0, f64::max)
+                });
+                eprintln!(
+                    "exhaustive campaign: {} {} at {phase}: spasm torques up to {:.3} (fe), {:.3} (ru) N m",
+                    profile.name,
+                    direction.name(),
+                    room[0].min(2.0),
+                    room[1].min(2.0)
+                );
                 for kind in single_faults(
                     &settings,
                     dof,
-                    profile.torque_limit,
+                    room,
                     profile.wrist[1 - dof]
                         .stiffness
                         .min(profile.wrist[dof].stiffness),
@@ -351,6 +380,9 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
         bad.join("\n")
     );
 }
+
+/// Duration of the exhaustive campaign's spasms, s.
+const SPASM_S: f64 = 0.3;
 
 /// A random fault at a time in [0, horizon) s.
 fn random_fault(rng: &mut ChaCha8Rng, horizon: f64, p_init: f64, spasm_max: f64) -> Fault {

@@ -91,7 +91,8 @@ fn random_exercise(rng: &mut ChaCha8Rng, profile: &Profile, i: usize) -> Exercis
 
 /// One fault of any kind at a time inside the exercises; a spasm inside the envelope of
 /// `pamexo_therapy::envelope`: its torque and duration drawn until the wrist's farthest angle
-/// in the dry run plus the spasm's excursion bound stays inside the containment range.
+/// in the dry run plus the spasm's excursion bound stays inside the containment range, and its
+/// torque plus the dry run's largest device torque within the torque limit.
 fn random_fault(
     rng: &mut ChaCha8Rng,
     protocol: &Protocol,
@@ -120,11 +121,16 @@ fn random_fault(
             } else {
                 peaks.range[k].0
             };
-            let limit = protocol.profile.torque_limit;
+            // the spasm's torque plus the device's must stay within the limit
+            let room = protocol.profile.torque_limit - peaks.torque;
+            if room <= 0.0 {
+                return None;
+            }
             let spasm = (0..50).find_map(|_| {
-                let t = sign * rng.gen_range(0.2f64.min(limit)..=limit.min(2.0));
+                let t = sign * rng.gen_range(0.2f64.min(room)..=room.min(2.0));
                 let d = rng.gen_range(0.05..0.5);
-                envelope::contained(model, &protocol.profile, k, t, d, onset).then_some((t, d))
+                envelope::contained(model, &protocol.profile, k, t, d, onset, peaks.torque)
+                    .then_some((t, d))
             })?;
             FaultKind::Spasm(k, spasm.0, spasm.1)
         }
@@ -380,12 +386,28 @@ fn the_spasm_envelope_separates_contained_spasms_from_the_rest() {
         .simulation
         .model;
     let onset = dry.peaks.range[1].1;
-    assert!(!envelope::contained(&model, &profile, 1, 0.48, 2.0, onset));
+    assert!(!envelope::contained(
+        &model,
+        &profile,
+        1,
+        0.48,
+        2.0,
+        onset,
+        dry.peaks.torque
+    ));
     let bound = envelope::excursion(&model, 1, 0.48, 2.0);
     assert!(bound > 1.0, "2 T d / B = {bound} rad");
     // a brief spasm the envelope admits: contained on the written trace
     let (t, d) = (0.3, 0.01);
-    assert!(envelope::contained(&model, &profile, 1, t, d, onset));
+    assert!(envelope::contained(
+        &model,
+        &profile,
+        1,
+        t,
+        d,
+        onset,
+        dry.peaks.torque
+    ));
     let run = protocol(vec![Fault {
         at: 0.639,
         kind: FaultKind::Spasm(1, t, d),

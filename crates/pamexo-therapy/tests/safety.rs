@@ -226,9 +226,9 @@ fn fault_free_sessions_do_not_trip_at_any_allowed_period() {
 
 #[test]
 fn the_checker_sees_what_a_double_fault_does() {
-    // a spasm beyond the envelope with the dump valves stuck closed: the stretched muscle's air
-    // is compressed faster than its exhaust and relief valve vent it. The program and the
-    // independent checker must both see the breach.
+    // a spasm beyond the envelope with the dump valves stuck closed: the muscles empty through
+    // their directional valves alone, and the stretched muscle's force breaks the torque limit
+    // before they have. The program and the independent checker must both see the breach.
     let profile = Profile::load("passive").unwrap();
     let m1 = Settings::Mode1 {
         p_init: 5e5,
@@ -242,27 +242,24 @@ fn the_checker_sees_what_a_double_fault_does() {
         },
         Fault {
             at: 1.5,
-            kind: FaultKind::Spasm(1, -4.0, 0.3),
+            kind: FaultKind::Spasm(0, -4.0, 0.3),
         },
     ];
     let dir = tempfile::tempdir().unwrap();
     let log = common::run_to(
-        &protocol(&profile, vec![exercise(Direction::Ulnar, m1)], faults),
+        &protocol(&profile, vec![exercise(Direction::Flexion, m1)], faults),
         dir.path(),
     );
     let v = common::check(dir.path(), &profile);
     assert!(v.trip.is_some());
+    assert!(v.torque_excess > 0.1, "the checker sees the breach: {v:?}");
     assert!(
-        v.torque_excess > 0.1 && v.pressure_excess > 0.005,
-        "the checker sees the breach: {v:?}"
-    );
-    assert!(
-        v.reported_breaches.iter().any(|b| b == "torque_ru"),
+        v.reported_breaches.iter().any(|b| b == "torque_fe"),
         "the program reported it as it happened: {:?}",
         v.reported_breaches
     );
     assert!(
-        log.unexcused().any(|b| b.name == "torque_ru"),
+        log.unexcused().any(|b| b.name == "torque_fe"),
         "{:?}",
         log.breaches
     );

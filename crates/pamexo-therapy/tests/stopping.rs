@@ -180,7 +180,9 @@ fn containment_ranges_are_those_of_the_docs() {
 }
 
 /// The largest pressure difference, Pa, between `path` and the simulated plant started in `y`
-/// with every muscle exhausting and its dump valves commanded at the start, at the path's times.
+/// with its dump valves commanded at the start, at the path's times. The plant's directional
+/// valves follow the dump reaction's rule, decided here from the plant's own state once a period
+/// (1 ms): every muscle exhausts but the counterweight of a net muscle torque above 0.05 N m.
 fn against_dumping_plant(
     m: &Model,
     y: [f64; MAX_STATE],
@@ -189,13 +191,36 @@ fn against_dumping_plant(
 ) -> f64 {
     let mut plant = SimulatedPlant::new(m.clone(), y, 1e-4, vec![], safety);
     plant.dump_muscles().unwrap();
-    let mut now = 0.0;
+    let counterweights = |plant: &SimulatedPlant| {
+        let s = plant.sensors();
+        let mut z = m.state(&s.angle, &s.pressure);
+        for k in 0..m.dofs() {
+            z[m.rate_index(k)] = s.rate[k];
+        }
+        let torque = m
+            .observe(&[ValveState::Exhaust; 4], &z[..m.state_len()])
+            .torque;
+        let mut valves = [ValveState::Exhaust; 4];
+        for (i, mu) in m.muscles().iter().enumerate() {
+            if (0..m.dofs()).any(|k| torque[k] * mu.arms[k] < 0.0 && torque[k].abs() > 0.05) {
+                valves[i] = ValveState::Block;
+            }
+        }
+        valves
+    };
+    let (mut now, mut decide_at) = (0.0, 0.0);
+    let mut valves = [ValveState::Exhaust; 4];
     let mut worst = 0.0f64;
     for (t, z) in path {
-        if *t > now {
-            plant.apply(&[ValveState::Exhaust; 4]).unwrap();
-            plant.advance(t - now).unwrap();
-            now = *t;
+        while *t > now + 1e-12 {
+            if now >= decide_at - 1e-12 {
+                valves = counterweights(&plant);
+                decide_at += 1e-3;
+            }
+            let to = t.min(decide_at);
+            plant.apply(&valves).unwrap();
+            plant.advance(to - now).unwrap();
+            now = to;
         }
         let s = plant.sensors();
         for i in 0..m.muscle_count() {
@@ -208,7 +233,7 @@ fn against_dumping_plant(
 #[test]
 fn the_dump_path_agrees_with_the_plants_dump_valves() {
     // 120 ms into a move from the pair charged to 6 bar: the check's dump reaction (every
-    // muscle exhausting, the dump valves open after their response) against the simulated
+    // muscle but a counterweight exhausting, the dump valves open after their response) against the simulated
     // plant with its dump valves commanded at the same instant; without the dump valves the
     // check would be far off
     let (m, y) = state_after(MOVING, 120);

@@ -208,7 +208,8 @@ impl Supervisor {
             // shorter than the step is decided at the step
             if t >= decide_at - 1e-12 {
                 valves = match r {
-                    Reaction::Vent => self.staged_vent(&y, &obs.torque),
+                    Reaction::Vent => self.staged_vent(&y, &obs.torque, true),
+                    Reaction::VentNow => self.staged_vent(&y, &obs.torque, false),
                     _ => self.valves_for(r, &y),
                 };
                 decide_at = t + self.config.period.max(step);
