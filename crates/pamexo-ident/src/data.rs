@@ -109,14 +109,100 @@ impl ForceMap {
     /// cells may be quoted, and columns pamexo does not know are ignored with a notice
     /// ([`ForceMap::notices`]).
     pub fn parse(text: &str, file: &str, nominal_length: Option<f64>) -> Result<Self, DataError> {
-        let at = |line: usize, column: &str, message: String| DataError::At {
-            file: file.to_string(),
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let cx = Context { file };
+        let meta = cx.metadata(text)?;
+        let (names, rows) = cx.records(text, &meta)?;
+        let cols = cx.columns(&names, meta.header_line)?;
+        let length = nominal_length.or(meta.length);
+        if let (ContractionCol::Length(_), None) = (cols.contraction.1, length) {
+            return Err(DataError::At {
+                file: file.to_string(),
+                line: meta.header_line,
+                column: names[cols.contraction.0].clone(),
+                message: "lengths need the nominal length: add a `# nominal_length_m = ...` line or pass --nominal-length-m".into(),
+            });
+        }
+        let points = rows
+            .iter()
+            .map(|(n, cells)| cx.point(*n, cells, &names, &cols, meta.atmosphere_kpa, length))
+            .collect::<Result<Vec<_>, _>>()?;
+        if points.is_empty() {
+            return Err(DataError::Set {
+                file: file.to_string(),
+                message: "no data rows".into(),
+            });
+        }
+        Ok(ForceMap {
+            points,
+            nominal_length: length,
+            source: file.to_string(),
+            notices: cols.notices,
+        })
+    }
+
+    /// Distinct pressure levels (Pa gauge), sorted.
+    pub fn pressure_levels(&self) -> Vec<f64> {
+        let mut v: Vec<f64> = self.points.iter().map(|p| p.pressure).collect();
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+        v
+    }
+
+    /// Distinct contractions, sorted.
+    pub fn contraction_levels(&self) -> Vec<f64> {
+        let mut v: Vec<f64> = self.points.iter().map(|p| p.contraction).collect();
+        v.sort_by(f64::total_cmp);
+        v.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+        v
+    }
+
+    /// Number of points with zero measured force (slack muscle).
+    pub fn zero_force_points(&self) -> usize {
+        self.points.iter().filter(|p| p.force == 0.0).count()
+    }
+}
+
+/// What the `# key = value` lines and the first other line of a force map say.
+struct Metadata {
+    /// `nominal_length_m`, m.
+    length: Option<f64>,
+    /// `atmosphere_kpa`, kPa.
+    atmosphere_kpa: f64,
+    /// The header's 1-based line.
+    header_line: usize,
+    /// The header's text.
+    header: String,
+}
+
+/// The roles of a force map's columns: (index, unit) of the pressure and the contraction, the
+/// force's index, and the notices about ignored columns.
+struct Columns {
+    pressure: (usize, PressureCol),
+    contraction: (usize, ContractionCol),
+    force: usize,
+    notices: Vec<String>,
+}
+
+/// The file a force map is read from, for its errors.
+struct Context<'a> {
+    file: &'a str,
+}
+
+impl Context<'_> {
+    fn at(&self, line: usize, column: &str, message: String) -> DataError {
+        DataError::At {
+            file: self.file.to_string(),
             line,
             column: column.to_string(),
             message,
-        };
-        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-        let mut meta_length = None;
+        }
+    }
+
+    /// The metadata lines (`# nominal_length_m = ...`, `# atmosphere_kpa = ...`) and the
+    /// header line.
+    fn metadata(&self, text: &str) -> Result<Metadata, DataError> {
+        let mut length = None;
         let mut atmosphere_kpa = DEFAULT_ATMOSPHERE_KPA;
         let mut header_line = None;
         for (i, raw) in text.lines().enumerate() {
@@ -136,7 +222,7 @@ impl ForceMap {
                         .ok()
                         .filter(|x| x.is_finite() && *x > 0.0)
                         .ok_or_else(|| {
-                            at(
+                            self.at(
                                 n,
                                 k,
                                 format!("metadata value {v:?} is not a positive number"),
@@ -144,18 +230,34 @@ impl ForceMap {
                         })
                 };
                 match k {
-                    "nominal_length_m" => meta_length = Some(parse(v)?),
+                    "nominal_length_m" => length = Some(parse(v)?),
                     "atmosphere_kpa" => atmosphere_kpa = parse(v)?,
                     _ => {}
                 }
             }
         }
-        let (hline, first) = header_line.ok_or_else(|| DataError::Set {
-            file: file.to_string(),
+        let (header_line, header) = header_line.ok_or_else(|| DataError::Set {
+            file: self.file.to_string(),
             message:
                 "no header line: expected columns such as pressure_kpa,contraction_percent,force_n"
                     .into(),
         })?;
+        Ok(Metadata {
+            length,
+            atmosphere_kpa,
+            header_line,
+            header,
+        })
+    }
+
+    /// The header's names and the non-empty records with their 1-based lines.
+    #[allow(clippy::type_complexity)]
+    fn records(
+        &self,
+        text: &str,
+        meta: &Metadata,
+    ) -> Result<(Vec<String>, Vec<(usize, Vec<String>)>), DataError> {
+        let first = &meta.header;
         let delimiter = if first.contains(';') && !first.contains(',') {
             b';'
         } else {
@@ -180,8 +282,8 @@ impl ForceMap {
             bytes[..b].iter().filter(|c| **c == b'\n').count() + 1
         };
         let csv_error = |e: csv::Error| {
-            let line = e.position().map_or(hline, |p| line_of(p.byte()));
-            at(line, "row", format!("not valid CSV: {e}"))
+            let line = e.position().map_or(meta.header_line, |p| line_of(p.byte()));
+            self.at(line, "row", format!("not valid CSV: {e}"))
         };
         let names: Vec<String> = reader
             .headers()
@@ -198,12 +300,18 @@ impl ForceMap {
             }
             rows.push((line, record.iter().map(str::to_string).collect()));
         }
+        Ok((names, rows))
+    }
+
+    /// Which column is the pressure, the contraction and the force (header on line `hline`).
+    fn columns(&self, names: &[String], hline: usize) -> Result<Columns, DataError> {
+        let file = self.file;
         let mut notices = Vec::new();
         let mut seen = BTreeSet::new();
         let (mut pcol, mut ccol, mut fcol) = (None, None, None);
         for (j, name) in names.iter().enumerate() {
             if !seen.insert(name.clone()) {
-                return Err(at(hline, name, "column appears twice".into()));
+                return Err(self.at(hline, name, "column appears twice".into()));
             }
             let p = match name.as_str() {
                 "pressure_pa" => Some(PressureCol::Pa(1.0, false)),
@@ -222,7 +330,7 @@ impl ForceMap {
                 _ => None,
             };
             let twice = |what: &str| {
-                at(
+                self.at(
                     hline,
                     name,
                     format!("a second {what} column; give exactly one"),
@@ -250,132 +358,109 @@ impl ForceMap {
             column: "header".into(),
             message: format!("missing {what} column"),
         };
-        let (pj, pkind) =
+        let pressure =
             pcol.ok_or_else(|| missing("a pressure (pressure_kpa, pressure_bar, pressure_pa)"))?;
-        let (cj, ckind) = ccol.ok_or_else(|| {
+        let contraction = ccol.ok_or_else(|| {
             missing("a contraction (contraction, contraction_percent, length_m, length_mm)")
         })?;
-        let fj = fcol.ok_or_else(|| missing("the force_n"))?;
-        let length = nominal_length.or(meta_length);
-        if let (ContractionCol::Length(_), None) = (ckind, length) {
-            return Err(DataError::At {
-                file: file.to_string(),
-                line: hline,
-                column: names[cj].clone(),
-                message: "lengths need the nominal length: add a `# nominal_length_m = ...` line or pass --nominal-length-m".into(),
-            });
-        }
-        let mut points = Vec::with_capacity(rows.len());
-        for (n, cells) in &rows {
-            let n = *n;
-            if cells.len() != names.len() {
-                return Err(at(
-                    n,
-                    "row",
-                    format!(
-                        "{} cells, expected {} (one per header column)",
-                        cells.len(),
-                        names.len()
-                    ),
-                ));
-            }
-            let num = |j: usize| -> Result<f64, DataError> {
-                let v: f64 = cells[j]
-                    .parse()
-                    .map_err(|_| at(n, &names[j], format!("{:?} is not a number", cells[j])))?;
-                if v.is_finite() {
-                    Ok(v)
-                } else {
-                    Err(at(n, &names[j], format!("{} is not finite", cells[j])))
-                }
-            };
-            let PressureCol::Pa(scale, abs) = pkind;
-            let mut pressure = num(pj)? * scale;
-            if abs {
-                if pressure <= 0.0 {
-                    return Err(at(
-                        n,
-                        &names[pj],
-                        format!("{} is not above vacuum", cells[pj]),
-                    ));
-                }
-                pressure -= atmosphere_kpa * 1e3;
-            }
-            if pressure <= -atmosphere_kpa * 1e3 {
-                return Err(at(
-                    n,
-                    &names[pj],
-                    format!(
-                        "{} is at or below vacuum (gauge must exceed -{atmosphere_kpa} kPa)",
-                        cells[pj]
-                    ),
-                ));
-            }
-            let contraction = match ckind {
-                ContractionCol::Fraction(s) => num(cj)? * s,
-                ContractionCol::Length(s) => {
-                    let l = num(cj)? * s;
-                    let l0 = length.unwrap_or(1.0);
-                    (l0 - l) / l0
-                }
-            };
-            if !(0.0..1.0).contains(&contraction) {
-                return Err(at(n, &names[cj], format!("{} gives contraction {contraction:.4}, outside [0, 1) (0 = nominal length)", cells[cj])));
-            }
-            if contraction > MAX_CONTRACTION {
-                return Err(at(n, &names[cj], format!("{} gives contraction {:.1} %, beyond what a McKibben muscle reaches (at most {:.0} %): is the unit of the column right?", cells[cj], contraction * 100.0, MAX_CONTRACTION * 100.0)));
-            }
-            let force = num(fj)?;
-            if force < 0.0 {
-                return Err(at(
-                    n,
-                    &names[fj],
-                    format!(
-                        "{} is negative: a muscle only pulls (forces must be >= 0)",
-                        cells[fj]
-                    ),
-                ));
-            }
-            points.push(Point {
-                pressure,
-                contraction,
-                force,
-                line: n,
-            });
-        }
-        if points.is_empty() {
-            return Err(DataError::Set {
-                file: file.to_string(),
-                message: "no data rows".into(),
-            });
-        }
-        Ok(ForceMap {
-            points,
-            nominal_length: length,
-            source: file.to_string(),
+        let force = fcol.ok_or_else(|| missing("the force_n"))?;
+        Ok(Columns {
+            pressure,
+            contraction,
+            force,
             notices,
         })
     }
 
-    /// Distinct pressure levels (Pa gauge), sorted.
-    pub fn pressure_levels(&self) -> Vec<f64> {
-        let mut v: Vec<f64> = self.points.iter().map(|p| p.pressure).collect();
-        v.sort_by(f64::total_cmp);
-        v.dedup();
-        v
-    }
-
-    /// Distinct contractions, sorted.
-    pub fn contraction_levels(&self) -> Vec<f64> {
-        let mut v: Vec<f64> = self.points.iter().map(|p| p.contraction).collect();
-        v.sort_by(f64::total_cmp);
-        v.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
-        v
-    }
-
-    /// Number of points with zero measured force (slack muscle).
-    pub fn zero_force_points(&self) -> usize {
-        self.points.iter().filter(|p| p.force == 0.0).count()
+    /// The point of the record `cells` on line `n`: every cell a finite number, the pressure
+    /// above vacuum, the contraction in [0, `MAX_CONTRACTION`], the force not negative.
+    fn point(
+        &self,
+        n: usize,
+        cells: &[String],
+        names: &[String],
+        cols: &Columns,
+        atmosphere_kpa: f64,
+        length: Option<f64>,
+    ) -> Result<Point, DataError> {
+        if cells.len() != names.len() {
+            return Err(self.at(
+                n,
+                "row",
+                format!(
+                    "{} cells, expected {} (one per header column)",
+                    cells.len(),
+                    names.len()
+                ),
+            ));
+        }
+        let num = |j: usize| -> Result<f64, DataError> {
+            let v: f64 = cells[j]
+                .parse()
+                .map_err(|_| self.at(n, &names[j], format!("{:?} is not a number", cells[j])))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(self.at(n, &names[j], format!("{} is not finite", cells[j])))
+            }
+        };
+        let ((pj, PressureCol::Pa(scale, abs)), (cj, ckind), fj) =
+            (cols.pressure, cols.contraction, cols.force);
+        let mut pressure = num(pj)? * scale;
+        if abs {
+            if pressure <= 0.0 {
+                return Err(self.at(n, &names[pj], format!("{} is not above vacuum", cells[pj])));
+            }
+            pressure -= atmosphere_kpa * 1e3;
+        }
+        if pressure <= -atmosphere_kpa * 1e3 {
+            return Err(self.at(
+                n,
+                &names[pj],
+                format!(
+                    "{} is at or below vacuum (gauge must exceed -{atmosphere_kpa} kPa)",
+                    cells[pj]
+                ),
+            ));
+        }
+        let contraction = match ckind {
+            ContractionCol::Fraction(s) => num(cj)? * s,
+            ContractionCol::Length(s) => {
+                let l = num(cj)? * s;
+                let l0 = length.unwrap_or(1.0);
+                (l0 - l) / l0
+            }
+        };
+        if !(0.0..1.0).contains(&contraction) {
+            return Err(self.at(
+                n,
+                &names[cj],
+                format!(
+                    "{} gives contraction {contraction:.4}, outside [0, 1) (0 = nominal length)",
+                    cells[cj]
+                ),
+            ));
+        }
+        if contraction > MAX_CONTRACTION {
+            return Err(self.at(n, &names[cj], format!("{} gives contraction {:.1} %, beyond what a McKibben muscle reaches (at most {:.0} %): is the unit of the column right?", cells[cj], contraction * 100.0, MAX_CONTRACTION * 100.0)));
+        }
+        let force = num(fj)?;
+        if force < 0.0 {
+            return Err(self.at(
+                n,
+                &names[fj],
+                format!(
+                    "{} is negative: a muscle only pulls (forces must be >= 0)",
+                    cells[fj]
+                ),
+            ));
+        }
+        Ok(Point {
+            pressure,
+            contraction,
+            force,
+            line: n,
+        })
     }
 }
 

@@ -149,10 +149,10 @@ def test_random_and_latin_hypercube_designs_and_their_errors():
 def test_paper_rows_as_sweep_metrics():
     t = pamexo.sweep(
         "wrist-paper",
-        {"schedule.hold_time_s": [2.0625]},
+        {"schedule.hold_time_s": [0.7814899]},
         metrics=["paper:mode1.fe.angle_end_discharge[0]", "trend:torque_range"],
     )
-    assert t["paper:mode1.fe.angle_end_discharge[0]"][0] == pytest.approx(-9.58, abs=0.01)
+    assert t["paper:mode1.fe.angle_end_discharge[0]"][0] == pytest.approx(-9.24, abs=0.01)
     assert t["trend:torque_range"][0] in (0.0, 1.0)
 
 
