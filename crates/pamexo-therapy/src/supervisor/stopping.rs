@@ -22,9 +22,9 @@ use pamexo_model::orifice::Restriction;
 use pamexo_model::{ValveState, MAX_DOF, MAX_MUSCLES, MAX_STATE};
 
 /// Longest step of the stopping check after its first [`FINE_TIME`], s, and never more than
-/// 80 % of the midpoint rule's stability limit 2 J / B of the most damped joint (3.3 ms on the
-/// wrist-paper flexion/extension joint): against a 0.1 ms run the largest excursion moves by
-/// less than 1 % (`tests/stopping.rs`).
+/// 80 % of the midpoint rule's stability limit 2 J / B of the most damped joint (1.7 ms on the
+/// wrist-paper radial/ulnar joint with a passive wrist): against a 0.1 ms run the largest
+/// excursion moves by less than 2 % (`tests/stopping.rs`).
 pub const STOP_STEP: f64 = 4e-3;
 
 /// The first part of the reaction, where the pressures still drive the wrist and its speed
