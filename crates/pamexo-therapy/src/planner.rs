@@ -46,6 +46,23 @@ impl Direction {
         }
     }
 
+    /// The joint angle (theta of [`Direction::dof`], rad, the sign convention of traces and
+    /// summaries: extension and ulnar deviation positive) of a motion of `magnitude` (rad) in
+    /// this direction.
+    pub fn signed(self, magnitude: f64) -> f64 {
+        self.dof().1 * magnitude
+    }
+
+    /// The motion in words: "flexion", "extension", "radial deviation", "ulnar deviation".
+    pub fn motion(self) -> &'static str {
+        match self {
+            Direction::Flexion => "flexion",
+            Direction::Extension => "extension",
+            Direction::Radial => "radial deviation",
+            Direction::Ulnar => "ulnar deviation",
+        }
+    }
+
     /// Lower-case name.
     pub fn name(self) -> &'static str {
         match self {
@@ -673,7 +690,7 @@ pub fn plan_with(
             "no setting reaches {:.1} ± {:.1} degrees of {}{} within the limits; the closest within every limit reaches {:.2} degrees{} ({})",
             request.angle.to_degrees(),
             request.tolerance.to_degrees(),
-            request.direction.name(),
+            request.direction.motion(),
             request.hold_torque.map_or(String::new(), |h| format!(" holding {h:.2} N m")),
             c.prediction.peak_angle.to_degrees(),
             if request.hold_torque.is_some() { format!(", holding {:.2} N m", c.prediction.hold_torque) } else { String::new() },

@@ -3,7 +3,7 @@
 use crate::output::Outputs;
 use crate::Failure;
 use pamexo_therapy::ledger::Breach;
-use pamexo_therapy::planner::{Answer, Plan, Request};
+use pamexo_therapy::planner::{Answer, Direction, Plan, Request};
 use pamexo_therapy::preflight::plan;
 use pamexo_therapy::record::{breach_json, FileRecorder, LogEvent};
 use pamexo_therapy::session::{Protocol, SessionLog};
@@ -64,12 +64,16 @@ pub struct SessionArgs {
     pub cpu: Option<usize>,
 }
 
-fn plan_json(p: &Plan) -> serde_json::Value {
+/// One plan as JSON; `direction` gives the angles their sign (docs/model.md: extension and ulnar
+/// deviation positive, as in traces and summaries).
+fn plan_json(p: &Plan, direction: Direction) -> serde_json::Value {
     let q = &p.prediction;
     json!({
         "settings": p.settings.describe(),
         "p_init_bar_abs": p.settings.p_init() / 1e5,
-        "peak_angle_deg": q.peak_angle.to_degrees(),
+        "direction": direction.name(),
+        "dof": direction.dof().0,
+        "peak_angle_deg": direction.signed(q.peak_angle).to_degrees(),
         "peak_torque_n_m": q.peak_torque,
         "hold_torque_n_m": q.hold_torque,
         "peak_pressure_bar_abs": q.peak_pressure / 1e5,
@@ -101,20 +105,22 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
     let mut s = String::new();
     writeln!(
         s,
-        "# Plans for {} ({}): {:.1} ± {:.1} degrees of {}{}\n",
+        "# Plans for {} ({}): {:.1} ± {:.1} degrees of {}{} (theta_{} = {:+.1} degrees)\n",
         profile.name,
         profile.description,
         request.angle.to_degrees(),
         request.tolerance.to_degrees(),
-        request.direction.name(),
+        request.direction.motion(),
         request
             .hold_torque
-            .map_or(String::new(), |h| format!(", holding {h:.2} N m"))
+            .map_or(String::new(), |h| format!(", holding {h:.2} N m")),
+        request.direction.dof().0,
+        request.direction.signed(request.angle).to_degrees()
     )
     .unwrap();
     let json = match &answer {
         Answer::Plans(plans) => {
-            writeln!(s, "| rank | settings | peak angle (deg) | peak torque (N m) | hold torque (N m) | peak pressure (bar abs) | peak force (N) | peak speed (deg/s) | time to target (s) | air (g) |").unwrap();
+            writeln!(s, "| rank | settings | peak angle theta_{} (deg) | peak torque (N m) | hold torque (N m) | peak pressure (bar abs) | peak force (N) | peak speed (deg/s) | time to target (s) | air (g) |", request.direction.dof().0).unwrap();
             writeln!(s, "|---|---|---|---|---|---|---|---|---|---|").unwrap();
             for (i, p) in plans.iter().enumerate() {
                 let q = &p.prediction;
@@ -123,7 +129,7 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
                     "| {} | {} | {:.2} | {:.3} | {:.3} | {:.2} | {:.0} | {:.1} | {} | {:.3} |",
                     i + 1,
                     p.settings.describe(),
-                    q.peak_angle.to_degrees(),
+                    request.direction.signed(q.peak_angle).to_degrees(),
                     q.peak_torque,
                     q.hold_torque,
                     q.peak_pressure / 1e5,
@@ -135,7 +141,7 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
                 .unwrap();
             }
             writeln!(s, "\nEvery plan was simulated on the calibrated wrist-paper plant with this patient's wrist (Eq. 11) and stays inside: torque {:.2} N m, range, speed {:.0} deg/s, pressure {:.1} bar abs, 300 N per muscle; each also ran through the supervisor on the simulated plant without a trip (its stopping check included).", profile.torque_limit, profile.max_speed.to_degrees(), profile.max_pressure / 1e5).unwrap();
-            json!({"patient": profile.name, "feasible": true, "plans": plans.iter().map(plan_json).collect::<Vec<_>>()})
+            json!({"patient": profile.name, "feasible": true, "plans": plans.iter().map(|p| plan_json(p, request.direction)).collect::<Vec<_>>()})
         }
         Answer::Infeasible { reason, .. } => {
             // said once, on stderr, and no --out file: there is no plan to write

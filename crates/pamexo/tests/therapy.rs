@@ -246,3 +246,61 @@ fn a_session_tells_faults_and_trips_on_stderr_as_they_are_recorded() {
     let trip = err.find("SAFE STATE (pressure_mismatch)").expect(&err);
     assert!(fault < trip, "{err}");
 }
+
+/// One sign convention everywhere (docs/model.md: extension and ulnar deviation positive): the
+/// plan's peak angle, the session's trace and its summary give the same move the same sign.
+#[test]
+fn the_same_move_has_the_same_sign_in_the_plan_the_trace_and_the_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    for (direction, dof, column, sign) in [
+        ("flexion", "fe", "theta_fe_deg", -1.0),
+        ("ulnar", "ru", "theta_ru_deg", 1.0),
+    ] {
+        let request = format!(
+            "[request]\ndirection = \"{direction}\"\nangle_deg = 5.0\ntolerance_deg = 1.0\n"
+        );
+        std::fs::write(dir.path().join("r.toml"), &request).unwrap();
+        let plan_file = format!("plan-{direction}.json");
+        let out = pamexo(
+            &["plan", "--target", "r.toml", "--out", &plan_file],
+            dir.path(),
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+        let plans: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join(&plan_file)).unwrap())
+                .unwrap();
+        let top = &plans["plans"][0];
+        assert_eq!(top["dof"], dof);
+        let planned = top["peak_angle_deg"].as_f64().unwrap();
+        assert!(planned * sign > 4.0, "{direction}: plan says {planned}");
+
+        let protocol = format!(
+            "[session]\nprofile = \"passive\"\n\n[[exercise]]\nname = \"move\"\nrequest = {{ direction = \"{direction}\", angle_deg = 5.0, tolerance_deg = 1.0 }}\n"
+        );
+        std::fs::write(dir.path().join("p.toml"), protocol).unwrap();
+        let session = format!("session-{direction}");
+        let out = pamexo(&["session", "p.toml", "--out", &session], dir.path());
+        assert!(out.status.success(), "{}", stderr(&out));
+        let s = dir.path().join(&session);
+        let trace = std::fs::read_to_string(s.join("trace.csv")).unwrap();
+        let mut lines = trace.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let j = header.iter().position(|h| *h == column).unwrap();
+        let extreme = lines
+            .map(|l| l.split(',').nth(j).unwrap().parse::<f64>().unwrap())
+            .fold(0.0f64, |m, a| if a * sign > m * sign { a } else { m });
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(s.join("summary.json")).unwrap())
+                .unwrap();
+        let range = &summary["range_deg"][dof];
+        let reached = if sign < 0.0 { &range[0] } else { &range[1] };
+        let reached = reached.as_f64().unwrap();
+        // the same move: the same sign and, run on the same plant, nearly the same angle
+        for (what, v) in [("trace", extreme), ("summary", reached)] {
+            assert!(
+                v * planned > 0.0 && (v - planned).abs() < 0.3,
+                "{direction}: plan {planned}, {what} {v}"
+            );
+        }
+    }
+}
