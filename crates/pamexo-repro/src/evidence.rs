@@ -13,9 +13,9 @@ use pamexo_scenario::spec::ScenarioSpec;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// The report of the calibration that wrote the shipped `wrist-paper` file (an earlier
-/// `pamexo calibrate --out wrist-paper.toml --report wrist-paper-calibration.json`; today's
-/// command writes another set, docs/reproduction.md).
+/// The report of the calibration that wrote the shipped `wrist-paper` file:
+/// `pamexo calibrate --out wrist-paper.toml --report wrist-paper-calibration.json` writes both
+/// (`scripts/check-calibration.sh` checks it).
 pub const SHIPPED_CALIBRATION: &str = include_str!("../../../data/wrist-paper-calibration.json");
 
 /// One point of a profile.
