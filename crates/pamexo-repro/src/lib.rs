@@ -25,6 +25,7 @@ pub mod candidate;
 pub mod evidence;
 pub mod experiments;
 pub mod figures;
+pub mod known_off;
 pub mod outcome;
 pub mod paper;
 pub mod report;

@@ -91,7 +91,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let elapsed = started.elapsed();
     let columns = trace.columns(&sim.model, &sim.schedule);
     summary::check_finite(&args.scenario, &trace, &columns).map_err(Failure::run)?;
-    let warnings = summary::warnings(&scenario, &trace);
+    let mut warnings = summary::warnings(&scenario, &trace);
+    warnings.extend(known_off(&args.scenario, &columns));
     let mut outputs = Outputs::default();
     if let (Some(path), Some(format)) = (out, format) {
         outputs.stage(path, |w| match format {
@@ -125,4 +126,22 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         crate::console::note!("warning: {w}");
     }
     Ok(())
+}
+
+/// Where the run uses a part of the shipped plant that the reproduction misses: a `wrist-paper`
+/// preset whose radial/ulnar joint moves (by more than 0.1 degree).
+fn known_off(scenario: &str, columns: &[pamexo_sim::Column]) -> Option<String> {
+    if !scenario.starts_with("wrist-paper") {
+        return None;
+    }
+    let ru = columns.iter().find(|c| c.name == "theta_ru_deg")?;
+    let (lo, hi) = ru
+        .values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(*v), hi.max(*v))
+        });
+    (hi - lo > 0.1)
+        .then(pamexo_repro::known_off::radial_ulnar_warning)
+        .flatten()
 }

@@ -102,6 +102,11 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
         pamexo_therapy::TherapyError::Run(m) => Failure::run(m),
         other => Failure::input(other),
     })?;
+    if request.direction.dof().0 == "ru" {
+        if let Some(w) = pamexo_repro::known_off::radial_ulnar_warning() {
+            crate::console::note!("warning: {w}");
+        }
+    }
     let mut s = String::new();
     writeln!(
         s,
@@ -396,6 +401,15 @@ const SESSION_FILES: [&str; 4] = ["trace.csv", "events.jsonl", "summary.json", "
 pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
     crate::output::check_dir_target(&args.out, args.force)?;
     let protocol = Protocol::load(&args.protocol).map_err(Failure::input)?;
+    if protocol
+        .exercises
+        .iter()
+        .any(|e| e.direction.dof().0 == "ru")
+    {
+        if let Some(w) = pamexo_repro::known_off::radial_ulnar_warning() {
+            crate::console::note!("warning: {w}");
+        }
+    }
     // the device file is checked before anything is written
     let device = args
         .device

@@ -304,3 +304,48 @@ fn the_same_move_has_the_same_sign_in_the_plan_the_trace_and_the_summary() {
         }
     }
 }
+
+/// A plan or a simulation on the radial/ulnar DOF of the shipped plant warns once, with the
+/// factor the reproduction measured; one on flexion/extension alone does not.
+#[test]
+fn the_radial_ulnar_dof_is_flagged_where_the_reproduction_misses_it() {
+    let dir = tempfile::tempdir().unwrap();
+    for (direction, warns) in [("ulnar", true), ("flexion", false)] {
+        let request = format!(
+            "[request]\ndirection = \"{direction}\"\nangle_deg = 5.0\ntolerance_deg = 1.0\n"
+        );
+        std::fs::write(dir.path().join("r.toml"), &request).unwrap();
+        let out = pamexo(&["plan", "--target", "r.toml"], dir.path());
+        assert!(out.status.success(), "{}", stderr(&out));
+        let err = stderr(&out);
+        let n = err.matches("warning: radial/ulnar").count();
+        assert_eq!(n, usize::from(warns), "{direction}: {err}");
+        if warns {
+            assert!(err.contains("times the paper's"), "{err}");
+            assert!(err.contains("docs/reproduction.md"), "{err}");
+        }
+    }
+    let out = pamexo(
+        &[
+            "simulate",
+            "wrist-paper",
+            "--out",
+            "t.csv",
+            "--summary",
+            "s.json",
+        ],
+        dir.path(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("s.json")).unwrap()).unwrap();
+    let warnings = summary["warnings"].as_array().unwrap();
+    assert_eq!(
+        warnings
+            .iter()
+            .filter(|w| w.as_str().unwrap().starts_with("radial/ulnar"))
+            .count(),
+        1,
+        "{warnings:?}"
+    );
+}
