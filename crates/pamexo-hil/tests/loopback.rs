@@ -99,9 +99,22 @@ fn the_session_over_the_wire_matches_the_simulated_plant() {
         let (dev, device) = device_sim(&p, SimOptions::default());
         let log = run_on_device(&p, device);
         let events = dev.stop();
-        if log.completed {
+        // a run that missed most of its deadlines completed on a stalled machine: its timing
+        // is not the loop's, so it is no comparison (measured: 3,695 of 4,000 missed, the
+        // peak pressure 0.13 bar off)
+        let stalled = log
+            .timing
+            .is_some_and(|t| t.missed as f64 > 0.1 * t.periods as f64);
+        if log.completed && !stalled {
             wire = Some(log);
             break;
+        }
+        if log.completed {
+            eprintln!(
+                "attempt {attempt} completed on a stalled machine, retried: {:?}",
+                log.timing
+            );
+            continue;
         }
         eprintln!(
             "attempt {attempt} stopped: {}\ntrip: {:?}\ntiming: {:?}\ndevice: {events:?}",
