@@ -311,11 +311,11 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
                     profile.torque_limit - during.map(|s| s.torque[k].abs()).fold(0.0, f64::max)
                 });
                 eprintln!(
-                    "exhaustive campaign: {} {} at {phase}: spasm torques up to {:.3} (fe), {:.3} (ru) N m",
+                    "exhaustive campaign: {} {} at {phase}: room for spasms (the limit less the device's torque) {:.3} (fe), {:.3} (ru) N m",
                     profile.name,
                     direction.name(),
-                    room[0].min(2.0),
-                    room[1].min(2.0)
+                    room[0],
+                    room[1]
                 );
                 for kind in single_faults(
                     &settings,

@@ -64,6 +64,16 @@ pub struct SessionArgs {
     pub cpu: Option<usize>,
 }
 
+/// Warns once on stderr when any of `directions` moves the radial/ulnar DOF, where the shipped
+/// plant is known to be off the paper (`pamexo_repro::known_off`).
+fn warn_if_radial_ulnar(directions: impl IntoIterator<Item = Direction>) {
+    if directions.into_iter().any(|d| d.dof().0 == "ru") {
+        if let Some(w) = pamexo_repro::known_off::radial_ulnar_warning() {
+            crate::console::note!("warning: {w}");
+        }
+    }
+}
+
 /// One plan as JSON; `direction` gives the angles their sign (docs/model.md: extension and ulnar
 /// deviation positive, as in traces and summaries).
 fn plan_json(p: &Plan, direction: Direction) -> serde_json::Value {
@@ -102,11 +112,7 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
         pamexo_therapy::TherapyError::Run(m) => Failure::run(m),
         other => Failure::input(other),
     })?;
-    if request.direction.dof().0 == "ru" {
-        if let Some(w) = pamexo_repro::known_off::radial_ulnar_warning() {
-            crate::console::note!("warning: {w}");
-        }
-    }
+    warn_if_radial_ulnar([request.direction]);
     let mut s = String::new();
     writeln!(
         s,
@@ -401,15 +407,7 @@ const SESSION_FILES: [&str; 4] = ["trace.csv", "events.jsonl", "summary.json", "
 pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
     crate::output::check_dir_target(&args.out, args.force)?;
     let protocol = Protocol::load(&args.protocol).map_err(Failure::input)?;
-    if protocol
-        .exercises
-        .iter()
-        .any(|e| e.direction.dof().0 == "ru")
-    {
-        if let Some(w) = pamexo_repro::known_off::radial_ulnar_warning() {
-            crate::console::note!("warning: {w}");
-        }
-    }
+    warn_if_radial_ulnar(protocol.exercises.iter().map(|e| e.direction));
     // the device file is checked before anything is written
     let device = args
         .device

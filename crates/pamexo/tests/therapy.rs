@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{pamexo, stderr};
+use common::{pamexo, read_json, stderr};
 
 #[test]
 fn plan_and_session_run_on_the_shipped_examples_with_no_input() {
@@ -11,9 +11,7 @@ fn plan_and_session_run_on_the_shipped_examples_with_no_input() {
     assert!(out.status.success(), "{}", stderr(&out));
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("| 1 | mode"), "{text}");
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("plans.json")).unwrap())
-            .unwrap();
+    let json: serde_json::Value = read_json(&dir.path().join("plans.json"));
     assert_eq!(json["feasible"], true);
     assert!(!json["plans"].as_array().unwrap().is_empty());
 
@@ -37,8 +35,7 @@ fn plan_and_session_run_on_the_shipped_examples_with_no_input() {
         text.trim_end().ends_with("no limit breached"),
         "the last line says whether a limit was breached: {text}"
     );
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(s.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_json(&s.join("summary.json"));
     assert_eq!(summary["completed"], false);
     assert!(
         summary["peak_torque_n_m"].as_f64().unwrap()
@@ -266,9 +263,7 @@ fn the_same_move_has_the_same_sign_in_the_plan_the_trace_and_the_summary() {
             dir.path(),
         );
         assert!(out.status.success(), "{}", stderr(&out));
-        let plans: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.path().join(&plan_file)).unwrap())
-                .unwrap();
+        let plans: serde_json::Value = read_json(&dir.path().join(&plan_file));
         let top = &plans["plans"][0];
         assert_eq!(top["dof"], dof);
         let planned = top["peak_angle_deg"].as_f64().unwrap();
@@ -289,9 +284,7 @@ fn the_same_move_has_the_same_sign_in_the_plan_the_trace_and_the_summary() {
         let extreme = lines
             .map(|l| l.split(',').nth(j).unwrap().parse::<f64>().unwrap())
             .fold(0.0f64, |m, a| if a * sign > m * sign { a } else { m });
-        let summary: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(s.join("summary.json")).unwrap())
-                .unwrap();
+        let summary: serde_json::Value = read_json(&s.join("summary.json"));
         let range = &summary["range_deg"][dof];
         let reached = if sign < 0.0 { &range[0] } else { &range[1] };
         let reached = reached.as_f64().unwrap();
@@ -337,8 +330,7 @@ fn the_radial_ulnar_dof_is_flagged_where_the_reproduction_misses_it() {
         dir.path(),
     );
     assert!(out.status.success(), "{}", stderr(&out));
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("s.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_json(&dir.path().join("s.json"));
     let warnings = summary["warnings"].as_array().unwrap();
     assert_eq!(
         warnings

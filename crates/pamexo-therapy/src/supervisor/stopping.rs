@@ -66,8 +66,7 @@ pub const SAME_START: [f64; 3] = [2e-4, 5e-3, 50.0];
 /// it: range (rad), speed (rad/s), torque (N·m): 2 degrees, 4 deg/s, 0.1 N·m. The staged
 /// vent's valve rule decides on thresholds, so a nearby start can take another valve step and
 /// its path moves by more than a smooth sensitivity would say (`tests/stopping.rs`: up to
-/// 0.28 deg/s and 0.013 N·m on the wrist-paper plant, up to 1.6 deg/s and 0.032 N·m on the
-/// five times less damped set that `pamexo calibrate` writes).
+/// 0.029 degrees, 1.47 deg/s and 0.030 N·m on the wrist-paper plant).
 pub const SLACK: [f64; 3] = [0.034_906_6, 0.069_813_2, 0.1];
 
 impl Supervisor {
@@ -85,9 +84,9 @@ impl Supervisor {
         let profile = self.profile_reaction();
         // the profile's reaction (to a limit, a sensor, a signal) and, for a profile that
         // holds, the staged vent (to a pressure or supply fault) must both stop the wrist. The
-        // dump (to a spasm or an overpressure) is not followed here yet: on the shipped plant it
-        // swings the light radial/ulnar joint to its speed limit from planned holds, and a check
-        // that refuses those holds needs the planner to agree (docs/therapy.md)
+        // dump (to a spasm or an overpressure) is not followed here yet: it swung the radial/ulnar
+        // joint to its speed limit from planned holds (measured on the previous calibration,
+        // docs/decisions.md D56), and a check that refuses those holds needs the planner to agree
         let reactions: &[Reaction] = if profile == Reaction::Vent {
             &[Reaction::Vent]
         } else {
@@ -208,9 +207,11 @@ impl Supervisor {
             // shorter than the step is decided at the step
             if t >= decide_at - 1e-12 {
                 valves = match r {
-                    Reaction::Vent => self.staged_vent(&y, &obs.torque, true),
-                    Reaction::VentNow => self.staged_vent(&y, &obs.torque, false),
-                    _ => self.valves_for(r, &y),
+                    // the torque is at hand: the vent rules without a second evaluation
+                    Reaction::Vent | Reaction::VentNow => {
+                        self.staged_vent(&y, &obs.torque, r == Reaction::Vent)
+                    }
+                    Reaction::Hold => self.valves_for(r, &y),
                 };
                 decide_at = t + self.config.period.max(step);
             }
