@@ -188,10 +188,14 @@ fn clean_wire_run(p: &Protocol) -> Option<SessionLog> {
                 .is_some_and(|t| matches!(t.kind.name(), "sensor_stale" | "communication"));
             assert!(stall, "only a stall may stop it: {}", log.verdict());
         }
-        // let a burst of the machine's load pass before the next try
-        std::thread::sleep(std::time::Duration::from_secs(2));
+        pause_after_a_stall();
     }
     None
+}
+
+/// Lets a burst of the machine's load pass before the next try.
+fn pause_after_a_stall() {
+    std::thread::sleep(std::time::Duration::from_secs(2));
 }
 
 /// Runs the protocol with one link fault at 0.8 s (during the pre-charge); returns the log, the
@@ -241,6 +245,7 @@ fn with_fault(kind: LinkFaultKind) -> (SessionLog, f64, f64, Device, f64) {
                     "only a stall may stop it before the fault: {}",
                     log.verdict()
                 );
+                pause_after_a_stall();
             }
         }
     }
@@ -388,6 +393,7 @@ fn latency_below_the_period_leaves_the_session_intact() {
             .trip()
             .is_some_and(|t| matches!(t.kind.name(), "sensor_stale" | "communication"));
         assert!(stall, "only a stall may stop it: {}", log.verdict());
+        pause_after_a_stall();
     }
     panic!("five runs with 0.1 ms of latency were stopped by stalls");
 }

@@ -121,6 +121,8 @@ fn session(
             "attempt {attempt}: a stall stopped it: {}",
             summary["verdict"]
         );
+        // let a burst of the machine's load pass before the next try
+        std::thread::sleep(std::time::Duration::from_secs(2));
     }
     panic!("{ATTEMPTS} sessions were stopped by stalls");
 }
