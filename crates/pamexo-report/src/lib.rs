@@ -1,4 +1,5 @@
-//! Figures for pamexo reports: simple 2-D charts (lines and markers) rendered to SVG and PNG
+//! Figures for pamexo reports: simple 2-D charts (lines, markers, shaded spans, event markers,
+//! band charts) rendered to SVG and PNG
 //! with plotters. The font (DejaVu Sans, shipped in `assets/`) is compiled in, so no system
 //! package or font is needed at build or run time.
 //!
@@ -18,10 +19,14 @@
 //!         style: Style::Line,
 //!         color: 0,
 //!     }],
+//!     ..Default::default()
 //! };
 //! let svg = fig.to_svg().unwrap();
 //! assert!(svg.starts_with("<svg"));
 //! ```
+
+pub mod page;
+pub mod trace;
 
 use plotters::coord::Shift;
 use plotters::element::{Drawable, PointCollection};
@@ -58,6 +63,8 @@ pub enum Style {
     Line,
     /// A dashed-looking thin line (drawn thinner).
     ThinLine,
+    /// A dashed line (a second trace over a first).
+    Dashed,
     /// Circles at the points.
     Markers,
     /// A reference value (the paper's): a black cross at each point with a vertical bar over
@@ -83,8 +90,46 @@ pub struct Series {
     pub color: usize,
 }
 
-/// A 2-D chart.
+/// A shaded rectangle behind the data, in data coordinates: a segment, a breach interval, a
+/// valve state or a permitted range.
 #[derive(Debug, Clone, PartialEq)]
+pub struct Span {
+    /// From and to on the x axis.
+    pub x: (f64, f64),
+    /// From and to on the y axis; `None`: the plot's whole height.
+    pub y: Option<(f64, f64)>,
+    /// Fill colour, RGB.
+    pub rgb: (u8, u8, u8),
+    /// Opacity, 0 to 1.
+    pub alpha: f64,
+    /// Legend label; spans with the same label share one legend entry (empty: none).
+    pub label: String,
+}
+
+/// A labelled vertical marker at `x` (an event): a dashed line over the plot's height and its
+/// label (keep it short: a number) above the plot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mark {
+    /// Position on the x axis.
+    pub x: f64,
+    /// Label drawn above the plot.
+    pub label: String,
+}
+
+/// Where a rendered figure's data lie in its picture: its x range and the pixel columns and
+/// rows of the plot area, for a cursor drawn over the picture.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Axes {
+    /// The x axis' range, data units.
+    pub x: (f64, f64),
+    /// Pixel columns of `x.0` and `x.1`.
+    pub px: (i32, i32),
+    /// Pixel rows of the plot area's top and bottom.
+    pub py: (i32, i32),
+}
+
+/// A 2-D chart.
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Figure {
     /// File stem and error name.
     pub name: String,
@@ -96,6 +141,15 @@ pub struct Figure {
     pub y_label: String,
     /// The series.
     pub series: Vec<Series>,
+    /// Shaded rectangles behind the series.
+    pub spans: Vec<Span>,
+    /// Labelled vertical markers.
+    pub marks: Vec<Mark>,
+    /// Names for a categorical y axis: category `i` spans y from `i` to `i + 1` and its name
+    /// stands at `i + 0.5` (empty: a numeric axis).
+    pub categories: Vec<String>,
+    /// A fixed x range (so that stacked panels align); `None`: the data's.
+    pub x_range: Option<(f64, f64)>,
 }
 
 /// Palette: Tableau 10 for the first ten series, then Kelly's colours of maximum contrast, so
@@ -211,7 +265,29 @@ impl Figure {
                 }
             }
         }
-        if !x0.is_finite() {
+        for sp in &self.spans {
+            for x in [sp.x.0, sp.x.1].into_iter().filter(|v| v.is_finite()) {
+                x0 = x0.min(x);
+                x1 = x1.max(x);
+            }
+            if let Some((a, b)) = sp.y {
+                for v in [a, b].into_iter().filter(|v| v.is_finite()) {
+                    y0 = y0.min(v);
+                    y1 = y1.max(v);
+                }
+            }
+        }
+        if let Some((a, b)) = self.x_range {
+            (x0, x1) = (a, b);
+        }
+        if !self.categories.is_empty() {
+            (y0, y1) = (0.0, self.categories.len() as f64);
+            if !x0.is_finite() {
+                (x0, x1) = (0.0, 1.0);
+            }
+            return ((x0, x1), (y0, y1));
+        }
+        if !x0.is_finite() || !y0.is_finite() {
             return ((0.0, 1.0), (0.0, 1.0));
         }
         let span = |a: f64, b: f64| (b - a).abs().max(1e-9 * a.abs().max(1.0));
@@ -220,8 +296,10 @@ impl Figure {
         let from_zero = y0 >= 0.0 && y0 <= 0.5 * y1;
         let y0 = if from_zero { 0.0 } else { y0 };
         let (sx, sy) = (span(x0, x1), span(y0, y1));
+        // a fixed range is the range: panels stacked on one time axis align
+        let pad = if self.x_range.is_some() { 0.0 } else { 0.05 };
         (
-            (x0 - 0.05 * sx, x1 + 0.05 * sx),
+            (x0 - pad * sx, x1 + pad * sx),
             (if from_zero { 0.0 } else { y0 - 0.05 * sy }, y1 + 0.05 * sy),
         )
     }
@@ -230,15 +308,14 @@ impl Figure {
     /// sits outside the data, so it can cover nothing.
     pub fn legend_width(&self) -> u32 {
         let longest = self
-            .series
+            .legend_entries()
             .iter()
-            .filter(|s| !s.label.is_empty())
-            .map(|s| s.label.chars().count())
+            .map(|e| e.label().chars().count())
             .max();
         longest.map_or(0, |n| (44 + 8 * n as u32).clamp(120, 360))
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String>
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<Axes, String>
     where
         DB::ErrorType: 'static,
     {
@@ -259,20 +336,70 @@ impl Figure {
             .margin(16)
             .margin_top(44)
             .x_label_area_size(48)
-            .y_label_area_size(72)
+            .y_label_area_size(if self.categories.is_empty() { 72 } else { 96 })
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc(&self.x_label)
+        let categories = &self.categories;
+        let y_tick = |v: &f64| {
+            if categories.is_empty() {
+                return tick(*v);
+            }
+            // a category's name at its middle, nothing at its edges
+            let i = (*v - 0.5).round();
+            let at_middle = (*v - 0.5 - i).abs() < 1e-6;
+            match categories.get(i as usize) {
+                Some(name) if at_middle && i >= 0.0 => name.clone(),
+                _ => String::new(),
+            }
+        };
+        let mut mesh = chart.configure_mesh();
+        mesh.x_desc(&self.x_label)
             .y_desc(&self.y_label)
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 17))
             .light_line_style(RGBColor(235, 235, 235))
             .x_label_formatter(&|v| tick(*v))
-            .y_label_formatter(&|v| tick(*v))
-            .draw()
-            .map_err(|e| e.to_string())?;
+            .y_label_formatter(&y_tick);
+        if !categories.is_empty() {
+            mesh.y_labels(2 * categories.len() + 1).disable_y_mesh();
+        }
+        mesh.draw().map_err(|e| e.to_string())?;
+        self.draw_spans(&mut chart, (y0, y1))?;
+        self.draw_series(&mut chart)?;
+        self.draw_marks(&mut chart, &plot, (y0, y1))?;
+        let (p0, top) = chart.backend_coord(&(x0, y1));
+        let (p1, bottom) = chart.backend_coord(&(x1, y0));
+        root.present().map_err(|e| e.to_string())?;
+        Ok(Axes {
+            x: (x0, x1),
+            px: (p0, p1),
+            py: (top, bottom),
+        })
+    }
+
+    /// The shaded rectangles, behind everything else.
+    fn draw_spans<DB: DrawingBackend>(
+        &self,
+        chart: &mut Chart<'_, '_, DB>,
+        y: (f64, f64),
+    ) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        let rects = self.spans.iter().map(|sp| {
+            let (a, b) = sp.y.unwrap_or(y);
+            let c = RGBColor(sp.rgb.0, sp.rgb.1, sp.rgb.2);
+            Rectangle::new([(sp.x.0, a), (sp.x.1, b)], c.mix(sp.alpha).filled())
+        });
+        chart.draw_series(rects).map_err(|e| e.to_string())?;
+        Ok(())
+    }
+
+    /// The series, in their order.
+    fn draw_series<DB: DrawingBackend>(&self, chart: &mut Chart<'_, '_, DB>) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
         for s in &self.series {
             let color = color(s.color);
             let pts: Vec<(f64, f64)> = s
@@ -286,6 +413,11 @@ impl Figure {
                     let width = if s.style == Style::Line { 2 } else { 1 };
                     chart
                         .draw_series(LineSeries::new(pts, color.stroke_width(width)))
+                        .map_err(|e| e.to_string())?;
+                }
+                Style::Dashed => {
+                    chart
+                        .draw_series(DashedLineSeries::new(pts, 7, 4, color.stroke_width(2)))
                         .map_err(|e| e.to_string())?;
                 }
                 Style::Markers => {
@@ -308,32 +440,104 @@ impl Figure {
                 }
             }
         }
-        root.present().map_err(|e| e.to_string())?;
         Ok(())
     }
 
-    /// The legend column: a swatch and the label of every labelled series, top down.
+    /// The markers: a dashed grey line over the plot's height, its label above the plot.
+    fn draw_marks<DB: DrawingBackend>(
+        &self,
+        chart: &mut Chart<'_, '_, DB>,
+        plot: &DrawingArea<DB, Shift>,
+        y: (f64, f64),
+    ) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        let grey = RGBColor(90, 90, 90);
+        for m in &self.marks {
+            let dashes = (0..40).map(|i| {
+                let (a, b) = (i as f64 / 40.0, (i as f64 + 0.5) / 40.0);
+                let at = |f: f64| (m.x, y.0 + f * (y.1 - y.0));
+                PathElement::new(vec![at(a), at(b)], grey.stroke_width(1))
+            });
+            chart.draw_series(dashes).map_err(|e| e.to_string())?;
+            let (px, top) = chart.backend_coord(&(m.x, y.1));
+            plot.draw(&Text::new(
+                m.label.clone(),
+                (px - 4, top - 14),
+                ("sans-serif", 12).into_font().color(&grey),
+            ))
+            .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+
+    /// The legend's entries: every labelled series, then every distinct span label.
+    fn legend_entries(&self) -> Vec<Entry<'_>> {
+        let mut entries: Vec<Entry<'_>> = self
+            .series
+            .iter()
+            .filter(|s| !s.label.is_empty())
+            .map(Entry::Series)
+            .collect();
+        let mut seen = std::collections::BTreeSet::new();
+        for sp in self.spans.iter().filter(|sp| !sp.label.is_empty()) {
+            if seen.insert(sp.label.as_str()) {
+                entries.push(Entry::Span(sp));
+            }
+        }
+        entries
+    }
+
+    /// The legend column: a swatch and the label of every entry, top down.
     fn draw_legend<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String>
     where
         DB::ErrorType: 'static,
     {
         let font = ("sans-serif", 14).into_font().color(&BLACK);
         let top = 56;
-        for (i, s) in self
-            .series
-            .iter()
-            .filter(|s| !s.label.is_empty())
-            .enumerate()
-        {
+        for (i, e) in self.legend_entries().into_iter().enumerate() {
             let y = top + LEGEND_ROW * i as i32;
-            let color = color(s.color);
-            let swatch: DynElement<'static, DB, (i32, i32)> = match s.style {
-                Style::Markers => marker((16, y), s.color / 10, color),
-                Style::Band { .. } => Cross::new((16, y), 6, BLACK.stroke_width(2)).into_dyn(),
-                _ => PathElement::new(vec![(6, y), (26, y)], color.stroke_width(2)).into_dyn(),
+            let swatch: DynElement<'static, DB, (i32, i32)> = match e {
+                Entry::Series(s) => {
+                    let color = color(s.color);
+                    match s.style {
+                        Style::Markers => marker((16, y), s.color / 10, color),
+                        Style::Band { .. } => {
+                            Cross::new((16, y), 6, BLACK.stroke_width(2)).into_dyn()
+                        }
+                        Style::Dashed => {
+                            // the first dash here, the second below
+                            PathElement::new(vec![(4, y), (12, y)], color.stroke_width(2))
+                                .into_dyn()
+                        }
+                        Style::ThinLine => {
+                            PathElement::new(vec![(6, y), (26, y)], color.stroke_width(1))
+                                .into_dyn()
+                        }
+                        _ => PathElement::new(vec![(6, y), (26, y)], color.stroke_width(2))
+                            .into_dyn(),
+                    }
+                }
+                Entry::Span(sp) => {
+                    let c = RGBColor(sp.rgb.0, sp.rgb.1, sp.rgb.2);
+                    Rectangle::new([(6, y - 7), (26, y + 7)], c.mix(sp.alpha.max(0.3)).filled())
+                        .into_dyn()
+                }
             };
             area.draw(&swatch).map_err(|e| e.to_string())?;
-            area.draw(&Text::new(s.label.clone(), (34, y - 8), font.clone()))
+            if let Entry::Series(
+                s @ Series {
+                    style: Style::Dashed,
+                    ..
+                },
+            ) = e
+            {
+                let second =
+                    PathElement::new(vec![(18, y), (26, y)], color(s.color).stroke_width(2));
+                area.draw(&second).map_err(|e| e.to_string())?;
+            }
+            area.draw(&Text::new(e.label().to_string(), (34, y - 8), font.clone()))
                 .map_err(|e| e.to_string())?;
         }
         Ok(())
@@ -344,7 +548,7 @@ impl Figure {
     /// error names the first element that does.
     pub fn check_legend_clear(&self, svg: &str) -> Result<(), String> {
         let x0 = (SIZE.0 - self.legend_width()) as f64;
-        let rows = self.series.iter().filter(|s| !s.label.is_empty()).count() as i32;
+        let rows = self.legend_entries().len() as i32;
         let swatch = |x: f64, y: f64| {
             let row = (y - 56.0) / f64::from(LEGEND_ROW);
             x <= x0 + 32.0
@@ -395,26 +599,53 @@ impl Figure {
 
     /// The figure as an SVG document.
     pub fn to_svg(&self) -> Result<String, FigureError> {
+        self.to_svg_with_axes().map(|(svg, _)| svg)
+    }
+
+    /// The figure as an SVG document, and where its data lie in it.
+    pub fn to_svg_with_axes(&self) -> Result<(String, Axes), FigureError> {
         register_font();
         let mut text = String::new();
-        {
+        let axes = {
             let root = SVGBackend::with_string(&mut text, SIZE).into_drawing_area();
             self.draw(root).map_err(|message| FigureError {
                 name: self.name.clone(),
                 message,
-            })?;
-        }
-        Ok(text)
+            })?
+        };
+        Ok((text, axes))
     }
 
     /// Writes the figure as a PNG file at `path`.
     pub fn write_png(&self, path: &Path) -> Result<(), FigureError> {
         register_font();
         let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-        self.draw(root).map_err(|message| FigureError {
+        self.draw(root).map(|_| ()).map_err(|message| FigureError {
             name: self.name.clone(),
             message,
         })
+    }
+}
+
+/// The chart of a figure: plotters' context on f64 axes.
+type Chart<'a, 'b, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// One legend entry.
+enum Entry<'a> {
+    Series(&'a Series),
+    Span(&'a Span),
+}
+
+impl Entry<'_> {
+    fn label(&self) -> &str {
+        match self {
+            Entry::Series(s) => &s.label,
+            Entry::Span(sp) => &sp.label,
+        }
     }
 }
 
@@ -442,6 +673,7 @@ mod tests {
                     color: 1,
                 },
             ],
+            ..Default::default()
         }
     }
 
@@ -494,6 +726,7 @@ mod tests {
             x_label: "x".into(),
             y_label: "y".into(),
             series,
+            ..Default::default()
         };
         let svg = f.to_svg().unwrap();
         assert!(svg.contains("<polygon"), "triangles for the second ten");

@@ -219,6 +219,7 @@ fn damping_figure(points: &[DampingPoint]) -> Figure {
             paper("paper, mode 1: 3.62 N", 3.62, 0),
             paper("paper, mode 2: 52 N", 52.0, 7),
         ],
+        ..Default::default()
     }
 }
 
@@ -406,6 +407,7 @@ fn ru_figure(profiles: &[(&str, Vec<RuPoint>)]) -> Figure {
         x_label: "position in the key's box (0 = lower bound, 1 = upper)".into(),
         y_label: "largest |r| of the four radial/ulnar angles".into(),
         series,
+        ..Default::default()
     }
 }
 

@@ -190,6 +190,7 @@ pub fn figures(paper: &PaperResults, findings: &[Finding], profiles: &[Profile])
                 x_label: "position in the parameter's box (0 = lower bound, 1 = upper)".into(),
                 y_label: "|r| (1 = edge of the tolerance)".into(),
                 series,
+                ..Default::default()
             }
         })
         .collect()
@@ -361,6 +362,7 @@ pub fn front_figure(s: &SearchSummary) -> Figure {
             total(s.best_within as f64),
             total(33.0),
         ],
+        ..Default::default()
     }
 }
 

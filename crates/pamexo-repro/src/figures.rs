@@ -48,6 +48,7 @@ pub fn fit_figure(map: &ForceMap, r: &FitResult, name: &str) -> Figure {
         x_label: "contraction (%)".into(),
         y_label: "force (N)".into(),
         series,
+        ..Default::default()
     }
 }
 
@@ -80,6 +81,7 @@ pub fn residual_figure(map: &ForceMap, r: &FitResult, name: &str) -> Figure {
         x_label: "contraction (%)".into(),
         y_label: "residual (N)".into(),
         series,
+        ..Default::default()
     }
 }
 

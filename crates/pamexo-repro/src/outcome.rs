@@ -132,6 +132,7 @@ fn figure(name: &str, title: &str, x: &str, y: &str, series: Vec<Series>) -> Fig
         x_label: x.into(),
         y_label: y.into(),
         series,
+        ..Default::default()
     }
 }
 

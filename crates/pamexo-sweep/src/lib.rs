@@ -30,6 +30,7 @@
 
 pub mod design;
 pub mod metrics;
+pub mod read;
 pub mod run;
 pub mod summary;
 pub mod sweep;

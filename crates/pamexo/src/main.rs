@@ -10,7 +10,9 @@ mod fmu;
 mod hardware;
 mod identify;
 mod output;
+mod plot;
 mod reproduce;
+mod session_report;
 mod simulate;
 mod sweep;
 mod therapy;
@@ -52,6 +54,9 @@ enum Command {
     Reproduce(reproduce::ReproduceArgs),
     /// Calibrate scenario parameters against the paper's numbers or a recorded trace.
     Calibrate(reproduce::CalibrateArgs),
+    /// Figures and the moving wrist of traces (CSV or Parquet): SVG, PNG and a self-contained
+    /// index.html.
+    Plot(plot::Args),
     /// Plan a therapist's request for a patient: ranked, simulated settings of mode 1 or 2.
     Plan(therapy::PlanArgs),
     /// Run a therapy protocol through the safety supervisor on the simulated plant, or on a
@@ -174,6 +179,7 @@ fn main() -> ExitCode {
         Command::Fmu(args) => fmu::run(&args),
         Command::Identify(args) => identify::run(&args),
         Command::Reproduce(args) => reproduce::reproduce(&args),
+        Command::Plot(args) => plot::run(&args),
         Command::Plan(args) => therapy::plan_command(&args),
         Command::Session(args) => therapy::session_command(&args),
         Command::DeviceSim(args) => hardware::device_sim(&args),

@@ -25,6 +25,10 @@ pub struct Args {
     /// documented key, including keys left at their default.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
+    /// Also draw the run into this directory: figures as SVG and PNG and a self-contained
+    /// `index.html` with the moving wrist (as `pamexo plot`).
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
     /// Write no trace (with --summary, or only to check and time the run).
     #[arg(long)]
     pub no_trace: bool,
@@ -83,6 +87,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         targets.push(("--summary", s.as_path()));
     }
     Outputs::check_targets(&targets, args.force)?;
+    if let Some(dir) = &args.plot {
+        crate::output::check_dir_target(dir, args.force)?;
+    }
     let scenario = load_with_sets(&args.scenario, &args.sets)?;
     let sim = &scenario.simulation;
     let started = Instant::now();
@@ -108,6 +115,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         })?;
     }
     outputs.commit()?;
+    if let Some(dir) = &args.plot {
+        plot_run(dir, args, &scenario, &columns)?;
+    }
     crate::console::note!(
         "{}: {} rows x {} columns {} ({} steps, {} rejected, {} rhs evaluations, {:.2} ms)",
         scenario.name,
@@ -125,6 +135,33 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     for w in &warnings {
         crate::console::note!("warning: {w}");
     }
+    Ok(())
+}
+
+/// Draws the run's columns into `dir`, with the supply pressure.
+fn plot_run(
+    dir: &std::path::Path,
+    args: &Args,
+    scenario: &pamexo_scenario::Scenario,
+    columns: &[pamexo_sim::Column],
+) -> Result<(), Failure> {
+    let (names, columns) = columns
+        .iter()
+        .map(|c| (c.name.clone(), c.values.clone()))
+        .unzip();
+    let trace = pamexo_report::trace::Trace {
+        label: scenario.name.clone(),
+        names,
+        columns,
+    };
+    let decor = pamexo_report::trace::Decor {
+        supply: Some(scenario.simulation.model.environment().supply / 1e5),
+        ..Default::default()
+    };
+    crate::output::stage_dir(dir, args.force, |tmp| {
+        crate::plot::write_dir(tmp, &trace, None, &decor)
+    })?;
+    crate::console::note!("figures of the run in {} (open index.html)", dir.display());
     Ok(())
 }
 

@@ -399,7 +399,13 @@ impl Drop for Live<'_> {
 }
 
 /// The files a session writes.
-const SESSION_FILES: [&str; 4] = ["trace.csv", "events.jsonl", "summary.json", "summary.md"];
+const SESSION_FILES: [&str; 5] = [
+    "trace.csv",
+    "events.jsonl",
+    "summary.json",
+    "summary.md",
+    "report.html",
+];
 
 /// Runs `pamexo session`: the trace and the events are written while the session runs; SIGINT,
 /// SIGTERM and SIGHUP (a closed terminal) command the safe state, the logs are flushed and the
@@ -443,7 +449,7 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Failure::run(format!("{}: cannot create: {e}", args.out.display())))?;
     // the session runs now: an earlier session's summary must not sit beside its new logs
-    for name in ["summary.json", "summary.md"] {
+    for name in ["summary.json", "summary.md", "report.html"] {
         match std::fs::remove_file(args.out.join(name)) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
                 return Err(Failure::run(format!(
@@ -474,6 +480,12 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
         serde_json::to_string_pretty(&summary_json(&log)).expect("JSON") + "\n",
     )?;
     write("summary.md", text.clone())?;
+    // the report is drawn from the recorded trace; a report that fails leaves the session's
+    // own files as they are, and says so
+    drop(rec);
+    if let Err(e) = crate::session_report::write(&args.out, &log, &text, event_line) {
+        crate::console::note!("warning: no report.html: {}", e.message);
+    }
     crate::console::stdout_best_effort(&text);
     if let Some(sig) = &log.interrupted {
         let code = 128 + stop.load(Ordering::SeqCst).min(127) as u8;

@@ -1,0 +1,100 @@
+//! A session's `report.html`: its recorded trace drawn with the patient's permitted range of
+//! motion, the torque and pressure limits, the supervisor's events (numbered markers, with each
+//! fault's detection latency) and the breaches (shaded), beside the moving wrist. It is built
+//! from what the session recorded (`trace.csv`), so an interrupted session gets one too.
+
+use crate::Failure;
+use pamexo_report::page::{escape, trace_page_inline};
+use pamexo_report::trace::{trace_figures, Decor};
+use pamexo_therapy::record::LogEvent;
+use pamexo_therapy::session::SessionLog;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// The events to mark: (time s, words), with the detection latency of each first trip after
+/// an injected fault.
+fn marked_events(
+    log: &SessionLog,
+    words: impl Fn(&LogEvent) -> Option<String>,
+) -> Vec<(f64, String)> {
+    let mut fault: Option<f64> = None;
+    let mut out = Vec::new();
+    for e in &log.events {
+        let (time, latency) = match e {
+            LogEvent::Fault { time, .. } => {
+                fault = Some(*time);
+                (*time, None)
+            }
+            LogEvent::Trip(t) => (t.time, fault.filter(|_| t.first).map(|f| t.time - f)),
+            LogEvent::Interrupted { time, .. } | LogEvent::Link { time, .. } => (*time, None),
+            LogEvent::BreachStart(b) => (b.start, None),
+            _ => continue,
+        };
+        let Some(mut text) = words(e) else { continue };
+        if let Some(l) = latency {
+            let _ = write!(text, " [detected {:.1} ms after the fault]", l * 1e3);
+        }
+        out.push((time, text));
+    }
+    out
+}
+
+/// The report's decorations from the session's log.
+fn decor(log: &SessionLog, words: impl Fn(&LogEvent) -> Option<String>) -> Decor {
+    let p = &log.protocol.profile;
+    let dofs = ["fe", "ru"];
+    Decor {
+        ranges: dofs
+            .iter()
+            .zip(p.range)
+            .map(|(d, (lo, hi))| (d.to_string(), lo.to_degrees(), hi.to_degrees()))
+            .collect(),
+        torque_limit: Some(p.torque_limit),
+        pressure_limit: Some(p.max_pressure / 1e5),
+        supply: None,
+        planned: Vec::new(),
+        events: marked_events(log, words),
+        breaches: log
+            .breaches
+            .iter()
+            .map(|b| {
+                (
+                    b.start,
+                    b.end,
+                    format!(
+                        "{} beyond {:.4} by up to {:.4}",
+                        b.name, b.limit, b.peak_excess
+                    ),
+                )
+            })
+            .collect(),
+    }
+}
+
+/// The head of the report: the verdict and the session's peaks against its limits.
+fn intro(log: &SessionLog, summary: &str) -> String {
+    format!(
+        "<p class=\"verdict\"><strong>{}</strong></p>\n<pre class=\"summary\">{}</pre>\n",
+        escape(&log.verdict()),
+        escape(summary)
+    )
+}
+
+/// Writes `dir/report.html` from `dir/trace.csv` and the session's log; `words` describes an
+/// event (as the summary does), `summary` is the summary's text.
+pub fn write(
+    dir: &Path,
+    log: &SessionLog,
+    summary: &str,
+    words: impl Fn(&LogEvent) -> Option<String>,
+) -> Result<(), Failure> {
+    let trace = crate::plot::load(&dir.join("trace.csv"))?;
+    let decor = decor(log, words);
+    let figures = trace_figures(&trace, None, &decor)
+        .map_err(|e| Failure::run(format!("{}: the report: {e}", dir.display())))?;
+    let title = format!("Session report: {}", log.protocol.profile.name);
+    let html = trace_page_inline(&title, &intro(log, summary), &trace, &figures, &decor)
+        .map_err(|e| Failure::run(format!("{}: the report: {e}", dir.display())))?;
+    let path = dir.join("report.html");
+    std::fs::write(&path, html).map_err(|e| Failure::run(format!("{}: {e}", path.display())))
+}
