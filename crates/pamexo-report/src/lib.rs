@@ -104,6 +104,9 @@ pub struct Span {
     pub alpha: f64,
     /// Legend label; spans with the same label share one legend entry (empty: none).
     pub label: String,
+    /// Whether the axes widen to show the whole span; a span that does not (a wide permitted
+    /// range behind small motions) is cut at the axes.
+    pub widens: bool,
 }
 
 /// A labelled vertical marker at `x` (an event): a dashed line over the plot's height and its
@@ -270,7 +273,7 @@ impl Figure {
                 x0 = x0.min(x);
                 x1 = x1.max(x);
             }
-            if let Some((a, b)) = sp.y {
+            if let (Some((a, b)), true) = (sp.y, sp.widens) {
                 for v in [a, b].into_iter().filter(|v| v.is_finite()) {
                     y0 = y0.min(v);
                     y1 = y1.max(v);
@@ -364,7 +367,7 @@ impl Figure {
             mesh.y_labels(2 * categories.len() + 1).disable_y_mesh();
         }
         mesh.draw().map_err(|e| e.to_string())?;
-        self.draw_spans(&mut chart, (y0, y1))?;
+        self.draw_spans(&mut chart, (x0, x1), (y0, y1))?;
         self.draw_series(&mut chart)?;
         self.draw_marks(&mut chart, &plot, (y0, y1))?;
         let (p0, top) = chart.backend_coord(&(x0, y1));
@@ -381,15 +384,20 @@ impl Figure {
     fn draw_spans<DB: DrawingBackend>(
         &self,
         chart: &mut Chart<'_, '_, DB>,
+        x: (f64, f64),
         y: (f64, f64),
     ) -> Result<(), String>
     where
         DB::ErrorType: 'static,
     {
-        let rects = self.spans.iter().map(|sp| {
+        // cut at the axes: a span beyond them would cover the axes and the labels
+        let cut = |v: f64, (lo, hi): (f64, f64)| v.clamp(lo, hi);
+        let rects = self.spans.iter().filter_map(|sp| {
             let (a, b) = sp.y.unwrap_or(y);
+            let (a, b) = (cut(a.min(b), y), cut(a.max(b), y));
+            let (x0, x1) = (cut(sp.x.0, x), cut(sp.x.1, x));
             let c = RGBColor(sp.rgb.0, sp.rgb.1, sp.rgb.2);
-            Rectangle::new([(sp.x.0, a), (sp.x.1, b)], c.mix(sp.alpha).filled())
+            (b > a && x1 > x0).then(|| Rectangle::new([(x0, a), (x1, b)], c.mix(sp.alpha).filled()))
         });
         chart.draw_series(rects).map_err(|e| e.to_string())?;
         Ok(())

@@ -30,8 +30,12 @@ pub struct Decor {
     pub pressure_limit: Option<f64>,
     /// Supply pressure when the trace has no supply column, bar abs.
     pub supply: Option<f64>,
-    /// Planned trajectory per DOF: (dof, (time s, angle deg)).
-    pub planned: Vec<(String, Vec<(f64, f64)>)>,
+    /// Further trajectories drawn dashed on the angle panel (a plan's alternatives, a
+    /// session's reference): (label, dof, (time s, angle deg)).
+    pub planned: Vec<(String, String, Vec<(f64, f64)>)>,
+    /// Bands drawn across the angle panel beside the permitted ranges: (label, low, high,
+    /// RGB), degrees (a request's target, the range a plan can reach).
+    pub targets: Vec<(String, f64, f64, (u8, u8, u8))>,
     /// Events: (time s, label); numbered on the figures in this order.
     pub events: Vec<(f64, String)>,
     /// Breach intervals: (from s, to s, what).
@@ -196,6 +200,7 @@ fn segment_spans(segments: &[(f64, f64)]) -> Vec<Span> {
             rgb: (120, 120, 160),
             alpha: 0.07,
             label: String::new(),
+            widens: true,
         })
         .collect()
 }
@@ -277,6 +282,7 @@ pub fn trace_figures(
             rgb: (214, 39, 40),
             alpha: 0.25,
             label: "limit breached".into(),
+            widens: true,
         })
         .collect();
     let mut figs = vec![
@@ -350,15 +356,27 @@ fn angles(trace: &Trace, traces: &[&Trace], decor: &Decor, range: (f64, f64)) ->
             rgb: (c.0, c.1, c.2),
             alpha: 0.08,
             label: format!("{dof}: permitted range {lo:.0} to {hi:.0} deg"),
+            widens: false,
         });
     }
-    for (dof, points) in &decor.planned {
+    for (k, (label, dof, points)) in decor.planned.iter().enumerate() {
         let i = dofs.iter().position(|d| d == dof).unwrap_or(0);
         f.series.push(Series {
-            label: format!("{dof}: planned"),
+            label: label.clone(),
             points: points.clone(),
-            style: Style::ThinLine,
-            color: i + 10,
+            style: Style::Dashed,
+            // the palette's purple, brown and pink: no DOF's colour
+            color: 4 + (i + k) % 3,
+        });
+    }
+    for (label, lo, hi, rgb) in &decor.targets {
+        f.spans.push(Span {
+            x: range,
+            y: Some((*lo, *hi)),
+            rgb: *rgb,
+            alpha: 0.22,
+            label: label.clone(),
+            widens: true,
         });
     }
     f
@@ -536,6 +554,7 @@ fn span_row(a: f64, b: f64, row: usize, rgb: (u8, u8, u8), label: &str) -> Span 
         rgb,
         alpha: 0.85,
         label: label.into(),
+        widens: true,
     }
 }
 

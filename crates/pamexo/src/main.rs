@@ -10,6 +10,7 @@ mod fmu;
 mod hardware;
 mod identify;
 mod output;
+mod plan_report;
 mod plot;
 mod reproduce;
 mod session_report;

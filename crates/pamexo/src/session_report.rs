@@ -53,6 +53,7 @@ fn decor(log: &SessionLog, words: impl Fn(&LogEvent) -> Option<String>) -> Decor
         pressure_limit: Some(p.max_pressure / 1e5),
         supply: None,
         planned: Vec::new(),
+        targets: Vec::new(),
         events: marked_events(log, words),
         breaches: log
             .breaches

@@ -95,10 +95,21 @@ fn plan_json(p: &Plan, direction: Direction) -> serde_json::Value {
     })
 }
 
+/// Writes the plan's page beside `out` (the path `--out` named), and says where.
+fn write_page(out: &std::path::Path, html: &str) -> Result<(), Failure> {
+    let path = crate::plan_report::page_path(out);
+    let mut o = Outputs::default();
+    o.stage(&path, |w| w.write_all(html.as_bytes()))?;
+    o.commit()?;
+    crate::console::note!("the closest plan drawn in {}", path.display());
+    Ok(())
+}
+
 /// Runs `pamexo plan`.
 pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
     if let Some(o) = &args.out {
-        Outputs::check_target(o, args.force)?;
+        let page = crate::plan_report::page_path(o);
+        Outputs::check_targets(&[("--out", o), ("--out's page", &page)], args.force)?;
     }
     if args.plans == 0 || args.plans > 100 {
         return Err(Failure::input(format!(
@@ -154,17 +165,31 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
             writeln!(s, "\nEvery plan was simulated on the calibrated wrist-paper plant with this patient's wrist (Eq. 11) and stays inside: torque {:.2} N m, range, speed {:.0} deg/s, pressure {:.1} bar abs, 300 N per muscle; each also ran through the supervisor on the simulated plant without a trip (its stopping check included).", profile.torque_limit, profile.max_speed.to_degrees(), profile.max_pressure / 1e5).unwrap();
             json!({"patient": profile.name, "feasible": true, "plans": plans.iter().map(|p| plan_json(p, request.direction)).collect::<Vec<_>>()})
         }
-        Answer::Infeasible { reason, .. } => {
-            // said once, on stderr, and no --out file: there is no plan to write
+        Answer::Infeasible { reason, closest } => {
+            // said once, on stderr, and no plan file: there is no plan to write; the page
+            // draws the closest plan and what it reaches beside what was asked
             crate::console::stdout_best_effort(&s);
+            if let (Some(o), Some(c)) = (&args.out, closest) {
+                let html = crate::plan_report::page(
+                    &profile,
+                    &request,
+                    std::slice::from_ref(c),
+                    Some(reason),
+                )?;
+                write_page(o, &html)?;
+            }
             return Err(Failure::run(format!("infeasible: {reason}")));
         }
     };
-    if let Some(o) = &args.out {
+    if let (Some(o), Answer::Plans(plans)) = (&args.out, &answer) {
+        let html = crate::plan_report::page(&profile, &request, plans, None)?;
         let mut out = Outputs::default();
         out.stage(o, |w| {
             serde_json::to_writer_pretty(&mut *w, &json)?;
             writeln!(w)
+        })?;
+        out.stage(&crate::plan_report::page_path(o), |w| {
+            w.write_all(html.as_bytes())
         })?;
         out.commit()?;
     }

@@ -1,5 +1,6 @@
 //! The figures' pages in a real headless Chromium: `simulate --plot`, `plot` (CSV, Parquet,
-//! `--compare`, a cut trace) and a session's `report.html` open without a console message,
+//! `--compare`, a cut trace), `plan --out` (feasible and infeasible) and a session's
+//! `report.html` open without a console message,
 //! every figure is drawn, every image loads, and the moving wrist's frame at the start differs
 //! from its frame later (screenshots compared). Every figure passes the legend check.
 //!
@@ -159,6 +160,18 @@ fn every_page_opens_in_chromium_and_the_wrist_moves() {
     let cut: Vec<&str> = text.lines().take_while(|l| !l.starts_with("1.0")).collect();
     std::fs::write(d.join("cut.csv"), cut.join("\n") + "\n").unwrap();
     run(&["plot", "cut.csv", "--out", "cut"]);
+    run(&["plan", "--out", "plans.json"]);
+    std::fs::write(
+        d.join("far.toml"),
+        "[request]\ndirection = \"flexion\"\nangle_deg = 40.0\ntolerance_deg = 1.0\n",
+    )
+    .unwrap();
+    let far = pamexo(&["plan", "--target", "far.toml", "--out", "far.json"], d);
+    assert!(
+        !far.status.success() && !d.join("far.json").exists(),
+        "{}",
+        stderr(&far)
+    );
     let session = pamexo(&["session", "example", "--out", "s"], d);
     assert!(d.join("s/report.html").is_file(), "{}", stderr(&session));
 
@@ -169,6 +182,10 @@ fn every_page_opens_in_chromium_and_the_wrist_moves() {
         report.contains("detected") && report.contains("ms after the fault"),
         "the fault's detection latency"
     );
+    let plans = open(&browser, &d.join("plans.html"), "t=1", 5);
+    assert!(plans.contains("requested -5.0 ± 1.0 deg") && plans.contains("plan 2:"));
+    let far = open(&browser, &d.join("far.html"), "t=1", 5);
+    assert!(far.contains("Infeasible") && far.contains("reachable 0 to -"));
     let cut_start = open(&browser, &d.join("cut/index.html"), "t=0", 5);
     let cut_end = open(&browser, &d.join("cut/index.html"), "t=end", 5);
     assert_ne!(

@@ -1,0 +1,132 @@
+//! The page of `pamexo plan --out`: the best plan's trajectory simulated on the patient's
+//! plant (angles, pressures, torques, valves, the moving wrist) against the patient's limits,
+//! the request's target band, and the next plans' angles dashed. For an infeasible request it
+//! draws the closest plan within every limit, with the range it reaches beside the one asked.
+
+use crate::Failure;
+use pamexo_report::page::{escape, trace_page_inline};
+use pamexo_report::trace::{trace_figures, Decor, Trace};
+use pamexo_therapy::planner::{scenario_text, Plan, Request};
+use pamexo_therapy::profile::Profile;
+use std::path::{Path, PathBuf};
+
+/// Where the page of `--out plans.json` goes: `plans.html` beside it.
+pub fn page_path(out: &Path) -> PathBuf {
+    out.with_extension("html")
+}
+
+/// The trace of `plan` simulated on the patient's plant.
+fn simulate_plan(profile: &Profile, request: &Request, plan: &Plan) -> Result<Trace, Failure> {
+    let text = scenario_text(profile, request.direction, &plan.settings).map_err(Failure::run)?;
+    let s = pamexo_scenario::parse(&text, "plan").map_err(Failure::run)?;
+    let sim = &s.simulation;
+    let trace = pamexo_sim::simulate(sim, &s.solver).map_err(|e| Failure::run(e.to_string()))?;
+    let (names, columns) = trace
+        .columns(&sim.model, &sim.schedule)
+        .into_iter()
+        .map(|c| (c.name, c.values))
+        .unzip();
+    Ok(Trace {
+        label: plan.settings.describe(),
+        names,
+        columns,
+    })
+}
+
+/// The limits, the target and the alternatives around the drawn plan.
+fn decor(
+    profile: &Profile,
+    request: &Request,
+    others: Vec<(String, Trace)>,
+    reached: Option<f64>,
+) -> Decor {
+    let (dof, _) = request.direction.dof();
+    let target = request.direction.signed(request.angle).to_degrees();
+    let tol = request.tolerance.to_degrees();
+    let mut targets = vec![(
+        format!("requested {target:+.1} ± {tol:.1} deg"),
+        target - tol,
+        target + tol,
+        (214, 39, 40),
+    )];
+    if let Some(r) = reached {
+        let r = request.direction.signed(r).to_degrees();
+        targets.push((
+            format!("reachable 0 to {r:+.2} deg"),
+            r.min(0.0),
+            r.max(0.0),
+            (44, 160, 44),
+        ));
+    }
+    let planned = others
+        .into_iter()
+        .filter_map(|(label, t)| {
+            let time = t.time().ok()?;
+            let theta = t.column(&format!("theta_{dof}_deg"))?;
+            Some((
+                label,
+                dof.to_string(),
+                time.iter().copied().zip(theta.iter().copied()).collect(),
+            ))
+        })
+        .collect();
+    Decor {
+        ranges: ["fe", "ru"]
+            .iter()
+            .zip(profile.range)
+            .map(|(d, (lo, hi))| (d.to_string(), lo.to_degrees(), hi.to_degrees()))
+            .collect(),
+        torque_limit: Some(profile.torque_limit),
+        pressure_limit: Some(profile.max_pressure / 1e5),
+        planned,
+        targets,
+        ..Default::default()
+    }
+}
+
+/// The page of `plans` (best first), or of the closest plan of an infeasible request (with
+/// `infeasible`, the planner's reason).
+pub fn page(
+    profile: &Profile,
+    request: &Request,
+    plans: &[Plan],
+    infeasible: Option<&str>,
+) -> Result<String, Failure> {
+    let Some(best) = plans.first() else {
+        return Err(Failure::run("no plan to draw"));
+    };
+    let trace = simulate_plan(profile, request, best)?;
+    let others = plans
+        .iter()
+        .enumerate()
+        .skip(1)
+        .take(3)
+        .map(|(i, p)| {
+            Ok((
+                format!("plan {}: {}", i + 1, p.settings.describe()),
+                simulate_plan(profile, request, p)?,
+            ))
+        })
+        .collect::<Result<Vec<_>, Failure>>()?;
+    let reached = infeasible.map(|_| best.prediction.peak_angle);
+    let decor = decor(profile, request, others, reached);
+    let figures = trace_figures(&trace, None, &decor).map_err(Failure::run)?;
+    let (title, intro) = match infeasible {
+        None => (
+            format!("Plan for {}: {}", profile.name, best.settings.describe()),
+            format!(
+                "<p>The best of {} plans, simulated on the patient's plant, against the patient's limits; the next plans' angles dashed.</p>\n",
+                plans.len()
+            ),
+        ),
+        Some(reason) => (
+            format!("Infeasible request for {}: the closest plan", profile.name),
+            format!(
+                "<p><strong>Infeasible:</strong> {}</p>\n<p>Drawn: the closest plan within every limit ({}), and the range it reaches beside the one asked.</p>\n",
+                escape(reason),
+                escape(&best.settings.describe())
+            ),
+        ),
+    };
+    trace_page_inline(&title, &intro, &trace, &figures, &decor).map_err(Failure::run)
+}
