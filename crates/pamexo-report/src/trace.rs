@@ -32,14 +32,36 @@ pub struct Decor {
     pub supply: Option<f64>,
     /// Further trajectories drawn dashed on the angle panel (a plan's alternatives, a
     /// session's reference): (label, dof, (time s, angle deg)).
-    pub planned: Vec<(String, String, Vec<(f64, f64)>)>,
+    pub planned: Vec<Trajectory>,
     /// Bands drawn across the angle panel beside the permitted ranges: (label, low, high,
     /// RGB), degrees (a request's target, the range a plan can reach).
-    pub targets: Vec<(String, f64, f64, (u8, u8, u8))>,
+    pub targets: Vec<Band>,
     /// Events: (time s, label); numbered on the figures in this order.
     pub events: Vec<(f64, String)>,
     /// Breach intervals: (from s, to s, what).
     pub breaches: Vec<(f64, f64, String)>,
+}
+
+/// A trajectory of one DOF drawn dashed over the angles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    /// Legend label.
+    pub label: String,
+    /// The DOF (`fe`, `ru`).
+    pub dof: String,
+    /// (time s, angle deg).
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A band of angles across the angle panel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Band {
+    /// Legend label.
+    pub label: String,
+    /// Low and high end, degrees.
+    pub range: (f64, f64),
+    /// Colour, RGB.
+    pub rgb: (u8, u8, u8),
 }
 
 /// The colour of a limit line: the palette's grey, which no muscle or DOF of a wrist takes.
@@ -359,23 +381,23 @@ fn angles(trace: &Trace, traces: &[&Trace], decor: &Decor, range: (f64, f64)) ->
             widens: false,
         });
     }
-    for (k, (label, dof, points)) in decor.planned.iter().enumerate() {
-        let i = dofs.iter().position(|d| d == dof).unwrap_or(0);
+    for (k, p) in decor.planned.iter().enumerate() {
+        let i = dofs.iter().position(|d| *d == p.dof).unwrap_or(0);
         f.series.push(Series {
-            label: label.clone(),
-            points: points.clone(),
+            label: p.label.clone(),
+            points: p.points.clone(),
             style: Style::Dashed,
             // the palette's purple, brown and pink: no DOF's colour
             color: 4 + (i + k) % 3,
         });
     }
-    for (label, lo, hi, rgb) in &decor.targets {
+    for b in &decor.targets {
         f.spans.push(Span {
             x: range,
-            y: Some((*lo, *hi)),
-            rgb: *rgb,
+            y: Some(b.range),
+            rgb: b.rgb,
             alpha: 0.22,
-            label: label.clone(),
+            label: b.label.clone(),
             widens: true,
         });
     }

@@ -5,7 +5,7 @@
 
 use crate::Failure;
 use pamexo_report::page::{escape, trace_page_inline};
-use pamexo_report::trace::{trace_figures, Decor, Trace};
+use pamexo_report::trace::{trace_figures, Band, Decor, Trace, Trajectory};
 use pamexo_therapy::planner::{scenario_text, Plan, Request};
 use pamexo_therapy::profile::Profile;
 use std::path::{Path, PathBuf};
@@ -43,31 +43,29 @@ fn decor(
     let (dof, _) = request.direction.dof();
     let target = request.direction.signed(request.angle).to_degrees();
     let tol = request.tolerance.to_degrees();
-    let mut targets = vec![(
-        format!("requested {target:+.1} ± {tol:.1} deg"),
-        target - tol,
-        target + tol,
-        (214, 39, 40),
-    )];
+    let mut targets = vec![Band {
+        label: format!("requested {target:+.1} ± {tol:.1} deg"),
+        range: (target - tol, target + tol),
+        rgb: (214, 39, 40),
+    }];
     if let Some(r) = reached {
         let r = request.direction.signed(r).to_degrees();
-        targets.push((
-            format!("reachable 0 to {r:+.2} deg"),
-            r.min(0.0),
-            r.max(0.0),
-            (44, 160, 44),
-        ));
+        targets.push(Band {
+            label: format!("reachable 0 to {r:+.2} deg"),
+            range: (r.min(0.0), r.max(0.0)),
+            rgb: (44, 160, 44),
+        });
     }
     let planned = others
         .into_iter()
         .filter_map(|(label, t)| {
             let time = t.time().ok()?;
             let theta = t.column(&format!("theta_{dof}_deg"))?;
-            Some((
+            Some(Trajectory {
                 label,
-                dof.to_string(),
-                time.iter().copied().zip(theta.iter().copied()).collect(),
-            ))
+                dof: dof.to_string(),
+                points: time.iter().copied().zip(theta.iter().copied()).collect(),
+            })
         })
         .collect();
     Decor {
