@@ -307,6 +307,13 @@ impl Figure {
         )
     }
 
+    /// Width of the y axis' label area, px: room for the longest category name on a band
+    /// chart (7.5 px a character at the tick font), 72 px for numbers.
+    fn y_label_width(&self) -> u32 {
+        let longest = self.categories.iter().map(|c| c.chars().count()).max();
+        longest.map_or(72, |n| (40 + (7.5 * n as f64) as u32).clamp(72, 400))
+    }
+
     /// Width of the legend column to the right of the plot, px (0 without labels): the legend
     /// sits outside the data, so it can cover nothing.
     pub fn legend_width(&self) -> u32 {
@@ -339,7 +346,7 @@ impl Figure {
             .margin(16)
             .margin_top(44)
             .x_label_area_size(48)
-            .y_label_area_size(if self.categories.is_empty() { 72 } else { 96 })
+            .y_label_area_size(self.y_label_width())
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(|e| e.to_string())?;
         let categories = &self.categories;

@@ -31,6 +31,7 @@
 pub mod design;
 pub mod metrics;
 pub mod read;
+pub mod report;
 pub mod run;
 pub mod summary;
 pub mod sweep;

@@ -21,7 +21,12 @@ pub struct Args {
     /// Worker threads (default: every core). The table is the same on any count.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Replace the output file if it exists.
+    /// Also write a report into this directory: a histogram of each metric, a scatter of
+    /// each metric against each key, the keys ranked by influence (Spearman's ρ; Sobol indices
+    /// on a full grid) as figures, `influence.csv` and `index.html`.
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// Replace the output file (and the report's files) if they exist.
     #[arg(long)]
     pub force: bool,
 }
@@ -31,6 +36,9 @@ pub struct Args {
 pub fn run(args: &Args) -> Result<(), Failure> {
     let format = Format::from_path(&args.out).map_err(Failure::input)?;
     Outputs::check_targets(&[("--out", args.out.as_path())], args.force)?;
+    if let Some(dir) = &args.report {
+        crate::output::check_dir_target(dir, args.force)?;
+    }
     if args.threads == Some(0) {
         return Err(Failure::input("--threads 0: expected at least 1"));
     }
@@ -86,6 +94,14 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let mut outputs = Outputs::default();
     outputs.stage(&args.out, |w| table.write(format, w))?;
     outputs.commit()?;
+    if let Some(dir) = &args.report {
+        let grid = sweep.design.kind == pamexo_sweep::Kind::Grid && table.rows.len() == total;
+        let title = format!("Sweep {}", args.sweep.display());
+        crate::output::stage_dir(dir, args.force, |tmp| {
+            pamexo_sweep::report::write_report(tmp, &title, &table, grid)
+        })?;
+        crate::console::note!("the sweep's report in {} (open index.html)", dir.display());
+    }
     let failed = table.rows.iter().filter(|r| r.status != "ok").count();
     crate::console::note!(
         "{}: {} of {} runs to {} in {:.2} s ({:.0} runs/s){}",
