@@ -748,6 +748,110 @@ impl PyPlant {
     }
 }
 
+/// The force (N) of a fitted law at gauge pressures (kPa) and contractions (fractions):
+/// `coefficients` in the order and units of the fit's report, `nominal_length_m` the muscle's
+/// rest length (Chou-Hannaford needs it). Unclamped: a law may predict a push at large
+/// contraction and low pressure, which a muscle cannot give (0 is what it gives).
+#[pyfunction]
+fn law_force(
+    law: &str,
+    coefficients: Vec<f64>,
+    nominal_length_m: f64,
+    pressure_kpa: Vec<f64>,
+    contraction: Vec<f64>,
+) -> PyResult<Vec<f64>> {
+    let l = pamexo_ident::laws::Law::from_name(law).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "law {law:?}: expected sarosi, chou-hannaford or tondu-lopez"
+        ))
+    })?;
+    if pressure_kpa.len() != contraction.len() {
+        return Err(PyValueError::new_err(format!(
+            "{} pressures for {} contractions: expected one of each per point",
+            pressure_kpa.len(),
+            contraction.len()
+        )));
+    }
+    let expected = l.len();
+    if coefficients.len() != expected {
+        return Err(PyValueError::new_err(format!(
+            "{law}: {} coefficients, expected {expected}",
+            coefficients.len()
+        )));
+    }
+    if !(nominal_length_m.is_finite() && nominal_length_m > 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "nominal_length_m = {nominal_length_m}: expected a positive length in m"
+        )));
+    }
+    Ok(pressure_kpa
+        .iter()
+        .zip(&contraction)
+        .map(|(p, e)| l.force(&coefficients, nominal_length_m, *e, p * 1e3))
+        .collect())
+}
+
+/// Writes a sweep's report into `out_dir` (created; an existing non-empty folder is refused):
+/// histograms, scatters, the keys ranked by influence, `influence.csv` and `index.html`.
+/// `rows[i]`: run i's key values, then its metric values.
+#[pyfunction]
+#[pyo3(signature = (keys, metric_names, rows, status, out_dir, grid = false))]
+fn sweep_report(
+    py: Python<'_>,
+    keys: Vec<String>,
+    metric_names: Vec<String>,
+    rows: Vec<Vec<f64>>,
+    status: Vec<String>,
+    out_dir: std::path::PathBuf,
+    grid: bool,
+) -> PyResult<()> {
+    let n = status.len();
+    let width = keys.len() + metric_names.len();
+    if rows.len() != n {
+        return Err(PyValueError::new_err(format!(
+            "{} rows and {n} statuses: expected one of each per run",
+            rows.len()
+        )));
+    }
+    if let Some(i) = rows.iter().position(|r| r.len() != width) {
+        return Err(PyValueError::new_err(format!(
+            "run {i}: {} values, expected {} keys and {} metrics",
+            rows[i].len(),
+            keys.len(),
+            metric_names.len()
+        )));
+    }
+    if out_dir.exists() && std::fs::read_dir(&out_dir).map_or(true, |mut d| d.next().is_some()) {
+        return Err(PyValueError::new_err(format!(
+            "{}: exists and is not empty; give a new folder",
+            out_dir.display()
+        )));
+    }
+    let k = keys.len();
+    let rows = rows
+        .into_iter()
+        .zip(status)
+        .enumerate()
+        .map(|(i, (r, status))| pamexo_sweep::Row {
+            run: i as u64,
+            values: r[..k].to_vec(),
+            metrics: r[k..].to_vec(),
+            status,
+            rhs_evaluations: 0,
+        })
+        .collect();
+    let table = pamexo_sweep::Table {
+        keys,
+        metrics: metric_names,
+        rows,
+    };
+    py.detach(|| {
+        std::fs::create_dir_all(&out_dir)?;
+        pamexo_sweep::report::write_report(&out_dir, "Sweep", &table, grid)
+    })
+    .map_err(|e| PyRuntimeError::new_err(format!("{}: {e}", out_dir.display())))
+}
+
 /// The built-in DMSP-10-250 force map as CSV text.
 #[pyfunction]
 fn builtin_force_map() -> &'static str {
@@ -769,6 +873,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(check_sweep, m)?)?;
     m.add_function(wrap_pyfunction!(identify, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_force_map, m)?)?;
+    m.add_function(wrap_pyfunction!(law_force, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_report, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

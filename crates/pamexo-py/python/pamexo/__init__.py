@@ -49,7 +49,9 @@ __all__ = [
     "presets",
     "simulate",
     "identify",
+    "builtin_force_map",
     "sweep",
+    "plot_sweep",
     "standard_metrics",
     "__version__",
 ]
@@ -253,6 +255,24 @@ class Fit:
         """The coefficients' values by name."""
         return {k: e.value for k, e in self.coefficients.items()}
 
+    def force(self, pressure_kpa: Any, contraction: Any) -> np.ndarray:
+        """The fitted law's force (N) at gauge pressures (kPa) and contractions (fractions,
+        0.1 = 10 %), element by element; unclamped, so it may be negative where a muscle would
+        go slack."""
+        p = np.atleast_1d(np.asarray(pressure_kpa, dtype=float))
+        e = np.atleast_1d(np.asarray(contraction, dtype=float))
+        p, e = np.broadcast_arrays(p, e)
+        length = self.statistics.get("nominal_length_m") or 1.0
+        theta = [c.value for c in self.coefficients.values()]
+        out = _native.law_force(self.law, theta, float(length), p.ravel().tolist(), e.ravel().tolist())
+        return np.asarray(out).reshape(p.shape)
+
+
+def builtin_force_map() -> str:
+    """The built-in force map (a Festo DMSP-10-250, Martens and Boblan 2017) as CSV text:
+    ``pressure_kpa`` (gauge), ``length_m``, ``force_n``, with ``# nominal_length_m = ...``."""
+    return _native.builtin_force_map()
+
 
 def identify(
     data: Any = None,
@@ -399,14 +419,39 @@ def standard_metrics(base: Union[Scenario, str]) -> List[str]:
     return _native.standard_metrics(_scenario(base))
 
 
-def _table(columns: Dict[str, np.ndarray], status: List[str]):
+def _table(columns: Dict[str, np.ndarray], status: List[str], keys: Sequence[str], grid: bool):
     columns = dict(columns)
     columns["status"] = np.array(status, dtype=object)
     try:
         import pandas as pd
     except ImportError:
         return columns
-    return pd.DataFrame(columns)
+    df = pd.DataFrame(columns)
+    # what plot_sweep needs to tell keys from metrics
+    df.attrs["pamexo_keys"] = list(keys)
+    df.attrs["pamexo_grid"] = bool(grid)
+    return df
+
+
+def plot_sweep(result: Any, out_dir: Union[str, os.PathLike], keys: Optional[Sequence[str]] = None) -> str:
+    """Writes the report of a :func:`sweep` result into ``out_dir`` (a new folder): a histogram
+    of each metric, a scatter of each metric against each key, and the keys ranked by their
+    influence (Spearman's rank correlation; first-order Sobol indices when the design was a full
+    grid), as SVG and PNG, ``influence.csv`` and ``index.html``. Returns the page's path.
+    ``keys``: the varied keys, when ``result`` is a dict rather than the DataFrame ``sweep``
+    returns."""
+    attrs = getattr(result, "attrs", {})
+    keys = list(keys if keys is not None else attrs.get("pamexo_keys", []))
+    if not keys:
+        raise ValueError("keys: give the varied keys (a dict result does not carry them)")
+    names = [c for c in result.keys() if c not in keys and c not in ("run", "status", "rhs_evaluations")]
+    missing = [k for k in keys if k not in result]
+    if missing:
+        raise ValueError(f"keys {missing}: not columns of the result")
+    rows = np.column_stack([np.asarray(result[c], dtype=float) for c in keys + names]).tolist()
+    status = [str(s) for s in result["status"]]
+    _native.sweep_report(keys, names, rows, status, os.fspath(out_dir), bool(attrs.get("pamexo_grid", False)))
+    return os.path.join(os.fspath(out_dir), "index.html")
 
 
 def _ray_chunk(base_toml: str, keys, points, metrics, first):
@@ -442,7 +487,7 @@ def sweep(
     metric_list = None if metrics is None else list(metrics)
     if backend == "threads":
         cols, status = _native.sweep_points(base, keys, points, metric_list, n_jobs, 0)
-        return _table(cols, status)
+        return _table(cols, status, keys, isinstance(design, Mapping))
     if backend != "ray":
         raise ValueError(f"backend {backend!r}: expected 'threads' or 'ray'")
     import ray
@@ -461,4 +506,4 @@ def sweep(
     parts = ray.get(futures)
     cols = {k: np.concatenate([p[0][k] for p in parts]) for k in parts[0][0]}
     status = [s for p in parts for s in p[1]]
-    return _table(cols, status)
+    return _table(cols, status, keys, isinstance(design, Mapping))

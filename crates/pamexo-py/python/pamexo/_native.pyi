@@ -92,3 +92,14 @@ def identify(
     nominal_length_m: Optional[float] = None,
 ) -> Tuple[str, List[str]]: ...
 def builtin_force_map() -> str: ...
+def law_force(
+    law: str, coefficients: List[float], nominal_length_m: float, pressure_kpa: List[float], contraction: List[float]
+) -> List[float]: ...
+def sweep_report(
+    keys: List[str],
+    metric_names: List[str],
+    rows: List[List[float]],
+    status: List[str],
+    out_dir: str,
+    grid: bool = False,
+) -> None: ...
