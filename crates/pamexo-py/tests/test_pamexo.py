@@ -2,6 +2,7 @@
 and the supervised plant. Run with ``pytest crates/pamexo-py/tests``."""
 
 import math
+import os
 
 import numpy as np
 import pandas as pd
@@ -175,3 +176,37 @@ def test_the_plant_steps_through_the_supervisor():
     with pytest.raises(ValueError, match="unknown muscle"):
         plant.step({"elbow": 0}, 0.01)
     assert plant.reset()["time_s"] == 0.0
+
+
+def test_a_fitted_law_draws_through_its_data():
+    import io
+
+    import pandas as pd
+
+    fit = pamexo.identify(law="sarosi")
+    data = pd.read_csv(io.StringIO(pamexo.builtin_force_map()), comment="#")
+    eps = 1 - data["length_m"].to_numpy() / fit.statistics["nominal_length_m"]
+    predicted = np.maximum(0, fit.force(data["pressure_kpa"].to_numpy(), eps))
+    rms = np.sqrt(np.mean((predicted - data["force_n"].to_numpy()) ** 2))
+    assert rms < 1.5 * fit.statistics["rmse"], (rms, fit.statistics["rmse"])
+    # broadcasting: one pressure over many contractions
+    assert fit.force(400.0, np.linspace(0, 0.2, 7)).shape == (7,)
+    # more force at more pressure, less at more contraction
+    assert fit.force(500.0, 0.05) > fit.force(300.0, 0.05) > fit.force(300.0, 0.15)
+
+
+def test_plot_sweep_writes_the_report_of_a_sweep(tmp_path):
+    design = {
+        "joints.fe.wrist_stiffness_n_m_per_rad": [0.0, 2.0, 5.0],
+        "valves.discharge_effective_area_mm2": [0.1, 0.34],
+    }
+    table = pamexo.sweep("wrist-paper", design, metrics=["range:theta_fe_deg", "peak_abs:torque_fe_n_m"])
+    page = pamexo.plot_sweep(table, tmp_path / "report")
+    assert os.path.isfile(page)
+    influence = (tmp_path / "report" / "influence.csv").read_text().splitlines()
+    assert len(influence) == 1 + 2 * 2
+    # a full grid: the Sobol index is given, and the opening moves the range most
+    row = [l for l in influence if l.startswith('"range:theta_fe_deg","valves')][0]
+    assert float(row.split(",")[3]) > 0.5, influence
+    with pytest.raises(ValueError, match="not empty"):
+        pamexo.plot_sweep(table, tmp_path / "report")

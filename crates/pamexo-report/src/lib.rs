@@ -67,8 +67,9 @@ pub enum Style {
     Dashed,
     /// Circles at the points.
     Markers,
-    /// A reference value (the paper's): a black cross at each point with a vertical bar over
-    /// its tolerance band, from `lo` to `hi` (absolute y values).
+    /// A reference value (the paper's): a cross in the series' colour at each point with a
+    /// vertical bar over its tolerance band, from `lo` to `hi` (absolute y values). Its legend
+    /// swatch is a black cross: the symbol, whatever the colour.
     Band {
         /// Lower end of the band.
         lo: f64,
@@ -190,10 +191,37 @@ const PALETTE: [RGBColor; 30] = [
     RGBColor(0x84, 0x84, 0x82),
 ];
 
-/// Colour `i`: the palette, then golden-ratio hues.
+/// The first colour index of the sequential map: [`SEQUENTIAL`] + k for k in 0..=100 is
+/// viridis at k/100, for a series ordered by a quantity (a force map's pressure levels).
+pub const SEQUENTIAL: usize = 1000;
+
+/// Viridis at five stops, interpolated.
+const VIRIDIS: [(f64, f64, f64); 5] = [
+    (68.0, 1.0, 84.0),
+    (59.0, 82.0, 139.0),
+    (33.0, 145.0, 140.0),
+    (94.0, 201.0, 98.0),
+    (253.0, 231.0, 37.0),
+];
+
+/// The colour of index `i` as RGB (the palette, the sequential map, then golden-ratio hues).
+pub fn rgb(i: usize) -> (u8, u8, u8) {
+    let c = color(i);
+    (c.0, c.1, c.2)
+}
+
+/// Colour `i`: the palette, the sequential map, then golden-ratio hues.
 fn color(i: usize) -> RGBColor {
     if i < PALETTE.len() {
         return PALETTE[i];
+    }
+    if (SEQUENTIAL..=SEQUENTIAL + 100).contains(&i) {
+        let f = (i - SEQUENTIAL) as f64 / 100.0 * 4.0;
+        let k = (f.floor() as usize).min(3);
+        let g = f - k as f64;
+        let (a, b) = (VIRIDIS[k], VIRIDIS[k + 1]);
+        let mix = |x: f64, y: f64| (x + g * (y - x)).round() as u8;
+        return RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2));
     }
     let hue = (i as f64 * 0.618_033_988_75).fract();
     let c = HSLColor(hue, 0.65, 0.45).to_rgba();
@@ -215,6 +243,16 @@ where
         0 => Circle::new(at, 4, color.filled()).into_dyn(),
         1 => TriangleMarker::new(at, 5, color.filled()).into_dyn(),
         _ => Circle::new(at, 4, color.stroke_width(2)).into_dyn(),
+    }
+}
+
+/// The marker shape of colour index `i`: by tens of the palette (a circle, a triangle, a
+/// ring), a filled circle on the sequential map (its colours tell the series apart).
+fn shape_of(i: usize) -> usize {
+    if i >= SEQUENTIAL {
+        0
+    } else {
+        i / 10
     }
 }
 
@@ -436,20 +474,21 @@ impl Figure {
                         .map_err(|e| e.to_string())?;
                 }
                 Style::Markers => {
-                    let shape = s.color / 10;
+                    let shape = shape_of(s.color);
                     chart
                         .draw_series(pts.into_iter().map(|p| marker(p, shape, color)))
                         .map_err(|e| e.to_string())?;
                 }
                 Style::Band { lo, hi } => {
+                    // the series' colour, so that a cross tells which series it belongs to
                     let bars = pts.iter().map(|&(x, _)| {
-                        PathElement::new(vec![(x, lo), (x, hi)], BLACK.mix(0.6).stroke_width(3))
+                        PathElement::new(vec![(x, lo), (x, hi)], color.mix(0.55).stroke_width(3))
                     });
                     chart.draw_series(bars).map_err(|e| e.to_string())?;
                     chart
                         .draw_series(
                             pts.into_iter()
-                                .map(|p| Cross::new(p, 6, BLACK.stroke_width(2))),
+                                .map(|p| Cross::new(p, 7, color.stroke_width(3))),
                         )
                         .map_err(|e| e.to_string())?;
                 }
@@ -517,7 +556,7 @@ impl Figure {
                 Entry::Series(s) => {
                     let color = color(s.color);
                     match s.style {
-                        Style::Markers => marker((16, y), s.color / 10, color),
+                        Style::Markers => marker((16, y), shape_of(s.color), color),
                         Style::Band { .. } => {
                             Cross::new((16, y), 6, BLACK.stroke_width(2)).into_dyn()
                         }

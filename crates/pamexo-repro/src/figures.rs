@@ -4,9 +4,16 @@ use pamexo_ident::{FitResult, ForceMap};
 use pamexo_report::{Figure, Series, Style};
 use std::fmt::Write as _;
 
-/// Measured points and fitted curves over contraction, one colour per pressure (paper Fig. 16).
+/// The colour of pressure level `k` of `n`: the sequential map, low pressures dark.
+fn level_colour(k: usize, n: usize) -> usize {
+    pamexo_report::SEQUENTIAL + (k * 95) / n.saturating_sub(1).max(1)
+}
+
+/// Measured points and fitted curves over contraction, one colour per pressure on a sequential
+/// map, low to high (paper Fig. 16).
 pub fn fit_figure(map: &ForceMap, r: &FitResult, name: &str) -> Figure {
     let levels = map.pressure_levels();
+    let n = levels.len();
     let eps_max = map.points.iter().map(|p| p.contraction).fold(0.0, f64::max);
     let mut series = Vec::new();
     for (k, &p) in levels.iter().enumerate() {
@@ -17,10 +24,10 @@ pub fn fit_figure(map: &ForceMap, r: &FitResult, name: &str) -> Figure {
             .map(|q| (100.0 * q.contraction, q.force))
             .collect();
         series.push(Series {
-            label: format!("{:.0} kPa", p / 1e3),
+            label: format!("{:.0} kPa gauge", p / 1e3),
             points: pts,
             style: Style::Markers,
-            color: k,
+            color: level_colour(k, n),
         });
         let curve: Vec<(f64, f64)> = (0..=100)
             .map(|i| {
@@ -35,7 +42,7 @@ pub fn fit_figure(map: &ForceMap, r: &FitResult, name: &str) -> Figure {
             label: String::new(),
             points: curve,
             style: Style::Line,
-            color: k,
+            color: level_colour(k, n),
         });
     }
     Figure {
@@ -55,11 +62,12 @@ pub fn fit_figure(map: &ForceMap, r: &FitResult, name: &str) -> Figure {
 /// Residuals (fitted - measured) over contraction, one colour per pressure.
 pub fn residual_figure(map: &ForceMap, r: &FitResult, name: &str) -> Figure {
     let levels = map.pressure_levels();
+    let n = levels.len();
     let series = levels
         .iter()
         .enumerate()
         .map(|(k, &p)| Series {
-            label: format!("{:.0} kPa", p / 1e3),
+            label: format!("{:.0} kPa gauge", p / 1e3),
             points: map
                 .points
                 .iter()
@@ -68,7 +76,7 @@ pub fn residual_figure(map: &ForceMap, r: &FitResult, name: &str) -> Figure {
                 .map(|(q, f)| (100.0 * q.contraction, f - q.force))
                 .collect(),
             style: Style::Markers,
-            color: k,
+            color: level_colour(k, n),
         })
         .collect();
     Figure {

@@ -62,7 +62,8 @@ pub fn run_measured(
     let m = Measurements::run(setup, true)?;
     let mut out = Outcome::rows(paper, &m);
     out.figures = figures(&m, paper)?;
-    out.figures.push(identification_figure(&mut out.settings)?);
+    // Fig. 16 first, as in the paper
+    out.figures.insert(0, identification_figure(&mut out.settings)?);
     out.settings.extend(settings(setup, &m));
     Ok((out, m))
 }
@@ -136,8 +137,9 @@ fn figure(name: &str, title: &str, x: &str, y: &str, series: Vec<Series>) -> Fig
     }
 }
 
-/// The paper's value `value` of `row` at `x`, as a cross with its tolerance band.
-fn paper_mark(row: &PaperResult, x: f64, value: f64, label: bool) -> Series {
+/// The paper's value `value` of `row` at `x`, as a cross with its tolerance band, in the
+/// colour of the series it belongs to.
+fn paper_mark(row: &PaperResult, x: f64, value: f64, label: bool, color: usize) -> Series {
     let (lo, hi) = match row.tolerance(value) {
         Some(t) => (value - t, value + t),
         None => (value / 1.5, value * 1.5),
@@ -150,11 +152,41 @@ fn paper_mark(row: &PaperResult, x: f64, value: f64, label: bool) -> Series {
         },
         points: vec![(x, value)],
         style: Style::Band { lo, hi },
-        color: 7,
+        color,
     }
 }
 
-/// Marks of row `id` at the given x positions (one per paper value), the first labelled.
+/// A paper value of row `id` that has no x of its own (a largest over all runs): a dashed line
+/// at the value across `x`, in the colour of its series, labelled with the value, over its
+/// tolerance band.
+fn paper_level(fig: &mut Figure, paper: &PaperResults, id: &str, x: (f64, f64), color: usize, what: &str) {
+    let Some(row) = paper.result.iter().find(|r| r.id == id) else {
+        return;
+    };
+    let Some(&value) = row.values.first() else {
+        return;
+    };
+    let unit = row.unit.as_deref().unwrap_or("");
+    fig.series.push(Series {
+        label: format!("paper, {what}: {value} {unit}"),
+        points: vec![(x.0, value), (x.1, value)],
+        style: Style::Dashed,
+        color,
+    });
+    if let Some(t) = row.tolerance(value) {
+        fig.spans.push(pamexo_report::Span {
+            x,
+            y: Some((value - t, value + t)),
+            rgb: pamexo_report::rgb(color),
+            alpha: 0.12,
+            label: String::new(),
+            widens: true,
+        });
+    }
+}
+
+/// Marks of row `id` at the given x positions (one per paper value, value i in the colour of
+/// series i), the first labelled.
 fn marks(paper: &PaperResults, id: &str, xs: &[f64], first_label: bool) -> Vec<Series> {
     let Some(row) = paper.result.iter().find(|r| r.id == id) else {
         return Vec::new();
@@ -163,7 +195,7 @@ fn marks(paper: &PaperResults, id: &str, xs: &[f64], first_label: bool) -> Vec<S
         .iter()
         .zip(xs)
         .enumerate()
-        .map(|(i, (&v, &x))| paper_mark(row, x, v, first_label && i == 0))
+        .map(|(i, (&v, &x))| paper_mark(row, x, v, first_label && i == 0, i))
         .collect()
 }
 
@@ -196,61 +228,8 @@ fn mode1_figures(m: &Measurements, paper: &PaperResults) -> Result<Vec<Figure>, 
     b.extend(marks(paper, "mode1.blocked.p_end_charge", &t_chg, false));
     c.extend(marks(paper, "mode1.fe.angle_end_discharge", &t_dis, true));
     d.extend(marks(paper, "mode1.ru.angle_end_discharge", &t_dis, true));
-    let changes: Vec<(f64, f64, f64)> = m
-        .mode1
-        .iter()
-        .map(|r| {
-            let f = &r.fe;
-            (
-                r.ta,
-                f.p0 - f.active_end_discharge,
-                f.active_end_charge - f.active_end_discharge,
-            )
-        })
-        .collect();
-    let mut fig19 = vec![
-        markers(
-            "discharging",
-            changes.iter().map(|c| (c.0 - 0.02, c.1)).collect(),
-            0,
-        ),
-        markers(
-            "charging",
-            changes.iter().map(|c| (c.0 + 0.02, c.2)).collect(),
-            1,
-        ),
-    ];
-    // the paper's own changes, from its Fig. 17-a values
-    if let (Some(dis), Some(chg)) = (
-        paper
-            .result
-            .iter()
-            .find(|r| r.id == "mode1.active.p_end_discharge"),
-        paper
-            .result
-            .iter()
-            .find(|r| r.id == "mode1.active.p_end_charge"),
-    ) {
-        for (i, ta) in TIMINGS.iter().enumerate() {
-            let p0 = paper.common.p_init_bar_abs;
-            for (x, v) in [
-                (ta - 0.02, p0 - dis.values[i]),
-                (ta + 0.02, chg.values[i] - dis.values[i]),
-            ] {
-                fig19.push(Series {
-                    label: if i == 0 && x < *ta {
-                        "paper (from Fig. 17-a)".into()
-                    } else {
-                        String::new()
-                    },
-                    points: vec![(x, v)],
-                    style: Style::Band { lo: v, hi: v },
-                    color: 7,
-                });
-            }
-        }
-    }
-    let mut fig20 = vec![
+    let fig19 = fig19_series(m, paper);
+    let fig20 = vec![
         markers(
             "flexion/extension",
             m.mode1
@@ -268,17 +247,70 @@ fn mode1_figures(m: &Measurements, paper: &PaperResults) -> Result<Vec<Figure>, 
             1,
         ),
     ];
-    fig20.extend(marks(paper, "mode1.fe.max_force_difference", &[1.6], true));
-    fig20.extend(marks(paper, "mode1.ru.max_force_difference", &[1.4], false));
     let t = "time (s)";
+    let mut f20 = figure("fig20", "Fig. 20: largest force difference |F1 - F2| per actuation time (paper: largest over all t_a)", "actuation time t_a (s)", "force difference (N)", fig20);
+    let span = (TIMINGS[TIMINGS.len() - 1], TIMINGS[0]);
+    paper_level(&mut f20, paper, "mode1.fe.max_force_difference", span, 0, "fe, largest over all t_a");
+    paper_level(&mut f20, paper, "mode1.ru.max_force_difference", span, 1, "ru, largest over all t_a");
     Ok(vec![
         figure("fig17a", "Fig. 17-a: active (upper) muscle pressure, mode 1", t, "pressure (bar abs)", a),
         figure("fig17b", "Fig. 17-b: blocked (lower) muscle pressure, mode 1", t, "pressure (bar abs)", b),
         figure("fig17c", "Fig. 17-c: flexion/extension angle, mode 1, Eq. (8)", t, "theta_fe (deg)", c),
         figure("fig18", "Fig. 18: radial/ulnar angle, mode 1, Eq. (8)", t, "theta_ru (deg)", d),
         figure("fig19", "Fig. 19: pressure change of the active muscle while discharging and charging", "actuation time t_a (s)", "pressure change (bar)", fig19),
-        figure("fig20", "Fig. 20: largest force difference |F1 - F2| per actuation time (paper: largest over all t_a)", "actuation time t_a (s)", "force difference (N)", fig20),
+        f20,
     ])
+}
+
+/// Fig. 19's series: the pressure change of both muscles while discharging and while
+/// charging, per actuation time, with the paper's changes from its Fig. 17 values.
+fn fig19_series(m: &Measurements, paper: &PaperResults) -> Vec<Series> {
+    let p0 = paper.common.p_init_bar_abs;
+    type Change = fn(&crate::experiments::PairReadings, f64) -> f64;
+    let kinds: [(&str, f64, Change); 4] = [
+        ("active, discharging", -0.03, |f, p0| p0 - f.active_end_discharge),
+        ("active, charging", -0.01, |f, _| f.active_end_charge - f.active_end_discharge),
+        ("blocked, discharging", 0.01, |f, p0| p0 - f.blocked_end_discharge),
+        ("blocked, charging", 0.03, |f, _| f.blocked_end_charge - f.blocked_end_discharge),
+    ];
+    let mut out: Vec<Series> = kinds
+        .iter()
+        .enumerate()
+        .map(|(k, (label, dx, change))| {
+            markers(label, m.mode1.iter().map(|r| (r.ta + dx, change(&r.fe, p0))).collect(), k)
+        })
+        .collect();
+    let row = |id: &str| paper.result.iter().find(|r| r.id == id);
+    let rows = (
+        row("mode1.active.p_end_discharge"),
+        row("mode1.active.p_end_charge"),
+        row("mode1.blocked.p_min"),
+        row("mode1.blocked.p_end_charge"),
+    );
+    let (Some(ad), Some(ac), Some(bd), Some(bc)) = rows else {
+        return out;
+    };
+    for (i, ta) in TIMINGS.iter().enumerate() {
+        let paper_changes = [
+            p0 - ad.values[i],
+            ac.values[i] - ad.values[i],
+            p0 - bd.values[i],
+            bc.values[i] - bd.values[i],
+        ];
+        for (k, v) in paper_changes.into_iter().enumerate() {
+            out.push(Series {
+                label: if i == 0 && k == 0 {
+                    "paper (from Fig. 17-a, -b)".into()
+                } else {
+                    String::new()
+                },
+                points: vec![(ta + kinds[k].1, v)],
+                style: Style::Band { lo: v, hi: v },
+                color: k,
+            });
+        }
+    }
+    out
 }
 
 fn p_init_figure(m: &Measurements) -> Vec<Figure> {
@@ -287,16 +319,22 @@ fn p_init_figure(m: &Measurements) -> Vec<Figure> {
         "Fig. 21: largest radial/ulnar force difference against P_init, t_a = 1.5 s",
         "initial pressure P_init (bar abs)",
         "force difference (N)",
-        vec![Series {
-            label: "pamexo".into(),
-            points: m
+        {
+            let points: Vec<(f64, f64)> = m
                 .p_init
                 .iter()
                 .map(|r| (r.p_init, r.max_force_difference))
-                .collect(),
-            style: Style::Line,
-            color: 0,
-        }],
+                .collect();
+            vec![
+                Series {
+                    label: String::new(),
+                    points: points.clone(),
+                    style: Style::ThinLine,
+                    color: 0,
+                },
+                markers("pamexo, one run per P_init", points, 0),
+            ]
+        },
     )]
 }
 
@@ -315,7 +353,7 @@ fn eq11_figures(m: &Measurements, paper: &PaperResults) -> Vec<Figure> {
             ))
         })
         .collect();
-    let mut diff = vec![markers(
+    let diff = vec![markers(
         "|Eq. (11) - Eq. (8)|, after discharge and after charge",
         m.eq11
             .iter()
@@ -328,12 +366,17 @@ fn eq11_figures(m: &Measurements, paper: &PaperResults) -> Vec<Figure> {
             .collect(),
         0,
     )];
-    diff.extend(marks(
-        paper,
-        "mode1.fe.eq11_vs_eq8_max_steady_state_error",
-        &[1.25],
-        true,
-    ));
+    let mut f23 = figure(
+        "fig23",
+        "Fig. 23: difference of the settled angles, Eq. (11) against Eq. (8) (paper: the largest)",
+        "actuation time t_a (s)",
+        "|difference| (deg)",
+        diff,
+    );
+    let span = m.eq11.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| (a.min(r.ta), b.max(r.ta)));
+    if span.0.is_finite() {
+        paper_level(&mut f23, paper, "mode1.fe.eq11_vs_eq8_max_steady_state_error", span, 0, "the largest");
+    }
     vec![
         figure(
             "fig22",
@@ -342,13 +385,7 @@ fn eq11_figures(m: &Measurements, paper: &PaperResults) -> Vec<Figure> {
             "theta_fe (deg)",
             series,
         ),
-        figure(
-            "fig23",
-            "Fig. 23: difference of the settled angles, Eq. (11) against Eq. (8) (paper: the largest)",
-            "actuation time t_a (s)",
-            "|difference| (deg)",
-            diff,
-        ),
+        f23,
     ]
 }
 
@@ -374,18 +411,18 @@ fn mode2_figures(m: &Measurements, paper: &PaperResults) -> Result<Vec<Figure>, 
         let mut b = vec![line("pamexo", t, col(cols, "theta_fe_deg")?, 0)];
         let mut c = vec![line("pamexo", t, col(cols, "force_difference_fe_n")?, 0)];
         if let Some(p) = row("mode2.max_pressure") {
-            a.push(paper_mark(p, mid, p.values[k], true));
+            a.push(paper_mark(p, mid, p.values[k], true, 0));
         }
         if let Some(p) = row("mode2.fe.angle_amplitude") {
-            b.push(paper_mark(p, mid, p.values[k], true));
-            b.push(paper_mark(p, mid, -p.values[k], false));
+            b.push(paper_mark(p, mid, p.values[k], true, 0));
+            b.push(paper_mark(p, mid, -p.values[k], false, 0));
         }
         if let Some(p) = row("mode2.fe.max_force_difference") {
-            c.push(paper_mark(p, mid, p.values[k], true));
+            c.push(paper_mark(p, mid, p.values[k], true, 0));
         }
         if k == 0 {
             if let Some(p) = row("mode2.fe.min_force_difference_at_limits_0p5hz") {
-                c.push(paper_mark(p, r.last_period.1 - 0.25, p.values[0], false));
+                c.push(paper_mark(p, r.last_period.1 - 0.25, p.values[0], false, 0));
             }
         }
         let title =
@@ -440,8 +477,16 @@ fn control_figures(m: &Measurements, paper: &PaperResults) -> Vec<Figure> {
         series.push(line(name, &t, &th, k));
         errors.push(line(name, &t, &e, k));
     }
-    errors.extend(marks(paper, "control.max_error_eq8", &[2.6], true));
-    errors.extend(marks(paper, "control.max_error_eq11", &[2.8], false));
+    let end = a.last().map_or(1.0, |s| s.time);
+    let mut f27e = figure(
+        "fig27-error",
+        "Fig. 27: tracking error (paper: its largest, dashed)",
+        "time (s)",
+        "theta_d - theta (deg)",
+        errors,
+    );
+    paper_level(&mut f27e, paper, "control.max_error_eq8", (0.0, end), 0, "largest, Eq. (8)");
+    paper_level(&mut f27e, paper, "control.max_error_eq11", (0.0, end), 1, "largest, Eq. (11)");
     vec![
         figure(
             "fig27",
@@ -450,13 +495,7 @@ fn control_figures(m: &Measurements, paper: &PaperResults) -> Vec<Figure> {
             "theta_fe (deg)",
             series,
         ),
-        figure(
-            "fig27-error",
-            "Fig. 27: tracking error (paper: its largest, at the crosses)",
-            "time (s)",
-            "theta_d - theta (deg)",
-            errors,
-        ),
+        f27e,
     ]
 }
 
@@ -468,5 +507,7 @@ fn identification_figure(settings: &mut Vec<String>) -> Result<Figure, String> {
         "Fig. 16 from the shipped DMSP-10-250 map (the paper's data are not published): R² = {:.5}",
         r.r2
     ));
-    Ok(crate::figures::fit_figure(&map, &r, "fig16"))
+    let mut f = crate::figures::fit_figure(&map, &r, "fig16");
+    f.title = format!("Fig. 16: the force law, {}", f.title);
+    Ok(f)
 }
