@@ -63,7 +63,8 @@ pub fn run_measured(
     let mut out = Outcome::rows(paper, &m);
     out.figures = figures(&m, paper)?;
     // Fig. 16 first, as in the paper
-    out.figures.insert(0, identification_figure(&mut out.settings)?);
+    out.figures
+        .insert(0, identification_figure(&mut out.settings)?);
     out.settings.extend(settings(setup, &m));
     Ok((out, m))
 }
@@ -159,7 +160,14 @@ fn paper_mark(row: &PaperResult, x: f64, value: f64, label: bool, color: usize) 
 /// A paper value of row `id` that has no x of its own (a largest over all runs): a dashed line
 /// at the value across `x`, in the colour of its series, labelled with the value, over its
 /// tolerance band.
-fn paper_level(fig: &mut Figure, paper: &PaperResults, id: &str, x: (f64, f64), color: usize, what: &str) {
+fn paper_level(
+    fig: &mut Figure,
+    paper: &PaperResults,
+    id: &str,
+    x: (f64, f64),
+    color: usize,
+    what: &str,
+) {
     let Some(row) = paper.result.iter().find(|r| r.id == id) else {
         return;
     };
@@ -250,14 +258,28 @@ fn mode1_figures(m: &Measurements, paper: &PaperResults) -> Result<Vec<Figure>, 
     let t = "time (s)";
     let mut f20 = figure("fig20", "Fig. 20: largest force difference |F1 - F2| per actuation time (paper: largest over all t_a)", "actuation time t_a (s)", "force difference (N)", fig20);
     let span = (TIMINGS[TIMINGS.len() - 1], TIMINGS[0]);
-    paper_level(&mut f20, paper, "mode1.fe.max_force_difference", span, 0, "fe, largest over all t_a");
-    paper_level(&mut f20, paper, "mode1.ru.max_force_difference", span, 1, "ru, largest over all t_a");
+    paper_level(
+        &mut f20,
+        paper,
+        "mode1.fe.max_force_difference",
+        span,
+        0,
+        "fe, largest over all t_a",
+    );
+    paper_level(
+        &mut f20,
+        paper,
+        "mode1.ru.max_force_difference",
+        span,
+        1,
+        "ru, largest over all t_a",
+    );
     Ok(vec![
         figure("fig17a", "Fig. 17-a: active (upper) muscle pressure, mode 1", t, "pressure (bar abs)", a),
         figure("fig17b", "Fig. 17-b: blocked (lower) muscle pressure, mode 1", t, "pressure (bar abs)", b),
         figure("fig17c", "Fig. 17-c: flexion/extension angle, mode 1, Eq. (8)", t, "theta_fe (deg)", c),
         figure("fig18", "Fig. 18: radial/ulnar angle, mode 1, Eq. (8)", t, "theta_ru (deg)", d),
-        figure("fig19", "Fig. 19: pressure change of the active muscle while discharging and charging", "actuation time t_a (s)", "pressure change (bar)", fig19),
+        figure("fig19", "Fig. 19: pressure change of the active and the blocked muscle while discharging and charging", "actuation time t_a (s)", "pressure change (bar)", fig19),
         f20,
     ])
 }
@@ -268,16 +290,31 @@ fn fig19_series(m: &Measurements, paper: &PaperResults) -> Vec<Series> {
     let p0 = paper.common.p_init_bar_abs;
     type Change = fn(&crate::experiments::PairReadings, f64) -> f64;
     let kinds: [(&str, f64, Change); 4] = [
-        ("active, discharging", -0.03, |f, p0| p0 - f.active_end_discharge),
-        ("active, charging", -0.01, |f, _| f.active_end_charge - f.active_end_discharge),
-        ("blocked, discharging", 0.01, |f, p0| p0 - f.blocked_end_discharge),
-        ("blocked, charging", 0.03, |f, _| f.blocked_end_charge - f.blocked_end_discharge),
+        ("active, discharging", -0.03, |f, p0| {
+            p0 - f.active_end_discharge
+        }),
+        ("active, charging", -0.01, |f, _| {
+            f.active_end_charge - f.active_end_discharge
+        }),
+        ("blocked, discharging", 0.01, |f, p0| {
+            p0 - f.blocked_end_discharge
+        }),
+        ("blocked, charging", 0.03, |f, _| {
+            f.blocked_end_charge - f.blocked_end_discharge
+        }),
     ];
     let mut out: Vec<Series> = kinds
         .iter()
         .enumerate()
         .map(|(k, (label, dx, change))| {
-            markers(label, m.mode1.iter().map(|r| (r.ta + dx, change(&r.fe, p0))).collect(), k)
+            markers(
+                label,
+                m.mode1
+                    .iter()
+                    .map(|r| (r.ta + dx, change(&r.fe, p0)))
+                    .collect(),
+                k,
+            )
         })
         .collect();
     let row = |id: &str| paper.result.iter().find(|r| r.id == id);
@@ -373,9 +410,21 @@ fn eq11_figures(m: &Measurements, paper: &PaperResults) -> Vec<Figure> {
         "|difference| (deg)",
         diff,
     );
-    let span = m.eq11.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| (a.min(r.ta), b.max(r.ta)));
+    let span = m
+        .eq11
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+            (a.min(r.ta), b.max(r.ta))
+        });
     if span.0.is_finite() {
-        paper_level(&mut f23, paper, "mode1.fe.eq11_vs_eq8_max_steady_state_error", span, 0, "the largest");
+        paper_level(
+            &mut f23,
+            paper,
+            "mode1.fe.eq11_vs_eq8_max_steady_state_error",
+            span,
+            0,
+            "the largest",
+        );
     }
     vec![
         figure(
@@ -485,8 +534,22 @@ fn control_figures(m: &Measurements, paper: &PaperResults) -> Vec<Figure> {
         "theta_d - theta (deg)",
         errors,
     );
-    paper_level(&mut f27e, paper, "control.max_error_eq8", (0.0, end), 0, "largest, Eq. (8)");
-    paper_level(&mut f27e, paper, "control.max_error_eq11", (0.0, end), 1, "largest, Eq. (11)");
+    paper_level(
+        &mut f27e,
+        paper,
+        "control.max_error_eq8",
+        (0.0, end),
+        0,
+        "largest, Eq. (8)",
+    );
+    paper_level(
+        &mut f27e,
+        paper,
+        "control.max_error_eq11",
+        (0.0, end),
+        1,
+        "largest, Eq. (11)",
+    );
     vec![
         figure(
             "fig27",

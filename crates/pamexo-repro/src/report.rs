@@ -49,6 +49,43 @@ pub struct Row {
     pub tolerance: String,
     /// Within tolerance.
     pub pass: bool,
+    /// The report's figures that draw this value (by the paper's figure label).
+    #[serde(skip)]
+    pub figures: Vec<String>,
+}
+
+/// The report's figures that draw a row, from the paper's figure label (`17-a`, `20`,
+/// `22-23, Table 5`, `24-26 c`: one figure per input, `27`) and the row's input index.
+pub fn figure_names(label: &str, index: usize) -> Vec<String> {
+    let head = label.split(',').next().unwrap_or("").trim();
+    let (numbers, part) = match head.split_once(' ') {
+        Some((n, p)) => (n, p.trim().to_string()),
+        None => match head.split_once('-') {
+            Some((n, p)) if p.chars().all(|c| c.is_ascii_alphabetic()) => (n, p.to_string()),
+            _ => (head, String::new()),
+        },
+    };
+    let range: Vec<u32> = match numbers.split_once('-') {
+        Some((a, b)) => match (a.parse::<u32>(), b.parse::<u32>()) {
+            (Ok(a), Ok(b)) if a <= b && b - a < 10 => (a..=b).collect(),
+            _ => Vec::new(),
+        },
+        None => numbers.parse().ok().into_iter().collect(),
+    };
+    let names: Vec<String> = match (range.len(), part.is_empty()) {
+        (0, _) => Vec::new(),
+        // one figure per input (the frequencies of mode 2)
+        (n, false) if n > 1 => range
+            .get(index)
+            .map(|f| vec![format!("fig{f}{part}")])
+            .unwrap_or_default(),
+        _ => range.iter().map(|f| format!("fig{f}{part}")).collect(),
+    };
+    let mut out = names.clone();
+    if names.iter().any(|n| n == "fig27") {
+        out.push("fig27-error".into());
+    }
+    out
 }
 
 /// One trend check.
@@ -122,6 +159,7 @@ impl Comparison {
                     difference: v - p,
                     tolerance,
                     pass: r.within(p, v),
+                    figures: figure_names(&r.figure, i),
                 });
             }
         }
@@ -283,12 +321,19 @@ pub fn html(
     s.push_str("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>pamexo reproduction</title>\n<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}table{border-collapse:collapse;font-size:0.9em}td,th{border:1px solid #ccc;padding:3px 6px;text-align:right}td:first-child,th:first-child{text-align:left}.no{background:#fde2e2}.yes{background:#e2f5e2}figure{margin:1.5em 0}svg{max-width:100%;height:auto}</style></head><body>\n");
     writeln!(s, "<h1>pamexo reproduction of the paper's Sect. 7</h1><p>{ok} of {all} reported values within tolerance; {} of {} trends hold.</p>", c.trends.iter().filter(|t| t.pass).count(), c.trends.len()).unwrap();
     s.push_str(&contents(outcome, svgs));
-    s.push_str("<h2 id=\"values\">Values</h2><p>Each value with the paper's, the difference in the value's unit, and the tolerance; the input is the experiment's t_a (mode 1) or frequency (mode 2).</p><table><tr><th>id</th><th>input index</th><th>input</th><th>paper</th><th>pamexo</th><th>difference</th><th>unit</th><th>tolerance</th><th>within</th></tr>\n");
+    s.push_str("<h2 id=\"values\">Values</h2><p>Each value with the paper's, the difference in the value's unit, and the tolerance; the input is the experiment's t_a (mode 1) or frequency (mode 2).</p><table><tr><th>id</th><th>input index</th><th>input</th><th>paper</th><th>pamexo</th><th>difference</th><th>unit</th><th>tolerance</th><th>within</th><th>figure</th></tr>\n");
+    let drawn = |n: &String| svgs.iter().any(|(name, _)| name == n);
     for r in &c.rows {
         let cls = if r.pass { "yes" } else { "no" };
+        let links: Vec<String> = r
+            .figures
+            .iter()
+            .filter(|n| drawn(n))
+            .map(|n| format!("<a href=\"#fig-{0}\">{0}</a>", escape(n)))
+            .collect();
         writeln!(
             s,
-            "<tr class=\"{cls}\"><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{cls}</td></tr>",
+            "<tr class=\"{cls}\"><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{cls}</td><td>{}</td></tr>",
             escape(&r.id),
             r.index,
             input_text(r),
@@ -296,7 +341,8 @@ pub fn html(
             fmt(r.pamexo),
             fmt(r.difference),
             escape(&r.unit),
-            escape(&r.tolerance)
+            escape(&r.tolerance),
+            links.join(" ")
         )
         .unwrap();
     }
@@ -331,12 +377,43 @@ pub fn html(
         let n = escape(name);
         writeln!(
             s,
-            "<figure id=\"fig-{n}\">{body}<figcaption>{n}: <a href=\"{n}.svg\">SVG</a>, <a href=\"{n}.png\">PNG</a>, data in <a href=\"{n}.csv\">{n}.csv</a> (columns named with their units)</figcaption></figure>"
+            "<figure id=\"fig-{n}\">{body}<figcaption>{n}: {}<a href=\"{n}.svg\">SVG</a>, <a href=\"{n}.png\">PNG</a>, data in <a href=\"{n}.csv\">{n}.csv</a> (columns named with their units)</figcaption></figure>",
+            caption_status(c, name)
         )
         .unwrap();
     }
     s.push_str("</body></html>\n");
     s
+}
+
+/// Which of the paper's values a figure draws are within their tolerance and which are missed,
+/// for its caption (empty when it draws none).
+fn caption_status(c: &Comparison, figure: &str) -> String {
+    let rows: Vec<&Row> = c
+        .rows
+        .iter()
+        .filter(|r| r.figures.iter().any(|f| f == figure))
+        .collect();
+    if rows.is_empty() {
+        return String::new();
+    }
+    let list = |pass: bool| -> String {
+        let names: Vec<String> = rows
+            .iter()
+            .filter(|r| r.pass == pass)
+            .map(|r| format!("{}[{}]", r.id, r.index))
+            .collect();
+        if names.is_empty() {
+            "none".into()
+        } else {
+            escape(&names.join(", "))
+        }
+    };
+    format!(
+        "<span class=\"yes\">within: {}</span>; <span class=\"no\">missed: {}</span>. ",
+        list(true),
+        list(false)
+    )
 }
 
 /// `results.json`: every value row with the keys `id`, `index`, `paper`, `pamexo`, `unit`,
@@ -398,4 +475,21 @@ pub fn write_all(
         serde_json::to_string_pretty(&json(c))? + "\n",
     )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::figure_names;
+
+    #[test]
+    fn a_paper_figure_label_names_the_report_figures_that_draw_it() {
+        assert_eq!(figure_names("17-a", 2), ["fig17a"]);
+        assert_eq!(figure_names("20", 0), ["fig20"]);
+        assert_eq!(figure_names("22-23, Table 5", 0), ["fig22", "fig23"]);
+        // one figure per frequency
+        assert_eq!(figure_names("24-26 c", 1), ["fig25c"]);
+        assert_eq!(figure_names("24 c", 0), ["fig24c"]);
+        assert_eq!(figure_names("27", 0), ["fig27", "fig27-error"]);
+        assert!(figure_names("Sect. 7.4", 0).is_empty());
+    }
 }
