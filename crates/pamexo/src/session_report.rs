@@ -89,7 +89,8 @@ pub fn write(
     summary: &str,
     words: impl Fn(&LogEvent) -> Option<String>,
 ) -> Result<(), Failure> {
-    let trace = crate::plot::load(&dir.join("trace.csv"))?;
+    let mut trace = crate::plot::load(&dir.join("trace.csv"))?;
+    trace.label = format!("session ({})", log.protocol.profile.name);
     let decor = decor(log, words);
     let figures = trace_figures(&trace, None, &decor)
         .map_err(|e| Failure::run(format!("{}: the report: {e}", dir.display())))?;
