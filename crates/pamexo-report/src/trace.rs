@@ -130,7 +130,7 @@ impl Trace {
     }
 }
 
-/// Thins `(t, y)` to at most about [`MAX_POINTS`] points: each bucket's first, minimum and
+/// Thins `(t, y)` to at most about 4,000 points: each bucket's first, minimum and
 /// maximum, in time order.
 pub fn thin(t: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
     let n = t.len().min(y.len());

@@ -69,16 +69,9 @@ fn decor(
         })
         .collect();
     Decor {
-        ranges: ["fe", "ru"]
-            .iter()
-            .zip(profile.range)
-            .map(|(d, (lo, hi))| (d.to_string(), lo.to_degrees(), hi.to_degrees()))
-            .collect(),
-        torque_limit: Some(profile.torque_limit),
-        pressure_limit: Some(profile.max_pressure / 1e5),
         planned,
         targets,
-        ..Default::default()
+        ..crate::plot::patient_decor(profile)
     }
 }
 

@@ -39,6 +39,21 @@ pub fn load(path: &Path) -> Result<Trace, Failure> {
     })
 }
 
+/// What a patient's profile draws on a trace's figures: the permitted range of motion per DOF
+/// (degrees), the torque limit and the pressure limit.
+pub fn patient_decor(p: &pamexo_therapy::Profile) -> Decor {
+    Decor {
+        ranges: ["fe", "ru"]
+            .iter()
+            .zip(p.range)
+            .map(|(d, (lo, hi))| (d.to_string(), lo.to_degrees(), hi.to_degrees()))
+            .collect(),
+        torque_limit: Some(p.torque_limit),
+        pressure_limit: Some(p.max_pressure / 1e5),
+        ..Decor::default()
+    }
+}
+
 /// A short table of the trace: its span and the extremes of its angles, pressures and torques.
 pub fn intro(trace: &Trace) -> String {
     let mut html = String::from("<table class=\"summary\">\n");

@@ -41,19 +41,7 @@ fn marked_events(
 
 /// The report's decorations from the session's log.
 fn decor(log: &SessionLog, words: impl Fn(&LogEvent) -> Option<String>) -> Decor {
-    let p = &log.protocol.profile;
-    let dofs = ["fe", "ru"];
     Decor {
-        ranges: dofs
-            .iter()
-            .zip(p.range)
-            .map(|(d, (lo, hi))| (d.to_string(), lo.to_degrees(), hi.to_degrees()))
-            .collect(),
-        torque_limit: Some(p.torque_limit),
-        pressure_limit: Some(p.max_pressure / 1e5),
-        supply: None,
-        planned: Vec::new(),
-        targets: Vec::new(),
         events: marked_events(log, words),
         breaches: log
             .breaches
@@ -69,6 +57,7 @@ fn decor(log: &SessionLog, words: impl Fn(&LogEvent) -> Option<String>) -> Decor
                 )
             })
             .collect(),
+        ..crate::plot::patient_decor(&log.protocol.profile)
     }
 }
 

@@ -194,7 +194,10 @@ fn sigint_and_sigterm_command_the_safe_state_flush_the_logs_and_exit_128_plus_th
         assert!(s.join("summary.json").exists());
         // the report is drawn from what was recorded, the interruption marked on it
         let report = std::fs::read_to_string(s.join("report.html")).unwrap();
-        assert!(report.contains(&format!("SIG{name}")), "the interruption is in the report");
+        assert!(
+            report.contains(&format!("SIG{name}")),
+            "the interruption is in the report"
+        );
         assert!(report.matches("<figure class=\"fig\"").count() >= 4);
     }
 }
