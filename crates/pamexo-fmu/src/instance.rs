@@ -37,6 +37,8 @@ pub struct Instance {
     tolerance: Option<f64>,
     now: Snapshot,
     initial: Snapshot,
+    /// Initialisation has ended: the parameters (variability fixed) are set.
+    initialised: bool,
 }
 
 fn code_state(code: i32) -> Option<ValveState> {
@@ -72,6 +74,7 @@ impl Instance {
             tolerance: None,
             now: start.clone(),
             initial: start,
+            initialised: false,
         })
     }
 
@@ -102,11 +105,25 @@ impl Instance {
             .ok_or_else(|| format!("no variable with value reference {vr}"))
     }
 
+    /// Refuses to set the fixed parameter `name` once initialisation has ended (FMI 2.0:
+    /// a fixed parameter may not change after fmi2ExitInitializationMode).
+    fn check_settable(&self, name: &str) -> Result<(), String> {
+        if self.initialised {
+            return Err(format!(
+                "{name} is a fixed parameter: set it before fmi2ExitInitializationMode (fmi2Reset to change it now); the value was not taken"
+            ));
+        }
+        Ok(())
+    }
+
     /// Sets a Real parameter (before initialisation ends).
     pub fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
-        match &self.variable(vr)?.kind {
+        let v = self.variable(vr)?;
+        match &v.kind {
             Kind::Real(key) => {
                 let key = key.clone();
+                let name = v.name.clone();
+                self.check_settable(&name)?;
                 self.overrides.push((key, toml::Value::Float(value)));
                 Ok(())
             }
@@ -131,6 +148,7 @@ impl Instance {
                 Ok(())
             }
             Kind::Integer(key) => {
+                self.check_settable(&v.name)?;
                 self.overrides
                     .push((key, toml::Value::Integer(i64::from(value))));
                 Ok(())
@@ -159,6 +177,7 @@ impl Instance {
         self.now.time = time;
         self.initial = self.now.clone();
         self.scenario = scenario;
+        self.initialised = true;
         Ok(())
     }
 
@@ -303,6 +322,30 @@ mod tests {
         i.set_real(inertia, 0.02).unwrap();
         i.exit_initialization().unwrap();
         assert_eq!(i.get_real(inertia).unwrap(), 0.02);
+    }
+
+    #[test]
+    fn a_fixed_parameter_is_refused_after_initialisation_and_kept() {
+        let mut i = instance();
+        let inertia = i
+            .vars
+            .iter()
+            .find(|v| v.name == "joints.fe.inertia_kg_m2")
+            .unwrap()
+            .vr;
+        i.set_real(inertia, 0.02).unwrap();
+        i.exit_initialization().unwrap();
+        let e = i.set_real(inertia, 0.05).unwrap_err();
+        assert!(
+            e.contains("joints.fe.inertia_kg_m2") && e.contains("fixed"),
+            "{e}"
+        );
+        assert_eq!(i.get_real(inertia).unwrap(), 0.02);
+        // inputs still change at any time
+        i.set_integer(crate::vars::INPUT_VR, 1).unwrap();
+        // after a reset the parameter takes a value again
+        i.reset().unwrap();
+        i.set_real(inertia, 0.05).unwrap();
     }
 
     #[test]
