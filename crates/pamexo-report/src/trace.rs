@@ -51,6 +51,8 @@ pub struct Trajectory {
     pub dof: String,
     /// (time s, angle deg).
     pub points: Vec<(f64, f64)>,
+    /// Colour index (the palette's 4 to 6 are no DOF's).
+    pub color: usize,
 }
 
 /// A band of angles across the angle panel.
@@ -381,14 +383,12 @@ fn angles(trace: &Trace, traces: &[&Trace], decor: &Decor, range: (f64, f64)) ->
             widens: false,
         });
     }
-    for (k, p) in decor.planned.iter().enumerate() {
-        let i = dofs.iter().position(|d| *d == p.dof).unwrap_or(0);
+    for p in &decor.planned {
         f.series.push(Series {
             label: p.label.clone(),
             points: p.points.clone(),
             style: Style::Dashed,
-            // the palette's purple, brown and pink: no DOF's colour
-            color: 4 + (i + k) % 3,
+            color: p.color,
         });
     }
     for b in &decor.targets {

@@ -17,7 +17,17 @@ pub fn page_path(out: &Path) -> PathBuf {
 
 /// The trace of `plan` simulated on the patient's plant.
 fn simulate_plan(profile: &Profile, request: &Request, plan: &Plan) -> Result<Trace, Failure> {
-    let text = scenario_text(profile, request.direction, &plan.settings).map_err(Failure::run)?;
+    simulate_settings(profile, request.direction, &plan.settings)
+}
+
+/// The run of `settings` in `direction` simulated on the patient's plant, as the planner
+/// simulates a candidate: from P_init in both muscles of the pair, at t = 0.
+pub fn simulate_settings(
+    profile: &Profile,
+    direction: pamexo_therapy::planner::Direction,
+    settings: &pamexo_therapy::planner::Settings,
+) -> Result<Trace, Failure> {
+    let text = scenario_text(profile, direction, settings).map_err(Failure::run)?;
     let s = pamexo_scenario::parse(&text, "plan").map_err(Failure::run)?;
     let sim = &s.simulation;
     let trace = pamexo_sim::simulate(sim, &s.solver).map_err(|e| Failure::run(e.to_string()))?;
@@ -27,7 +37,7 @@ fn simulate_plan(profile: &Profile, request: &Request, plan: &Plan) -> Result<Tr
         .map(|c| (c.name, c.values))
         .unzip();
     Ok(Trace {
-        label: plan.settings.describe(),
+        label: settings.describe(),
         names,
         columns,
     })
@@ -58,13 +68,16 @@ fn decor(
     }
     let planned = others
         .into_iter()
-        .filter_map(|(label, t)| {
+        .enumerate()
+        .filter_map(|(k, (label, t))| {
             let time = t.time().ok()?;
             let theta = t.column(&format!("theta_{dof}_deg"))?;
             Some(Trajectory {
                 label,
                 dof: dof.to_string(),
                 points: time.iter().copied().zip(theta.iter().copied()).collect(),
+                // the palette's purple, brown and pink: no DOF's colour
+                color: 4 + k % 3,
             })
         })
         .collect();

@@ -5,7 +5,8 @@
 
 use crate::Failure;
 use pamexo_report::page::{escape, trace_page_inline};
-use pamexo_report::trace::{trace_figures, Decor};
+use pamexo_report::trace::{trace_figures, Decor, Trace, Trajectory};
+use pamexo_therapy::planner::Settings;
 use pamexo_therapy::record::LogEvent;
 use pamexo_therapy::session::SessionLog;
 use std::fmt::Write as _;
@@ -39,9 +40,58 @@ fn marked_events(
     out
 }
 
+/// What the planner's simulation predicts for each mode-1 or mode-2 repetition, on the
+/// patient's plant from P_init, placed where its schedule started (the repetition's start plus
+/// the pre-charge). Tracking exercises draw no prediction: their reference starts from wherever
+/// the joint is.
+fn planned(log: &SessionLog) -> Vec<Trajectory> {
+    let p = &log.protocol;
+    let mut cache: Vec<Option<Trace>> = vec![None; p.exercises.len()];
+    let mut out = Vec::new();
+    for e in &log.events {
+        let LogEvent::RepetitionStart { time, exercise, .. } = e else {
+            continue;
+        };
+        let Some(ex) = p.exercises.get(*exercise) else {
+            continue;
+        };
+        if matches!(ex.settings, Settings::Track { .. }) {
+            continue;
+        }
+        if cache[*exercise].is_none() {
+            cache[*exercise] =
+                crate::plan_report::simulate_settings(&p.profile, ex.direction, &ex.settings).ok();
+        }
+        let Some(trace) = &cache[*exercise] else {
+            continue;
+        };
+        let dof = ex.direction.dof().0;
+        let (Ok(t), Some(theta)) = (trace.time(), trace.column(&format!("theta_{dof}_deg"))) else {
+            continue;
+        };
+        let start = time + p.precharge;
+        out.push(Trajectory {
+            label: if out.is_empty() {
+                "planned (the planner's simulation of each repetition)".into()
+            } else {
+                String::new()
+            },
+            dof: dof.to_string(),
+            points: t
+                .iter()
+                .map(|x| x + start)
+                .zip(theta.iter().copied())
+                .collect(),
+            color: 4,
+        });
+    }
+    out
+}
+
 /// The report's decorations from the session's log.
 fn decor(log: &SessionLog, words: impl Fn(&LogEvent) -> Option<String>) -> Decor {
     Decor {
+        planned: planned(log),
         events: marked_events(log, words),
         breaches: log
             .breaches
