@@ -12,6 +12,7 @@ import pathlib
 import subprocess
 
 import fmpy
+import fmpy.util
 import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
@@ -131,3 +132,9 @@ def test_fmpy_matches_pamexo_simulate(tmp_path, preset, extra):
     print(preset, {k: f"{v:.1e}" for k, v in worst.items()})
     bad = {k: v for k, v in worst.items() if v > 1e-6}
     assert not bad, f"outputs beyond 1e-6 of their range: {bad}"
+    # the FMU's output, as FMPy writes it, is a trace `pamexo plot` draws (SI units and FMU
+    # names read as pamexo's), here over the simulation it matches
+    fmpy.util.write_csv(str(tmp_path / "fmu.csv"), res)
+    pamexo("plot", "fmu.csv", "--compare", "ref.csv", "--out", "figures", cwd=tmp_path)
+    page = (tmp_path / "figures" / "index.html").read_text()
+    assert "angle-difference" in page and "fig-pressures" in page

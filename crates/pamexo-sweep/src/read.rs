@@ -13,14 +13,48 @@ pub const MAX_CELLS: usize = 50_000_000;
 /// A trace as read: column names and columns of equal length.
 pub type Columns = (Vec<String>, Vec<Vec<f64>>);
 
-/// Reads the trace at `path`: `.parquet` as Parquet, anything else as CSV.
+/// An FMU run's output (FMPy's `write_csv`: `time` and the FMU's variables in SI units,
+/// docs/fmu.md) renamed to pamexo's trace columns, in their units: `theta_<dof>` rad ->
+/// `theta_<dof>_deg`, `omega_<dof>` rad/s -> `omega_<dof>_deg_per_s`, `torque_<dof>` N·m ->
+/// `torque_<dof>_n_m`, `p_<muscle>` Pa abs -> `p_<muscle>_bar_abs`, `force_<muscle>` N ->
+/// `force_<muscle>_n`, `valve_<muscle>` -> `valve_<muscle>_state`. A table with `time_s` is
+/// pamexo's own and is left as it is.
+fn from_fmu_names((mut names, mut columns): Columns) -> Columns {
+    if names.iter().any(|n| n == "time_s") || !names.iter().any(|n| n == "time") {
+        return (names, columns);
+    }
+    // (prefix, the unit's suffix, SI per unit)
+    let rad_per_deg = std::f64::consts::PI / 180.0;
+    let rules: [(&str, &str, f64); 6] = [
+        ("theta_", "_deg", rad_per_deg),
+        ("omega_", "_deg_per_s", rad_per_deg),
+        ("torque_", "_n_m", 1.0),
+        ("p_", "_bar_abs", 1e5),
+        ("force_", "_n", 1.0),
+        ("valve_", "_state", 1.0),
+    ];
+    for (name, column) in names.iter_mut().zip(columns.iter_mut()) {
+        if name == "time" {
+            *name = "time_s".into();
+            continue;
+        }
+        if let Some((_, suffix, scale)) = rules.iter().find(|(p, _, _)| name.starts_with(p)) {
+            *name = format!("{name}{suffix}");
+            column.iter_mut().for_each(|v| *v /= scale);
+        }
+    }
+    (names, columns)
+}
+
+/// Reads the trace at `path`: `.parquet` as Parquet, anything else as CSV; an FMU run's output
+/// is renamed to pamexo's columns ([`from_fmu_names`]).
 pub fn read_trace(path: &Path) -> Result<Columns, String> {
     let shown = path.display();
-    let (names, columns) = if path.extension().is_some_and(|e| e == "parquet") {
+    let (names, columns) = from_fmu_names(if path.extension().is_some_and(|e| e == "parquet") {
         read_parquet(path)?
     } else {
         read_csv(path)?
-    };
+    });
     let Some(t) = names
         .iter()
         .position(|n| n == "time_s")
@@ -199,6 +233,29 @@ mod tests {
         assert_eq!(names, ["time_s", "theta_fe_deg", "reaction"]);
         assert_eq!(cols[1], [1.5, 2.0]);
         assert!(cols[2].iter().all(|v| v.is_nan()));
+    }
+
+    #[test]
+    fn an_fmu_output_reads_as_a_pamexo_trace_in_degrees_and_bar() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "fmu.csv",
+            "\"time\",\"theta_fe\",\"p_fe_ext\",\"valve_fe_ext\"\n0,0.1,600000,1\n0.01,-0.2,500000,-1\n",
+        );
+        let (names, cols) = read_trace(&p).unwrap();
+        assert_eq!(
+            names,
+            [
+                "time_s",
+                "theta_fe_deg",
+                "p_fe_ext_bar_abs",
+                "valve_fe_ext_state"
+            ]
+        );
+        assert!((cols[1][1] + 0.2f64.to_degrees()).abs() < 1e-12);
+        assert_eq!(cols[2], [6.0, 5.0]);
+        assert_eq!(cols[3], [1.0, -1.0]);
     }
 
     #[test]
