@@ -1,6 +1,6 @@
 //! The figures' pages in a real headless Chromium: `simulate --plot`, `plot` (CSV, Parquet,
-//! `--compare`, a cut trace), `plan --out` (feasible and infeasible) and a session's
-//! `report.html` open without a console message,
+//! `--compare`, a cut trace), `plan --out` (feasible and infeasible), a session's
+//! `report.html`, a sweep's report and the reproduction's open without a console message,
 //! every figure is drawn, every image loads, and the moving wrist's frame at the start differs
 //! from its frame later (screenshots compared). Every figure passes the legend check.
 //!
@@ -91,6 +91,25 @@ fn open(browser: &Path, page: &Path, hash: &str, figures: usize) -> String {
     dom
 }
 
+/// Opens a page without a script (a sweep's report, the reproduction's) and checks it: no
+/// console message, at least `figures` drawings inline, every image loaded.
+fn open_static(browser: &Path, page: &Path, figures: usize) {
+    let (dom, log) = browse(browser, page, "", &["--dump-dom"]);
+    let console: Vec<&str> = log.lines().filter(|l| l.contains(":CONSOLE")).collect();
+    assert!(
+        console.is_empty(),
+        "{}: console: {console:?}",
+        page.display()
+    );
+    let drawn = dom.matches("<svg").count();
+    assert!(drawn >= figures, "{}: {drawn} drawings", page.display());
+    assert!(
+        !dom.contains("<img"),
+        "{}: an image outside the page",
+        page.display()
+    );
+}
+
 /// The `d` of the hand of DOF `dof` in a DOM.
 fn hand(dom: &str, dof: &str) -> String {
     let at = dom.find(&format!("id=\"hand-{dof}\"")).expect("a hand");
@@ -119,7 +138,40 @@ fn wrist_pixels(browser: &Path, page: &Path, at: &str, dir: &Path) -> Vec<u8> {
     buf
 }
 
-/// Checks the legend of every figure of the trace at `path` (compared with `other`).
+/// The shipped grid sweep over the wrist's stiffness and damping.
+fn sweep_file() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples/sweeps/wrist-stiffness-grid.toml")
+        .display()
+        .to_string()
+}
+
+/// Every decoration a session or a plan adds: the legends stay clear with all of them.
+fn full_decor() -> pamexo_report::trace::Decor {
+    use pamexo_report::trace::{Band, Decor, Trajectory};
+    Decor {
+        ranges: vec![("fe".into(), -60.0, 52.0), ("ru".into(), -15.0, 22.0)],
+        torque_limit: Some(4.0),
+        pressure_limit: Some(6.0),
+        supply: Some(6.0),
+        planned: vec![Trajectory {
+            label: "planned (the planner's simulation of each repetition)".into(),
+            dof: "fe".into(),
+            points: vec![(0.0, 0.0), (1.0, -9.0), (2.0, -9.0)],
+            color: 4,
+        }],
+        targets: vec![Band {
+            label: "requested -5.0 ± 1.0 deg".into(),
+            range: (-6.0, -4.0),
+            rgb: (214, 39, 40),
+        }],
+        events: vec![(0.5, "a fault".into()), (0.503, "a trip".into())],
+        breaches: vec![(1.0, 1.2, "torque beyond 4".into())],
+    }
+}
+
+/// Checks the legend of every figure of the trace at `path` (compared with `other`), bare
+/// and with every decoration.
 fn legends_clear(path: &Path, other: Option<&Path>) {
     let read = |p: &Path| {
         let (names, columns) = pamexo_sweep::read::read_trace(p).unwrap();
@@ -130,9 +182,11 @@ fn legends_clear(path: &Path, other: Option<&Path>) {
         }
     };
     let (a, b) = (read(path), other.map(read));
-    let figs = pamexo_report::trace::trace_figures(&a, b.as_ref(), &Default::default()).unwrap();
-    for f in figs {
-        f.check_legend_clear(&f.to_svg().unwrap()).unwrap();
+    for decor in [Default::default(), full_decor()] {
+        let figs = pamexo_report::trace::trace_figures(&a, b.as_ref(), &decor).unwrap();
+        for f in figs {
+            f.check_legend_clear(&f.to_svg().unwrap()).unwrap();
+        }
     }
 }
 
@@ -202,6 +256,12 @@ fn every_page_opens_in_chromium_and_the_wrist_moves() {
         changed > 2000,
         "the wrist's frames at the start and the end differ in {changed} bytes"
     );
+
+    // the sweep's report and the reproduction's
+    run(&["sweep", &sweep_file(), "--out", "sw.csv", "--report", "sw"]);
+    open_static(&browser, &d.join("sw/index.html"), 4 * (2 + 2));
+    run(&["reproduce", "--out", "rep", "--no-evidence"]);
+    open_static(&browser, &d.join("rep/report.html"), 20);
 
     legends_clear(&d.join("a.csv"), None);
     legends_clear(&d.join("b.parquet"), Some(&d.join("a.csv")));
