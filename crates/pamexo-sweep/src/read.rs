@@ -47,7 +47,7 @@ fn from_fmu_names((mut names, mut columns): Columns) -> Columns {
 }
 
 /// Reads the trace at `path`: `.parquet` as Parquet, anything else as CSV; an FMU run's output
-/// is renamed to pamexo's columns ([`from_fmu_names`]).
+/// is renamed to pamexo's columns (FMU names in SI units to degrees and bar).
 pub fn read_trace(path: &Path) -> Result<Columns, String> {
     let shown = path.display();
     let (names, columns) = from_fmu_names(if path.extension().is_some_and(|e| e == "parquet") {
