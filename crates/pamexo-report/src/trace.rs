@@ -69,6 +69,11 @@ pub struct Band {
 /// The colour of a limit line: the palette's grey, which no muscle or DOF of a wrist takes.
 const LIMIT_COLOUR: usize = 7;
 
+/// DOFs and muscles a trace's figures draw at most: beyond, colours and legends stop telling
+/// the series apart.
+const MAX_DOFS: usize = 8;
+const MAX_MUSCLES: usize = 16;
+
 /// Points per series at most: longer columns are thinned to each bucket's minimum and
 /// maximum, so that peaks survive.
 const MAX_POINTS: usize = 4000;
@@ -294,6 +299,13 @@ pub fn trace_figures(
         return Err(format!("{}: the trace has no rows", trace.label));
     };
     let range = (t0, t1.max(t0 + 1e-9));
+    let (dofs, muscles) = (trace.dofs().len(), trace.muscles().len());
+    if dofs > MAX_DOFS || muscles > MAX_MUSCLES {
+        return Err(format!(
+            "{}: {dofs} DOFs (theta_<dof>_deg) and {muscles} muscles (p_<muscle>_bar_abs): expected at most {MAX_DOFS} and {MAX_MUSCLES}, the most a figure keeps apart",
+            trace.label
+        ));
+    }
     let traces: Vec<&Trace> = std::iter::once(trace).chain(other).collect();
     let shade = segment_spans(&segments(trace, time));
     let marks = marks(&decor.events, range);
@@ -642,6 +654,17 @@ mod tests {
         let angles = figs.iter().find(|f| f.name == "angles").unwrap();
         assert_eq!(angles.series.len(), 2);
         assert_eq!(angles.series[1].label, "fe (B)");
+    }
+
+    #[test]
+    fn a_trace_with_more_muscles_than_a_figure_keeps_apart_is_refused() {
+        let mut t = trace();
+        for i in 0..MAX_MUSCLES {
+            t.names.push(format!("p_m{i}_bar_abs"));
+            t.columns.push(vec![1.0; 101]);
+        }
+        let e = trace_figures(&t, None, &Decor::default()).unwrap_err();
+        assert!(e.contains("17 muscles") && e.contains("at most"), "{e}");
     }
 
     #[test]
