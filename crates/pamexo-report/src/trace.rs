@@ -247,13 +247,12 @@ fn panel(name: &str, title: String, y_label: &str, range: (f64, f64)) -> Figure 
 }
 
 /// Adds the series of the columns `column(x)` of the first trace (and of a second, compared,
-/// (dashed) to `fig`, colour by position.
+/// dashed) to `fig`, colour by position.
 fn add_columns(
     fig: &mut Figure,
     traces: &[&Trace],
     names: &[String],
     column: impl Fn(&str) -> String,
-    scale: f64,
 ) {
     for (j, tr) in traces.iter().enumerate() {
         let Ok(time) = tr.time() else { continue };
@@ -261,7 +260,6 @@ fn add_columns(
             let Some(v) = tr.column(&column(x)) else {
                 continue;
             };
-            let v: Vec<f64> = v.iter().map(|y| y * scale).collect();
             let label = if traces.len() > 1 {
                 format!("{x} ({})", if j == 0 { "A" } else { "B" })
             } else {
@@ -269,7 +267,7 @@ fn add_columns(
             };
             fig.series.push(Series {
                 label,
-                points: thin(time, &v),
+                points: thin(time, v),
                 style: if j == 0 { Style::Line } else { Style::Dashed },
                 color: i,
             });
@@ -382,14 +380,13 @@ fn angles(trace: &Trace, traces: &[&Trace], decor: &Decor, range: (f64, f64)) ->
         range,
     );
     let dofs = trace.dofs();
-    add_columns(&mut f, traces, &dofs, |d| format!("theta_{d}_deg"), 1.0);
+    add_columns(&mut f, traces, &dofs, |d| format!("theta_{d}_deg"));
     for (dof, lo, hi) in &decor.ranges {
         let i = dofs.iter().position(|d| d == dof).unwrap_or(0);
-        let c = crate::color(i);
         f.spans.push(Span {
             x: range,
             y: Some((*lo, *hi)),
-            rgb: (c.0, c.1, c.2),
+            rgb: crate::rgb(i),
             alpha: 0.08,
             label: format!("{dof}: permitted range {lo:.0} to {hi:.0} deg"),
             widens: false,
@@ -425,7 +422,7 @@ fn pressures(trace: &Trace, traces: &[&Trace], decor: &Decor, range: (f64, f64))
         range,
     );
     let muscles = trace.muscles();
-    add_columns(&mut f, traces, &muscles, |m| format!("p_{m}_bar_abs"), 1.0);
+    add_columns(&mut f, traces, &muscles, |m| format!("p_{m}_bar_abs"));
     let n = muscles.len();
     if let (Ok(time), Some(s)) = (trace.time(), trace.column("supply_bar_abs")) {
         f.series.push(Series {
@@ -457,13 +454,7 @@ fn forces(trace: &Trace, traces: &[&Trace], range: (f64, f64)) -> Figure {
         "force (N)",
         range,
     );
-    add_columns(
-        &mut f,
-        traces,
-        &trace.muscles(),
-        |m| format!("force_{m}_n"),
-        1.0,
-    );
+    add_columns(&mut f, traces, &trace.muscles(), |m| format!("force_{m}_n"));
     f
 }
 
@@ -476,7 +467,7 @@ fn torques(trace: &Trace, traces: &[&Trace], decor: &Decor, range: (f64, f64)) -
         range,
     );
     let dofs = trace.dofs();
-    add_columns(&mut f, traces, &dofs, |d| format!("torque_{d}_n_m"), 1.0);
+    add_columns(&mut f, traces, &dofs, |d| format!("torque_{d}_n_m"));
     if let (Some(l), false) = (decor.torque_limit, f.series.is_empty()) {
         f.series
             .push(level(format!("limit ±{l:.2} N·m"), l, range, LIMIT_COLOUR));

@@ -31,16 +31,10 @@ pub fn simulate_settings(
     let s = pamexo_scenario::parse(&text, "plan").map_err(Failure::run)?;
     let sim = &s.simulation;
     let trace = pamexo_sim::simulate(sim, &s.solver).map_err(|e| Failure::run(e.to_string()))?;
-    let (names, columns) = trace
-        .columns(&sim.model, &sim.schedule)
-        .into_iter()
-        .map(|c| (c.name, c.values))
-        .unzip();
-    Ok(Trace {
-        label: settings.describe(),
-        names,
-        columns,
-    })
+    Ok(crate::plot::trace_of(
+        settings.describe(),
+        trace.columns(&sim.model, &sim.schedule),
+    ))
 }
 
 /// The limits, the target and the alternatives around the drawn plan.

@@ -39,6 +39,16 @@ pub fn load(path: &Path) -> Result<Trace, Failure> {
     })
 }
 
+/// A simulated run's columns as a trace to draw, labelled `label`.
+pub fn trace_of(label: String, columns: Vec<pamexo_sim::Column>) -> Trace {
+    let (names, columns) = columns.into_iter().map(|c| (c.name, c.values)).unzip();
+    Trace {
+        label,
+        names,
+        columns,
+    }
+}
+
 /// What a patient's profile draws on a trace's figures: the permitted range of motion per DOF
 /// (degrees), the torque limit and the pressure limit.
 pub fn patient_decor(p: &pamexo_therapy::Profile) -> Decor {

@@ -145,15 +145,7 @@ fn plot_run(
     scenario: &pamexo_scenario::Scenario,
     columns: &[pamexo_sim::Column],
 ) -> Result<(), Failure> {
-    let (names, columns) = columns
-        .iter()
-        .map(|c| (c.name.clone(), c.values.clone()))
-        .unzip();
-    let trace = pamexo_report::trace::Trace {
-        label: scenario.name.clone(),
-        names,
-        columns,
-    };
+    let trace = crate::plot::trace_of(scenario.name.clone(), columns.to_vec());
     let decor = pamexo_report::trace::Decor {
         supply: Some(scenario.simulation.model.environment().supply / 1e5),
         ..Default::default()
