@@ -232,7 +232,7 @@ fn page(
         blocks.push_str(&figure_block(f, &svg, &axes, links));
     }
     Ok(format!(
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'\">\n<title>{t}</title>\n<style>{STYLE}</style></head>\n<body>\n<h1>{t}</h1>\n{intro}\n<section id=\"wrist\"><h2>The moving wrist</h2>\n<div id=\"views\"></div>\n<div id=\"controls\"><button id=\"play\" type=\"button\">play</button>\n<input id=\"scrub\" type=\"range\" min=\"0\" value=\"0\" step=\"1\" aria-label=\"time\">\n<label>speed <select id=\"speed\"><option value=\"0.25\">0.25×</option><option value=\"1\" selected>1×</option><option value=\"4\">4×</option></select></label>\n<output id=\"clock\"></output></div>\n<p class=\"note\">Muscles are coloured by their pressure (bar abs, scale beside); a contracting muscle shortens and thickens. The shaded wedge is the permitted range. Click a figure to move the cursor there.</p></section>\n<section id=\"figures\"><h2>Figures</h2>\n{blocks}</section>\n{events}<script>const DATA = {data};\n{SCRIPT}</script>\n</body></html>\n",
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'\">\n<title>{t}</title>\n<style>{STYLE}</style></head>\n<body>\n<h1>{t}</h1>\n{intro}\n<section id=\"wrist\"><h2>The moving wrist</h2>\n<div id=\"views\"></div>\n<div id=\"controls\"><button id=\"play\" type=\"button\">play</button>\n<input id=\"scrub\" type=\"range\" min=\"0\" value=\"0\" step=\"1\" aria-label=\"time\">\n<label>speed <select id=\"speed\"><option value=\"0.25\">0.25×</option><option value=\"1\" selected>1×</option><option value=\"4\">4×</option></select></label>\n<output id=\"clock\"></output></div>\n<p class=\"note\">Muscles are coloured by their pressure (bar abs, scale beside); a contracting muscle shortens and thickens. The shaded wedge is the permitted range. Click a figure to move the cursor there.</p></section>\n<section id=\"figures\"><h2>Figures</h2>\n{blocks}</section>\n{events}<script>const DATA = {data};\n{WRIST_VIEW_JS}\n{SCRIPT}</script>\n</body></html>\n",
         t = escape(title),
         events = events_table(decor),
     ))
@@ -247,7 +247,10 @@ h1{font-size:1.5em}h2{font-size:1.2em;margin-top:1.5em}\
 table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 8px;text-align:left}\
 tr.breach td{background:#fbe3e3}.note{color:#555;font-size:.9em}pre.summary{white-space:pre-wrap}";
 
-/// The page's script: draws the views, moves them and the cursors with the time.
+/// The moving wrist's views (also drawn live by the therapist's console).
+pub const WRIST_VIEW_JS: &str = include_str!("wrist-view.js");
+
+/// The page's script: moves the views and the cursors with the time.
 const SCRIPT: &str = include_str!("wrist.js");
 
 /// Writes the figures of `trace` (and `other`, compared) into `dir`: each as SVG and PNG, and

@@ -15,6 +15,10 @@ use std::path::Path;
 /// The trace is flushed after this many rows (100 ms at the default 1 ms period).
 pub const FLUSH_ROWS: usize = 100;
 
+/// The trace's buffer, bytes: more than [`FLUSH_ROWS`] rows of the longest row (40 numbers of
+/// at most 25 characters).
+const TRACE_BUFFER: usize = 1 << 18;
+
 /// One row of the session log (one supervisor period).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {
@@ -147,7 +151,10 @@ impl FileRecorder {
     /// Creates (or, when allowed, replaces) `trace.csv` and `events.jsonl` in `dir` and writes
     /// the trace's header.
     pub fn create(dir: &Path) -> io::Result<Self> {
-        let mut trace = BufWriter::new(std::fs::File::create(dir.join("trace.csv"))?);
+        // the buffer holds more than FLUSH_ROWS rows, so the file is only ever written at the
+        // explicit flushes, at the end of a row: a killed session leaves whole lines
+        let mut trace =
+            BufWriter::with_capacity(TRACE_BUFFER, std::fs::File::create(dir.join("trace.csv"))?);
         let events = std::fs::File::create(dir.join("events.jsonl"))?;
         write!(trace, "time_s,exercise,repetition,theta_fe_deg,theta_ru_deg,omega_fe_deg_per_s,omega_ru_deg_per_s,torque_fe_n_m,torque_ru_n_m,external_fe_n_m,external_ru_n_m")?;
         for n in MUSCLES {

@@ -667,6 +667,41 @@ fn schedule_for(ia: usize, ib: usize, settings: &Settings) -> Result<Schedule, T
     .map_err(|e| TherapyError::Run(e.to_string()))
 }
 
+/// A stop from outside a session's loop: why, in the log's words.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stop {
+    /// The supervisor event it trips with.
+    pub kind: crate::supervisor::EventKind,
+    /// A short name for the log (`SIGINT`, `operator_stop`, `operator_lost`).
+    pub name: String,
+    /// The cause in words.
+    pub cause: String,
+}
+
+/// What can end a session from outside its loop; asked once per period, before the
+/// supervisor's step, so a stop trips within one period.
+pub trait StopSource {
+    /// The stop to make now, if any.
+    fn stop(&self) -> Option<Stop>;
+}
+
+/// A signal flag: 0 until a handler stores the signal's number.
+impl StopSource for AtomicUsize {
+    fn stop(&self) -> Option<Stop> {
+        match self.load(Ordering::SeqCst) {
+            0 => None,
+            sig => {
+                let name = signal_name(sig);
+                Some(Stop {
+                    kind: crate::supervisor::EventKind::Interrupted,
+                    cause: format!("{name} received: safe state commanded"),
+                    name,
+                })
+            }
+        }
+    }
+}
+
 /// The name of signal `n` (what a stop flag holds).
 pub fn signal_name(n: usize) -> String {
     match n {
@@ -713,7 +748,7 @@ pub fn simulated(protocol: &Protocol) -> Result<(SimulatedPlant, Supervisor), Th
 pub fn run(
     protocol: &Protocol,
     recorder: &mut dyn Recorder,
-    stop: &AtomicUsize,
+    stop: &dyn StopSource,
 ) -> Result<SessionLog, TherapyError> {
     let (mut plant, mut sup) = simulated(protocol)?;
     run_on(protocol, &mut plant, &mut sup, recorder, stop)
@@ -725,7 +760,7 @@ struct Runner<'a> {
     plant: &'a mut dyn Plant,
     sup: &'a mut Supervisor,
     rec: &'a mut dyn Recorder,
-    stop: &'a AtomicUsize,
+    stop: &'a dyn StopSource,
     ledger: Ledger,
     log: SessionLog,
     periods: u64,
@@ -766,18 +801,21 @@ impl Runner<'_> {
         Ok(())
     }
 
-    /// Checks the stop flag; on the first signal trips the supervisor.
+    /// Asks the stop source; on the first stop trips the supervisor with its kind.
     fn check_stop(&mut self) -> Result<(), TherapyError> {
-        let sig = self.stop.load(Ordering::SeqCst);
-        if sig == 0 || self.log.interrupted.is_some() {
+        if self.log.interrupted.is_some() {
             return Ok(());
         }
-        let name = signal_name(sig);
+        let Some(stop) = self.stop.stop() else {
+            return Ok(());
+        };
         let time = self.time();
-        self.sup
-            .interrupt(time, &format!("{name} received: safe state commanded"));
-        self.log.interrupted = Some(name.clone());
-        self.emit(LogEvent::Interrupted { time, signal: name })
+        self.sup.stop_by(time, stop.kind, &stop.cause);
+        self.log.interrupted = Some(stop.name.clone());
+        self.emit(LogEvent::Interrupted {
+            time,
+            signal: stop.name,
+        })
     }
 
     /// One supervisor period; returns whether the exercises must stop (a trip or a signal).
@@ -1076,13 +1114,13 @@ impl TrackingError {
 }
 
 /// Runs a protocol on any plant with its supervisor, writing to `recorder` as it goes. `stop`
-/// holds a signal number once the session must end (0 until then).
+/// is asked every period (a signal flag, the console's operator watch).
 pub fn run_on(
     protocol: &Protocol,
     plant: &mut dyn Plant,
     sup: &mut Supervisor,
     recorder: &mut dyn Recorder,
-    stop: &AtomicUsize,
+    stop: &dyn StopSource,
 ) -> Result<SessionLog, TherapyError> {
     let m = plant.model();
     let names: Vec<String> = m.muscles().iter().map(|x| x.name.clone()).collect();

@@ -243,6 +243,10 @@ pub enum EventKind {
     Limit,
     /// The session was interrupted (a signal).
     Interrupted,
+    /// The operator pressed the emergency stop (the console).
+    OperatorStop,
+    /// The operator's console fell silent: its heartbeat is late or its connection closed.
+    OperatorLost,
 }
 
 impl EventKind {
@@ -259,6 +263,8 @@ impl EventKind {
             EventKind::ExternalTorque => "external_torque",
             EventKind::Limit => "limit",
             EventKind::Interrupted => "interrupted",
+            EventKind::OperatorStop => "operator_stop",
+            EventKind::OperatorLost => "operator_lost",
         }
     }
 }
@@ -600,10 +606,16 @@ impl Supervisor {
 
     /// Trips (or escalates) on an interruption (a signal): the profile's reaction.
     pub fn interrupt(&mut self, time: f64, cause: &str) {
+        self.stop_by(time, EventKind::Interrupted, cause);
+    }
+
+    /// Trips (or escalates) on a stop from outside the loop (`kind`: a signal, the operator's
+    /// emergency stop, a lost operator): the profile's reaction.
+    pub fn stop_by(&mut self, time: f64, kind: EventKind, cause: &str) {
         self.record(
             time,
             Finding {
-                kind: EventKind::Interrupted,
+                kind,
                 cause: cause.into(),
                 values: vec![],
                 reaction: self.profile_reaction(),

@@ -492,7 +492,7 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
     }
     let log = {
         let mut live = Live::new(&mut rec);
-        pamexo_therapy::session::run_on(&protocol, &mut *plant, &mut sup, &mut live, &stop)
+        pamexo_therapy::session::run_on(&protocol, &mut *plant, &mut sup, &mut live, &*stop)
             .map_err(Failure::run)?
     };
     let text = summary_text(&log);
