@@ -45,7 +45,7 @@ pub mod vent;
 pub use error::TherapyError;
 
 /// The wrist's muscles, in the order of protocol files and traces.
-pub(crate) const MUSCLES: [&str; 4] = ["fe_ext", "fe_flex", "ru_uln", "ru_rad"];
+pub const MUSCLES: [&str; 4] = ["fe_ext", "fe_flex", "ru_uln", "ru_rad"];
 pub use profile::Profile;
 
 /// The device's own force limit per muscle, N: the paper's stress analysis loads the U-shaped

@@ -13,6 +13,7 @@ mod output;
 mod plan_report;
 mod plot;
 mod reproduce;
+mod serve;
 mod session_report;
 mod simulate;
 mod sweep;
@@ -63,6 +64,11 @@ enum Command {
     /// Run a therapy protocol through the safety supervisor on the simulated plant, or on a
     /// device over Modbus/TCP (--device).
     Session(therapy::SessionArgs),
+    /// The therapist's console: a local web server to plan, run, watch, stop and review
+    /// supervised sessions.
+    Serve(serve::Args),
+    /// Index session folders written by `pamexo session` in the console's store.
+    Import(serve::import::Args),
     /// Serve a simulated plant as a Modbus/TCP valve terminal (for `session --device`).
     DeviceSim(hardware::DeviceSimArgs),
     /// Device files (`pamexo session --device`, `pamexo device-sim --device`).
@@ -167,7 +173,7 @@ fn main() -> ExitCode {
     // a session and a sweep handle their own signals (the safe state; the finished rows)
     if !matches!(
         cli.command,
-        Command::Session(_) | Command::Sweep(_) | Command::DeviceSim(_)
+        Command::Session(_) | Command::Sweep(_) | Command::DeviceSim(_) | Command::Serve(_)
     ) {
         if let Err(e) = cleanup::install() {
             crate::console::note!("error: cannot install the signal handler: {e}");
@@ -184,6 +190,8 @@ fn main() -> ExitCode {
         Command::Plan(args) => therapy::plan_command(&args),
         Command::Session(args) => therapy::session_command(&args),
         Command::DeviceSim(args) => hardware::device_sim(&args),
+        Command::Serve(args) => serve::serve_command(&args),
+        Command::Import(args) => serve::import::import_command(&args),
         Command::Device {
             action: TemplateAction::Show,
         } => console::stdout(pamexo_hil::device::EXAMPLE_DEVICE),

@@ -76,7 +76,7 @@ fn warn_if_radial_ulnar(directions: impl IntoIterator<Item = Direction>) {
 
 /// One plan as JSON; `direction` gives the angles their sign (docs/model.md: extension and ulnar
 /// deviation positive, as in traces and summaries).
-fn plan_json(p: &Plan, direction: Direction) -> serde_json::Value {
+pub(crate) fn plan_json(p: &Plan, direction: Direction) -> serde_json::Value {
     let q = &p.prediction;
     json!({
         "settings": p.settings.describe(),
@@ -213,7 +213,7 @@ fn breach_line(b: &Breach) -> String {
     )
 }
 
-fn summary_json(log: &SessionLog) -> serde_json::Value {
+pub(crate) fn summary_json(log: &SessionLog) -> serde_json::Value {
     let p = &log.protocol.profile;
     let k = &log.peaks;
     json!({
@@ -424,13 +424,37 @@ impl Drop for Live<'_> {
 }
 
 /// The files a session writes.
-const SESSION_FILES: [&str; 5] = [
+pub(crate) const SESSION_FILES: [&str; 5] = [
     "trace.csv",
     "events.jsonl",
     "summary.json",
     "summary.md",
     "report.html",
 ];
+
+/// Writes a session's `summary.json`, `summary.md` and `report.html` beside its trace (whose
+/// recorder must be closed); returns the summary's text. A report that fails leaves the
+/// session's own files as they are, and says so.
+pub(crate) fn write_session_summary(
+    dir: &std::path::Path,
+    log: &SessionLog,
+) -> Result<String, Failure> {
+    let text = summary_text(log);
+    let write = |name: &str, body: String| {
+        std::fs::write(dir.join(name), body)
+            .map_err(|e| Failure::run(format!("{}: {e}", dir.join(name).display())))
+    };
+    write(
+        "summary.json",
+        serde_json::to_string_pretty(&summary_json(log)).expect("JSON") + "\n",
+    )?;
+    write("summary.md", text.clone())?;
+    // the report is drawn from the recorded trace
+    if let Err(e) = crate::session_report::write(dir, log, &text, event_line) {
+        crate::console::note!("warning: no report.html: {}", e.message);
+    }
+    Ok(text)
+}
 
 /// Runs `pamexo session`: the trace and the events are written while the session runs; SIGINT,
 /// SIGTERM and SIGHUP (a closed terminal) command the safe state, the logs are flushed and the
@@ -495,22 +519,8 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
         pamexo_therapy::session::run_on(&protocol, &mut *plant, &mut sup, &mut live, &*stop)
             .map_err(Failure::run)?
     };
-    let text = summary_text(&log);
-    let write = |name: &str, body: String| {
-        std::fs::write(args.out.join(name), body)
-            .map_err(|e| Failure::run(format!("{}: {e}", args.out.join(name).display())))
-    };
-    write(
-        "summary.json",
-        serde_json::to_string_pretty(&summary_json(&log)).expect("JSON") + "\n",
-    )?;
-    write("summary.md", text.clone())?;
-    // the report is drawn from the recorded trace; a report that fails leaves the session's
-    // own files as they are, and says so
     drop(rec);
-    if let Err(e) = crate::session_report::write(&args.out, &log, &text, event_line) {
-        crate::console::note!("warning: no report.html: {}", e.message);
-    }
+    let text = write_session_summary(&args.out, &log)?;
     crate::console::stdout_best_effort(&text);
     if let Some(sig) = &log.interrupted {
         let code = 128 + stop.load(Ordering::SeqCst).min(127) as u8;

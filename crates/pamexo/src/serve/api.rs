@@ -1,0 +1,446 @@
+//! The console's routes and the JSON API of its pages. Forms arrive as JSON objects of text
+//! fields; they are written as the files' TOML and checked by the same parsers as the files
+//! (`Profile::parse`, `Request::parse`, `Protocol::parse`), so an error names its key, the
+//! value and what is allowed. No GET changes anything; downloads are addressed by a session's
+//! id and a fixed file name, never by a path.
+
+use super::assets::{self, REPORT_CSP};
+use super::store::session_json;
+use super::{guard, App};
+use axum::extract::{DefaultBodyLimit, Path, State};
+use axum::http::{header, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use pamexo_therapy::planner::{plan, Answer, Request};
+use pamexo_therapy::profile::Profile;
+use pamexo_therapy::TherapyError;
+use serde_json::{json, Map, Value};
+use std::sync::Arc;
+
+type Shared = State<Arc<App>>;
+
+/// Every route, behind the guard and the body limit.
+pub fn router(app: Arc<App>) -> Router {
+    Router::new()
+        .route("/", get(assets::index))
+        .route("/assets/{name}", get(assets::asset))
+        .route("/api/status", get(status))
+        .route("/api/patients", get(patients).post(|a, q, b| as_form(q, create_patient(a, b))))
+        .route("/api/patients/{id}", get(patient).put(|a, p, q, b| as_form(q, update_patient(a, p, b))))
+        .route("/api/patients/{id}/plans", post(|a, p, q, b| as_form(q, make_plan(a, p, b))))
+        .route("/api/patients/{id}/protocols", get(protocols))
+        .route("/api/patients/{id}/sessions", get(sessions))
+        .route("/api/patients/{id}/progress", get(progress))
+        .route("/api/plans/{id}/page", get(plan_page))
+        .route("/api/plans/{id}/protocols", post(|a, p, q, b| as_form(q, make_protocol(a, p, b))))
+        .route("/api/sessions/{id}", get(session))
+        .route("/api/sessions/{id}/report", get(session_report))
+        .route("/api/sessions/{id}/files/{name}", get(session_file))
+        .route("/ws", get(super::ws::upgrade))
+        .layer(DefaultBodyLimit::max(guard::BODY_LIMIT))
+        .layer(axum::middleware::from_fn_with_state(
+            Arc::clone(&app),
+            guard::guard,
+        ))
+        .with_state(app)
+}
+
+/// An API error: its status and, for a form, the field it is about.
+pub struct ApiError {
+    status: StatusCode,
+    body: Value,
+}
+
+impl ApiError {
+    fn new(status: StatusCode, message: impl Into<String>) -> Self {
+        ApiError {
+            status,
+            body: json!({"error": message.into()}),
+        }
+    }
+    fn not_found(what: &str) -> Self {
+        Self::new(StatusCode::NOT_FOUND, format!("no such {what}"))
+    }
+    fn internal(message: impl std::fmt::Display) -> Self {
+        Self::new(StatusCode::INTERNAL_SERVER_ERROR, message.to_string())
+    }
+    /// A checked field's error: 422 with the key (without the file's table), the value and what
+    /// is allowed.
+    fn field(e: TherapyError, table: &str) -> Self {
+        let strip = |k: &str| k.strip_prefix(&format!("{table}.")).unwrap_or(k).to_string();
+        let body = match &e {
+            TherapyError::Field { key, value, allowed, .. } => json!({
+                "error": format!("{key} = {value}: {allowed}"), "field": strip(key), "value": value, "allowed": allowed}),
+            TherapyError::Parse { key, message, .. } => json!({
+                "error": format!("{key}: {message}"), "field": strip(key), "allowed": message}),
+            other => json!({"error": other.to_string()}),
+        };
+        ApiError {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            body,
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        (self.status, Json(self.body)).into_response()
+    }
+}
+
+impl From<super::store::StoreError> for ApiError {
+    fn from(e: super::store::StoreError) -> Self {
+        ApiError::internal(e.0)
+    }
+}
+
+type ApiResult = Result<Json<Value>, ApiError>;
+
+/// `?form=1`: the page's own checks. A field's error is then answered 200 `{"invalid": ...}`,
+/// so a form with a bad value leaves no failed request in the page's console; any other
+/// client gets 422.
+#[derive(serde::Deserialize)]
+struct FormQuery {
+    form: Option<u8>,
+}
+
+async fn as_form(
+    axum::extract::Query(q): axum::extract::Query<FormQuery>,
+    r: impl std::future::Future<Output = ApiResult>,
+) -> ApiResult {
+    match r.await {
+        Err(e) if q.form == Some(1) && e.status == StatusCode::UNPROCESSABLE_ENTITY => {
+            Ok(Json(json!({"invalid": e.body})))
+        }
+        other => other,
+    }
+}
+
+/// A profile in the form's units and keys.
+pub fn profile_json(p: &Profile) -> Value {
+    let d = f64::to_degrees;
+    json!({
+        "name": p.name,
+        "description": p.description,
+        "torque_limit_n_m": p.torque_limit,
+        "max_pressure_bar_abs": p.max_pressure / 1e5,
+        "max_speed_deg_per_s": d(p.max_speed),
+        "safe_state": if p.safe_state == pamexo_model::ValveState::Block { "block" } else { "exhaust" },
+        "fe.wrist_stiffness_n_m_per_rad": p.wrist[0].stiffness,
+        "fe.wrist_damping_n_m_s_per_rad": p.wrist[0].damping,
+        "ru.wrist_stiffness_n_m_per_rad": p.wrist[1].stiffness,
+        "ru.wrist_damping_n_m_s_per_rad": p.wrist[1].damping,
+        "range_deg.flexion": -d(p.range[0].0),
+        "range_deg.extension": d(p.range[0].1),
+        "range_deg.radial": -d(p.range[1].0),
+        "range_deg.ulnar": d(p.range[1].1),
+    })
+}
+
+/// A form field's TOML value: text that reads as a number becomes one (the parser then checks
+/// its range); other text stays text (the parser then names the key's type).
+fn value_of(v: &Value, numeric: bool) -> toml::Value {
+    match v {
+        Value::Number(n) => toml::Value::Float(n.as_f64().unwrap_or(f64::NAN)),
+        Value::String(s) if numeric => match s.trim().parse::<f64>() {
+            Ok(x) => toml::Value::Float(x),
+            Err(_) => toml::Value::String(s.clone()),
+        },
+        Value::String(s) => toml::Value::String(s.clone()),
+        Value::Bool(b) => toml::Value::Boolean(*b),
+        other => toml::Value::String(other.to_string()),
+    }
+}
+
+/// A form (`{"a.b": value}`) as a TOML table `[table]` with sub-tables; `text` lists the keys
+/// that stay text; empty fields are left out (a default, or a missing key the parser names).
+fn form_toml(form: &Map<String, Value>, table: &str, text: &[&str]) -> String {
+    let mut top = toml::Table::new();
+    for (k, v) in form {
+        if v.as_str().is_some_and(|s| s.trim().is_empty()) || v.is_null() {
+            continue;
+        }
+        let mut t = &mut top;
+        let parts: Vec<&str> = k.split('.').collect();
+        for p in &parts[..parts.len() - 1] {
+            t = t
+                .entry(p.to_string())
+                .or_insert_with(|| toml::Value::Table(Default::default()))
+                .as_table_mut()
+                .expect("a table");
+        }
+        t.insert(parts[parts.len() - 1].into(), value_of(v, !text.contains(&k.as_str())));
+    }
+    let mut file = toml::Table::new();
+    file.insert(table.into(), toml::Value::Table(top));
+    toml::to_string(&file).unwrap_or_default()
+}
+
+fn form(body: &Value) -> Result<&Map<String, Value>, ApiError> {
+    body.as_object()
+        .ok_or_else(|| ApiError::new(StatusCode::BAD_REQUEST, "expected a JSON object of fields"))
+}
+
+/// A checked profile from a form: the profile file's text, the profile.
+fn checked_profile(body: &Value) -> Result<(String, Profile), ApiError> {
+    let f = form(body)?;
+    let name = f.get("name").and_then(Value::as_str).unwrap_or("").trim();
+    if name.is_empty() || name.chars().count() > 80 || name.chars().any(char::is_control) {
+        return Err(ApiError {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            body: json!({"error": format!("name = {name:?}: expected 1 to 80 characters, no control characters"), "field": "name", "value": name, "allowed": "1 to 80 characters"}),
+        });
+    }
+    let text = format!(
+        "# Patient profile, written by the pamexo console\n{}",
+        form_toml(f, "patient", &["name", "description", "safe_state"])
+    );
+    let profile = Profile::parse(&text, "patient").map_err(|e| ApiError::field(e, "patient"))?;
+    Ok((text, profile))
+}
+
+async fn status(State(app): Shared) -> ApiResult {
+    let current = app
+        .current
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .as_ref()
+        .filter(|c| !c.ended)
+        .map(|c| c.id);
+    Ok(Json(json!({
+        "plant": app.plant_name(),
+        "running": current,
+        "heartbeat_ms": app.heartbeat.as_millis() as u64,
+        "frame_s": super::live::FRAME_S,
+        "muscles": pamexo_therapy::MUSCLES,
+        "files": crate::therapy::SESSION_FILES,
+    })))
+}
+
+fn stored_profile(text: &str) -> Result<Profile, ApiError> {
+    Profile::parse(text, "stored profile").map_err(ApiError::internal)
+}
+
+async fn patients(State(app): Shared) -> ApiResult {
+    let rows = app.db().patients()?;
+    let list: Vec<Value> = rows
+        .iter()
+        .map(|r| json!({"id": r.id, "name": r.name, "profile": Profile::parse(&r.profile, "stored profile").ok().map(|p| profile_json(&p))}))
+        .collect();
+    Ok(Json(json!(list)))
+}
+
+async fn patient(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
+    let r = app.db().patient(id)?.ok_or_else(|| ApiError::not_found("patient"))?;
+    Ok(Json(json!({"id": r.id, "name": r.name, "profile": profile_json(&stored_profile(&r.profile)?), "file": r.profile})))
+}
+
+async fn create_patient(State(app): Shared, Json(body): Json<Value>) -> ApiResult {
+    let (text, profile) = checked_profile(&body)?;
+    let id = app.db().add_patient(&profile.name, &text).map_err(|e| ApiError {
+        status: StatusCode::UNPROCESSABLE_ENTITY,
+        body: json!({"error": e.0, "field": "name"}),
+    })?;
+    Ok(Json(json!({"id": id})))
+}
+
+async fn update_patient(State(app): Shared, Path(id): Path<i64>, Json(body): Json<Value>) -> ApiResult {
+    let (text, profile) = checked_profile(&body)?;
+    let found = app.db().update_patient(id, &profile.name, &text).map_err(|e| ApiError {
+        status: StatusCode::UNPROCESSABLE_ENTITY,
+        body: json!({"error": e.0, "field": "name"}),
+    })?;
+    if !found {
+        return Err(ApiError::not_found("patient"));
+    }
+    Ok(Json(json!({"id": id})))
+}
+
+/// `POST /api/patients/{id}/plans`: the request checked and planned (in a worker thread: it
+/// simulates), stored with its answer and its page.
+async fn make_plan(State(app): Shared, Path(id): Path<i64>, Json(body): Json<Value>) -> ApiResult {
+    let row = app.db().patient(id)?.ok_or_else(|| ApiError::not_found("patient"))?;
+    let profile = stored_profile(&row.profile)?;
+    let text = form_toml(form(&body)?, "request", &["direction"]);
+    let request = Request::parse(&text, "request").map_err(|e| ApiError::field(e, "request"))?;
+    let (p, r) = (profile.clone(), request.clone());
+    let answer = tokio::task::spawn_blocking(move || plan(&p, &r, 3))
+        .await
+        .map_err(ApiError::internal)?
+        .map_err(ApiError::internal)?;
+    let dir = request.direction;
+    let (feasible, answer_json, page) = match &answer {
+        Answer::Plans(plans) => (
+            true,
+            json!({"feasible": true, "plans": plans.iter().map(|x| crate::therapy::plan_json(x, dir)).collect::<Vec<_>>()}),
+            crate::plan_report::page(&profile, &request, plans, None),
+        ),
+        Answer::Infeasible { reason, closest } => (
+            false,
+            json!({"feasible": false, "reason": reason, "closest": closest.as_ref().map(|c| crate::therapy::plan_json(c, dir))}),
+            crate::plan_report::page(&profile, &request, closest.as_slice(), Some(reason)),
+        ),
+    };
+    let page = page.map_err(|f| ApiError::internal(f.message))?;
+    let request_fields: Value = toml::from_str::<toml::Table>(&text)
+        .ok()
+        .and_then(|t| t.get("request").cloned())
+        .and_then(|v| serde_json::to_value(v).ok())
+        .unwrap_or(Value::Null);
+    let plan_id = app.db().add_plan(id, &request_fields, &row.profile, feasible, &answer_json, &page)?;
+    let mut out = answer_json;
+    out["id"] = json!(plan_id);
+    Ok(Json(out))
+}
+
+async fn plan_page(State(app): Shared, Path(id): Path<i64>) -> Result<Response, ApiError> {
+    let page = app.db().plan_page(id)?.ok_or_else(|| ApiError::not_found("plan"))?;
+    Ok(report_response(page))
+}
+
+fn report_response(html: String) -> Response {
+    let mut r = html.into_response();
+    let h = r.headers_mut();
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static("text/html; charset=utf-8"));
+    h.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(REPORT_CSP));
+    r
+}
+
+/// The protocol of one planned exercise: the request (planned again at the start, against the
+/// profile the plan was made for, which the session folder keeps as `patient.toml`).
+fn protocol_text(request: &Value, f: &Map<String, Value>) -> String {
+    let mut ex = toml::Table::new();
+    let name = f.get("name").and_then(Value::as_str).unwrap_or("").trim();
+    ex.insert("name".into(), toml::Value::String(if name.is_empty() { "planned exercise".into() } else { name.into() }));
+    if let Ok(t) = serde_json::from_value::<toml::Value>(request.clone()) {
+        ex.insert("request".into(), t);
+    }
+    for (k, v) in f {
+        if k == "name" || v.as_str().is_some_and(|s| s.trim().is_empty()) {
+            continue;
+        }
+        let v = value_of(v, true);
+        // repetitions is an integer key
+        let v = match (k.as_str(), &v) {
+            ("repetitions", toml::Value::Float(x)) if x.fract() == 0.0 && x.abs() < 1e9 => toml::Value::Integer(*x as i64),
+            _ => v,
+        };
+        ex.insert(k.clone(), v);
+    }
+    let mut file = toml::Table::new();
+    let session: toml::Table = toml::from_str("profile = \"patient.toml\"\nperiod_ms = 1.0\npacing = \"realtime\"\nprecharge_s = 2.0\nsettle_s = 1.0\n").expect("TOML");
+    file.insert("session".into(), toml::Value::Table(session));
+    file.insert("exercise".into(), toml::Value::Array(vec![toml::Value::Table(ex)]));
+    format!("# A protocol written by the pamexo console: `pamexo session` runs it as it is\n{}", toml::to_string(&file).unwrap_or_default())
+}
+
+/// `POST /api/plans/{id}/protocols`: a protocol of the plan's request, checked by
+/// `Protocol::parse` beside its profile.
+async fn make_protocol(State(app): Shared, Path(id): Path<i64>, Json(body): Json<Value>) -> ApiResult {
+    let (patient, request, profile, feasible, _) = app.db().plan(id)?.ok_or_else(|| ApiError::not_found("plan"))?;
+    if !feasible {
+        return Err(ApiError::new(StatusCode::CONFLICT, "this request is infeasible: there is no plan to run"));
+    }
+    let text = protocol_text(&request, form(&body)?);
+    let (t, p) = (text.clone(), profile.clone());
+    tokio::task::spawn_blocking(move || {
+        let dir = tempfile::tempdir().map_err(ApiError::internal)?;
+        std::fs::write(dir.path().join("patient.toml"), &p).map_err(ApiError::internal)?;
+        pamexo_therapy::session::Protocol::parse(&t, "protocol", Some(dir.path()))
+            .map(|_| ())
+            .map_err(|e| ApiError::field(e, "exercise[0]"))
+    })
+    .await
+    .map_err(ApiError::internal)??;
+    let pid = app.db().add_protocol(patient, id, &profile, &text)?;
+    Ok(Json(json!({"id": pid, "protocol": text})))
+}
+
+async fn protocols(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
+    let list: Vec<Value> = app
+        .db()
+        .protocols(id)?
+        .into_iter()
+        .map(|(pid, text, created)| json!({"id": pid, "protocol": text, "created": created}))
+        .collect();
+    Ok(Json(json!(list)))
+}
+
+async fn sessions(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
+    let list: Vec<Value> = app.db().sessions(Some(id))?.iter().map(session_json).collect();
+    Ok(Json(json!(list)))
+}
+
+/// `GET /api/patients/{id}/progress`: per session, the range of motion reached (deg), the trip
+/// and the time in therapy.
+async fn progress(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
+    let rows = app.db().sessions(Some(id))?;
+    let list: Vec<Value> = rows
+        .iter()
+        .map(|s| {
+            let sm = s.summary.as_ref();
+            let range = |dof: &str, k: usize| sm.and_then(|v| v["range_deg"][dof][k].as_f64());
+            json!({
+                "id": s.id, "started": s.started, "status": s.status,
+                "flexion_deg": range("fe", 0).map(|x| -x), "extension_deg": range("fe", 1),
+                "radial_deg": range("ru", 0).map(|x| -x), "ulnar_deg": range("ru", 1),
+                "duration_s": sm.and_then(|v| v["duration_s"].as_f64()),
+                "trip": sm.and_then(|v| v["trip"]["kind"].as_str()),
+            })
+        })
+        .collect();
+    Ok(Json(json!(list)))
+}
+
+/// A session's summary and its events (read from its folder).
+async fn session(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
+    let s = app.db().session(id)?.ok_or_else(|| ApiError::not_found("session"))?;
+    let events: Vec<Value> = std::fs::read_to_string(s.folder.join("events.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let files: Vec<&str> = crate::therapy::SESSION_FILES
+        .iter()
+        .chain(&["patient.toml", "protocol.toml"])
+        .copied()
+        .filter(|f| s.folder.join(f).is_file())
+        .collect();
+    let mut out = session_json(&s);
+    out["events"] = json!(events);
+    out["files"] = json!(files);
+    Ok(Json(out))
+}
+
+async fn session_report(State(app): Shared, Path(id): Path<i64>) -> Result<Response, ApiError> {
+    let s = app.db().session(id)?.ok_or_else(|| ApiError::not_found("session"))?;
+    let html = std::fs::read_to_string(s.folder.join("report.html"))
+        .map_err(|_| ApiError::not_found("report for this session (it has not ended, or its report could not be drawn)"))?;
+    Ok(report_response(html))
+}
+
+/// `GET /api/sessions/{id}/files/{name}`: one of a session's fixed files, as a download.
+async fn session_file(State(app): Shared, Path((id, name)): Path<(i64, String)>) -> Result<Response, ApiError> {
+    let known = crate::therapy::SESSION_FILES
+        .iter()
+        .chain(&["patient.toml", "protocol.toml"])
+        .find(|f| **f == name)
+        .ok_or_else(|| ApiError::not_found("file"))?;
+    let s = app.db().session(id)?.ok_or_else(|| ApiError::not_found("session"))?;
+    let body = std::fs::read(s.folder.join(known)).map_err(|_| ApiError::not_found("file"))?;
+    let kind = match known.rsplit('.').next() {
+        Some("csv") => "text/csv; charset=utf-8",
+        Some("json") | Some("jsonl") => "application/json",
+        Some("html") => "text/html; charset=utf-8",
+        _ => "text/plain; charset=utf-8",
+    };
+    let mut r = body.into_response();
+    let h = r.headers_mut();
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static(kind));
+    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"session{id}-{known}\"")) {
+        h.insert(header::CONTENT_DISPOSITION, v);
+    }
+    h.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static("default-src 'none'; sandbox"));
+    Ok(r)
+}

@@ -1,0 +1,482 @@
+// The therapist's console. Everything here only asks the server and shows what it says: the
+// control loop runs in the server, at its period, whatever this page does. The operator's page
+// sends a heartbeat; a missing one, or a closed page, trips the session in the server.
+"use strict";
+
+const $ = (id) => document.getElementById(id);
+const state = { patients: [], patient: null, status: null, ws: null, role: "watcher", conn: null, session: null, profile: null, plan: null };
+const HEARTBEAT_MS = 100;
+const WINDOW_POINTS = 1000; // 20 s of frames at 50 per second
+const VALVE_NAMES = { "1": "charge", "0": "block", "-1": "exhaust" };
+const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd"];
+
+// A form's check: the server answers 200 with {invalid: {...}} (no failed request in the
+// page's console) and the error is thrown here as for any failed call.
+async function submitForm(method, path, body) {
+  const r = await api(method, path + (path.includes("?") ? "&" : "?") + "form=1", body);
+  if (r && r.invalid) { const e = new Error(r.invalid.error); e.data = r.invalid; throw e; }
+  return r;
+}
+
+async function api(method, path, body) {
+  const r = await fetch(path, {
+    method,
+    headers: body === undefined ? {} : { "Content-Type": "application/json" },
+    body: body === undefined ? undefined : JSON.stringify(body),
+    credentials: "same-origin",
+  });
+  const text = await r.text();
+  let data = null;
+  try { data = text ? JSON.parse(text) : null; } catch (_) { data = { error: text }; }
+  if (!r.ok) { const e = new Error((data && data.error) || `${r.status}`); e.data = data; e.status = r.status; throw e; }
+  return data;
+}
+
+function text(el, s) { el.textContent = s; return el; }
+function make(tag, attrs, parent) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (k === "text") e.textContent = v; else e.setAttribute(k, v);
+  }
+  if (parent) parent.appendChild(e);
+  return e;
+}
+function fmt(x, d = 2) { return x === null || x === undefined || !Number.isFinite(+x) ? "-" : (+x).toFixed(d); }
+function when(t) { return t ? new Date(t * 1000).toLocaleString() : "-"; }
+
+// ---------------------------------------------------------------- pages
+function route() {
+  const page = (location.hash.replace("#", "") || "patients").split("&")[0];
+  for (const s of document.querySelectorAll(".page")) s.classList.toggle("active", s.id === `page-${page}`);
+  for (const a of document.querySelectorAll("nav a")) a.classList.toggle("active", a.dataset.page === page);
+  if (page === "review") loadReview();
+  if (page === "progress") loadProgress();
+  if (page === "session") { loadProtocols(); claim(); }
+}
+window.addEventListener("hashchange", route);
+
+// ---------------------------------------------------------------- patients
+const PASSIVE = {
+  name: "", description: "", torque_limit_n_m: "4", max_pressure_bar_abs: "6", max_speed_deg_per_s: "60", safe_state: "exhaust",
+  "fe.wrist_stiffness_n_m_per_rad": "3", "fe.wrist_damping_n_m_s_per_rad": "0.06",
+  "ru.wrist_stiffness_n_m_per_rad": "3", "ru.wrist_damping_n_m_s_per_rad": "0.06",
+  "range_deg.flexion": "60", "range_deg.extension": "52", "range_deg.radial": "15", "range_deg.ulnar": "22",
+};
+let editing = null;
+
+function fillForm(form, values) {
+  for (const el of form.elements) if (el.name && values[el.name] !== undefined) el.value = values[el.name];
+}
+function formValues(form) {
+  const v = {};
+  for (const el of form.elements) if (el.name) v[el.name] = el.value;
+  return v;
+}
+function clearErrors(form, line) {
+  for (const el of form.querySelectorAll(".invalid")) { el.classList.remove("invalid"); el.removeAttribute("aria-invalid"); }
+  for (const el of form.querySelectorAll(".field-error")) el.remove();
+  text(line, "");
+}
+function showError(form, line, e) {
+  const d = e.data || {};
+  text(line, d.error || e.message);
+  const input = d.field ? form.elements.namedItem(d.field) : null;
+  if (input) {
+    input.classList.add("invalid");
+    input.setAttribute("aria-invalid", "true");
+    const msg = make("span", { class: "field-error", role: "alert", text: `${d.value !== undefined ? d.value + ": " : ""}${d.allowed || d.error}` });
+    input.insertAdjacentElement("afterend", msg);
+    input.focus();
+  }
+}
+
+async function loadPatients(select) {
+  state.patients = await api("GET", "/api/patients");
+  const tb = $("patients-table").querySelector("tbody");
+  tb.textContent = "";
+  const sel = $("patient-select");
+  const keep = select ?? state.patient;
+  sel.textContent = "";
+  if (!state.patients.length) make("option", { value: "", text: "(no patient yet)" }, sel);
+  for (const p of state.patients) {
+    const pr = p.profile || {};
+    const tr = make("tr", {}, tb);
+    make("td", { text: p.name }, tr);
+    make("td", { text: pr.description || "" }, tr);
+    make("td", { text: fmt(pr.torque_limit_n_m) }, tr);
+    make("td", { text: `${fmt(pr["range_deg.flexion"], 0)} / ${fmt(pr["range_deg.extension"], 0)}` }, tr);
+    const b = make("button", { type: "button", text: "edit" }, make("td", {}, tr));
+    b.addEventListener("click", () => editPatient(p));
+    make("option", { value: p.id, text: p.name }, sel);
+  }
+  if (keep && state.patients.some((p) => p.id === keep)) sel.value = keep;
+  state.patient = sel.value ? +sel.value : null;
+}
+
+function editPatient(p) {
+  editing = p ? p.id : null;
+  const form = $("patient-form");
+  clearErrors(form, $("patient-error"));
+  fillForm(form, p ? { ...PASSIVE, ...p.profile, name: p.name } : PASSIVE);
+  text($("patient-form-title"), p ? `Edit ${p.name}` : "New patient");
+  text($("patient-save"), p ? "Save changes" : "Create patient");
+}
+
+$("patient-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  const form = ev.target, line = $("patient-error");
+  clearErrors(form, line);
+  try {
+    const r = editing ? await submitForm("PUT", `/api/patients/${editing}`, formValues(ev.target)) : await submitForm("POST", "/api/patients", formValues(ev.target));
+    await loadPatients(r.id);
+    editPatient(state.patients.find((p) => p.id === r.id));
+    text(line, "saved");
+  } catch (e) { showError(form, line, e); }
+});
+$("patient-new").addEventListener("click", () => editPatient(null));
+$("patient-select").addEventListener("change", (e) => { state.patient = e.target.value ? +e.target.value : null; route(); });
+
+// ---------------------------------------------------------------- plan
+function planTable(plans, parent) {
+  const t = make("table", { class: "list plans" }, parent);
+  const h = make("tr", {}, make("thead", {}, t));
+  for (const c of ["rank", "settings", "peak angle (deg)", "peak torque (N·m)", "peak pressure (bar abs)", "peak speed (deg/s)", "time to target (s)"]) make("th", { text: c }, h);
+  const tb = make("tbody", {}, t);
+  plans.forEach((p, i) => {
+    const r = make("tr", {}, tb);
+    make("td", { text: String(i + 1) }, r);
+    make("td", { text: p.settings }, r);
+    for (const [v, d] of [[p.peak_angle_deg, 2], [p.peak_torque_n_m, 3], [p.peak_pressure_bar_abs, 2], [p.peak_speed_deg_per_s, 1], [p.time_to_target_s, 3]]) make("td", { class: "num", text: fmt(v, d) }, r);
+  });
+}
+
+$("plan-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  const form = ev.target, line = $("plan-error"), out = $("plan-result");
+  clearErrors(form, line);
+  out.textContent = "";
+  $("protocol-form").hidden = true;
+  $("plan-frame").hidden = true;
+  if (!state.patient) { text(line, "choose or create a patient first"); return; }
+  text($("plan-busy"), "planning (every candidate is simulated) ...");
+  try {
+    const r = await submitForm("POST", `/api/patients/${state.patient}/plans`, formValues(ev.target));
+    state.plan = r;
+    if (r.feasible) {
+      make("p", { text: `${r.plans.length} plan(s), best first. Each was simulated on this patient's plant and stays inside the patient's limits.` }, out);
+      planTable(r.plans, out);
+      $("protocol-form").hidden = false;
+      text($("protocol-done"), "");
+    } else {
+      const box = make("div", { class: "reach", id: "plan-infeasible" }, out);
+      make("p", { text: `Infeasible: ${r.reason}` }, box);
+      if (r.closest) make("p", { text: `Reachable: the closest plan reaches ${fmt(r.closest.peak_angle_deg)} deg (${r.closest.settings}).` }, box);
+    }
+    const f = $("plan-frame");
+    f.src = `/api/plans/${r.id}/page`;
+    f.hidden = false;
+  } catch (e) { showError(form, line, e); }
+  text($("plan-busy"), "");
+});
+
+$("protocol-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  const form = ev.target, line = $("protocol-error");
+  clearErrors(form, line);
+  try {
+    const r = await submitForm("POST", `/api/plans/${state.plan.id}/protocols`, formValues(ev.target));
+    text($("protocol-done"), `protocol ${r.id} made: start it on the Session page`);
+    state.lastProtocol = r.id;
+  } catch (e) { showError(form, line, e); }
+});
+
+// ---------------------------------------------------------------- live socket
+function connect() {
+  const ws = new WebSocket(`ws://${location.host}/ws`);
+  state.ws = ws;
+  ws.onopen = () => { text($("link"), "connected"); $("link").className = "badge good"; if (location.hash.startsWith("#session")) claim(); };
+  ws.onclose = () => {
+    text($("link"), "disconnected: reconnecting");
+    $("link").className = "badge bad";
+    state.role = "watcher";
+    setTimeout(connect, 1000);
+  };
+  ws.onmessage = (m) => onMessage(JSON.parse(m.data));
+}
+function sendWs(msg) { if (state.ws && state.ws.readyState === 1) state.ws.send(JSON.stringify(msg)); }
+function claim() { sendWs({ type: "claim" }); }
+setInterval(() => { if (state.role === "operator") sendWs({ type: "heartbeat" }); }, HEARTBEAT_MS);
+
+function onMessage(m) {
+  switch (m.type) {
+    case "hello": state.conn = m.connection; text($("plant"), `plant: ${m.plant}`); break;
+    case "role": state.role = m.role; showRole(m); break;
+    case "role_changed": sendWs({ type: "role" }); break;
+    case "started": startLive(m); break;
+    case "frame": onFrame(m); break;
+    case "event": onEvent(m.event); break;
+    case "ended": onEnded(m); break;
+    case "stopping": break;
+    case "error": text($("session-error"), m.message); break;
+  }
+}
+function showRole(m) {
+  const r = $("role");
+  text(r, m.role === "operator" ? "operator: this page commands" : (m.held ? "watching: another page commands" : "watching"));
+  r.className = m.role === "operator" ? "badge good" : "badge";
+  $("start").disabled = m.role !== "operator";
+  $("claim").hidden = m.role === "operator";
+}
+
+// ---------------------------------------------------------------- session
+async function loadProtocols() {
+  const sel = $("protocol-select");
+  sel.textContent = "";
+  if (!state.patient) { make("option", { value: "", text: "(choose a patient)" }, sel); return; }
+  const list = await api("GET", `/api/patients/${state.patient}/protocols`);
+  if (!list.length) make("option", { value: "", text: "(no protocol: plan one first)" }, sel);
+  for (const p of list) {
+    const ex = /name = "([^"]*)"/.exec(p.protocol);
+    make("option", { value: p.id, text: `#${p.id} ${ex ? ex[1] : ""} (${when(p.created)})` }, sel);
+  }
+  if (state.lastProtocol && list.some((p) => p.id === state.lastProtocol)) sel.value = state.lastProtocol;
+}
+$("start").addEventListener("click", () => {
+  text($("session-error"), "");
+  const id = +$("protocol-select").value;
+  if (!id) { text($("session-error"), "choose a protocol"); return; }
+  text($("st-session"), "starting: checking the protocol (its preflight simulates it) ...");
+  sendWs({ type: "start", protocol: id });
+});
+$("claim").addEventListener("click", claim);
+
+function emergencyStop() {
+  $("estop").classList.add("pressed");
+  setTimeout(() => $("estop").classList.remove("pressed"), 300);
+  sendWs({ type: "stop" });
+}
+$("estop").addEventListener("click", emergencyStop);
+document.addEventListener("keydown", (e) => {
+  if (!location.hash.startsWith("#session")) return;
+  if (e.key === "Escape" || (e.key === " " && !["INPUT", "SELECT", "TEXTAREA", "BUTTON"].includes(document.activeElement.tagName))) {
+    e.preventDefault();
+    emergencyStop();
+  }
+});
+
+const live = { charts: [], data: null, dirty: false, frames: 0, fpsAt: performance.now(), wrist: null, period: 1 };
+
+// A live chart with its legend above the plot (clear of the data): solid lines are measured,
+// dashed ones are the patient's limits.
+function chart(title, series, ylabel, parent) {
+  const box = make("div", { class: "chart" }, parent);
+  make("h4", { text: title }, box);
+  const legend = make("div", { class: "legend" }, box);
+  for (const s of series) {
+    if (s.legend === false) continue;
+    const item = make("span", { class: "item" }, legend);
+    make("span", { class: s.dash ? "swatch dashed" : "swatch", "data-colour": s.stroke }, item).style.borderTopColor = s.stroke;
+    item.append(s.label);
+  }
+  const opts = {
+    width: chartWidth(parent), height: 160,
+    scales: { x: { time: false } },
+    series: [{ label: "time (s)" }, ...series],
+    axes: [{ label: "time (s)", size: 40 }, { label: ylabel, size: 60 }],
+    legend: { show: false },
+    cursor: { show: false },
+  };
+  return new uPlot(opts, [[], ...series.map(() => [])], box);
+}
+function chartWidth(parent) { return Math.max(300, parent.clientWidth - 4); }
+window.addEventListener("resize", () => { for (const c of live.charts) c.setSize({ width: chartWidth($("charts")), height: 160 }); });
+
+function startLive(m) {
+  state.session = m.session;
+  state.profile = m.profile;
+  live.period = m.period_ms;
+  const p = m.profile;
+  text($("st-session"), `#${m.session} running (${fmt(m.duration_s, 1)} s planned)`);
+  text($("st-supervisor"), "armed: watching every period");
+  $("st-supervisor").className = "armed";
+  $("events").textContent = "";
+  live.limits = { range: [[-p["range_deg.flexion"], p["range_deg.extension"]], [-p["range_deg.radial"], p["range_deg.ulnar"]]], torque: p.torque_limit_n_m, pressure: p.max_pressure_bar_abs };
+  const wv = $("wrist-views");
+  wv.textContent = "";
+  const names = state.status.muscles;
+  live.wrist = makeWrist(wv, [
+    { name: "fe", range: live.limits.range[0], muscles: [{ name: names[0], side: 1 }, { name: names[1], side: -1 }] },
+    { name: "ru", range: live.limits.range[1], muscles: [{ name: names[2], side: 1 }, { name: names[3], side: -1 }] },
+  ], p.max_pressure_bar_abs);
+  const host = $("charts");
+  host.textContent = "";
+  const dash = [6, 4];
+  live.charts = [
+    chart("joint angles, with the permitted range", [
+      { label: "θ fe (deg)", stroke: COLOURS[0], width: 2 },
+      { label: "θ ru (deg)", stroke: COLOURS[1], width: 2 },
+      { label: "fe permitted range", stroke: COLOURS[0], dash },
+      { label: "", stroke: COLOURS[0], dash, legend: false },
+      { label: "ru permitted range", stroke: COLOURS[1], dash },
+      { label: "", stroke: COLOURS[1], dash, legend: false },
+    ], "angle (deg)", host),
+    chart("muscle torque, with the patient's limit", [
+      { label: "τ fe (N·m)", stroke: COLOURS[0], width: 2 },
+      { label: "τ ru (N·m)", stroke: COLOURS[1], width: 2 },
+      { label: "± limit (N·m)", stroke: "#d62728", dash },
+      { label: "", stroke: "#d62728", dash, legend: false },
+    ], "torque (N·m)", host),
+    chart("muscle pressures, with the patient's largest", [
+      ...state.status.muscles.map((n, i) => ({ label: `p ${n} (bar abs)`, stroke: COLOURS[i], width: 2 })),
+      { label: "supply (bar abs)", stroke: "#555", width: 1 },
+      { label: "largest (bar abs)", stroke: "#d62728", dash },
+    ], "pressure (bar abs)", host),
+    chart("valve states: +1 charge, 0 block, −1 exhaust (each muscle 3 higher)", state.status.muscles.map((n, i) => ({ label: n, stroke: COLOURS[i], width: 2, paths: uPlot.paths.stepped({ align: 1 }) })), "state", host),
+  ];
+  live.data = live.charts.map((c) => c.series.map(() => []));
+}
+
+function push(arr, v) { arr.push(v); if (arr.length > WINDOW_POINTS) arr.shift(); }
+
+function onFrame(f) {
+  if (!live.data || f.session !== state.session) return;
+  const [a, t, pr, v] = live.data, L = live.limits;
+  const rows = [
+    [a, [f.t, f.angle_deg[0], f.angle_deg[1], L.range[0][0], L.range[0][1], L.range[1][0], L.range[1][1]]],
+    [t, [f.t, f.torque_n_m[0], f.torque_n_m[1], L.torque, -L.torque]],
+    [pr, [f.t, ...f.pressure_bar_abs, f.supply_bar_abs, L.pressure]],
+    [v, [f.t, ...f.valves.map((c, i) => c + 3 * (f.valves.length - 1 - i))]],
+  ];
+  for (const [d, vals] of rows) vals.forEach((x, i) => push(d[i], x));
+  live.dirty = true;
+  live.last = f;
+  live.frames++;
+}
+
+function draw() {
+  if (live.dirty && live.data) {
+    live.charts.forEach((c, i) => c.setData(live.data[i]));
+    const f = live.last;
+    live.wrist([0, 1].map((k) => ({ deg: f.angle_deg[k], muscles: [0, 1].map((j) => ({ p: f.pressure_bar_abs[2 * k + j], valve: f.valves[2 * k + j], contraction: null })) })));
+    text($("st-time"), `${fmt(f.t, 2)} s, exercise ${f.exercise + 1}, repetition ${f.repetition}`);
+    text($("st-deadlines"), `${f.missed_deadlines} missed of ${f.periods} periods (${fmt(live.period, 1)} ms)`);
+    text($("st-valves"), state.status.muscles.map((n, i) => `${n} ${VALVE_NAMES[f.valves[i]]}`).join(", ") + (f.shut_off ? "; supply shut off" : ""));
+    if (f.reaction) { text($("st-supervisor"), `TRIPPED: ${f.reaction}${live.trip ? ` (${live.trip})` : ""}`); $("st-supervisor").className = "tripped"; }
+    live.dirty = false;
+  }
+  const now = performance.now();
+  if (now - live.fpsAt >= 1000) {
+    text($("st-fps"), `${(live.frames * 1000 / (now - live.fpsAt)).toFixed(0)} per second`);
+    document.body.dataset.fps = String(live.frames * 1000 / (now - live.fpsAt));
+    live.frames = 0;
+    live.fpsAt = now;
+  }
+  requestAnimationFrame(draw);
+}
+requestAnimationFrame(draw);
+
+function eventLine(e) {
+  const t = `${fmt(e.time_s, 3)} s`;
+  switch (e.event) {
+    case "trip": return `${t}: TRIP ${e.kind}: ${e.cause} (${e.reaction})`;
+    case "finding_after_trip": return `${t}: then ${e.kind}: ${e.cause}`;
+    case "repetition_start": return `${t}: exercise ${e.exercise + 1}, repetition ${e.repetition}: ${e.settings}`;
+    case "interrupted": return `${t}: stop from outside the loop: ${e.signal}`;
+    case "breach_start": return `${t}: BREACH of ${e.limit} begins`;
+    case "breach_end": return `${t}: breach of ${e.limit} ends`;
+    case "session_end": return `${t}: session end${e.completed ? ", completed" : ""}`;
+    case "fault_injected": return `${t}: fault injected: ${e.fault}`;
+    default: return `${t}: ${e.event} ${e.what || ""}`;
+  }
+}
+function onEvent(e) {
+  const li = make("li", { text: eventLine(e) }, $("events"));
+  if (e.event === "trip") {
+    li.className = "trip";
+    live.trip = `${e.kind}: ${e.cause}`;
+    document.body.dataset.trip = e.kind;
+    text($("st-supervisor"), `TRIPPED: ${e.reaction} (${live.trip})`);
+    $("st-supervisor").className = "tripped";
+  }
+  li.scrollIntoView({ block: "nearest" });
+}
+function onEnded(m) {
+  text($("st-session"), `#${m.session} ended: ${m.status}. ${m.verdict}`);
+  document.body.dataset.ended = String(m.session);
+  live.trip = null;
+}
+
+// ---------------------------------------------------------------- review and progress
+async function loadReview() {
+  const tb = $("sessions-table").querySelector("tbody");
+  tb.textContent = "";
+  $("review-detail").textContent = "";
+  $("review-frame").hidden = true;
+  if (!state.patient) return;
+  const list = await api("GET", `/api/patients/${state.patient}/sessions`);
+  for (const s of list) {
+    const tr = make("tr", { "data-session": s.id }, tb);
+    make("td", { text: String(s.id) }, tr);
+    make("td", { text: when(s.started) }, tr);
+    make("td", { text: s.status }, tr);
+    make("td", { text: fmt(s.summary && s.summary.duration_s, 2) }, tr);
+    make("td", { text: s.verdict || "" }, tr);
+    const b = make("button", { type: "button", text: "open" }, make("td", {}, tr));
+    b.addEventListener("click", () => openSession(s.id, tr));
+  }
+}
+async function openSession(id, tr) {
+  for (const r of document.querySelectorAll("#sessions-table tr")) r.classList.remove("selected");
+  tr.classList.add("selected");
+  const s = await api("GET", `/api/sessions/${id}`);
+  const d = $("review-detail");
+  d.textContent = "";
+  make("h3", { text: `Session ${id}: ${s.status}` }, d);
+  make("p", { text: s.verdict || "" }, d);
+  const files = make("p", { text: "files: " }, d);
+  for (const f of s.files) { make("a", { href: `/api/sessions/${id}/files/${f}`, download: "", text: f }, files); files.append(" "); }
+  const ol = make("ol", { class: "events" }, d);
+  for (const e of s.events) { const li = make("li", { text: eventLine(e) }, ol); if (e.event === "trip") li.className = "trip"; }
+  const f = $("review-frame");
+  if (s.files.includes("report.html")) { f.src = `/api/sessions/${id}/report`; f.hidden = false; } else f.hidden = true;
+}
+
+async function loadProgress() {
+  const host = $("progress-chart"), tb = $("progress-table").querySelector("tbody");
+  host.textContent = "";
+  tb.textContent = "";
+  text($("progress-total"), "");
+  if (!state.patient) return;
+  const list = await api("GET", `/api/patients/${state.patient}/progress`);
+  let total = 0, trips = 0;
+  list.forEach((s, i) => {
+    total += s.duration_s || 0;
+    if (s.trip) trips++;
+    const tr = make("tr", {}, tb);
+    for (const v of [String(i + 1), when(s.started), fmt(s.flexion_deg, 1), fmt(s.extension_deg, 1), fmt(s.radial_deg, 1), fmt(s.ulnar_deg, 1), fmt(s.duration_s, 1), s.trip || "none"]) make("td", { text: v }, tr);
+  });
+  text($("progress-total"), `${list.length} session(s), ${fmt(total / 60, 1)} min in therapy, ${trips} with a trip.`);
+  if (!list.length) return;
+  const x = list.map((_, i) => i + 1);
+  const ys = ["flexion_deg", "extension_deg", "radial_deg", "ulnar_deg"].map((k) => list.map((s) => s[k] ?? null));
+  new uPlot({
+    width: Math.max(320, host.clientWidth - 4), height: 260,
+    scales: { x: { time: false } },
+    series: [{ label: "session" }, ...["flexion", "extension", "radial", "ulnar"].map((n, i) => ({ label: `${n} reached (deg)`, stroke: COLOURS[i], width: 2, points: { show: true, size: 7 } }))],
+    axes: [{ label: "session", incrs: [1, 2, 5, 10] }, { label: "range of motion reached (deg)", size: 60 }],
+  }, [x, ...ys], host);
+}
+
+// ---------------------------------------------------------------- start
+(async function main() {
+  try {
+    state.status = await api("GET", "/api/status");
+    await loadPatients();
+    editPatient(null);
+    connect();
+    route();
+    document.body.dataset.ready = "1";
+  } catch (e) {
+    text($("link"), `cannot reach the server: ${e.message}`);
+  }
+})();

@@ -1,0 +1,104 @@
+//! The checks every request passes before any handler, the WebSocket upgrade included:
+//! - the Host header must name this server (403 otherwise: DNS rebinding);
+//! - an Origin header, when a browser sends one, must be this server's (403: a cross-site
+//!   request);
+//! - with a token, the request must carry it: `Authorization: Bearer`, or the `pamexo_token`
+//!   cookie that `GET /?token=` sets (401 otherwise).
+//!
+//! Request bodies are limited by [`BODY_LIMIT`] (413). Every response says not to sniff, not
+//! to send a referrer and not to be framed by another site.
+
+use super::App;
+use axum::body::Body;
+use axum::extract::{Request, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use std::sync::Arc;
+
+/// Largest request body, bytes.
+pub const BODY_LIMIT: usize = 64 * 1024;
+
+/// The cookie that carries the token.
+const COOKIE: &str = "pamexo_token";
+
+fn refuse(code: StatusCode, why: &str) -> Response {
+    (code, [(header::CONTENT_TYPE, "text/plain; charset=utf-8")], format!("{why}\n")).into_response()
+}
+
+/// Equal in time whatever the bytes (the token is not guessed a byte at a time).
+fn same(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |d, (x, y)| d | (x ^ y)) == 0
+}
+
+fn carried_token(h: &HeaderMap) -> Option<String> {
+    if let Some(t) = h
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+    {
+        return Some(t.trim().to_string());
+    }
+    h.get_all(header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .find_map(|c| c.trim().strip_prefix(&format!("{COOKIE}=")).map(str::to_string))
+}
+
+fn query_token(req: &Request) -> Option<String> {
+    req.uri().query().and_then(|q| {
+        q.split('&')
+            .find_map(|kv| kv.strip_prefix("token=").map(str::to_string))
+    })
+}
+
+/// The checks, in order: host, origin, token.
+pub async fn guard(State(app): State<Arc<App>>, req: Request, next: Next) -> Response {
+    let host = req
+        .headers()
+        .get(header::HOST)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
+    if !app.hosts.iter().any(|h| h.eq_ignore_ascii_case(host)) {
+        return refuse(
+            StatusCode::FORBIDDEN,
+            &format!("Host {host:?} does not name this server (expected one of {})", app.hosts.join(", ")),
+        );
+    }
+    if let Some(origin) = req.headers().get(header::ORIGIN) {
+        let ok = origin.to_str().ok().is_some_and(|o| {
+            app.hosts
+                .iter()
+                .any(|h| o.eq_ignore_ascii_case(&format!("http://{h}")))
+        });
+        if !ok {
+            return refuse(StatusCode::FORBIDDEN, "cross-site request refused: the Origin is not this server");
+        }
+    }
+    if let Some(token) = &app.token {
+        let given = carried_token(req.headers());
+        let by_query = query_token(&req);
+        if req.uri().path() == "/" && by_query.as_deref().is_some_and(|q| same(q.as_bytes(), token.as_bytes())) {
+            // the address printed at start: set the cookie, and take the token out of the address
+            let mut r = Response::new(Body::empty());
+            *r.status_mut() = StatusCode::SEE_OTHER;
+            let h = r.headers_mut();
+            h.insert(header::LOCATION, HeaderValue::from_static("/"));
+            if let Ok(v) = HeaderValue::from_str(&format!("{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/")) {
+                h.insert(header::SET_COOKIE, v);
+            }
+            return r;
+        }
+        if !given.is_some_and(|g| same(g.as_bytes(), token.as_bytes())) {
+            return refuse(StatusCode::UNAUTHORIZED, "this console needs its token: open the address it printed at start, or send Authorization: Bearer <token>");
+        }
+    }
+    let mut r = next.run(req).await;
+    let h = r.headers_mut();
+    h.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
+    h.insert(header::REFERRER_POLICY, HeaderValue::from_static("no-referrer"));
+    h.entry(header::CACHE_CONTROL)
+        .or_insert(HeaderValue::from_static("no-store"));
+    r
+}

@@ -1,0 +1,112 @@
+//! `pamexo import`: indexes session folders written by `pamexo session` in the console's
+//! store, in place (the folders are not copied or changed). The patient is the one the summary
+//! names when the store has them, else the folder's `patient.toml`, else a built-in profile of
+//! that name, which is then added; a folder with no summary (a killed session) is indexed as
+//! `incomplete`.
+
+use super::store::Store;
+use crate::Failure;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+/// `pamexo import` arguments.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Session folders (each with the trace.csv and events.jsonl of a session).
+    #[arg(required = true)]
+    pub folders: Vec<PathBuf>,
+    /// The console's folder (as `pamexo serve --data`).
+    #[arg(long, default_value = "pamexo-data")]
+    pub data: PathBuf,
+}
+
+/// The patient of an imported session: found by name, or added from the folder's profile or a
+/// built-in one.
+fn patient_of(store: &Store, folder: &Path, name: Option<&str>) -> Result<Option<i64>, Failure> {
+    let Some(name) = name else { return Ok(None) };
+    if let Some(id) = store.patient_named(name).map_err(|e| Failure::run(e.0))? {
+        return Ok(Some(id));
+    }
+    let text = std::fs::read_to_string(folder.join("patient.toml"))
+        .ok()
+        .or_else(|| pamexo_therapy::profile::builtin(name).map(str::to_string));
+    match text {
+        Some(t) if pamexo_therapy::profile::Profile::parse(&t, "profile").is_ok_and(|p| p.name == name) => {
+            store.add_patient(name, &t).map(Some).map_err(|e| Failure::run(e.0))
+        }
+        _ => Ok(None),
+    }
+}
+
+fn status(summary: &Value) -> &'static str {
+    if summary["unexcused_breaches"].as_u64().unwrap_or(0) > 0 {
+        "breached"
+    } else if !summary["link_lost"].is_null() {
+        "link_lost"
+    } else if !summary["interrupted"].is_null() {
+        "stopped"
+    } else if !summary["trip"].is_null() {
+        "tripped"
+    } else {
+        "completed"
+    }
+}
+
+/// Imports one folder; returns what it did, in words.
+fn import_one(store: &Store, folder: &Path) -> Result<String, Failure> {
+    let folder = folder
+        .canonicalize()
+        .map_err(|e| Failure::input(format!("{}: {e}", folder.display())))?;
+    for f in ["trace.csv", "events.jsonl"] {
+        if !folder.join(f).is_file() {
+            return Err(Failure::input(format!(
+                "{}: no {f}: not a session folder",
+                folder.display()
+            )));
+        }
+    }
+    if store.has_folder(&folder).map_err(|e| Failure::run(e.0))? {
+        return Ok(format!("{}: indexed already", folder.display()));
+    }
+    let summary: Option<Value> = std::fs::read_to_string(folder.join("summary.json"))
+        .ok()
+        .map(|t| {
+            serde_json::from_str(&t).map_err(|e| {
+                Failure::input(format!("{}: {e}", folder.join("summary.json").display()))
+            })
+        })
+        .transpose()?;
+    let started = std::fs::metadata(folder.join("trace.csv"))
+        .and_then(|m| m.created().or_else(|_| m.modified()))
+        .ok()
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .map_or(0.0, |d| d.as_secs_f64());
+    let (status, verdict, summary) = match summary {
+        Some(s) => (status(&s), s["verdict"].as_str().unwrap_or("").to_string(), s),
+        None => ("incomplete", "no summary: the session did not end normally; its trace and events are as recorded".to_string(), json!(null)),
+    };
+    let patient = patient_of(store, &folder, summary["patient"].as_str())?;
+    let id = store
+        .import_session(patient, &folder, started, status, &verdict, &summary)
+        .map_err(|e| Failure::run(e.0))?;
+    Ok(format!("{}: session {id} ({status})", folder.display()))
+}
+
+/// Runs `pamexo import`: every folder is checked before any is indexed.
+pub fn import_command(args: &Args) -> Result<(), Failure> {
+    let store = Store::open(&args.data).map_err(|e| Failure::run(e.0))?;
+    for f in &args.folders {
+        if !f.join("trace.csv").is_file() || !f.join("events.jsonl").is_file() {
+            return Err(Failure::input(format!(
+                "{}: not a session folder (expected trace.csv and events.jsonl in it); nothing imported",
+                f.display()
+            )));
+        }
+    }
+    let mut out = String::new();
+    for f in &args.folders {
+        out.push_str(&import_one(&store, f)?);
+        out.push('\n');
+    }
+    crate::console::stdout(&out)
+}

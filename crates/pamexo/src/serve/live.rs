@@ -1,0 +1,255 @@
+//! A console session in progress: the operator watch that the control loop asks every period
+//! (the emergency stop, the operator's heartbeat and connection, the server's signals), and the
+//! recorder that writes the session's files and sends decimated frames to the pages.
+//!
+//! The browser is never in the control loop: the loop runs in its own thread at the
+//! supervisor's period and only *reads* the watch's atomics; the pages only set them. A frame
+//! is sent every [`FRAME_S`] of plant time; sending never waits (a page that falls behind
+//! loses frames, never the loop's deadline).
+
+use pamexo_therapy::record::{event_json, LogEvent, Recorder, Row};
+use pamexo_therapy::session::{signal_name, Stop, StopSource};
+use pamexo_therapy::supervisor::EventKind;
+use serde_json::json;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::broadcast;
+
+/// Plant time between two frames to the pages, s (50 frames per second).
+pub const FRAME_S: f64 = 0.02;
+
+/// Frames kept for a page that opens during a session (30 s).
+const HISTORY: usize = 1500;
+
+/// What the loop asks every period. The pages and the signal handlers set it.
+pub struct Watch {
+    epoch: Instant,
+    /// Nanoseconds after `epoch` of the operator's last heartbeat.
+    last_beat: AtomicU64,
+    estop: AtomicBool,
+    /// Why the operator is gone (0 here; 1 the connection closed; 2 the operator let go).
+    gone: AtomicUsize,
+    /// The server's signal flag (shared by every session).
+    signal: Arc<AtomicUsize>,
+    bound: Duration,
+}
+
+impl Watch {
+    /// A watch whose operator has just beaten.
+    pub fn new(signal: Arc<AtomicUsize>, bound: Duration) -> Self {
+        Watch {
+            epoch: Instant::now(),
+            last_beat: AtomicU64::new(0),
+            estop: AtomicBool::new(false),
+            gone: AtomicUsize::new(0),
+            signal,
+            bound,
+        }
+    }
+
+    /// The operator's page is there.
+    pub fn beat(&self) {
+        let ns = self.epoch.elapsed().as_nanos() as u64;
+        self.last_beat.store(ns, Ordering::SeqCst);
+    }
+
+    /// The emergency stop.
+    pub fn emergency_stop(&self) {
+        self.estop.store(true, Ordering::SeqCst);
+    }
+
+    /// The operator's connection closed.
+    pub fn connection_closed(&self) {
+        let _ = self
+            .gone
+            .compare_exchange(0, 1, Ordering::SeqCst, Ordering::SeqCst);
+    }
+}
+
+impl StopSource for Watch {
+    fn stop(&self) -> Option<Stop> {
+        if let Some(s) = self.signal.as_ref().stop() {
+            let name = signal_name(self.signal.load(Ordering::SeqCst));
+            return Some(Stop {
+                cause: format!("{name} received by the console's server: safe state commanded"),
+                ..s
+            });
+        }
+        let lost = |cause: String| {
+            Some(Stop {
+                kind: EventKind::OperatorLost,
+                name: "operator_lost".into(),
+                cause,
+            })
+        };
+        if self.estop.load(Ordering::SeqCst) {
+            return Some(Stop {
+                kind: EventKind::OperatorStop,
+                name: "operator_stop".into(),
+                cause: "the operator pressed the emergency stop".into(),
+            });
+        }
+        if self.gone.load(Ordering::SeqCst) != 0 {
+            return lost("the operator's connection closed".into());
+        }
+        let since = self.epoch.elapsed().as_nanos() as u64 - self.last_beat.load(Ordering::SeqCst);
+        if since > self.bound.as_nanos() as u64 {
+            return lost(format!(
+                "no heartbeat from the operator's page for {:.0} ms (bound {:.0} ms)",
+                since as f64 / 1e6,
+                self.bound.as_secs_f64() * 1e3
+            ));
+        }
+        None
+    }
+}
+
+/// Where a session's frames and events go: every page's socket, and a short history.
+pub struct Hub {
+    pub tx: broadcast::Sender<Arc<str>>,
+    history: Mutex<std::collections::VecDeque<Arc<str>>>,
+}
+
+impl Hub {
+    pub fn new() -> Self {
+        Hub {
+            tx: broadcast::channel(4096).0,
+            history: Mutex::new(Default::default()),
+        }
+    }
+
+    /// Sends to every page; never waits for one. `keep` puts it in the history; the control
+    /// thread skips the history when a page holds it.
+    pub fn send(&self, msg: String, keep: bool) {
+        let msg: Arc<str> = msg.into();
+        if keep {
+            if let Ok(mut h) = self.history.try_lock() {
+                if h.len() >= HISTORY {
+                    h.pop_front();
+                }
+                h.push_back(Arc::clone(&msg));
+            }
+        }
+        let _ = self.tx.send(msg);
+    }
+
+    /// The frames of the session in progress so far (the last 30 s).
+    pub fn history(&self) -> Vec<Arc<str>> {
+        self.history
+            .lock()
+            .map(|h| h.iter().cloned().collect())
+            .unwrap_or_default()
+    }
+
+    /// A new session starts: the last one's frames go.
+    pub fn clear(&self) {
+        if let Ok(mut h) = self.history.lock() {
+            h.clear();
+        }
+    }
+}
+
+/// Passes everything to the session's files and sends a frame every [`FRAME_S`] (with the
+/// largest |torque| and pressure since the last frame, so no peak falls between frames) and
+/// every event at once.
+pub struct LiveRecorder<'a> {
+    pub inner: &'a mut dyn Recorder,
+    pub hub: &'a Hub,
+    pub session: i64,
+    pub every: u64,
+    pub rows: u64,
+    peak_torque: f64,
+    peak_pressure: f64,
+}
+
+impl<'a> LiveRecorder<'a> {
+    pub fn new(inner: &'a mut dyn Recorder, hub: &'a Hub, session: i64, period: f64) -> Self {
+        LiveRecorder {
+            inner,
+            hub,
+            session,
+            every: ((FRAME_S / period).round() as u64).max(1),
+            rows: 0,
+            peak_torque: 0.0,
+            peak_pressure: 0.0,
+        }
+    }
+
+    fn frame(&self, r: &Row) -> String {
+        let bar: Vec<f64> = r.pressure.iter().map(|p| p / 1e5).collect();
+        let code = |v: &[pamexo_model::ValveState]| v.iter().map(|s| s.code()).collect::<Vec<_>>();
+        json!({
+            "type": "frame",
+            "session": self.session,
+            "t": r.time,
+            "exercise": r.exercise,
+            "repetition": r.repetition,
+            "angle_deg": [r.angle[0].to_degrees(), r.angle[1].to_degrees()],
+            "torque_n_m": r.torque,
+            "peak_torque_n_m": self.peak_torque,
+            "pressure_bar_abs": bar,
+            "peak_pressure_bar_abs": self.peak_pressure / 1e5,
+            "supply_bar_abs": r.supply / 1e5,
+            "valves": code(&r.applied),
+            "actual": code(&r.actual),
+            "shut_off": r.shut_off,
+            "reaction": r.reaction.map(|x| x.name()),
+            "periods": self.rows,
+            "missed_deadlines": r.missed_deadlines,
+        })
+        .to_string()
+    }
+}
+
+impl Recorder for LiveRecorder<'_> {
+    fn row(&mut self, r: &Row) -> std::io::Result<()> {
+        self.rows += 1;
+        self.peak_torque = r.torque.iter().fold(self.peak_torque, |a, t| a.max(t.abs()));
+        self.peak_pressure = r.pressure.iter().fold(self.peak_pressure, |a, p| a.max(*p));
+        if self.rows % self.every == 1 || self.every == 1 {
+            self.hub.send(self.frame(r), true);
+            self.peak_torque = 0.0;
+            self.peak_pressure = 0.0;
+        }
+        self.inner.row(r)
+    }
+
+    fn event(&mut self, e: &LogEvent) -> std::io::Result<()> {
+        let result = self.inner.event(e);
+        let msg = json!({"type": "event", "session": self.session, "event": event_json(e)});
+        self.hub.send(msg.to_string(), true);
+        result
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_watch_stops_for_each_cause_with_its_own_kind() {
+        let sig = Arc::new(AtomicUsize::new(0));
+        let w = Watch::new(Arc::clone(&sig), Duration::from_millis(200));
+        w.beat();
+        assert!(w.stop().is_none());
+        w.emergency_stop();
+        assert_eq!(w.stop().unwrap().kind, EventKind::OperatorStop);
+        let w = Watch::new(Arc::clone(&sig), Duration::from_millis(200));
+        w.beat();
+        w.connection_closed();
+        assert_eq!(w.stop().unwrap().kind, EventKind::OperatorLost);
+        let w = Watch::new(Arc::clone(&sig), Duration::from_millis(50));
+        w.beat();
+        std::thread::sleep(Duration::from_millis(80));
+        let s = w.stop().unwrap();
+        assert_eq!(s.kind, EventKind::OperatorLost);
+        assert!(s.cause.contains("no heartbeat"), "{}", s.cause);
+        sig.store(15, Ordering::SeqCst);
+        assert_eq!(w.stop().unwrap().name, "SIGTERM");
+    }
+}

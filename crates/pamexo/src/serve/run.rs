@@ -1,0 +1,198 @@
+//! Starting a console session: its folder (the protocol and the patient's profile it runs,
+//! beside the files every session writes), the checks of `pamexo session` (the protocol, the
+//! preflight, the device), the store's index entry, and the thread that runs the control loop
+//! and writes the summary when it ends.
+
+use super::live::{LiveRecorder, Watch};
+use super::App;
+use crate::Failure;
+use pamexo_therapy::plant::Plant;
+use pamexo_therapy::record::FileRecorder;
+use pamexo_therapy::session::{Pacing, Protocol, SessionLog};
+use pamexo_therapy::supervisor::Supervisor;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The session in progress.
+pub struct Current {
+    pub id: i64,
+    pub watch: Arc<Watch>,
+    /// The connection that started it (its heartbeat keeps it going).
+    pub operator: u64,
+    pub thread: Option<std::thread::JoinHandle<()>>,
+    pub ended: bool,
+}
+
+/// Checks the device file at start-up against the shipped protocol's plant.
+pub fn check_device(device: &str, address: Option<&str>) -> Result<(), Failure> {
+    let p = Protocol::load("example").map_err(Failure::run)?;
+    crate::hardware::load_device(&p, device, address).map(|_| ())
+}
+
+/// A new session folder under `DATA/sessions`, named by the time and the protocol.
+fn new_folder(data: &Path, protocol: i64) -> Result<PathBuf, String> {
+    let base = data.join("sessions");
+    std::fs::create_dir_all(&base).map_err(|e| format!("{}: cannot create: {e}", base.display()))?;
+    let t = super::store::now() as u64;
+    for k in 0..1000 {
+        let dir = base.join(format!("{t}-protocol{protocol}-{k}"));
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(format!("{}: cannot create: {e}", dir.display())),
+        }
+    }
+    Err(format!("{}: no free folder name", base.display()))
+}
+
+/// The plant and supervisor of a session: the simulated plant, or the configured device.
+fn plant_for(
+    app: &App,
+    protocol: &Protocol,
+) -> Result<(Box<dyn Plant + Send>, Supervisor), String> {
+    match &app.device {
+        None => {
+            let (p, s) = pamexo_therapy::session::simulated(protocol).map_err(|e| e.to_string())?;
+            Ok((Box::new(p), s))
+        }
+        Some((d, a)) => {
+            let dev = crate::hardware::load_device(protocol, d, a.as_deref())
+                .map_err(|f| f.message)?;
+            let (p, s) = crate::hardware::connect(protocol, dev).map_err(|f| f.message)?;
+            Ok((Box::new(p), s))
+        }
+    }
+}
+
+/// Reads a stored protocol into a new session folder (its `protocol.toml` and the
+/// `patient.toml` it names) and checks it as `pamexo session` does. The console's sessions
+/// are paced by the clock.
+fn prepare(app: &App, protocol_id: i64) -> Result<(i64, Protocol, PathBuf), String> {
+    let (patient, profile, text) = app
+        .db()
+        .protocol(protocol_id)
+        .map_err(|e| e.0)?
+        .ok_or_else(|| format!("protocol {protocol_id}: no such protocol"))?;
+    let folder = new_folder(&app.data, protocol_id)?;
+    let write = |name: &str, body: &str| {
+        std::fs::write(folder.join(name), body)
+            .map_err(|e| format!("{}: {e}", folder.join(name).display()))
+    };
+    write("patient.toml", &profile)?;
+    write("protocol.toml", &text)?;
+    let origin = folder.join("protocol.toml");
+    let checked = Protocol::parse(&text, &origin.to_string_lossy(), Some(&folder))
+        .and_then(|mut p| {
+            p.pacing = Pacing::Realtime;
+            pamexo_therapy::preflight::preflight(&p).map(|_| p)
+        });
+    match checked {
+        Ok(p) => Ok((patient, p, folder)),
+        Err(e) => {
+            // nothing ran: the folder goes
+            let _ = std::fs::remove_dir_all(&folder);
+            Err(e.to_string())
+        }
+    }
+}
+
+/// Starts a stored protocol for the operator connection `operator`; returns the session's id.
+/// One session runs at a time (one plant).
+pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64) -> Result<i64, String> {
+    if app.current.lock().unwrap_or_else(|p| p.into_inner()).as_ref().is_some_and(|c| !c.ended) {
+        return Err("a session is running: one runs at a time".into());
+    }
+    let (patient, protocol, folder) = prepare(app, protocol_id)?;
+    let (plant, sup) = match plant_for(app, &protocol) {
+        Ok(x) => x,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&folder);
+            return Err(e);
+        }
+    };
+    let id = app
+        .db()
+        .start_session(Some(patient), Some(protocol_id), &folder, &app.plant_name())
+        .map_err(|e| e.0)?;
+    let watch = Arc::new(Watch::new(Arc::clone(&app.signal), app.heartbeat));
+    watch.beat();
+    app.hub.clear();
+    app.hub.send(
+        json!({"type": "started", "session": id, "patient": patient, "operator": operator,
+               "period_ms": protocol.period * 1e3, "duration_s": protocol.duration(),
+               "profile": super::api::profile_json(&protocol.profile)})
+        .to_string(),
+        true,
+    );
+    let thread = {
+        let (app, watch) = (Arc::clone(app), Arc::clone(&watch));
+        std::thread::Builder::new()
+            .name(format!("session-{id}"))
+            .spawn(move || run_thread(&app, id, protocol, plant, sup, &folder, &watch))
+            .map_err(|e| format!("cannot start the session's thread: {e}"))?
+    };
+    *app.current.lock().unwrap_or_else(|p| p.into_inner()) = Some(Current {
+        id,
+        watch,
+        operator,
+        thread: Some(thread),
+        ended: false,
+    });
+    Ok(id)
+}
+
+/// How a session ended, for the index.
+fn status(log: &SessionLog) -> &'static str {
+    if log.unexcused().next().is_some() {
+        "breached"
+    } else if log.link_lost.is_some() {
+        "link_lost"
+    } else if log.interrupted.is_some() {
+        "stopped"
+    } else if log.trip().is_some() {
+        "tripped"
+    } else {
+        "completed"
+    }
+}
+
+/// The session's thread: the control loop, then the summary, the index and the pages told.
+fn run_thread(
+    app: &App,
+    id: i64,
+    protocol: Protocol,
+    mut plant: Box<dyn Plant + Send>,
+    mut sup: Supervisor,
+    folder: &Path,
+    watch: &Watch,
+) {
+    let result = FileRecorder::create(folder)
+        .map_err(|e| format!("{}: {e}", folder.display()))
+        .and_then(|mut rec| {
+            let log = {
+                let mut live = LiveRecorder::new(&mut rec, &app.hub, id, protocol.period);
+                pamexo_therapy::session::run_on(&protocol, &mut *plant, &mut sup, &mut live, watch)
+                    .map_err(|e| e.to_string())?
+            };
+            drop(rec);
+            crate::therapy::write_session_summary(folder, &log).map_err(|f| f.message)?;
+            Ok(log)
+        });
+    let (status, verdict, summary) = match &result {
+        Ok(log) => (status(log), log.verdict(), crate::therapy::summary_json(log)),
+        Err(e) => ("failed", e.clone(), json!({"error": e})),
+    };
+    if let Err(e) = app.db().end_session(id, status, &verdict, &summary) {
+        crate::console::note!("warning: session {id}: {e}");
+    }
+    app.hub.send(
+        json!({"type": "ended", "session": id, "status": status, "verdict": verdict}).to_string(),
+        true,
+    );
+    if let Some(c) = app.current.lock().unwrap_or_else(|p| p.into_inner()).as_mut() {
+        if c.id == id {
+            c.ended = true;
+        }
+    }
+}
