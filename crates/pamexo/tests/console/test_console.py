@@ -1,0 +1,185 @@
+"""The therapist's console end to end in headless Chromium (Debian's package, driven by
+Playwright for Python): a patient with a bad value shows the field's error; a plan, a protocol
+and a session whose live plots receive frames; the emergency stop trips the session and the
+page shows the trip and the safe valve states; a second session whose operator's tab is closed
+trips (operator_lost); the review opens both. No page logs a console error. Screenshots at
+1280 x 800 and 1024 x 768 are kept in PAMEXO_ARTIFACTS (default: target/console-screenshots).
+
+PAMEXO_BIN names the program (default: target/release/pamexo); PAMEXO_CHROMIUM the browser
+(default: chromium on the PATH)."""
+
+import os
+import pathlib
+import shutil
+import subprocess
+import time
+
+import pytest
+from playwright.sync_api import expect, sync_playwright
+
+ROOT = pathlib.Path(__file__).resolve().parents[4]
+BIN = os.environ.get("PAMEXO_BIN", str(ROOT / "target" / "release" / "pamexo"))
+ART = pathlib.Path(os.environ.get("PAMEXO_ARTIFACTS", ROOT / "target" / "console-screenshots"))
+
+
+def chromium():
+    path = os.environ.get("PAMEXO_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
+    if not path:
+        if os.environ.get("PAMEXO_SKIP_BROWSER") == "1":
+            pytest.skip("no Chromium and PAMEXO_SKIP_BROWSER=1")
+        pytest.fail("no Chromium: apt-get install chromium, or set PAMEXO_CHROMIUM")
+    return path
+
+
+@pytest.fixture()
+def server(tmp_path):
+    proc = subprocess.Popen(
+        [BIN, "serve", "--listen", "127.0.0.1:0", "--data", str(tmp_path / "data")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    url = proc.stdout.readline().strip()
+    assert url.startswith("http://"), url
+    yield url
+    proc.terminate()
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
+@pytest.fixture()
+def browser():
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=chromium(), args=["--no-sandbox", "--disable-gpu"])
+        yield b
+        b.close()
+
+
+class Console:
+    """A page with its console errors collected."""
+
+    def __init__(self, browser, url, size=(1280, 800)):
+        self.ctx = browser.new_context(viewport={"width": size[0], "height": size[1]})
+        self.page = self.ctx.new_page()
+        self.errors = []
+        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
+        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
+        self.url = url
+
+    def open(self, hash_=""):
+        self.page.goto(self.url + hash_)
+        expect(self.page.locator("body")).to_have_attribute("data-ready", "1")
+        return self.page
+
+    def shot(self, name):
+        ART.mkdir(parents=True, exist_ok=True)
+        self.page.screenshot(path=str(ART / f"{name}.png"))
+
+
+PROFILE_OK = {"name": "anna", "torque_limit_n_m": "3.5", "range_deg.flexion": "50"}
+
+
+def make_patient_and_protocol(c):
+    page = c.open("#patients")
+    for k, v in {**PROFILE_OK, "torque_limit_n_m": "9"}.items():
+        page.fill(f"#patient-form [name='{k}']", v)
+    page.click("#patient-save")
+    err = page.locator("#patient-form .field-error")
+    expect(err).to_contain_text("9")
+    expect(err).to_contain_text("4]")
+    expect(page.locator("#patient-form [name='torque_limit_n_m']")).to_have_attribute("aria-invalid", "true")
+    expect(page.locator("#patient-error")).to_contain_text("patient.torque_limit_n_m = 9")
+    c.shot("patients-field-error-1280x800")
+    page.fill("#patient-form [name='torque_limit_n_m']", PROFILE_OK["torque_limit_n_m"])
+    page.click("#patient-save")
+    expect(page.locator("#patient-error")).to_have_text("saved")
+    expect(page.locator("#patients-table tbody tr")).to_have_count(1)
+
+    page.click("nav a[data-page=plan]")
+    page.fill("#plan-form [name='angle_deg']", "5")
+    page.click("#plan-go")
+    expect(page.locator("#protocol-form")).to_be_visible(timeout=60_000)
+    expect(page.locator("#plan-result table.plans tbody tr").first).to_be_visible()
+    page.click("#protocol-go")
+    expect(page.locator("#protocol-done")).to_contain_text("made", timeout=60_000)
+    frame = page.frame_locator("#plan-frame")
+    expect(frame.locator("body")).to_have_attribute("data-ready", "1", timeout=30_000)
+    c.shot("plan-1280x800")
+
+
+def start(page):
+    page.click("nav a[data-page=session]")
+    expect(page.locator("#role")).to_contain_text("operator")
+    expect(page.locator("#protocol-select option")).not_to_have_count(0)
+    page.click("#start")
+    # the live plots receive frames: the plant time moves and the frame rate is shown
+    expect(page.locator("#st-time")).to_contain_text("exercise 1", timeout=60_000)
+    t1 = page.locator("#st-time").inner_text()
+    time.sleep(0.5)
+    assert page.locator("#st-time").inner_text() != t1, "the live view does not move"
+    expect(page.locator("#st-fps")).to_contain_text("per second")
+    fps = float(page.get_attribute("body", "data-fps"))
+    assert fps >= 30, f"{fps} frames per second"
+    assert page.locator("#charts .chart canvas").count() == 4
+    assert page.locator("#wrist-views svg").count() >= 2
+
+
+def test_the_console_end_to_end(server, browser):
+    c = Console(browser, server)
+    make_patient_and_protocol(c)
+    page = c.page
+    nav = page.evaluate("() => performance.getEntriesByType('navigation')[0].duration")
+    assert nav < 1000, f"the page loaded in {nav:.0f} ms"
+
+    # session 1: the emergency stop, by its key
+    start(page)
+    time.sleep(1.0)
+    c.shot("session-live-1280x800")
+    page.keyboard.press("Escape")
+    expect(page.locator("body")).to_have_attribute("data-trip", "operator_stop", timeout=5_000)
+    expect(page.locator("#st-supervisor")).to_contain_text("TRIPPED")
+    expect(page.locator("#st-valves")).to_contain_text("supply shut off")
+    assert "charge" not in page.locator("#st-valves").inner_text()
+    expect(page.locator("#events li.trip")).to_contain_text("operator_stop")
+    expect(page.locator("body")).to_have_attribute("data-ended", "1", timeout=15_000)
+    c.shot("session-tripped-1280x800")
+
+    # session 2: the operator's tab is closed; a watching tab sees the trip
+    start(page)
+    watcher = Console(browser, server, size=(1024, 768))
+    wpage = watcher.open("#session")
+    expect(wpage.locator("#role")).to_contain_text("watching")
+    expect(wpage.locator("#start")).to_be_disabled()
+    expect(wpage.locator("#st-time")).to_contain_text("exercise 1", timeout=10_000)
+    watcher.shot("session-watching-1024x768")
+    page.close()
+    expect(wpage.locator("body")).to_have_attribute("data-trip", "operator_lost", timeout=5_000)
+    expect(wpage.locator("body")).to_have_attribute("data-ended", "2", timeout=15_000)
+    watcher.shot("session-operator-lost-1024x768")
+
+    # the review of both
+    wpage.click("nav a[data-page=review]")
+    rows = wpage.locator("#sessions-table tbody tr")
+    expect(rows).to_have_count(2)
+    for i, kind in [(0, "operator_stop"), (1, "operator_lost")]:
+        rows.nth(i).locator("button").click()
+        expect(wpage.locator("#review-detail ol.events li.trip")).to_contain_text(kind)
+        expect(wpage.locator("#review-detail a", has_text="trace.csv")).to_have_count(1)
+        report = wpage.frame_locator("#review-frame")
+        expect(report.locator("body")).to_have_attribute("data-ready", "1", timeout=30_000)
+    watcher.shot("review-1024x768")
+    wpage.click("nav a[data-page=progress]")
+    expect(wpage.locator("#progress-table tbody tr")).to_have_count(2)
+    expect(wpage.locator("#progress-chart canvas")).to_have_count(1)
+    watcher.shot("progress-1024x768")
+    big = Console(browser, server)
+    bpage = big.open("#review")
+    big.shot("review-1280x800")
+    assert c.errors == [], c.errors
+    assert watcher.errors == [], watcher.errors
+    assert big.errors == [], big.errors
+    for name in ["patients-field-error-1280x800", "session-live-1280x800", "session-watching-1024x768", "review-1024x768"]:
+        assert (ART / f"{name}.png").stat().st_size > 10_000
+    del bpage
