@@ -5,8 +5,9 @@
 //! valves blocked. After a trip nothing resumes: the safe state holds until the end.
 //!
 //! Every period also goes through the breach [`Ledger`] (what really happened, independent of
-//! the supervisor) and into a [`Recorder`] as it happens. An interruption (the `stop` flag, set
-//! by a signal handler) trips the supervisor, holds its safe state for up to
+//! the supervisor) and into a [`Recorder`] as it happens. A stop from outside the loop (a
+//! [`StopSource`], asked every period: a signal flag, or the console's emergency stop and
+//! operator watch) trips the supervisor with its own kind, holds its safe state for up to
 //! [`INTERRUPT_SETTLE_S`] and ends the session.
 
 use crate::error::{parse_toml, read_arg, Check, TherapyError};

@@ -10,7 +10,7 @@
 //! 5. the page's load: `/` and every asset it loads, over HTTP (the browser test measures the
 //!    page in Chromium as well).
 //!
-//! `cargo bench -p pamexo --bench console` (about 3 minutes). Set PAMEXO_CONSOLE_REPS to change
+//! `cargo bench -p pamexo --bench console` (about 4 minutes). Set PAMEXO_CONSOLE_REPS to change
 //! the number of e-stop sessions (20).
 
 #[path = "../tests/common/server.rs"]
@@ -71,6 +71,7 @@ fn heartbeat(s: &Server, proto: i64, reps: usize) -> (Vec<f64>, Vec<f64>) {
         assert_eq!(m["event"]["kind"], "operator_lost");
         silent.push((at - t0).as_secs_f64() * 1e3);
         ended(&mut ws);
+        drop(ws);
 
         let mut watcher = s.live();
         let mut ws = s.live();
@@ -80,7 +81,9 @@ fn heartbeat(s: &Server, proto: i64, reps: usize) -> (Vec<f64>, Vec<f64>) {
         drop(ws);
         let (_, at) = trip(&mut watcher, false).expect("a trip");
         closed.push((at - t0).as_secs_f64() * 1e3);
-        until(&mut watcher, Duration::from_secs(20), false, |m| m["type"] == "ended");
+        until(&mut watcher, Duration::from_secs(20), false, |m| {
+            m["type"] == "ended"
+        });
     }
     (silent, closed)
 }
@@ -96,7 +99,9 @@ fn watched(s: &Server, proto: i64, watchers: usize) -> (f64, Value) {
         threads.push(std::thread::spawn(move || {
             let (mut frames, mut first, mut last) = (0u32, None, None);
             while !stop.load(std::sync::atomic::Ordering::SeqCst) {
-                if let Some((_, at)) = until(&mut w, Duration::from_millis(100), false, |m| m["type"] == "frame") {
+                if let Some((_, at)) = until(&mut w, Duration::from_millis(100), false, |m| {
+                    m["type"] == "frame"
+                }) {
                     frames += 1;
                     first.get_or_insert(at);
                     last = Some(at);
@@ -114,7 +119,10 @@ fn watched(s: &Server, proto: i64, watchers: usize) -> (f64, Value) {
     stop.store(true, std::sync::atomic::Ordering::SeqCst);
     let fps: Vec<f64> = threads.into_iter().map(|t| t.join().unwrap()).collect();
     let sess = s.call("GET", &format!("/api/sessions/{id}"), None);
-    (fps.first().copied().unwrap_or(0.0), sess["summary"]["timing"].clone())
+    (
+        fps.first().copied().unwrap_or(0.0),
+        sess["summary"]["timing"].clone(),
+    )
 }
 
 /// The same protocol by `pamexo session`, without the console: its timing.
@@ -128,13 +136,24 @@ fn without_console(folder: &Path) -> Value {
         .output()
         .unwrap();
     assert!(o.status.code().is_some());
-    let s: Value = serde_json::from_str(&std::fs::read_to_string(out.path().join("s/summary.json")).unwrap()).unwrap();
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("s/summary.json")).unwrap())
+            .unwrap();
     s["timing"].clone()
 }
 
 /// 5. `/` and its assets, ms per load.
 fn page_load(s: &Server, reps: usize) -> Vec<f64> {
-    let assets = ["/", "/assets/uPlot.min.css", "/assets/console.css", "/assets/uPlot.iife.min.js", "/assets/wrist-view.js", "/assets/console.js", "/api/status", "/api/patients"];
+    let assets = [
+        "/",
+        "/assets/uPlot.min.css",
+        "/assets/console.css",
+        "/assets/uPlot.iife.min.js",
+        "/assets/wrist-view.js",
+        "/assets/console.js",
+        "/api/status",
+        "/api/patients",
+    ];
     (0..reps)
         .map(|_| {
             let t0 = Instant::now();
@@ -147,11 +166,18 @@ fn page_load(s: &Server, reps: usize) -> Vec<f64> {
         .collect()
 }
 
+/// Rounds of the deadline comparison, interleaved (a session without the console, then one
+/// with three watching pages).
+const ROUNDS: usize = 7;
+
 fn main() {
     if std::env::args().any(|a| a == "--list") {
         return;
     }
-    let reps: usize = std::env::var("PAMEXO_CONSOLE_REPS").ok().and_then(|v| v.parse().ok()).unwrap_or(20);
+    let reps: usize = std::env::var("PAMEXO_CONSOLE_REPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20);
     let dir = tempfile::tempdir().unwrap();
     let s = Server::start(&bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
     let proto = s.protocol("bench", 1);
@@ -166,9 +192,14 @@ fn main() {
     println!("heartbeat bound 500 ms: last heartbeat to trip on the page: p50 {a:.1} ms, max {am:.1} ms (target <= 500 ms + one 1 ms period + transport)");
     println!("closed operator page to trip seen by a watcher: p50 {b:.1} ms, max {bm:.1} ms");
 
-    let folder = std::fs::read_dir(dir.path().join("data/sessions")).unwrap().next().unwrap().unwrap().path();
+    let folder = std::fs::read_dir(dir.path().join("data/sessions"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
     let mut rows = Vec::new();
-    for round in 0..3 {
+    for round in 0..ROUNDS {
         let base = without_console(&folder);
         let (fps, t) = watched(&s, proto, 3);
         println!("round {round}: without the console: lateness p99 {:.0} us, missed {}; console with 3 watching pages: lateness p99 {:.0} us, missed {}, frames to a page {fps:.1} per second",
@@ -176,14 +207,19 @@ fn main() {
             t["lateness_us"]["p99"].as_f64().unwrap_or(f64::NAN), t["missed_deadlines"]);
         rows.push((base, t, fps));
     }
-    let med = |f: &dyn Fn(&(Value, Value, f64)) -> f64| quantiles(rows.iter().map(f).collect()).0;
-    println!(
-        "median of 3: lateness p99 without the console {:.0} us, with 3 pages {:.0} us (ratio {:.2}); frames per second {:.1} (target >= 30)",
-        med(&|r| r.0["lateness_us"]["p99"].as_f64().unwrap_or(f64::NAN)),
-        med(&|r| r.1["lateness_us"]["p99"].as_f64().unwrap_or(f64::NAN)),
-        med(&|r| r.1["lateness_us"]["p99"].as_f64().unwrap_or(f64::NAN)) / med(&|r| r.0["lateness_us"]["p99"].as_f64().unwrap_or(f64::NAN)),
-        med(&|r| r.2)
-    );
+    let spread = |f: &dyn Fn(&(Value, Value, f64)) -> f64| {
+        let v: Vec<f64> = rows.iter().map(f).collect();
+        let (m, _, max) = quantiles(v.clone());
+        (m, v.iter().copied().fold(f64::INFINITY, f64::min), max)
+    };
+    let num = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+    let (b50, blo, bhi) = spread(&|r| num(&r.0["lateness_us"]["p99"]));
+    let (c50, clo, chi) = spread(&|r| num(&r.1["lateness_us"]["p99"]));
+    let (bm, bmlo, bmhi) = spread(&|r| num(&r.0["missed_deadlines"]));
+    let (cm, cmlo, cmhi) = spread(&|r| num(&r.1["missed_deadlines"]));
+    println!("median (min to max) of {ROUNDS} interleaved rounds: wake-up lateness p99 without the console {b50:.0} us ({blo:.0} to {bhi:.0}), with 3 watching pages {c50:.0} us ({clo:.0} to {chi:.0}); missed deadlines without {bm:.0} ({bmlo:.0} to {bmhi:.0}), with {cm:.0} ({cmlo:.0} to {cmhi:.0}) of about 5500 periods");
+    let (f50, flo, _) = spread(&|r| r.2);
+    println!("frames received by a watching page: median {f50:.1} per second, lowest {flo:.1} (target >= 30)");
     let l = page_load(&s, 20);
     let (p50, p99, max) = quantiles(l);
     println!("page load over HTTP (/ and its 5 assets and 2 API calls, 20 loads): p50 {p50:.1} ms, p99 {p99:.1} ms, max {max:.1} ms (target < 1 s)");

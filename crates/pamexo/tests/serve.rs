@@ -25,21 +25,35 @@ const TOKEN: &str = "0123456789abcdef-test-token";
 fn with_token(dir: &Path) -> Server {
     std::fs::write(dir.join("token"), format!("{TOKEN}\n")).unwrap();
     let tf = dir.join("token");
-    Server::start(bin(), &dir.join("data"), "127.0.0.1:0", &["--token-file", tf.to_str().unwrap()])
+    Server::start(
+        bin(),
+        &dir.join("data"),
+        "127.0.0.1:0",
+        &["--token-file", tf.to_str().unwrap()],
+    )
 }
 
 #[test]
 fn without_the_token_every_request_and_the_socket_get_401() {
     let dir = tempfile::tempdir().unwrap();
     let s = with_token(dir.path());
-    for path in ["/", "/api/status", "/assets/console.js", "/api/patients", "/ws"] {
+    for path in [
+        "/",
+        "/api/status",
+        "/assets/console.js",
+        "/api/patients",
+        "/ws",
+    ] {
         let (st, _, b) = s.raw("GET", path, &[], None);
         assert_eq!(st, 401, "{path}: {}", body(&b));
     }
     let wrong = format!("Bearer {TOKEN}x");
     let (st, _, _) = s.raw("GET", "/api/status", &[("Authorization", &wrong)], None);
     assert_eq!(st, 401);
-    assert!(s.socket(&[]).is_err(), "the upgrade without a token must be refused");
+    assert!(
+        s.socket(&[]).is_err(),
+        "the upgrade without a token must be refused"
+    );
     let bearer = format!("Bearer {TOKEN}");
     let (st, _, _) = s.raw("GET", "/api/status", &[("Authorization", &bearer)], None);
     assert_eq!(st, 200);
@@ -49,13 +63,19 @@ fn without_the_token_every_request_and_the_socket_get_401() {
     assert_eq!(st, 303, "{head}");
     let cookie = head
         .lines()
-        .find_map(|l| l.strip_prefix("set-cookie: ").or_else(|| l.strip_prefix("Set-Cookie: ")))
+        .find_map(|l| {
+            l.strip_prefix("set-cookie: ")
+                .or_else(|| l.strip_prefix("Set-Cookie: "))
+        })
         .expect("a cookie")
         .split(';')
         .next()
         .unwrap()
         .to_string();
-    assert!(head.to_ascii_lowercase().contains("httponly") && head.contains("SameSite=Strict"), "{head}");
+    assert!(
+        head.to_ascii_lowercase().contains("httponly") && head.contains("SameSite=Strict"),
+        "{head}"
+    );
     let (st, _, _) = s.raw("GET", "/api/status", &[("Cookie", &cookie)], None);
     assert_eq!(st, 200);
     let (st, _, _) = s.raw("GET", "/?token=wrong-token-value", &[], None);
@@ -73,7 +93,12 @@ fn a_foreign_origin_or_host_gets_403_and_paths_outside_the_api_404() {
     let own = format!("http://{}", s.addr);
     assert!(s.socket(&[("Origin", &own)]).is_ok());
     // DNS rebinding: a name that resolves here but is not this server
-    let (st, _, b) = s.raw("GET", "/api/status", &[("Host", "attacker.example:80")], None);
+    let (st, _, b) = s.raw(
+        "GET",
+        "/api/status",
+        &[("Host", "attacker.example:80")],
+        None,
+    );
     assert_eq!(st, 403, "{}", body(&b));
     let (st, _, _) = s.raw("GET", "/api/status", &[("Host", &s.addr)], None);
     assert_eq!(st, 200);
@@ -104,7 +129,10 @@ fn a_foreign_origin_or_host_gets_403_and_paths_outside_the_api_404() {
 fn off_loopback_the_server_makes_a_token_and_prints_it_once() {
     let dir = tempfile::tempdir().unwrap();
     let s = Server::start(bin(), &dir.path().join("data"), "0.0.0.0:0", &[]);
-    let t = s.token.clone().expect("a generated token in the printed address");
+    let t = s
+        .token
+        .clone()
+        .expect("a generated token in the printed address");
     assert!(t.len() >= 32, "{t}");
     let (st, _, _) = s.raw("GET", "/api/status", &[], None);
     assert_eq!(st, 401);
@@ -119,16 +147,26 @@ fn bad_arguments_are_refused_naming_them() {
     std::fs::write(dir.path().join("short"), "abc\n").unwrap();
     for (args, want) in [
         (vec!["--token-file", "short"], "line 1 holds 3 characters"),
-        (vec!["--listen", "localhost:80"], "expected an IP address and port"),
+        (
+            vec!["--listen", "localhost:80"],
+            "expected an IP address and port",
+        ),
         (vec!["--heartbeat-ms", "20"], "--heartbeat-ms 20"),
     ] {
         let mut a = vec!["serve", "--data", "d"];
         a.extend(args);
         let out = common::pamexo(&a, dir.path());
         assert_eq!(out.status.code(), Some(2), "{a:?}");
-        assert!(common::stderr(&out).contains(want), "{a:?}: {}", common::stderr(&out));
+        assert!(
+            common::stderr(&out).contains(want),
+            "{a:?}: {}",
+            common::stderr(&out)
+        );
     }
-    assert!(!dir.path().join("d").exists(), "nothing is created for a refused start");
+    assert!(
+        !dir.path().join("d").exists(),
+        "nothing is created for a refused start"
+    );
 }
 
 #[test]
@@ -139,7 +177,12 @@ fn a_form_error_names_the_field_the_value_and_the_range() {
         "safe_state": "exhaust", "fe.wrist_stiffness_n_m_per_rad": "3", "fe.wrist_damping_n_m_s_per_rad": "0.06",
         "ru.wrist_stiffness_n_m_per_rad": "3", "ru.wrist_damping_n_m_s_per_rad": "0.06",
         "range_deg.flexion": "60", "range_deg.extension": "52", "range_deg.radial": "15", "range_deg.ulnar": "22"});
-    let (st, _, b) = s.raw("POST", "/api/patients", &[], Some(bad.to_string().as_bytes()));
+    let (st, _, b) = s.raw(
+        "POST",
+        "/api/patients",
+        &[],
+        Some(bad.to_string().as_bytes()),
+    );
     assert_eq!(st, 422);
     let e: Value = serde_json::from_slice(&b).unwrap();
     assert_eq!(e["field"], "torque_limit_n_m", "{e}");
@@ -148,11 +191,20 @@ fn a_form_error_names_the_field_the_value_and_the_range() {
     let mut text = bad.clone();
     text["range_deg.ulnar"] = json!("wide");
     text["torque_limit_n_m"] = json!("3");
-    let (st, _, b) = s.raw("POST", "/api/patients?form=1", &[], Some(text.to_string().as_bytes()));
+    let (st, _, b) = s.raw(
+        "POST",
+        "/api/patients?form=1",
+        &[],
+        Some(text.to_string().as_bytes()),
+    );
     assert_eq!(st, 200);
     let e: Value = serde_json::from_slice(&b).unwrap();
     assert_eq!(e["invalid"]["field"], "range_deg.ulnar", "{e}");
-    assert_eq!(s.call("GET", "/api/patients", None), json!([]), "nothing was stored");
+    assert_eq!(
+        s.call("GET", "/api/patients", None),
+        json!([]),
+        "nothing was stored"
+    );
 }
 
 #[test]
@@ -165,7 +217,10 @@ fn the_emergency_stop_trips_with_its_own_reason_and_the_safe_state() {
     let mut watcher = s.live();
     until(&mut ws, Duration::from_millis(500), true, |_| false);
     send(&mut watcher, json!({"type": "start", "protocol": proto}));
-    let (e, _) = until(&mut watcher, Duration::from_secs(5), false, |m| m["type"] == "error").unwrap();
+    let (e, _) = until(&mut watcher, Duration::from_secs(5), false, |m| {
+        m["type"] == "error"
+    })
+    .unwrap();
     assert!(e["message"].as_str().unwrap().contains("operator"), "{e}");
     send(&mut ws, json!({"type": "stop"}));
     let (trip, _) = until(&mut ws, Duration::from_secs(5), true, |m| {
@@ -178,13 +233,35 @@ fn the_emergency_stop_trips_with_its_own_reason_and_the_safe_state() {
     })
     .unwrap();
     assert_eq!(frame["shut_off"], true, "{frame}");
-    assert!(frame["valves"].as_array().unwrap().iter().all(|v| v.as_i64() != Some(1)), "no valve charges after the trip: {frame}");
-    let (end, _) = until(&mut ws, Duration::from_secs(10), true, |m| m["type"] == "ended").unwrap();
+    assert!(
+        frame["valves"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|v| v.as_i64() != Some(1)),
+        "no valve charges after the trip: {frame}"
+    );
+    let (end, _) = until(&mut ws, Duration::from_secs(10), true, |m| {
+        m["type"] == "ended"
+    })
+    .unwrap();
     assert_eq!(end["status"], "stopped", "{end}");
     let sess = s.call("GET", &format!("/api/sessions/{id}"), None);
     assert_eq!(sess["summary"]["trip"]["kind"], "operator_stop");
-    assert!(sess["files"].as_array().unwrap().iter().any(|f| f == "report.html"), "{sess}");
-    let (st, _, csv) = s.raw("GET", &format!("/api/sessions/{id}/files/trace.csv"), &[], None);
+    assert!(
+        sess["files"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|f| f == "report.html"),
+        "{sess}"
+    );
+    let (st, _, csv) = s.raw(
+        "GET",
+        &format!("/api/sessions/{id}/files/trace.csv"),
+        &[],
+        None,
+    );
     assert_eq!(st, 200);
     assert!(body(&csv).starts_with("time_s,"));
 }
@@ -203,8 +280,17 @@ fn a_closed_operator_page_trips_operator_lost() {
     })
     .expect("a trip");
     assert_eq!(trip["event"]["kind"], "operator_lost", "{trip}");
-    assert!(trip["event"]["cause"].as_str().unwrap().contains("connection closed"), "{trip}");
-    until(&mut watcher, Duration::from_secs(10), false, |m| m["type"] == "ended").unwrap();
+    assert!(
+        trip["event"]["cause"]
+            .as_str()
+            .unwrap()
+            .contains("connection closed"),
+        "{trip}"
+    );
+    until(&mut watcher, Duration::from_secs(10), false, |m| {
+        m["type"] == "ended"
+    })
+    .unwrap();
     let sess = s.call("GET", &format!("/api/sessions/{id}"), None);
     assert_eq!(sess["summary"]["trip"]["kind"], "operator_lost");
 }
@@ -212,7 +298,12 @@ fn a_closed_operator_page_trips_operator_lost() {
 #[test]
 fn a_silent_operator_trips_within_the_heartbeat_bound() {
     let dir = tempfile::tempdir().unwrap();
-    let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &["--heartbeat-ms", "300"]);
+    let s = Server::start(
+        bin(),
+        &dir.path().join("data"),
+        "127.0.0.1:0",
+        &["--heartbeat-ms", "300"],
+    );
     let proto = s.protocol("silent", 1);
     let mut ws = s.live();
     start_session(&mut ws, proto);
@@ -226,8 +317,14 @@ fn a_silent_operator_trips_within_the_heartbeat_bound() {
     assert_eq!(trip["event"]["kind"], "operator_lost", "{trip}");
     let waited = at - last;
     // the bound, one period, and the way back to the page on a loaded machine
-    assert!(waited >= Duration::from_millis(300), "tripped before the bound: {waited:?}");
-    assert!(waited < Duration::from_millis(300 + 250), "tripped {waited:?} after the last heartbeat");
+    assert!(
+        waited >= Duration::from_millis(300),
+        "tripped before the bound: {waited:?}"
+    );
+    assert!(
+        waited < Duration::from_millis(300 + 250),
+        "tripped {waited:?} after the last heartbeat"
+    );
 }
 
 #[test]
@@ -250,7 +347,10 @@ fn sigterm_trips_the_running_session_flushes_its_logs_and_ends_the_server() {
     let s2 = Server::start(bin(), &data, "127.0.0.1:0", &[]);
     let sess = s2.call("GET", &format!("/api/sessions/{id}"), None);
     assert_eq!(sess["status"], "stopped", "{sess}");
-    assert!(sess["summary"]["interrupted"].as_str().unwrap().contains("SIGTERM"));
+    assert!(sess["summary"]["interrupted"]
+        .as_str()
+        .unwrap()
+        .contains("SIGTERM"));
 }
 
 #[test]
@@ -268,8 +368,20 @@ fn sigkill_mid_session_leaves_a_readable_store_and_trace() {
     let s2 = Server::start(bin(), &data, "127.0.0.1:0", &[]);
     let sess = s2.call("GET", &format!("/api/sessions/{id}"), None);
     assert_eq!(sess["status"], "lost", "{sess}");
-    assert!(sess["events"].as_array().unwrap().iter().any(|e| e["event"] == "repetition_start"), "{sess}");
-    let (st, _, csv) = s2.raw("GET", &format!("/api/sessions/{id}/files/trace.csv"), &[], None);
+    assert!(
+        sess["events"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e["event"] == "repetition_start"),
+        "{sess}"
+    );
+    let (st, _, csv) = s2.raw(
+        "GET",
+        &format!("/api/sessions/{id}/files/trace.csv"),
+        &[],
+        None,
+    );
     assert_eq!(st, 200);
     let csv = body(&csv);
     let mut lines = csv.lines();
@@ -284,7 +396,15 @@ fn sigkill_mid_session_leaves_a_readable_store_and_trace() {
     // and the trace is one that pamexo reads
     let folder = dir.path().join("plot");
     let trace = sess_folder(&data, id).join("trace.csv");
-    let out = common::pamexo(&["plot", trace.to_str().unwrap(), "--out", folder.to_str().unwrap()], dir.path());
+    let out = common::pamexo(
+        &[
+            "plot",
+            trace.to_str().unwrap(),
+            "--out",
+            folder.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
     assert!(out.status.success(), "{}", common::stderr(&out));
 }
 
@@ -311,8 +431,19 @@ fn import_indexes_session_folders_under_their_patient() {
     let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
     let patients = s.call("GET", "/api/patients", None);
     assert_eq!(patients[0]["name"], "passive", "{patients}");
-    let list = s.call("GET", &format!("/api/patients/{}/sessions", patients[0]["id"]), None);
+    let list = s.call(
+        "GET",
+        &format!("/api/patients/{}/sessions", patients[0]["id"]),
+        None,
+    );
     assert_eq!(list.as_array().unwrap().len(), 1);
-    let progress = s.call("GET", &format!("/api/patients/{}/progress", patients[0]["id"]), None);
-    assert!(progress[0]["flexion_deg"].as_f64().unwrap() > 1.0, "{progress}");
+    let progress = s.call(
+        "GET",
+        &format!("/api/patients/{}/progress", patients[0]["id"]),
+        None,
+    );
+    assert!(
+        progress[0]["flexion_deg"].as_f64().unwrap() > 1.0,
+        "{progress}"
+    );
 }

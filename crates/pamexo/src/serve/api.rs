@@ -26,14 +26,27 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/", get(assets::index))
         .route("/assets/{name}", get(assets::asset))
         .route("/api/status", get(status))
-        .route("/api/patients", get(patients).post(|a, q, b| as_form(q, create_patient(a, b))))
-        .route("/api/patients/{id}", get(patient).put(|a, p, q, b| as_form(q, update_patient(a, p, b))))
-        .route("/api/patients/{id}/plans", post(|a, p, q, b| as_form(q, make_plan(a, p, b))))
+        .route(
+            "/api/patients",
+            get(patients).post(|a, q, b| as_form(q, create_patient(a, b))),
+        )
+        .route(
+            "/api/patients/{id}",
+            get(patient).put(|a, p, q, b| as_form(q, update_patient(a, p, b))),
+        )
+        .route(
+            "/api/patients/{id}/plans",
+            post(|a, p, q, b| as_form(q, make_plan(a, p, b))),
+        )
         .route("/api/patients/{id}/protocols", get(protocols))
         .route("/api/patients/{id}/sessions", get(sessions))
         .route("/api/patients/{id}/progress", get(progress))
+        .route("/api/plans/{id}", get(stored_plan))
         .route("/api/plans/{id}/page", get(plan_page))
-        .route("/api/plans/{id}/protocols", post(|a, p, q, b| as_form(q, make_protocol(a, p, b))))
+        .route(
+            "/api/plans/{id}/protocols",
+            post(|a, p, q, b| as_form(q, make_protocol(a, p, b))),
+        )
         .route("/api/sessions/{id}", get(session))
         .route("/api/sessions/{id}/report", get(session_report))
         .route("/api/sessions/{id}/files/{name}", get(session_file))
@@ -68,9 +81,18 @@ impl ApiError {
     /// A checked field's error: 422 with the key (without the file's table), the value and what
     /// is allowed.
     fn field(e: TherapyError, table: &str) -> Self {
-        let strip = |k: &str| k.strip_prefix(&format!("{table}.")).unwrap_or(k).to_string();
+        let strip = |k: &str| {
+            k.strip_prefix(&format!("{table}."))
+                .unwrap_or(k)
+                .to_string()
+        };
         let body = match &e {
-            TherapyError::Field { key, value, allowed, .. } => json!({
+            TherapyError::Field {
+                key,
+                value,
+                allowed,
+                ..
+            } => json!({
                 "error": format!("{key} = {value}: {allowed}"), "field": strip(key), "value": value, "allowed": allowed}),
             TherapyError::Parse { key, message, .. } => json!({
                 "error": format!("{key}: {message}"), "field": strip(key), "allowed": message}),
@@ -170,7 +192,10 @@ fn form_toml(form: &Map<String, Value>, table: &str, text: &[&str]) -> String {
                 .as_table_mut()
                 .expect("a table");
         }
-        t.insert(parts[parts.len() - 1].into(), value_of(v, !text.contains(&k.as_str())));
+        t.insert(
+            parts[parts.len() - 1].into(),
+            value_of(v, !text.contains(&k.as_str())),
+        );
     }
     let mut file = toml::Table::new();
     file.insert(table.into(), toml::Value::Table(top));
@@ -232,25 +257,40 @@ async fn patients(State(app): Shared) -> ApiResult {
 }
 
 async fn patient(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
-    let r = app.db().patient(id)?.ok_or_else(|| ApiError::not_found("patient"))?;
-    Ok(Json(json!({"id": r.id, "name": r.name, "profile": profile_json(&stored_profile(&r.profile)?), "file": r.profile})))
+    let r = app
+        .db()
+        .patient(id)?
+        .ok_or_else(|| ApiError::not_found("patient"))?;
+    Ok(Json(
+        json!({"id": r.id, "name": r.name, "profile": profile_json(&stored_profile(&r.profile)?), "file": r.profile}),
+    ))
 }
 
 async fn create_patient(State(app): Shared, Json(body): Json<Value>) -> ApiResult {
     let (text, profile) = checked_profile(&body)?;
-    let id = app.db().add_patient(&profile.name, &text).map_err(|e| ApiError {
-        status: StatusCode::UNPROCESSABLE_ENTITY,
-        body: json!({"error": e.0, "field": "name"}),
-    })?;
+    let id = app
+        .db()
+        .add_patient(&profile.name, &text)
+        .map_err(|e| ApiError {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            body: json!({"error": e.0, "field": "name"}),
+        })?;
     Ok(Json(json!({"id": id})))
 }
 
-async fn update_patient(State(app): Shared, Path(id): Path<i64>, Json(body): Json<Value>) -> ApiResult {
+async fn update_patient(
+    State(app): Shared,
+    Path(id): Path<i64>,
+    Json(body): Json<Value>,
+) -> ApiResult {
     let (text, profile) = checked_profile(&body)?;
-    let found = app.db().update_patient(id, &profile.name, &text).map_err(|e| ApiError {
-        status: StatusCode::UNPROCESSABLE_ENTITY,
-        body: json!({"error": e.0, "field": "name"}),
-    })?;
+    let found = app
+        .db()
+        .update_patient(id, &profile.name, &text)
+        .map_err(|e| ApiError {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            body: json!({"error": e.0, "field": "name"}),
+        })?;
     if !found {
         return Err(ApiError::not_found("patient"));
     }
@@ -260,7 +300,10 @@ async fn update_patient(State(app): Shared, Path(id): Path<i64>, Json(body): Jso
 /// `POST /api/patients/{id}/plans`: the request checked and planned (in a worker thread: it
 /// simulates), stored with its answer and its page.
 async fn make_plan(State(app): Shared, Path(id): Path<i64>, Json(body): Json<Value>) -> ApiResult {
-    let row = app.db().patient(id)?.ok_or_else(|| ApiError::not_found("patient"))?;
+    let row = app
+        .db()
+        .patient(id)?
+        .ok_or_else(|| ApiError::not_found("patient"))?;
     let profile = stored_profile(&row.profile)?;
     let text = form_toml(form(&body)?, "request", &["direction"]);
     let request = Request::parse(&text, "request").map_err(|e| ApiError::field(e, "request"))?;
@@ -288,22 +331,51 @@ async fn make_plan(State(app): Shared, Path(id): Path<i64>, Json(body): Json<Val
         .and_then(|t| t.get("request").cloned())
         .and_then(|v| serde_json::to_value(v).ok())
         .unwrap_or(Value::Null);
-    let plan_id = app.db().add_plan(id, &request_fields, &row.profile, feasible, &answer_json, &page)?;
+    let plan_id = app.db().add_plan(
+        id,
+        &request_fields,
+        &row.profile,
+        feasible,
+        &answer_json,
+        &page,
+    )?;
     let mut out = answer_json;
     out["id"] = json!(plan_id);
     Ok(Json(out))
 }
 
+/// A stored plan: its request and the planner's answer.
+async fn stored_plan(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
+    let p = app
+        .db()
+        .plan(id)?
+        .ok_or_else(|| ApiError::not_found("plan"))?;
+    let mut out = p.answer;
+    out["id"] = json!(id);
+    out["patient_id"] = json!(p.patient);
+    out["request"] = p.request;
+    Ok(Json(out))
+}
+
 async fn plan_page(State(app): Shared, Path(id): Path<i64>) -> Result<Response, ApiError> {
-    let page = app.db().plan_page(id)?.ok_or_else(|| ApiError::not_found("plan"))?;
+    let page = app
+        .db()
+        .plan_page(id)?
+        .ok_or_else(|| ApiError::not_found("plan"))?;
     Ok(report_response(page))
 }
 
 fn report_response(html: String) -> Response {
     let mut r = html.into_response();
     let h = r.headers_mut();
-    h.insert(header::CONTENT_TYPE, HeaderValue::from_static("text/html; charset=utf-8"));
-    h.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(REPORT_CSP));
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/html; charset=utf-8"),
+    );
+    h.insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static(REPORT_CSP),
+    );
     r
 }
 
@@ -312,7 +384,14 @@ fn report_response(html: String) -> Response {
 fn protocol_text(request: &Value, f: &Map<String, Value>) -> String {
     let mut ex = toml::Table::new();
     let name = f.get("name").and_then(Value::as_str).unwrap_or("").trim();
-    ex.insert("name".into(), toml::Value::String(if name.is_empty() { "planned exercise".into() } else { name.into() }));
+    ex.insert(
+        "name".into(),
+        toml::Value::String(if name.is_empty() {
+            "planned exercise".into()
+        } else {
+            name.into()
+        }),
+    );
     if let Ok(t) = serde_json::from_value::<toml::Value>(request.clone()) {
         ex.insert("request".into(), t);
     }
@@ -323,7 +402,9 @@ fn protocol_text(request: &Value, f: &Map<String, Value>) -> String {
         let v = value_of(v, true);
         // repetitions is an integer key
         let v = match (k.as_str(), &v) {
-            ("repetitions", toml::Value::Float(x)) if x.fract() == 0.0 && x.abs() < 1e9 => toml::Value::Integer(*x as i64),
+            ("repetitions", toml::Value::Float(x)) if x.fract() == 0.0 && x.abs() < 1e9 => {
+                toml::Value::Integer(*x as i64)
+            }
             _ => v,
         };
         ex.insert(k.clone(), v);
@@ -331,16 +412,38 @@ fn protocol_text(request: &Value, f: &Map<String, Value>) -> String {
     let mut file = toml::Table::new();
     let session: toml::Table = toml::from_str("profile = \"patient.toml\"\nperiod_ms = 1.0\npacing = \"realtime\"\nprecharge_s = 2.0\nsettle_s = 1.0\n").expect("TOML");
     file.insert("session".into(), toml::Value::Table(session));
-    file.insert("exercise".into(), toml::Value::Array(vec![toml::Value::Table(ex)]));
-    format!("# A protocol written by the pamexo console: `pamexo session` runs it as it is\n{}", toml::to_string(&file).unwrap_or_default())
+    file.insert(
+        "exercise".into(),
+        toml::Value::Array(vec![toml::Value::Table(ex)]),
+    );
+    format!(
+        "# A protocol written by the pamexo console: `pamexo session` runs it as it is\n{}",
+        toml::to_string(&file).unwrap_or_default()
+    )
 }
 
 /// `POST /api/plans/{id}/protocols`: a protocol of the plan's request, checked by
 /// `Protocol::parse` beside its profile.
-async fn make_protocol(State(app): Shared, Path(id): Path<i64>, Json(body): Json<Value>) -> ApiResult {
-    let (patient, request, profile, feasible, _) = app.db().plan(id)?.ok_or_else(|| ApiError::not_found("plan"))?;
+async fn make_protocol(
+    State(app): Shared,
+    Path(id): Path<i64>,
+    Json(body): Json<Value>,
+) -> ApiResult {
+    let super::store::PlanRow {
+        patient,
+        request,
+        profile,
+        feasible,
+        ..
+    } = app
+        .db()
+        .plan(id)?
+        .ok_or_else(|| ApiError::not_found("plan"))?;
     if !feasible {
-        return Err(ApiError::new(StatusCode::CONFLICT, "this request is infeasible: there is no plan to run"));
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "this request is infeasible: there is no plan to run",
+        ));
     }
     let text = protocol_text(&request, form(&body)?);
     let (t, p) = (text.clone(), profile.clone());
@@ -368,7 +471,12 @@ async fn protocols(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
 }
 
 async fn sessions(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
-    let list: Vec<Value> = app.db().sessions(Some(id))?.iter().map(session_json).collect();
+    let list: Vec<Value> = app
+        .db()
+        .sessions(Some(id))?
+        .iter()
+        .map(session_json)
+        .collect();
     Ok(Json(json!(list)))
 }
 
@@ -395,7 +503,10 @@ async fn progress(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
 
 /// A session's summary and its events (read from its folder).
 async fn session(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
-    let s = app.db().session(id)?.ok_or_else(|| ApiError::not_found("session"))?;
+    let s = app
+        .db()
+        .session(id)?
+        .ok_or_else(|| ApiError::not_found("session"))?;
     let events: Vec<Value> = std::fs::read_to_string(s.folder.join("events.jsonl"))
         .unwrap_or_default()
         .lines()
@@ -414,20 +525,32 @@ async fn session(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
 }
 
 async fn session_report(State(app): Shared, Path(id): Path<i64>) -> Result<Response, ApiError> {
-    let s = app.db().session(id)?.ok_or_else(|| ApiError::not_found("session"))?;
-    let html = std::fs::read_to_string(s.folder.join("report.html"))
-        .map_err(|_| ApiError::not_found("report for this session (it has not ended, or its report could not be drawn)"))?;
+    let s = app
+        .db()
+        .session(id)?
+        .ok_or_else(|| ApiError::not_found("session"))?;
+    let html = std::fs::read_to_string(s.folder.join("report.html")).map_err(|_| {
+        ApiError::not_found(
+            "report for this session (it has not ended, or its report could not be drawn)",
+        )
+    })?;
     Ok(report_response(html))
 }
 
 /// `GET /api/sessions/{id}/files/{name}`: one of a session's fixed files, as a download.
-async fn session_file(State(app): Shared, Path((id, name)): Path<(i64, String)>) -> Result<Response, ApiError> {
+async fn session_file(
+    State(app): Shared,
+    Path((id, name)): Path<(i64, String)>,
+) -> Result<Response, ApiError> {
     let known = crate::therapy::SESSION_FILES
         .iter()
         .chain(&["patient.toml", "protocol.toml"])
         .find(|f| **f == name)
         .ok_or_else(|| ApiError::not_found("file"))?;
-    let s = app.db().session(id)?.ok_or_else(|| ApiError::not_found("session"))?;
+    let s = app
+        .db()
+        .session(id)?
+        .ok_or_else(|| ApiError::not_found("session"))?;
     let body = std::fs::read(s.folder.join(known)).map_err(|_| ApiError::not_found("file"))?;
     let kind = match known.rsplit('.').next() {
         Some("csv") => "text/csv; charset=utf-8",
@@ -441,6 +564,9 @@ async fn session_file(State(app): Shared, Path((id, name)): Path<(i64, String)>)
     if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"session{id}-{known}\"")) {
         h.insert(header::CONTENT_DISPOSITION, v);
     }
-    h.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static("default-src 'none'; sandbox"));
+    h.insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static("default-src 'none'; sandbox"),
+    );
     Ok(r)
 }

@@ -23,7 +23,12 @@ pub const BODY_LIMIT: usize = 64 * 1024;
 const COOKIE: &str = "pamexo_token";
 
 fn refuse(code: StatusCode, why: &str) -> Response {
-    (code, [(header::CONTENT_TYPE, "text/plain; charset=utf-8")], format!("{why}\n")).into_response()
+    (
+        code,
+        [(header::CONTENT_TYPE, "text/plain; charset=utf-8")],
+        format!("{why}\n"),
+    )
+        .into_response()
 }
 
 /// Equal in time whatever the bytes (the token is not guessed a byte at a time).
@@ -43,7 +48,11 @@ fn carried_token(h: &HeaderMap) -> Option<String> {
         .iter()
         .filter_map(|v| v.to_str().ok())
         .flat_map(|v| v.split(';'))
-        .find_map(|c| c.trim().strip_prefix(&format!("{COOKIE}=")).map(str::to_string))
+        .find_map(|c| {
+            c.trim()
+                .strip_prefix(&format!("{COOKIE}="))
+                .map(str::to_string)
+        })
 }
 
 fn query_token(req: &Request) -> Option<String> {
@@ -63,7 +72,10 @@ pub async fn guard(State(app): State<Arc<App>>, req: Request, next: Next) -> Res
     if !app.hosts.iter().any(|h| h.eq_ignore_ascii_case(host)) {
         return refuse(
             StatusCode::FORBIDDEN,
-            &format!("Host {host:?} does not name this server (expected one of {})", app.hosts.join(", ")),
+            &format!(
+                "Host {host:?} does not name this server (expected one of {})",
+                app.hosts.join(", ")
+            ),
         );
     }
     if let Some(origin) = req.headers().get(header::ORIGIN) {
@@ -73,19 +85,28 @@ pub async fn guard(State(app): State<Arc<App>>, req: Request, next: Next) -> Res
                 .any(|h| o.eq_ignore_ascii_case(&format!("http://{h}")))
         });
         if !ok {
-            return refuse(StatusCode::FORBIDDEN, "cross-site request refused: the Origin is not this server");
+            return refuse(
+                StatusCode::FORBIDDEN,
+                "cross-site request refused: the Origin is not this server",
+            );
         }
     }
     if let Some(token) = &app.token {
         let given = carried_token(req.headers());
         let by_query = query_token(&req);
-        if req.uri().path() == "/" && by_query.as_deref().is_some_and(|q| same(q.as_bytes(), token.as_bytes())) {
+        if req.uri().path() == "/"
+            && by_query
+                .as_deref()
+                .is_some_and(|q| same(q.as_bytes(), token.as_bytes()))
+        {
             // the address printed at start: set the cookie, and take the token out of the address
             let mut r = Response::new(Body::empty());
             *r.status_mut() = StatusCode::SEE_OTHER;
             let h = r.headers_mut();
             h.insert(header::LOCATION, HeaderValue::from_static("/"));
-            if let Ok(v) = HeaderValue::from_str(&format!("{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/")) {
+            if let Ok(v) = HeaderValue::from_str(&format!(
+                "{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/"
+            )) {
                 h.insert(header::SET_COOKIE, v);
             }
             return r;
@@ -96,8 +117,14 @@ pub async fn guard(State(app): State<Arc<App>>, req: Request, next: Next) -> Res
     }
     let mut r = next.run(req).await;
     let h = r.headers_mut();
-    h.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
-    h.insert(header::REFERRER_POLICY, HeaderValue::from_static("no-referrer"));
+    h.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    h.insert(
+        header::REFERRER_POLICY,
+        HeaderValue::from_static("no-referrer"),
+    );
     h.entry(header::CACHE_CONTROL)
         .or_insert(HeaderValue::from_static("no-store"));
     r

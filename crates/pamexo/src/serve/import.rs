@@ -31,8 +31,14 @@ fn patient_of(store: &Store, folder: &Path, name: Option<&str>) -> Result<Option
         .ok()
         .or_else(|| pamexo_therapy::profile::builtin(name).map(str::to_string));
     match text {
-        Some(t) if pamexo_therapy::profile::Profile::parse(&t, "profile").is_ok_and(|p| p.name == name) => {
-            store.add_patient(name, &t).map(Some).map_err(|e| Failure::run(e.0))
+        Some(t)
+            if pamexo_therapy::profile::Profile::parse(&t, "profile")
+                .is_ok_and(|p| p.name == name) =>
+        {
+            store
+                .add_patient(name, &t)
+                .map(Some)
+                .map_err(|e| Failure::run(e.0))
         }
         _ => Ok(None),
     }
@@ -82,8 +88,17 @@ fn import_one(store: &Store, folder: &Path) -> Result<String, Failure> {
         .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
         .map_or(0.0, |d| d.as_secs_f64());
     let (status, verdict, summary) = match summary {
-        Some(s) => (status(&s), s["verdict"].as_str().unwrap_or("").to_string(), s),
-        None => ("incomplete", "no summary: the session did not end normally; its trace and events are as recorded".to_string(), json!(null)),
+        Some(s) => (
+            status(&s),
+            s["verdict"].as_str().unwrap_or("").to_string(),
+            s,
+        ),
+        None => (
+            "incomplete",
+            "no summary: the session did not end normally; its trace and events are as recorded"
+                .to_string(),
+            json!(null),
+        ),
     };
     let patient = patient_of(store, &folder, summary["patient"].as_str())?;
     let id = store

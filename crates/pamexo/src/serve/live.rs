@@ -205,7 +205,10 @@ impl<'a> LiveRecorder<'a> {
 impl Recorder for LiveRecorder<'_> {
     fn row(&mut self, r: &Row) -> std::io::Result<()> {
         self.rows += 1;
-        self.peak_torque = r.torque.iter().fold(self.peak_torque, |a, t| a.max(t.abs()));
+        self.peak_torque = r
+            .torque
+            .iter()
+            .fold(self.peak_torque, |a, t| a.max(t.abs()));
         self.peak_pressure = r.pressure.iter().fold(self.peak_pressure, |a, p| a.max(*p));
         if self.rows % self.every == 1 || self.every == 1 {
             self.hub.send(self.frame(r), true);

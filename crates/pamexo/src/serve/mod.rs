@@ -46,6 +46,13 @@ pub struct Args {
     /// later one, or a closed page, trips the session (operator_lost).
     #[arg(long, default_value_t = 500)]
     pub heartbeat_ms: u64,
+    /// Run each session's control thread under SCHED_FIFO at this priority (1-99; needs
+    /// CAP_SYS_NICE), so the pages and the browser cannot delay it.
+    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub fifo: Option<i32>,
+    /// Pin each session's control thread to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
 }
 
 /// The server's state, shared by every request and socket.
@@ -64,6 +71,8 @@ pub struct App {
     pub operator: Mutex<Option<u64>>,
     pub next_conn: AtomicU64,
     pub heartbeat: Duration,
+    /// The control thread's scheduling: SCHED_FIFO priority and CPU.
+    pub realtime: (Option<i32>, Option<usize>),
 }
 
 impl App {
@@ -187,9 +196,15 @@ pub fn serve_command(args: &Args) -> Result<(), Failure> {
             operator: Mutex::new(None),
             next_conn: AtomicU64::new(1),
             heartbeat: Duration::from_millis(args.heartbeat_ms),
+            realtime: (args.fifo, args.cpu),
         });
         announce(&bound, token.as_deref(), generated, &app);
         let router = api::router(Arc::clone(&app));
+        // no Nagle delay: a trip event must not wait for the page's ACK of the frame before it
+        use axum::serve::ListenerExt;
+        let listener = listener.tap_io(|tcp| {
+            let _ = tcp.set_nodelay(true);
+        });
         axum::serve(listener, router)
             .with_graceful_shutdown(shutdown(Arc::clone(&app)))
             .await

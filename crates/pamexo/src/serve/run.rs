@@ -33,7 +33,8 @@ pub fn check_device(device: &str, address: Option<&str>) -> Result<(), Failure> 
 /// A new session folder under `DATA/sessions`, named by the time and the protocol.
 fn new_folder(data: &Path, protocol: i64) -> Result<PathBuf, String> {
     let base = data.join("sessions");
-    std::fs::create_dir_all(&base).map_err(|e| format!("{}: cannot create: {e}", base.display()))?;
+    std::fs::create_dir_all(&base)
+        .map_err(|e| format!("{}: cannot create: {e}", base.display()))?;
     let t = super::store::now() as u64;
     for k in 0..1000 {
         let dir = base.join(format!("{t}-protocol{protocol}-{k}"));
@@ -57,8 +58,8 @@ fn plant_for(
             Ok((Box::new(p), s))
         }
         Some((d, a)) => {
-            let dev = crate::hardware::load_device(protocol, d, a.as_deref())
-                .map_err(|f| f.message)?;
+            let dev =
+                crate::hardware::load_device(protocol, d, a.as_deref()).map_err(|f| f.message)?;
             let (p, s) = crate::hardware::connect(protocol, dev).map_err(|f| f.message)?;
             Ok((Box::new(p), s))
         }
@@ -82,8 +83,8 @@ fn prepare(app: &App, protocol_id: i64) -> Result<(i64, Protocol, PathBuf), Stri
     write("patient.toml", &profile)?;
     write("protocol.toml", &text)?;
     let origin = folder.join("protocol.toml");
-    let checked = Protocol::parse(&text, &origin.to_string_lossy(), Some(&folder))
-        .and_then(|mut p| {
+    let checked =
+        Protocol::parse(&text, &origin.to_string_lossy(), Some(&folder)).and_then(|mut p| {
             p.pacing = Pacing::Realtime;
             pamexo_therapy::preflight::preflight(&p).map(|_| p)
         });
@@ -100,7 +101,13 @@ fn prepare(app: &App, protocol_id: i64) -> Result<(i64, Protocol, PathBuf), Stri
 /// Starts a stored protocol for the operator connection `operator`; returns the session's id.
 /// One session runs at a time (one plant).
 pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64) -> Result<i64, String> {
-    if app.current.lock().unwrap_or_else(|p| p.into_inner()).as_ref().is_some_and(|c| !c.ended) {
+    if app
+        .current
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .as_ref()
+        .is_some_and(|c| !c.ended)
+    {
         return Err("a session is running: one runs at a time".into());
     }
     let (patient, protocol, folder) = prepare(app, protocol_id)?;
@@ -167,6 +174,10 @@ fn run_thread(
     folder: &Path,
     watch: &Watch,
 ) {
+    // this thread only: the server's other threads keep their priority
+    for note in pamexo_therapy::realtime::prepare(app.realtime.0, false, app.realtime.1).notes {
+        crate::console::note!("session {id}: {note}");
+    }
     let result = FileRecorder::create(folder)
         .map_err(|e| format!("{}: {e}", folder.display()))
         .and_then(|mut rec| {
@@ -180,7 +191,11 @@ fn run_thread(
             Ok(log)
         });
     let (status, verdict, summary) = match &result {
-        Ok(log) => (status(log), log.verdict(), crate::therapy::summary_json(log)),
+        Ok(log) => (
+            status(log),
+            log.verdict(),
+            crate::therapy::summary_json(log),
+        ),
         Err(e) => ("failed", e.clone(), json!({"error": e})),
     };
     if let Err(e) = app.db().end_session(id, status, &verdict, &summary) {
@@ -190,7 +205,12 @@ fn run_thread(
         json!({"type": "ended", "session": id, "status": status, "verdict": verdict}).to_string(),
         true,
     );
-    if let Some(c) = app.current.lock().unwrap_or_else(|p| p.into_inner()).as_mut() {
+    if let Some(c) = app
+        .current
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .as_mut()
+    {
         if c.id == id {
             c.ended = true;
         }

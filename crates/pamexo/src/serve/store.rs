@@ -92,6 +92,18 @@ pub struct PatientRow {
     pub profile: String,
 }
 
+/// A stored plan.
+#[derive(Debug, Clone)]
+pub struct PlanRow {
+    pub patient: i64,
+    /// The request's fields, as the request file's `[request]` table.
+    pub request: Value,
+    /// The profile it was planned for (the profile file's text).
+    pub profile: String,
+    pub feasible: bool,
+    pub answer: Value,
+}
+
 /// A session's index entry.
 #[derive(Debug, Clone)]
 pub struct SessionRow {
@@ -116,8 +128,10 @@ impl Store {
         let conn = Connection::open(&path)
             .map_err(|e| StoreError(format!("{}: cannot open: {e}", path.display())))?;
         let at = |e: rusqlite::Error| StoreError(format!("{}: {e}", path.display()));
-        conn.pragma_update(None, "journal_mode", "WAL").map_err(at)?;
-        conn.pragma_update(None, "synchronous", "FULL").map_err(at)?;
+        conn.pragma_update(None, "journal_mode", "WAL")
+            .map_err(at)?;
+        conn.pragma_update(None, "synchronous", "FULL")
+            .map_err(at)?;
         conn.pragma_update(None, "foreign_keys", "ON").map_err(at)?;
         conn.busy_timeout(std::time::Duration::from_secs(5))
             .map_err(at)?;
@@ -270,35 +284,25 @@ impl Store {
         Ok(id)
     }
 
-    /// A plan: (patient, request, profile, feasible, answer).
-    pub fn plan(&self, id: i64) -> Result<Option<(i64, Value, String, bool, Value)>> {
+    /// A plan.
+    pub fn plan(&self, id: i64) -> Result<Option<PlanRow>> {
+        let json = |t: String| serde_json::from_str(&t).unwrap_or(Value::Null);
         self.conn
             .query_row(
                 "SELECT r.patient_id, r.request, p.profile, p.feasible, p.answer FROM plans p JOIN requests r ON r.id = p.request_id WHERE p.id = ?1",
                 [id],
                 |r| {
-                    Ok((
-                        r.get::<_, i64>(0)?,
-                        r.get::<_, String>(1)?,
-                        r.get::<_, String>(2)?,
-                        r.get::<_, bool>(3)?,
-                        r.get::<_, String>(4)?,
-                    ))
+                    Ok(PlanRow {
+                        patient: r.get(0)?,
+                        request: json(r.get(1)?),
+                        profile: r.get(2)?,
+                        feasible: r.get(3)?,
+                        answer: json(r.get(4)?),
+                    })
                 },
             )
             .optional()
             .map_err(db)
-            .map(|o| {
-                o.map(|(p, rq, prof, f, a)| {
-                    (
-                        p,
-                        serde_json::from_str(&rq).unwrap_or(Value::Null),
-                        prof,
-                        f,
-                        serde_json::from_str(&a).unwrap_or(Value::Null),
-                    )
-                })
-            })
     }
 
     /// A plan's page (its figure).
@@ -400,7 +404,10 @@ impl Store {
     pub fn session(&self, id: i64) -> Result<Option<SessionRow>> {
         self.conn
             .query_row(
-                &format!("SELECT {} FROM sessions WHERE id = ?1", Self::SESSION_COLUMNS),
+                &format!(
+                    "SELECT {} FROM sessions WHERE id = ?1",
+                    Self::SESSION_COLUMNS
+                ),
                 [id],
                 Self::session_of,
             )

@@ -44,8 +44,11 @@ async fn connection(app: Arc<App>, mut socket: WebSocket) {
         .as_ref()
         .filter(|c| !c.ended)
         .map(|c| c.id);
-    let hello = json!({"type": "hello", "connection": conn, "running": running, "plant": app.plant_name()});
-    if !send(&mut socket, hello.to_string()).await || !send(&mut socket, role_message(&app, conn)).await {
+    let hello =
+        json!({"type": "hello", "connection": conn, "running": running, "plant": app.plant_name()});
+    if !send(&mut socket, hello.to_string()).await
+        || !send(&mut socket, role_message(&app, conn)).await
+    {
         return closed(&app, conn);
     }
     if running.is_some() {
@@ -86,12 +89,18 @@ fn closed(app: &App, conn: u64) {
             *op = None;
         }
     }
-    if let Some(c) = app.current.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
+    if let Some(c) = app
+        .current
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .as_ref()
+    {
         if c.operator == conn && !c.ended {
             c.watch.connection_closed();
         }
     }
-    app.hub.send(json!({"type": "role_changed"}).to_string(), false);
+    app.hub
+        .send(json!({"type": "role_changed"}).to_string(), false);
 }
 
 fn error(message: impl std::fmt::Display) -> Option<String> {
@@ -107,7 +116,12 @@ async fn command(app: &Arc<App>, conn: u64, text: &str) -> Option<String> {
     let is_operator = || *app.operator.lock().unwrap_or_else(|p| p.into_inner()) == Some(conn);
     match msg["type"].as_str().unwrap_or("") {
         "heartbeat" => {
-            if let Some(c) = app.current.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
+            if let Some(c) = app
+                .current
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .as_ref()
+            {
                 if c.operator == conn {
                     c.watch.beat();
                 }
@@ -120,7 +134,9 @@ async fn command(app: &Arc<App>, conn: u64, text: &str) -> Option<String> {
             match current.as_ref().filter(|c| !c.ended) {
                 Some(c) => {
                     c.watch.emergency_stop();
-                    Some(json!({"type": "stopping", "session": c.id, "server_time": at}).to_string())
+                    Some(
+                        json!({"type": "stopping", "session": c.id, "server_time": at}).to_string(),
+                    )
                 }
                 None => error("no session is running"),
             }
@@ -132,7 +148,8 @@ async fn command(app: &Arc<App>, conn: u64, text: &str) -> Option<String> {
                     *op = Some(conn);
                 }
             }
-            app.hub.send(json!({"type": "role_changed"}).to_string(), false);
+            app.hub
+                .send(json!({"type": "role_changed"}).to_string(), false);
             Some(role_message(app, conn))
         }
         "release" => {
@@ -141,13 +158,16 @@ async fn command(app: &Arc<App>, conn: u64, text: &str) -> Option<String> {
                 *op = None;
             }
             drop(op);
-            app.hub.send(json!({"type": "role_changed"}).to_string(), false);
+            app.hub
+                .send(json!({"type": "role_changed"}).to_string(), false);
             Some(role_message(app, conn))
         }
         "role" => Some(role_message(app, conn)),
         "start" => {
             if !is_operator() {
-                return error("only the operator's page may start a session: another page holds the role");
+                return error(
+                    "only the operator's page may start a session: another page holds the role",
+                );
             }
             let Some(pid) = msg["protocol"].as_i64() else {
                 return error("start: expected {\"protocol\": ID}");

@@ -93,7 +93,10 @@ impl Server {
             .expect("a response head");
         let head = String::from_utf8_lossy(&out[..split]).to_string();
         let mut body = out[split + 4..].to_vec();
-        if head.to_ascii_lowercase().contains("transfer-encoding: chunked") {
+        if head
+            .to_ascii_lowercase()
+            .contains("transfer-encoding: chunked")
+        {
             body = dechunk(&body);
         }
         let status = head
@@ -146,7 +149,9 @@ impl Server {
         let proto = self.call(
             "POST",
             &format!("/api/plans/{}/protocols", plan["id"]),
-            Some(json!({"name": "flexion", "repetitions": repetitions.to_string(), "rest_s": "0.5"})),
+            Some(
+                json!({"name": "flexion", "repetitions": repetitions.to_string(), "rest_s": "0.5"}),
+            ),
         );
         proto["id"].as_i64().unwrap()
     }
@@ -193,7 +198,10 @@ impl Server {
                 }
                 return (st, err);
             }
-            assert!(t0.elapsed() < limit, "the server did not end within {limit:?}");
+            assert!(
+                t0.elapsed() < limit,
+                "the server did not end within {limit:?}"
+            );
             std::thread::sleep(Duration::from_millis(20));
         }
     }

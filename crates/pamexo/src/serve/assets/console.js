@@ -319,18 +319,18 @@ function startLive(m) {
       { label: "", stroke: COLOURS[0], dash, legend: false },
       { label: "ru permitted range", stroke: COLOURS[1], dash },
       { label: "", stroke: COLOURS[1], dash, legend: false },
-    ], "angle (deg)", host),
+    ], "deg", host),
     chart("muscle torque, with the patient's limit", [
       { label: "τ fe (N·m)", stroke: COLOURS[0], width: 2 },
       { label: "τ ru (N·m)", stroke: COLOURS[1], width: 2 },
       { label: "± limit (N·m)", stroke: "#d62728", dash },
       { label: "", stroke: "#d62728", dash, legend: false },
-    ], "torque (N·m)", host),
+    ], "N·m", host),
     chart("muscle pressures, with the patient's largest", [
       ...state.status.muscles.map((n, i) => ({ label: `p ${n} (bar abs)`, stroke: COLOURS[i], width: 2 })),
       { label: "supply (bar abs)", stroke: "#555", width: 1 },
       { label: "largest (bar abs)", stroke: "#d62728", dash },
-    ], "pressure (bar abs)", host),
+    ], "bar abs", host),
     chart("valve states: +1 charge, 0 block, −1 exhaust (each muscle 3 higher)", state.status.muscles.map((n, i) => ({ label: n, stroke: COLOURS[i], width: 2, paths: uPlot.paths.stepped({ align: 1 }) })), "state", host),
   ];
   live.data = live.charts.map((c) => c.series.map(() => []));
@@ -358,7 +358,7 @@ function draw() {
     live.charts.forEach((c, i) => c.setData(live.data[i]));
     const f = live.last;
     live.wrist([0, 1].map((k) => ({ deg: f.angle_deg[k], muscles: [0, 1].map((j) => ({ p: f.pressure_bar_abs[2 * k + j], valve: f.valves[2 * k + j], contraction: null })) })));
-    text($("st-time"), `${fmt(f.t, 2)} s, exercise ${f.exercise + 1}, repetition ${f.repetition}`);
+    text($("st-time"), `${fmt(f.t, 2)} s, ${f.exercise < 0 ? "settling after the exercises" : `exercise ${f.exercise + 1}, repetition ${f.repetition}`}`);
     text($("st-deadlines"), `${f.missed_deadlines} missed of ${f.periods} periods (${fmt(live.period, 1)} ms)`);
     text($("st-valves"), state.status.muscles.map((n, i) => `${n} ${VALVE_NAMES[f.valves[i]]}`).join(", ") + (f.shut_off ? "; supply shut off" : ""));
     if (f.reaction) { text($("st-supervisor"), `TRIPPED: ${f.reaction}${live.trip ? ` (${live.trip})` : ""}`); $("st-supervisor").className = "tripped"; }
@@ -398,7 +398,8 @@ function onEvent(e) {
     text($("st-supervisor"), `TRIPPED: ${e.reaction} (${live.trip})`);
     $("st-supervisor").className = "tripped";
   }
-  li.scrollIntoView({ block: "nearest" });
+  const ol = $("events");
+  ol.scrollTop = ol.scrollHeight;
 }
 function onEnded(m) {
   text($("st-session"), `#${m.session} ended: ${m.status}. ${m.verdict}`);
