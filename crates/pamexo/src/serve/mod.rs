@@ -23,7 +23,7 @@ use std::time::Duration;
 /// `pamexo serve` arguments.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Address and port to listen on (an IP address: 127.0.0.1:8080, [::1]:8080, 0.0.0.0:8080).
+    /// Address and port to listen on (an IP address: `127.0.0.1:8080`, `[::1]:8080`, `0.0.0.0:8080`).
     /// Any address but loopback needs a token (--token-file, or one generated and printed
     /// once). Port 0 takes a free port; the address is printed.
     #[arg(long, default_value = "127.0.0.1:8080")]
