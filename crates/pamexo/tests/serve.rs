@@ -208,6 +208,41 @@ fn a_form_error_names_the_field_the_value_and_the_range() {
 }
 
 #[test]
+fn an_infeasible_request_names_its_cause_and_the_reachable_angle_and_makes_no_protocol() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
+    s.protocol("far", 1);
+    let plan = s.call(
+        "POST",
+        "/api/patients/1/plans",
+        Some(json!({"direction": "flexion", "angle_deg": "55", "tolerance_deg": "1"})),
+    );
+    assert_eq!(plan["feasible"], false, "{plan}");
+    assert!(!plan["reason"].as_str().unwrap().is_empty(), "{plan}");
+    let reach = plan["closest"]["peak_angle_deg"].as_f64().unwrap();
+    assert!(reach.abs() < 55.0, "{plan}");
+    let (st, _, b) = s.raw("GET", &format!("/api/plans/{}/page", plan["id"]), &[], None);
+    assert_eq!(st, 200);
+    assert!(body(&b).contains("<!DOCTYPE html>"));
+    let (st, _, _) = s.raw(
+        "POST",
+        &format!("/api/plans/{}/protocols", plan["id"]),
+        &[],
+        Some(b"{\"repetitions\": \"1\"}"),
+    );
+    assert_eq!(st, 409);
+    let bad = s.raw(
+        "POST",
+        "/api/patients/1/plans",
+        &[],
+        Some(br#"{"direction": "sideways", "angle_deg": "5"}"#),
+    );
+    assert_eq!(bad.0, 422);
+    let e: Value = serde_json::from_slice(&bad.2).unwrap();
+    assert_eq!(e["field"], "direction", "{e}");
+}
+
+#[test]
 fn the_emergency_stop_trips_with_its_own_reason_and_the_safe_state() {
     let dir = tempfile::tempdir().unwrap();
     let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);

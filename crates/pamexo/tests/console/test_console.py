@@ -98,6 +98,13 @@ def make_patient_and_protocol(c):
     expect(page.locator("#patients-table tbody tr")).to_have_count(1)
 
     page.click("nav a[data-page=plan]")
+    # an infeasible request: its binding cause and the angle the closest plan reaches
+    page.fill("#plan-form [name='angle_deg']", "48")
+    page.click("#plan-go")
+    expect(page.locator("#plan-infeasible")).to_contain_text("Infeasible", timeout=60_000)
+    expect(page.locator("#plan-infeasible")).to_contain_text("Reachable")
+    expect(page.locator("#protocol-form")).to_be_hidden()
+    c.shot("plan-infeasible-1280x800")
     page.fill("#plan-form [name='angle_deg']", "5")
     page.click("#plan-go")
     expect(page.locator("#protocol-form")).to_be_visible(timeout=60_000)

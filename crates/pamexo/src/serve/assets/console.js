@@ -170,7 +170,7 @@ $("plan-form").addEventListener("submit", async (ev) => {
     } else {
       const box = make("div", { class: "reach", id: "plan-infeasible" }, out);
       make("p", { text: `Infeasible: ${r.reason}` }, box);
-      if (r.closest) make("p", { text: `Reachable: the closest plan reaches ${fmt(r.closest.peak_angle_deg)} deg (${r.closest.settings}).` }, box);
+      if (r.closest) make("p", { text: `Reachable: the closest plan reaches ${fmt(Math.abs(r.closest.peak_angle_deg))} deg of ${r.closest.direction} (${r.closest.settings}); ${formValues(ev.target).angle_deg} deg was asked.` }, box);
     }
     const f = $("plan-frame");
     f.src = `/api/plans/${r.id}/page`;
@@ -271,13 +271,7 @@ const live = { charts: [], data: null, dirty: false, frames: 0, fpsAt: performan
 function chart(title, series, ylabel, parent) {
   const box = make("div", { class: "chart" }, parent);
   make("h4", { text: title }, box);
-  const legend = make("div", { class: "legend" }, box);
-  for (const s of series) {
-    if (s.legend === false) continue;
-    const item = make("span", { class: "item" }, legend);
-    make("span", { class: s.dash ? "swatch dashed" : "swatch", "data-colour": s.stroke }, item).style.borderTopColor = s.stroke;
-    item.append(s.label);
-  }
+  legendFor(box, series);
   const opts = {
     width: chartWidth(parent), height: 160,
     scales: { x: { time: false } },
@@ -287,6 +281,15 @@ function chart(title, series, ylabel, parent) {
     cursor: { show: false },
   };
   return new uPlot(opts, [[], ...series.map(() => [])], box);
+}
+function legendFor(box, series) {
+  const legend = make("div", { class: "legend" }, box);
+  for (const s of series) {
+    if (s.legend === false) continue;
+    const item = make("span", { class: "item" }, legend);
+    make("span", { class: s.dash ? "swatch dashed" : "swatch" }, item).style.borderTopColor = s.stroke;
+    item.append(s.label);
+  }
 }
 function chartWidth(parent) { return Math.max(300, parent.clientWidth - 4); }
 window.addEventListener("resize", () => { for (const c of live.charts) c.setSize({ width: chartWidth($("charts")), height: 160 }); });
@@ -460,11 +463,14 @@ async function loadProgress() {
   if (!list.length) return;
   const x = list.map((_, i) => i + 1);
   const ys = ["flexion_deg", "extension_deg", "radial_deg", "ulnar_deg"].map((k) => list.map((s) => s[k] ?? null));
+  const series = ["flexion", "extension", "radial", "ulnar"].map((n, i) => ({ label: `${n} reached (deg)`, stroke: COLOURS[i], width: 2, points: { show: true, size: 7 } }));
+  legendFor(host, series);
   new uPlot({
     width: Math.max(320, host.clientWidth - 4), height: 260,
     scales: { x: { time: false } },
-    series: [{ label: "session" }, ...["flexion", "extension", "radial", "ulnar"].map((n, i) => ({ label: `${n} reached (deg)`, stroke: COLOURS[i], width: 2, points: { show: true, size: 7 } }))],
-    axes: [{ label: "session", incrs: [1, 2, 5, 10] }, { label: "range of motion reached (deg)", size: 60 }],
+    series: [{ label: "session" }, ...series],
+    axes: [{ label: "session", incrs: [1, 2, 5, 10] }, { label: "deg", size: 50 }],
+    legend: { show: false },
   }, [x, ...ys], host);
 }
 
