@@ -226,13 +226,7 @@ fn checked_profile(body: &Value) -> Result<(String, Profile), ApiError> {
 }
 
 async fn status(State(app): Shared) -> ApiResult {
-    let current = app
-        .current
-        .lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .as_ref()
-        .filter(|c| !c.ended)
-        .map(|c| c.id);
+    let current = app.running_id();
     Ok(Json(json!({
         "plant": app.plant_name(),
         "running": current,

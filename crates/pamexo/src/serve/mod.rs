@@ -82,6 +82,16 @@ impl App {
         self.store.lock().unwrap_or_else(|p| p.into_inner())
     }
 
+    /// The running session's ID, if one runs.
+    pub fn running_id(&self) -> Option<i64> {
+        self.current
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .as_ref()
+            .filter(|c| !c.ended)
+            .map(|c| c.id)
+    }
+
     /// Which plant sessions run on, in words.
     pub fn plant_name(&self) -> String {
         match &self.device {

@@ -37,13 +37,7 @@ async fn send(socket: &mut WebSocket, text: String) -> bool {
 async fn connection(app: Arc<App>, mut socket: WebSocket) {
     let conn = app.next_conn.fetch_add(1, Ordering::SeqCst);
     let mut rx = app.hub.tx.subscribe();
-    let running = app
-        .current
-        .lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .as_ref()
-        .filter(|c| !c.ended)
-        .map(|c| c.id);
+    let running = app.running_id();
     let hello =
         json!({"type": "hello", "connection": conn, "running": running, "plant": app.plant_name()});
     if !send(&mut socket, hello.to_string()).await
