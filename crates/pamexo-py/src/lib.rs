@@ -15,6 +15,15 @@ use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
+pyo3::create_exception!(
+    _native,
+    LinkError,
+    PyRuntimeError,
+    "The link to a device failed: `cause`, `time_s`, whether the supervisor `tripped`, the \
+     `reaction` in force and whether the device acknowledged the safe state \
+     (`safe_state_confirmed`; None when nothing had moved yet)."
+);
+
 /// A user's error: TypeError when the message says a type was wrong, ValueError otherwise.
 fn user_error(message: impl Into<String>) -> PyErr {
     let message = message.into();
@@ -42,11 +51,18 @@ struct PyScenario {
 
 /// A Python value as a TOML value (bool, int, float, str, list/tuple, dict).
 fn to_toml(value: &Bound<'_, PyAny>, key: &str) -> PyResult<toml_edit::Value> {
-    if value.is_instance_of::<PyBool>() {
-        return Ok(toml_edit::Value::from(value.extract::<bool>()?));
+    let numpy_bool = matches!(
+        value.get_type().name()?.to_string().as_str(),
+        "bool_" | "bool"
+    );
+    if value.is_instance_of::<PyBool>() || numpy_bool {
+        return Ok(toml_edit::Value::from(value.is_truthy()?));
     }
-    if value.is_instance_of::<PyInt>() {
-        return Ok(toml_edit::Value::from(value.extract::<i64>()?));
+    // Python ints and NumPy integers (anything with __index__ that is not a float)
+    if value.is_instance_of::<PyInt>()
+        || (!value.is_instance_of::<PyFloat>() && value.hasattr("__index__")?)
+    {
+        return integer(value, key).map(toml_edit::Value::from);
     }
     let finite = |v: f64| {
         if v.is_finite() {
@@ -90,6 +106,16 @@ fn to_toml(value: &Bound<'_, PyAny>, key: &str) -> PyResult<toml_edit::Value> {
     )))
 }
 
+/// An integer value of `key`, refused by name when it does not fit in 64 bits.
+fn integer(value: &Bound<'_, PyAny>, key: &str) -> PyResult<i64> {
+    let index = value.call_method0("__index__")?;
+    index.extract::<i64>().map_err(|_| {
+        PyValueError::new_err(format!(
+            "key {key}: {index} does not fit in a 64-bit integer (expected -9223372036854775808 to 9223372036854775807)"
+        ))
+    })
+}
+
 /// A TOML value as a Python object.
 fn to_python(py: Python<'_>, value: &toml::Value) -> PyResult<Py<PyAny>> {
     Ok(match value {
@@ -116,6 +142,35 @@ fn to_python(py: Python<'_>, value: &toml::Value) -> PyResult<Py<PyAny>> {
 }
 
 impl PyScenario {
+    /// Sets each (key, TOML literal) in the text, then compiles once; nothing changes when
+    /// one is refused.
+    fn apply(&mut self, pairs: &[(String, String)]) -> PyResult<()> {
+        let mut text = self.text.clone();
+        for (key, literal) in pairs {
+            text = set_raw(&text, key, literal, None).map_err(user_error)?;
+        }
+        let what: Vec<String> = pairs.iter().map(|(k, v)| format!("{k} = {v}")).collect();
+        let compiled = parse(&text, &format!("{} with {}", self.origin, what.join(", ")))
+            .map_err(|e| user_error(e.to_string()))?;
+        self.text = text;
+        self.compiled = compiled;
+        Ok(())
+    }
+
+    /// `value` as the TOML literal of `key`: a whole float where the key holds an integer
+    /// (`solver.max_steps = 5000.0`) is written as that integer.
+    fn literal(&self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<String> {
+        let v = to_toml(value, key)?;
+        let whole = v
+            .as_float()
+            .filter(|f| f.fract() == 0.0 && f.abs() <= 9.007_199_254_740_992e15);
+        if let (Some(f), Ok(toml::Value::Integer(_))) = (whole, keys::get(&self.compiled.spec, key))
+        {
+            return Ok((f as i64).to_string());
+        }
+        Ok(v.to_string().trim().to_string())
+    }
+
     fn from_text(text: String, origin: String) -> PyResult<Self> {
         let compiled = parse(&text, &origin).map_err(|e| user_error(e.to_string()))?;
         Ok(PyScenario {
@@ -140,6 +195,13 @@ impl PyScenario {
         Self::from_text(text, format!("preset {name}"))
     }
 
+    /// A scenario from TOML text (`Scenario(text, origin)`, as `from_toml`).
+    #[new]
+    #[pyo3(signature = (text, origin = "<string>"))]
+    fn new(text: String, origin: &str) -> PyResult<Self> {
+        Self::from_text(text, origin.to_string())
+    }
+
     /// A scenario from TOML text; `origin` names it in errors.
     #[staticmethod]
     #[pyo3(signature = (text, origin = "<string>"))]
@@ -159,16 +221,43 @@ impl PyScenario {
     /// Sets `key` (a dotted path, any documented key, defaults included) to `value`; the text
     /// keeps its comments. A refused value leaves the scenario as it was.
     fn set(&mut self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
-        let literal = to_toml(value, key)?.to_string();
-        let text = set_raw(&self.text, key, literal.trim(), None).map_err(user_error)?;
-        let compiled = parse(
-            &text,
-            &format!("{} with {key} = {}", self.origin, literal.trim()),
+        let literal = self.literal(key, value)?;
+        self.apply(&[(key.to_string(), literal)])
+    }
+
+    /// Sets several keys at once: a dict key -> value, or (key, value) pairs. They are checked
+    /// together and compiled once; when one is refused, none is set.
+    fn set_many(&mut self, values: &Bound<'_, PyAny>) -> PyResult<()> {
+        let items: Vec<(String, Bound<'_, PyAny>)> = if let Ok(d) = values.cast::<PyDict>() {
+            d.iter()
+                .map(|(k, v)| Ok((k.extract::<String>()?, v)))
+                .collect::<PyResult<_>>()?
+        } else {
+            values
+                .try_iter()
+                .map_err(|_| {
+                    PyTypeError::new_err("set_many: expected a dict or (key, value) pairs")
+                })?
+                .map(|item| item?.extract::<(String, Bound<'_, PyAny>)>())
+                .collect::<PyResult<_>>()
+                .map_err(|_| {
+                    PyTypeError::new_err("set_many: expected a dict or (key, value) pairs")
+                })?
+        };
+        let pairs = items
+            .iter()
+            .map(|(k, v)| Ok((k.clone(), self.literal(k, v)?)))
+            .collect::<PyResult<Vec<_>>>()?;
+        self.apply(&pairs)
+    }
+
+    /// Pickling and copying: a scenario is its text and where it came from.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> (Bound<'py, PyAny>, (String, String)) {
+        let me = slf.borrow();
+        (
+            slf.get_type().into_any(),
+            (me.text.clone(), me.origin.clone()),
         )
-        .map_err(|e| user_error(e.to_string()))?;
-        self.text = text;
-        self.compiled = compiled;
-        Ok(())
     }
 
     /// The value of `key` (its default when the text leaves it out; None for an optional key
@@ -433,6 +522,8 @@ struct PyPlant {
     period: f64,
     source: Source,
     stepper: pamexo_therapy::stepper::Stepper,
+    /// What the real-time requests of `over_device` got.
+    realtime_notes: Vec<String>,
 }
 
 /// The stepper of a plant source.
@@ -580,8 +671,41 @@ fn valve_state(item: &Bound<'_, PyAny>, muscle: &str) -> PyResult<ValveState> {
         })
 }
 
+/// A therapy error: [`LinkError`] for a failed link (`failure` says what the supervisor did
+/// after it, when it ran), ValueError otherwise.
 fn therapy_error(e: pamexo_therapy::TherapyError) -> PyErr {
-    PyValueError::new_err(e.to_string())
+    link_error(e, None)
+}
+
+fn link_error(
+    e: pamexo_therapy::TherapyError,
+    failure: Option<&pamexo_therapy::stepper::LinkFailure>,
+) -> PyErr {
+    let pamexo_therapy::TherapyError::Device(message) = e else {
+        return PyValueError::new_err(e.to_string());
+    };
+    let err = LinkError::new_err(message.clone());
+    Python::attach(|py| {
+        let v = err.value(py);
+        let set = || -> PyResult<()> {
+            v.setattr(
+                "cause",
+                failure.map_or(message.as_str(), |f| f.cause.as_str()),
+            )?;
+            v.setattr("time_s", failure.map(|f| f.time))?;
+            v.setattr("tripped", failure.is_some())?;
+            v.setattr(
+                "reaction",
+                failure.and_then(|f| f.reaction.map(|r| r.name())),
+            )?;
+            v.setattr(
+                "safe_state_confirmed",
+                failure.map(|f| f.safe_state_confirmed),
+            )?;
+            Ok(())
+        };
+        set().map_or_else(|e| e, |()| err.clone_ref(py))
+    })
 }
 
 impl PyPlant {
@@ -620,21 +744,35 @@ impl PyPlant {
             period,
             source: Source::Simulated,
             stepper,
+            realtime_notes: Vec::new(),
         })
     }
 
     /// The valve terminal of `device` (a device file or `example`, at `address` when given) over
     /// Modbus/TCP, with the scenario's model as the supervisor's nominal model; connected and
     /// checked before anything moves, every period paced by the clock.
+    /// `fifo` (1-99), `lock_memory` and `cpu` ask for the real-time settings of `pamexo
+    /// session` for the calling thread, which steps the plant; what the kernel refuses is
+    /// said in `realtime_notes`.
     #[staticmethod]
-    #[pyo3(signature = (scenario, device = "example", address = None, profile = "passive", period_ms = 1.0))]
+    #[pyo3(signature = (scenario, device = "example", address = None, profile = "passive", period_ms = 1.0, fifo = None, lock_memory = false, cpu = None))]
+    #[allow(clippy::too_many_arguments)]
     fn over_device(
         scenario: &PyScenario,
         device: &str,
         address: Option<&str>,
         profile: &str,
         period_ms: f64,
+        fifo: Option<i32>,
+        lock_memory: bool,
+        cpu: Option<usize>,
     ) -> PyResult<Self> {
+        if let Some(p) = fifo.filter(|p| !(1..=99).contains(p)) {
+            return Err(PyValueError::new_err(format!(
+                "fifo = {p}: expected a SCHED_FIFO priority from 1 to 99"
+            )));
+        }
+        let notes = pamexo_therapy::realtime::prepare(fifo, lock_memory, cpu).notes;
         let profile = pamexo_therapy::Profile::load(profile).map_err(therapy_error)?;
         let period = period_ms * 1e-3;
         let source = Source::Device(Box::new(load_device(&scenario.compiled, device, address)?));
@@ -645,7 +783,14 @@ impl PyPlant {
             period,
             source,
             stepper,
+            realtime_notes: notes,
         })
+    }
+
+    /// What the real-time requests (`fifo`, `lock_memory`, `cpu`) got, one line each.
+    #[getter]
+    fn realtime_notes(&self) -> Vec<String> {
+        self.realtime_notes.clone()
     }
 
     /// Starts again: the simulated plant from the scenario's initial state; a device
@@ -712,9 +857,10 @@ impl PyPlant {
         };
         // a device's periods take wall time: other Python threads run meanwhile
         let stepper = &mut self.stepper;
-        let outcome = py
-            .detach(|| stepper.step(&states, dt))
-            .map_err(therapy_error)?;
+        let outcome = match py.detach(|| stepper.step(&states, dt)) {
+            Ok(o) => o,
+            Err(e) => return Err(link_error(e, self.stepper.link_failure())),
+        };
         let obs = self.observation(py, &outcome.sensors)?;
         let info = PyDict::new(py);
         let applied: Vec<&str> = outcome.applied[..names.len()]
@@ -745,6 +891,240 @@ impl PyPlant {
         info.set_item("reaction", outcome.reaction.map(|r| r.name()))?;
         info.set_item("shut_off", outcome.shut_off)?;
         Ok((obs, info))
+    }
+}
+
+/// The observation vector of a plant (`pamexo.gym`): angles (deg) and rates (deg/s) per DOF,
+/// pressures per muscle (bar abs), the supply (bar abs), and 1.0 once the supervisor tripped.
+fn observation_row(
+    s: &pamexo_therapy::plant::Sensors,
+    nd: usize,
+    nm: usize,
+    tripped: bool,
+) -> impl Iterator<Item = f64> + '_ {
+    let deg = |v: &f64| v.to_degrees();
+    s.angle[..nd]
+        .iter()
+        .map(deg)
+        .chain(s.rate[..nd].iter().map(deg))
+        .chain(s.pressure[..nm].iter().map(|p| p / 1e5))
+        .chain([s.supply / 1e5, f64::from(u8::from(tripped))])
+}
+
+/// One period's valves that hold each muscle's pressure near its set-point (bar abs): charge
+/// below it by more than `band`, exhaust above it by more than `band`, block between.
+fn towards(setpoints: &[f64], s: &pamexo_therapy::plant::Sensors, band: f64) -> Vec<ValveState> {
+    setpoints
+        .iter()
+        .zip(&s.pressure)
+        .map(|(&sp, &p)| match p / 1e5 - sp {
+            e if e < -band => ValveState::Charge,
+            e if e > band => ValveState::Exhaust,
+            _ => ValveState::Block,
+        })
+        .collect()
+}
+
+/// N simulated plants stepped in one call, in parallel, without the GIL (`pamexo.gym`'s
+/// vector environment; one plant is its single environment).
+#[pyclass(module = "pamexo._native", name = "PlantBatch", unsendable)]
+struct PyPlantBatch {
+    steppers: Vec<pamexo_therapy::stepper::Stepper>,
+    profile: pamexo_therapy::Profile,
+    period: f64,
+    dofs: usize,
+    muscles: usize,
+}
+
+/// How a batch's actions are read.
+#[derive(Clone, Copy)]
+enum Action {
+    /// A valve state per muscle: 0 exhaust, 1 block, 2 charge.
+    Valves,
+    /// A pressure set-point per muscle, bar abs, held by [`towards`] every period.
+    Pressure(f64),
+}
+
+impl PyPlantBatch {
+    /// One step of one plant under its action row.
+    fn step_one(
+        stepper: &mut pamexo_therapy::stepper::Stepper,
+        row: &[f64],
+        action: Action,
+        dt: f64,
+    ) -> Result<(bool, usize), pamexo_therapy::TherapyError> {
+        let mut breaches = 0;
+        let out = match action {
+            Action::Valves => {
+                let states: Vec<ValveState> = row
+                    .iter()
+                    .map(|&a| match a.round() as i64 {
+                        0 => ValveState::Exhaust,
+                        1 => ValveState::Block,
+                        _ => ValveState::Charge,
+                    })
+                    .collect();
+                stepper.step(&states, dt)?
+            }
+            Action::Pressure(band) => {
+                let period = stepper.period();
+                let periods = (dt / period).round().max(1.0) as usize;
+                let mut last = None;
+                for _ in 0..periods {
+                    let states = towards(row, &stepper.sensors(), band);
+                    let out = stepper.step(&states, period)?;
+                    breaches += out.breaches.len();
+                    last = Some(out);
+                }
+                last.expect("at least one period")
+            }
+        };
+        if matches!(action, Action::Valves) {
+            breaches = out.breaches.len();
+        }
+        Ok((out.reaction.is_some(), breaches))
+    }
+}
+
+#[pymethods]
+impl PyPlantBatch {
+    /// One simulated plant per scenario (they must share their DOFs and muscles), each
+    /// supervised every `period_ms` against `profile`.
+    #[new]
+    #[pyo3(signature = (scenarios, profile = "passive", period_ms = 1.0))]
+    fn new(scenarios: Vec<PyRef<'_, PyScenario>>, profile: &str, period_ms: f64) -> PyResult<Self> {
+        let first = scenarios
+            .first()
+            .ok_or_else(|| PyValueError::new_err("scenarios: expected at least one"))?;
+        let m = &first.compiled.simulation.model;
+        let (dofs, muscles) = (m.dofs(), m.muscle_count());
+        let profile = pamexo_therapy::Profile::load(profile).map_err(therapy_error)?;
+        let mut batch = PyPlantBatch {
+            steppers: Vec::with_capacity(scenarios.len()),
+            profile,
+            period: period_ms * 1e-3,
+            dofs,
+            muscles,
+        };
+        for s in &scenarios {
+            let stepper = batch.build(s)?;
+            batch.steppers.push(stepper);
+        }
+        Ok(batch)
+    }
+
+    /// The length of one observation row.
+    #[getter]
+    fn observation_size(&self) -> usize {
+        2 * self.dofs + self.muscles + 2
+    }
+
+    /// The muscles, in action order.
+    fn muscles(&self) -> Vec<String> {
+        self.steppers[0].muscles()
+    }
+
+    /// Plant `index` started again from `scenario` (same DOFs and muscles); its observation.
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        index: usize,
+        scenario: PyRef<'_, PyScenario>,
+    ) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+        if index >= self.steppers.len() {
+            return Err(PyValueError::new_err(format!(
+                "index {index}: the batch has {} plants",
+                self.steppers.len()
+            )));
+        }
+        self.steppers[index] = self.build(&scenario)?;
+        let s = self.steppers[index].sensors();
+        let row: Vec<f64> = observation_row(&s, self.dofs, self.muscles, false).collect();
+        Ok(row.into_pyarray(py))
+    }
+
+    /// Steps every plant `dt` s (whole periods) under its row of `actions` (N × muscles):
+    /// valve codes 0 exhaust, 1 block, 2 charge, or with `pressure_band_bar` given, pressure
+    /// set-points in bar abs. Returns (observations N × size, tripped N, new breaches N,
+    /// plant times N).
+    #[pyo3(signature = (actions, dt, pressure_band_bar = None))]
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: numpy::PyReadonlyArray2<'py, f64>,
+        dt: f64,
+        pressure_band_bar: Option<f64>,
+    ) -> PyResult<(
+        Bound<'py, numpy::PyArray2<f64>>,
+        Bound<'py, numpy::PyArray1<bool>>,
+        Bound<'py, numpy::PyArray1<u64>>,
+        Bound<'py, numpy::PyArray1<f64>>,
+    )> {
+        use numpy::PyArrayMethods;
+        use rayon::prelude::*;
+        let a = actions.as_array();
+        let (n, nm) = (self.steppers.len(), self.muscles);
+        if a.shape() != [n, nm] {
+            return Err(PyValueError::new_err(format!(
+                "actions: shape {:?}, expected ({n}, {nm}): one row per plant, one column per muscle",
+                a.shape()
+            )));
+        }
+        if let Some(bad) = a.iter().find(|v| !v.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "actions: {bad} is not a finite number"
+            )));
+        }
+        let action = pressure_band_bar.map_or(Action::Valves, Action::Pressure);
+        let rows: Vec<Vec<f64>> = a.outer_iter().map(|r| r.to_vec()).collect();
+        let results = py.detach(|| {
+            self.steppers
+                .par_iter_mut()
+                .zip(rows.par_iter())
+                .map(|(st, row)| Self::step_one(st, row, action, dt))
+                .collect::<Vec<_>>()
+        });
+        let size = self.observation_size();
+        let mut obs = Vec::with_capacity(n * size);
+        let (mut tripped, mut breaches, mut times) = (Vec::new(), Vec::new(), Vec::new());
+        for (st, r) in self.steppers.iter().zip(results) {
+            let (trip, b) = r.map_err(therapy_error)?;
+            let s = st.sensors();
+            obs.extend(observation_row(&s, self.dofs, nm, trip));
+            tripped.push(trip);
+            breaches.push(b as u64);
+            times.push(s.time);
+        }
+        Ok((
+            obs.into_pyarray(py).reshape([n, size])?,
+            tripped.into_pyarray(py),
+            breaches.into_pyarray(py),
+            times.into_pyarray(py),
+        ))
+    }
+}
+
+impl PyPlantBatch {
+    /// A stepper for `scenario`, refused when its DOFs or muscles differ from the batch's.
+    fn build(&self, scenario: &PyScenario) -> PyResult<pamexo_therapy::stepper::Stepper> {
+        let m = &scenario.compiled.simulation.model;
+        if (m.dofs(), m.muscle_count()) != (self.dofs, self.muscles) {
+            return Err(PyValueError::new_err(format!(
+                "scenario {}: {} DOFs and {} muscles, the batch has {} and {}",
+                scenario.compiled.name,
+                m.dofs(),
+                m.muscle_count(),
+                self.dofs,
+                self.muscles
+            )));
+        }
+        build_stepper(
+            &scenario.compiled,
+            &self.profile,
+            self.period,
+            &Source::Simulated,
+        )
     }
 }
 
@@ -863,8 +1243,10 @@ fn builtin_force_map() -> &'static str {
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyScenario>()?;
     m.add_class::<PyPlant>()?;
+    m.add_class::<PyPlantBatch>()?;
     m.add_class::<PyDeviceSim>()?;
     m.add_class::<PyRun>()?;
+    m.add("LinkError", m.py().get_type::<LinkError>())?;
     m.add_function(wrap_pyfunction!(presets_list, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(design_points, m)?)?;

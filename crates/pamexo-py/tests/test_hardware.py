@@ -37,7 +37,7 @@ def test_a_plant_over_the_wire_is_supervised_and_paced_by_the_clock(tmp_path):
             started = time.monotonic()
             try:
                 obs, info = plant.step(command, 0.2)
-            except ValueError as e:
+            except pamexo.LinkError as e:
                 assert "no answer within" in str(e), e
                 print(f"attempt {attempt + 1}: a stall ended the link: {e}")
                 time.sleep(2)
@@ -61,8 +61,11 @@ def test_a_link_fault_trips_the_supervisor_and_the_error_names_the_device(tmp_pa
     for attempt in range(5):
         with pamexo.DeviceSim("wrist-paper", device=device, faults=["register_error@0.05"]) as sim:
             plant = pamexo.Plant.over_device("wrist-paper", device=device, address=sim.address)
-            with pytest.raises(ValueError) as raised:
+            with pytest.raises(pamexo.LinkError) as raised:
                 plant.step(["block"] * 4, 0.2)
+            # a failed link is not stepped again
+            with pytest.raises(pamexo.LinkError, match="not stepped again") as again:
+                plant.step(["block"] * 4, 0.01)
             events = sim.events()
         if "no answer within" in str(raised.value):
             print(f"attempt {attempt + 1}: a stall ended the link first: {raised.value}")
@@ -70,6 +73,12 @@ def test_a_link_fault_trips_the_supervisor_and_the_error_names_the_device(tmp_pa
             continue
         break
     assert "exception answer" in str(raised.value), raised.value
+    e = raised.value
+    assert e.tripped is True and e.reaction is not None and "exception answer" in e.cause
+    assert "communication" in str(e) and e.time_s >= 0.0
+    # the coil writes still work: the safe state got through
+    assert e.safe_state_confirmed is True, str(e)
+    assert again.value.cause == e.cause
     # the reads fail, the coil writes still work: the host shut the supply off at once,
     # before the terminal's 100 ms watchdog
     assert any("supply shut off by the host" in w for _, w in events), events
@@ -78,7 +87,7 @@ def test_a_link_fault_trips_the_supervisor_and_the_error_names_the_device(tmp_pa
 def test_bad_device_arguments_are_refused_with_their_name():
     with pytest.raises(ValueError, match="address"):
         pamexo.Plant.over_device("wrist-paper", address="localhost")
-    with pytest.raises(ValueError, match="cannot connect"):
+    with pytest.raises(pamexo.LinkError, match="cannot connect"):
         # nothing listens on port 9 of loopback
         pamexo.Plant.over_device("wrist-paper", address="127.0.0.1:9")
     with pytest.raises(ValueError, match="--fault"):

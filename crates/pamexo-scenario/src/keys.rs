@@ -87,6 +87,19 @@ pub fn set(spec: &ScenarioSpec, key: &str, value: Value) -> Result<ScenarioSpec,
     from_value(root, key)
 }
 
+/// A whole number given as a float (a sweep's values, a NumPy float) where the format holds an
+/// integer (`solver.max_steps`) is that integer; any other value is left as it is, so a
+/// fraction is still refused as "expected an integer".
+fn keep_integer(existing: Option<&Value>, value: Value) -> Value {
+    const EXACT: f64 = 9_007_199_254_740_992.0; // 2^53: every integer below is exact in f64
+    match (existing, &value) {
+        (Some(Value::Integer(_)), Value::Float(v)) if v.fract() == 0.0 && v.abs() <= EXACT => {
+            Value::Integer(*v as i64)
+        }
+        _ => value,
+    }
+}
+
 fn insert(root: &mut Value, key: &str, value: Value) -> Result<(), String> {
     let path = steps(key)?;
     let (last, parents) = path.split_last().expect("a path has at least one step");
@@ -104,9 +117,12 @@ fn insert(root: &mut Value, key: &str, value: Value) -> Result<(), String> {
     }
     match (last, node) {
         (Step::Key(k), Value::Table(t)) => {
+            let value = keep_integer(t.get(*k), value);
             t.insert(k.to_string(), value);
         }
-        (Step::Index(i), Value::Array(a)) if *i < a.len() => a[*i] = value,
+        (Step::Index(i), Value::Array(a)) if *i < a.len() => {
+            a[*i] = keep_integer(Some(&a[*i]), value);
+        }
         _ => return Err(format!("key {key}: no such key in the scenario")),
     }
     Ok(())
@@ -339,6 +355,18 @@ mod tests {
         assert!(e.contains("muscle.force_law"), "{e}");
         let t = set_f64(&s, "initial.angles_deg.fe", 3.0).unwrap();
         assert_eq!(t.initial.angles_deg["fe"], 3.0);
+    }
+
+    #[test]
+    fn a_whole_float_sets_an_integer_key_and_a_fraction_is_refused() {
+        let s = base();
+        let t = set_many_f64(&s, &[("solver.max_steps", 5000.0)]).unwrap();
+        assert_eq!(t.solver.max_steps, 5000);
+        let e = set_f64(&s, "solver.max_steps", 5000.5).unwrap_err();
+        assert!(e.contains("solver.max_steps"), "{e}");
+        // a float key given a whole number stays a float
+        let t = set_f64(&s, "joints.fe.radius_m", 1.0).unwrap();
+        assert_eq!(t.joints["fe"].radius_m, 1.0);
     }
 
     #[test]

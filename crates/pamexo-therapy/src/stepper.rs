@@ -32,6 +32,37 @@ pub struct StepOutcome {
     pub shut_off: bool,
 }
 
+/// A failed link to the plant: why, when, and whether the safe state got through after it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkFailure {
+    /// What failed (the link's error).
+    pub cause: String,
+    /// Plant time of the failure, s.
+    pub time: f64,
+    /// Whether the device acknowledged the safe state sent after the failure (when it did not,
+    /// its own watchdog must vent).
+    pub safe_state_confirmed: bool,
+    /// The reaction in force (the supervisor tripped on `communication`).
+    pub reaction: Option<Reaction>,
+}
+
+impl LinkFailure {
+    /// The failure in words: the cause, the trip and what became of the safe state.
+    pub fn message(&self) -> String {
+        format!(
+            "the link to the plant failed at t = {:.3} s: {}; the supervisor tripped (communication, reaction {}); {}",
+            self.time,
+            self.cause,
+            self.reaction.map_or("none", Reaction::name),
+            if self.safe_state_confirmed {
+                "the device acknowledged the safe state"
+            } else {
+                "the safe state was not acknowledged: the device's watchdog must vent"
+            }
+        )
+    }
+}
+
 /// A supervised plant.
 pub struct Stepper {
     plant: Box<dyn Plant + Send>,
@@ -41,6 +72,7 @@ pub struct Stepper {
     latched: Latched,
     seen_events: usize,
     clock: Option<Scheduler>,
+    failure: Option<LinkFailure>,
 }
 
 /// The longest step one call may take, s.
@@ -60,7 +92,13 @@ impl Stepper {
             latched: Latched::default(),
             seen_events: 0,
             clock: None,
+            failure: None,
         }
+    }
+
+    /// The failed link, once one failed: every later step is refused with it.
+    pub fn link_failure(&self) -> Option<&LinkFailure> {
+        self.failure.as_ref()
     }
 
     /// The real-time loop's accounting so far (a plant paced by the clock), else `None`.
@@ -115,6 +153,12 @@ impl Stepper {
     /// periods (at least one, at most [`MAX_STEP`]). Each period the supervisor checks the
     /// sensors and passes or replaces the command.
     pub fn step(&mut self, command: &[ValveState], dt: f64) -> Result<StepOutcome, TherapyError> {
+        if let Some(f) = &self.failure {
+            return Err(TherapyError::Device(format!(
+                "{} (a failed link is not stepped again: start over)",
+                f.message()
+            )));
+        }
         let n_m = self.plant.model().muscle_count();
         if command.len() != n_m {
             return Err(TherapyError::Run(format!(
@@ -178,15 +222,24 @@ impl Stepper {
     /// command again; it may not get through, and the device's watchdog then vents) before its
     /// error is returned.
     fn link(&mut self, s: &Sensors, r: Result<(), TherapyError>) -> Result<(), TherapyError> {
-        if let Err(TherapyError::Device(cause)) = &r {
-            if let Ok((latched, valves)) =
-                command_after_link_failure(&mut *self.plant, &mut self.supervisor, s, s.time, cause)
-            {
-                self.latched = latched;
-                self.applied = valves;
-            }
+        let Err(TherapyError::Device(cause)) = &r else {
+            return r;
+        };
+        let sent =
+            command_after_link_failure(&mut *self.plant, &mut self.supervisor, s, s.time, cause);
+        if let Ok((latched, valves)) = &sent {
+            self.latched = *latched;
+            self.applied = *valves;
         }
-        r
+        let failure = LinkFailure {
+            cause: cause.clone(),
+            time: s.time,
+            safe_state_confirmed: sent.is_ok(),
+            reaction: self.supervisor.reaction(),
+        };
+        let message = failure.message();
+        self.failure = Some(failure);
+        Err(TherapyError::Device(message))
     }
 }
 

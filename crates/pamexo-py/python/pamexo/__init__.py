@@ -24,7 +24,10 @@ command-line program (file, line, key path).
 from __future__ import annotations
 
 import json
+import math
+import numbers
 import os
+import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
@@ -32,10 +35,11 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
 import numpy as np
 
 from . import _native
-from ._native import Scenario
+from ._native import LinkError, Scenario
 
 __all__ = [
     "Scenario",
+    "LinkError",
     "Plant",
     "DeviceSim",
     "Result",
@@ -109,6 +113,16 @@ class Result:
 
         return pl.DataFrame(self.trace)
 
+    def __getstate__(self) -> Dict[str, Any]:
+        # the native run is not pickled: its summary is, computed now
+        state = {k: v for k, v in self.__dict__.items() if k != "_run"}
+        state["summary"] = self.summary
+        return state
+
+    def __setstate__(self, state: Dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._run = None
+
     def __repr__(self) -> str:
         rows = len(self.trace.get("time_s", ()))
         return f"Result({rows} rows x {len(self.trace)} columns)"
@@ -154,14 +168,35 @@ class Plant:
         address: Optional[str] = None,
         profile: str = "passive",
         period_ms: float = 1.0,
+        fifo: Optional[int] = None,
+        lock_memory: bool = False,
+        cpu: Optional[int] = None,
     ) -> "Plant":
         """The same supervised plant on a valve terminal over Modbus/TCP (docs/hardware.md):
         ``device`` is a device file or ``"example"``, ``address`` overrides its HOST:PORT, and
         the scenario's model is the supervisor's nominal model. The terminal is checked before
-        anything moves, and every period takes its time on the clock."""
+        anything moves, and every period takes its time on the clock.
+
+        It starts from the device as it is, not from the scenario's initial state: a terminal
+        whose dump valves vent until the first command starts near 1 bar in every muscle,
+        where the simulated ``Plant`` starts at the scenario's initial pressures (6 bar in
+        ``wrist-paper``). Charge the muscles with a first ``step`` to start alike.
+
+        ``fifo`` (a SCHED_FIFO priority, 1 to 99), ``lock_memory`` (mlockall) and ``cpu`` (pin
+        to one CPU) are the real-time options of ``pamexo session``, for the thread that steps
+        the plant (this one); what the kernel refuses is in :attr:`realtime_notes`. A failed
+        link raises :class:`LinkError`, and so does every later ``step``."""
         plant = cls.__new__(cls)
-        plant._plant = _native.Plant.over_device(_scenario(scenario), device, address, profile, period_ms)
+        plant._plant = _native.Plant.over_device(
+            _scenario(scenario), device, address, profile, period_ms, fifo, bool(lock_memory), cpu
+        )
         return plant
+
+    @property
+    def realtime_notes(self) -> List[str]:
+        """What the real-time options of :meth:`over_device` got, one line each (empty for the
+        simulated plant)."""
+        return self._plant.realtime_notes
 
     @property
     def muscles(self) -> List[str]:
@@ -274,6 +309,39 @@ def builtin_force_map() -> str:
     return _native.builtin_force_map()
 
 
+def _table_csv(data: Any) -> str:
+    """A pandas or polars DataFrame, or a dict of column name -> array, as CSV text (header on
+    line 1, row i on line i + 2)."""
+    if isinstance(data, Mapping):
+        names = [str(k) for k in data]
+        columns = [np.atleast_1d(np.asarray(v)) for v in data.values()]
+        if any(c.ndim != 1 for c in columns):
+            raise ValueError("data: every column of the dict must be one-dimensional")
+        lengths = {len(c) for c in columns}
+        if len(lengths) > 1:
+            sizes = ", ".join(f"{n}: {len(c)}" for n, c in zip(names, columns))
+            raise ValueError(f"data: the dict's columns differ in length ({sizes})")
+        lines = [",".join(names)]
+        lines += [",".join(repr(float(x)) if isinstance(x, numbers.Real) else str(x) for x in row)
+                  for row in zip(*columns)]
+        return "\n".join(lines) + "\n"
+    if hasattr(data, "write_csv"):  # polars
+        return data.write_csv()
+    if hasattr(data, "to_csv"):  # pandas
+        return data.to_csv(index=False)
+    raise TypeError(
+        f"data: expected a path, a pandas or polars DataFrame, a dict of arrays or None, got {type(data).__name__}"
+    )
+
+
+def _in_rows(message: str) -> str:
+    """An in-memory table's message in its own terms: rows counted from 0 (not CSV lines) and
+    the argument's name (not the command-line flag)."""
+    message = re.sub(r"\bdata:1: ", "data (the column names): ", message)
+    message = re.sub(r"\bdata:(\d+): ", lambda m: f"data row {int(m.group(1)) - 2}: ", message)
+    return message.replace("pass --nominal-length-m", "pass nominal_length_m=")
+
+
 def identify(
     data: Any = None,
     law: str = "sarosi",
@@ -283,8 +351,9 @@ def identify(
 ) -> Union[Fit, Dict[str, Fit]]:
     """Fits a force law to a measured force map.
 
-    ``data``: a CSV path, a pandas DataFrame with the columns of docs/identification.md, or
-    None for the built-in DMSP-10-250 map. ``law``: ``sarosi``, ``chou-hannaford``,
+    ``data``: a CSV path; a pandas or polars DataFrame, or a dict of column name -> array,
+    with the columns of docs/identification.md (errors name the row, counted from 0); or None
+    for the built-in DMSP-10-250 map. ``law``: ``sarosi``, ``chou-hannaford``,
     ``tondu-lopez`` or ``all`` (then a dict law -> Fit is returned).
     """
     if data is None:
@@ -296,12 +365,17 @@ def identify(
                 text = f.read()
         except OSError as e:
             raise ValueError(f"{source}: cannot read it: {e}") from None
-    elif hasattr(data, "to_csv"):
-        text, source = data.to_csv(index=False), "DataFrame"
     else:
-        raise TypeError(f"data: expected a path, a DataFrame or None, got {type(data).__name__}")
+        text, source = _table_csv(data), "data"
     laws = ["sarosi", "chou-hannaford", "tondu-lopez"] if law == "all" else [law]
-    doc_json, notices = _native.identify(text, source, laws, starts, seed, nominal_length_m)
+    try:
+        doc_json, notices = _native.identify(text, source, laws, starts, seed, nominal_length_m)
+    except ValueError as e:
+        if source != "data":
+            raise
+        raise ValueError(_in_rows(str(e))) from None
+    if source == "data":
+        notices = [_in_rows(n) for n in notices]
     doc = json.loads(doc_json)
     fits = {}
     for entry in doc["laws"]:
@@ -363,11 +437,25 @@ class Normal:
         return s
 
 
+def _number(key: str, what: str, v: Any) -> float:
+    """A design's number, finite, or an error naming the key."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+        raise TypeError(f"design[{key!r}]: {what} {v!r} is not a number")
+    f = float(v)
+    if not math.isfinite(f):
+        raise ValueError(f"design[{key!r}]: {what} {v!r} is not a finite number")
+    return f
+
+
 def _parameter(key: str, d: Any) -> dict:
     if isinstance(d, (Uniform, LogUniform, Normal)):
-        return {"key": key, **d._spec()}
+        spec = d._spec()
+        for name, v in spec.items():
+            if name != "distribution":
+                spec[name] = _number(key, name, v)
+        return {"key": key, **spec}
     if isinstance(d, (list, tuple, np.ndarray)):
-        return {"key": key, "values": [float(v) for v in d]}
+        return {"key": key, "values": [_number(key, f"value {i}", v) for i, v in enumerate(d)]}
     raise TypeError(
         f"design[{key!r}]: expected a list of values or Uniform/LogUniform/Normal, got {type(d).__name__}"
     )
@@ -463,6 +551,22 @@ def _ray_chunk(base_toml: str, keys, points, metrics, first):
     return cols, status
 
 
+def _threads(n_jobs: Optional[int]) -> Optional[int]:
+    """``n_jobs`` as joblib reads it: None or -1 every core, -2 all but one, and so on; a
+    positive count as it is."""
+    if n_jobs is None:
+        return None
+    if isinstance(n_jobs, (bool, np.bool_)) or not isinstance(n_jobs, numbers.Integral):
+        raise TypeError(f"n_jobs: expected an integer, got {n_jobs!r}")
+    n = int(n_jobs)
+    cores = os.cpu_count() or 1
+    if n == 0 or n < -cores:
+        raise ValueError(f"n_jobs = {n}: expected 1 or more, or -1 (every core) down to -{cores}")
+    if n > 1024:
+        raise ValueError(f"n_jobs = {n}: expected at most 1024 threads")
+    return n if n > 0 else cores + 1 + n
+
+
 def sweep(
     base: Union[Scenario, str],
     design: Any,
@@ -478,7 +582,7 @@ def sweep(
     :class:`LatinHypercube`. ``metrics``: metric texts (``range:theta_fe_deg``,
     ``peak_abs:torque_fe_n_m``, ``segment_end:p_fe_ext_bar_abs[1]``, ``paper:<row>[i]``, ...;
     docs/sweeps.md), default :func:`standard_metrics`. ``backend="threads"`` runs on
-    ``n_jobs`` cores of this machine (all by default); ``backend="ray"`` splits the points into
+    ``n_jobs`` cores of this machine (all by default; -1 all, -2 all but one, as joblib); ``backend="ray"`` splits the points into
     chunks of ``chunk_size`` and runs each as a Ray task (call ``ray.init`` first to choose the
     cluster). Rows come in point order with the same values on any backend or core count.
     """
@@ -486,7 +590,7 @@ def sweep(
     keys, points = _native.design_points(_design_json(design))
     metric_list = None if metrics is None else list(metrics)
     if backend == "threads":
-        cols, status = _native.sweep_points(base, keys, points, metric_list, n_jobs, 0)
+        cols, status = _native.sweep_points(base, keys, points, metric_list, _threads(n_jobs), 0)
         return _table(cols, status, keys, isinstance(design, Mapping))
     if backend != "ray":
         raise ValueError(f"backend {backend!r}: expected 'threads' or 'ray'")

@@ -109,6 +109,9 @@ impl StopSource for Watch {
 pub struct Hub {
     pub tx: broadcast::Sender<Arc<str>>,
     history: Mutex<std::collections::VecDeque<Arc<str>>>,
+    /// The running session's `started` message, which a page needs before any frame: kept
+    /// apart from the history, which drops its oldest messages.
+    started: Mutex<Option<Arc<str>>>,
 }
 
 impl Hub {
@@ -116,6 +119,7 @@ impl Hub {
         Hub {
             tx: broadcast::channel(4096).0,
             history: Mutex::new(Default::default()),
+            started: Mutex::new(None),
         }
     }
 
@@ -134,19 +138,27 @@ impl Hub {
         let _ = self.tx.send(msg);
     }
 
-    /// The frames of the session in progress so far (the last 30 s).
+    /// The session in progress: its `started` message, then its frames and events of the
+    /// last 30 s.
     pub fn history(&self) -> Vec<Arc<str>> {
-        self.history
-            .lock()
-            .map(|h| h.iter().cloned().collect())
-            .unwrap_or_default()
+        let started = self.started.lock().map(|s| s.clone()).unwrap_or(None);
+        let h = self.history.lock();
+        started
+            .into_iter()
+            .chain(h.iter().flat_map(|h| h.iter().cloned()))
+            .collect()
     }
 
-    /// A new session starts: the last one's frames go.
-    pub fn clear(&self) {
+    /// A new session starts: the last one's frames go, and every page gets `started`.
+    pub fn start(&self, started: String) {
         if let Ok(mut h) = self.history.lock() {
             h.clear();
         }
+        let msg: Arc<str> = started.into();
+        if let Ok(mut s) = self.started.lock() {
+            *s = Some(Arc::clone(&msg));
+        }
+        let _ = self.tx.send(msg);
     }
 }
 
@@ -254,5 +266,20 @@ mod tests {
         assert!(s.cause.contains("no heartbeat"), "{}", s.cause);
         sig.store(15, Ordering::SeqCst);
         assert_eq!(w.stop().unwrap().name, "SIGTERM");
+    }
+
+    #[test]
+    fn a_page_joining_a_long_session_gets_its_start_and_the_last_frames() {
+        let hub = Hub::new();
+        hub.start("started 1".into());
+        for k in 0..HISTORY + 10 {
+            hub.send(format!("frame {k}"), true);
+        }
+        let h = hub.history();
+        assert_eq!(h.len(), HISTORY + 1);
+        assert_eq!(&*h[0], "started 1");
+        assert_eq!(&*h[1], "frame 10");
+        hub.start("started 2".into());
+        assert_eq!(hub.history().len(), 1);
     }
 }

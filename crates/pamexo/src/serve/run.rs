@@ -124,13 +124,11 @@ pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64) -> Result<i64, Str
         .map_err(|e| e.0)?;
     let watch = Arc::new(Watch::new(Arc::clone(&app.signal), app.heartbeat));
     watch.beat();
-    app.hub.clear();
-    app.hub.send(
+    app.hub.start(
         json!({"type": "started", "session": id, "patient": patient, "operator": operator,
                "period_ms": protocol.period * 1e3, "duration_s": protocol.duration(),
                "profile": super::api::profile_json(&protocol.profile)})
         .to_string(),
-        true,
     );
     let thread = {
         let (app, watch) = (Arc::clone(app), Arc::clone(&watch));

@@ -34,7 +34,10 @@ def chromium():
 @pytest.fixture()
 def server(tmp_path):
     proc = subprocess.Popen(
-        [BIN, "serve", "--listen", "127.0.0.1:0", "--data", str(tmp_path / "data")],
+        # a heartbeat bound of 2 s, not the default 0.5 s: on a loaded CI machine Chromium's
+        # timers stall for more than 0.5 s, and the session then trips operator_lost, as it
+        # should (the bound itself is tested in tests/serve.rs and measured in the bench)
+        [BIN, "serve", "--listen", "127.0.0.1:0", "--data", str(tmp_path / "data"), "--heartbeat-ms", "2000"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -159,14 +162,21 @@ def test_the_console_end_to_end(server, browser):
     expect(page.locator("body")).to_have_attribute("data-ended", "1", timeout=15_000)
     c.shot("session-tripped-1280x800")
 
-    # session 2: the operator's tab is closed; a watching tab sees the trip
+    # session 2: the operator's tab is closed; a watching tab sees the trip. Its protocol
+    # repeats the exercise, so that it still runs when the tab closes on a slow machine
+    page.click("nav a[data-page=plan]")
+    page.fill("#protocol-form [name='repetitions']", "8")
+    page.click("#protocol-go")
+    expect(page.locator("#protocol-done")).to_contain_text("protocol 2 made", timeout=60_000)
     start(page)
+    expect(page.locator("#protocol-select")).to_have_value("2")
     watcher = Console(browser, server, size=(1024, 768))
     wpage = watcher.open("#session")
     expect(wpage.locator("#role")).to_contain_text("watching")
     expect(wpage.locator("#start")).to_be_disabled()
     expect(wpage.locator("#st-time")).to_contain_text("exercise 1", timeout=10_000)
     watcher.shot("session-watching-1024x768")
+    assert wpage.get_attribute("body", "data-ended") != "2", "session 2 ended before its tab closed"
     page.close()
     expect(wpage.locator("body")).to_have_attribute("data-trip", "operator_lost", timeout=5_000)
     expect(wpage.locator("body")).to_have_attribute("data-ended", "2", timeout=15_000)
