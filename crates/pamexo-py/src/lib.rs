@@ -161,12 +161,11 @@ impl PyScenario {
     /// (`solver.max_steps = 5000.0`) is written as that integer.
     fn literal(&self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<String> {
         let v = to_toml(value, key)?;
-        let whole = v
-            .as_float()
-            .filter(|f| f.fract() == 0.0 && f.abs() <= 9.007_199_254_740_992e15);
-        if let (Some(f), Ok(toml::Value::Integer(_))) = (whole, keys::get(&self.compiled.spec, key))
-        {
-            return Ok((f as i64).to_string());
+        // only a whole float asks for the key's type (which reads the whole spec)
+        if let Some(i) = v.as_float().and_then(keys::whole) {
+            if let Ok(toml::Value::Integer(_)) = keys::get(&self.compiled.spec, key) {
+                return Ok(i.to_string());
+            }
         }
         Ok(v.to_string().trim().to_string())
     }
@@ -953,8 +952,7 @@ impl PyPlantBatch {
         action: Action,
         dt: f64,
     ) -> Result<(bool, usize), pamexo_therapy::TherapyError> {
-        let mut breaches = 0;
-        let out = match action {
+        let (out, breaches) = match action {
             Action::Valves => {
                 let states: Vec<ValveState> = row
                     .iter()
@@ -964,24 +962,23 @@ impl PyPlantBatch {
                         _ => ValveState::Charge,
                     })
                     .collect();
-                stepper.step(&states, dt)?
+                let out = stepper.step(&states, dt)?;
+                let n = out.breaches.len();
+                (out, n)
             }
             Action::Pressure(band) => {
                 let period = stepper.period();
                 let periods = (dt / period).round().max(1.0) as usize;
-                let mut last = None;
+                let (mut last, mut n) = (None, 0);
                 for _ in 0..periods {
                     let states = towards(row, &stepper.sensors(), band);
                     let out = stepper.step(&states, period)?;
-                    breaches += out.breaches.len();
+                    n += out.breaches.len();
                     last = Some(out);
                 }
-                last.expect("at least one period")
+                (last.expect("at least one period"), n)
             }
         };
-        if matches!(action, Action::Valves) {
-            breaches = out.breaches.len();
-        }
         Ok((out.reaction.is_some(), breaches))
     }
 }

@@ -87,15 +87,18 @@ pub fn set(spec: &ScenarioSpec, key: &str, value: Value) -> Result<ScenarioSpec,
     from_value(root, key)
 }
 
+/// `v` as an integer when it is a whole number that a float holds exactly (|v| ≤ 2⁵³).
+pub fn whole(v: f64) -> Option<i64> {
+    const EXACT: f64 = 9_007_199_254_740_992.0; // 2^53
+    (v.fract() == 0.0 && v.abs() <= EXACT).then_some(v as i64)
+}
+
 /// A whole number given as a float (a sweep's values, a NumPy float) where the format holds an
 /// integer (`solver.max_steps`) is that integer; any other value is left as it is, so a
 /// fraction is still refused as "expected an integer".
 fn keep_integer(existing: Option<&Value>, value: Value) -> Value {
-    const EXACT: f64 = 9_007_199_254_740_992.0; // 2^53: every integer below is exact in f64
     match (existing, &value) {
-        (Some(Value::Integer(_)), Value::Float(v)) if v.fract() == 0.0 && v.abs() <= EXACT => {
-            Value::Integer(*v as i64)
-        }
+        (Some(Value::Integer(_)), Value::Float(v)) => whole(*v).map_or(value, Value::Integer),
         _ => value,
     }
 }

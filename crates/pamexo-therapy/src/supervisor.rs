@@ -604,11 +604,6 @@ impl Supervisor {
         self.config.period
     }
 
-    /// Trips (or escalates) on an interruption (a signal): the profile's reaction.
-    pub fn interrupt(&mut self, time: f64, cause: &str) {
-        self.stop_by(time, EventKind::Interrupted, cause);
-    }
-
     /// Trips (or escalates) on a stop from outside the loop (`kind`: a signal, the operator's
     /// emergency stop, a lost operator): the profile's reaction.
     pub fn stop_by(&mut self, time: f64, kind: EventKind, cause: &str) {

@@ -4,7 +4,8 @@
 //! (`pamexo session` handles its own signals: it must command the safe state first.)
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::atomic::AtomicUsize;
+use std::sync::{Arc, Mutex};
 
 static PATHS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
@@ -20,6 +21,19 @@ pub fn unregister(path: &Path) {
     if let Ok(mut p) = PATHS.lock() {
         p.retain(|x| x != path);
     }
+}
+
+/// For the commands that handle their own signals (a session, the device simulator, the
+/// console): a flag that SIGINT, SIGTERM and SIGHUP set to their number, so that the command
+/// commands the safe state and ends by itself.
+pub fn stop_flag() -> Result<Arc<AtomicUsize>, crate::Failure> {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let flag = Arc::new(AtomicUsize::new(0));
+    for sig in [SIGINT, SIGTERM, SIGHUP] {
+        signal_hook::flag::register_usize(sig, Arc::clone(&flag), sig as usize)
+            .map_err(|e| crate::Failure::run(format!("cannot install the signal handler: {e}")))?;
+    }
+    Ok(flag)
 }
 
 /// Installs the handler: a thread waits for SIGINT, SIGTERM or SIGHUP, removes every registered path

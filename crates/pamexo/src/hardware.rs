@@ -7,8 +7,7 @@ use pamexo_hil::{Device, DeviceSim, LinkFault, ModbusPlant, SimOptions};
 use pamexo_therapy::plant::SimulatedPlant;
 use pamexo_therapy::session::{self, Protocol};
 use std::net::SocketAddr;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// Arguments of `pamexo device-sim`.
@@ -160,15 +159,7 @@ pub fn device_sim(args: &DeviceSimArgs) -> Result<(), Failure> {
     };
     let device = Device::load_for(&args.device, pamexo_therapy::plant::Plant::model(&plant))
         .map_err(Failure::input)?;
-    let stop = Arc::new(AtomicUsize::new(0));
-    for sig in [
-        signal_hook::consts::SIGINT,
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGHUP,
-    ] {
-        signal_hook::flag::register_usize(sig, Arc::clone(&stop), sig as usize)
-            .map_err(|e| Failure::run(format!("cannot install the signal handler: {e}")))?;
-    }
+    let stop = crate::cleanup::stop_flag()?;
     let name = device.name.clone();
     let sim = DeviceSim::start(device, plant, listen, options)
         .map_err(|e| Failure::run(format!("--listen {listen}: cannot listen: {e}")))?;

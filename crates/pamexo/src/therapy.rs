@@ -11,8 +11,7 @@ use pamexo_therapy::Profile;
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 
 /// Arguments of `pamexo plan`.
 #[derive(Debug, clap::Args)]
@@ -469,15 +468,7 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
         .as_deref()
         .map(|d| crate::hardware::load_device(&protocol, d, args.address.as_deref()))
         .transpose()?;
-    let stop = Arc::new(AtomicUsize::new(0));
-    for sig in [
-        signal_hook::consts::SIGINT,
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGHUP,
-    ] {
-        signal_hook::flag::register_usize(sig, Arc::clone(&stop), sig as usize)
-            .map_err(|e| Failure::run(format!("cannot install the signal handler: {e}")))?;
-    }
+    let stop = crate::cleanup::stop_flag()?;
     // an exercise whose reaction could not stop the wrist inside the limits is refused now
     pamexo_therapy::preflight::preflight(&protocol)
         .map_err(|e| Failure::input(format!("{}: {e}", args.protocol)))?;

@@ -455,7 +455,7 @@ fn sess_folder(data: &Path, id: i64) -> std::path::PathBuf {
 fn import_indexes_session_folders_under_their_patient() {
     let dir = tempfile::tempdir().unwrap();
     let out = common::pamexo(&["session", "example", "--out", "s1"], dir.path());
-    assert!(out.status.code().is_some(), "{}", common::stderr(&out));
+    assert!(out.status.success(), "{}", common::stderr(&out));
     let out = common::pamexo(&["import", "--data", "data", "s1"], dir.path());
     assert!(out.status.success(), "{}", common::stderr(&out));
     assert!(String::from_utf8_lossy(&out.stdout).contains("session 1"));

@@ -37,6 +37,7 @@ and ``target_deg`` (every DOF) for a new target.
 
 from __future__ import annotations
 
+import inspect
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import gymnasium as gym
@@ -150,8 +151,7 @@ class _Common:
         return s, target
 
     def _actions(self, action: Any, n: int) -> np.ndarray:
-        a = np.asarray(action, dtype=float).reshape(n, len(self.muscles))
-        return a
+        return np.asarray(action, dtype=float).reshape(n, len(self.muscles))
 
     def _band_arg(self) -> Optional[float]:
         return self._band if self._action == "pressure" else None
@@ -220,8 +220,9 @@ class WristVectorEnv(_Common, VectorEnv):
     def __init__(self, num_envs: int = 8, scenario: Union[Scenario, str] = "wrist-paper", **kwargs: Any):
         if int(num_envs) < 1:
             raise ValueError(f"num_envs = {num_envs}: expected at least 1")
-        args = dict(profile="passive", period_ms=1.0, step_ms=10.0, time_limit_s=5.0, action="valves",
-                    max_pressure_bar=7.0, pressure_band_bar=0.05, target_deg=(10.0, 0.0), reward=None)
+        # WristEnv's arguments and defaults, but the scenario
+        args = {k: p.default for k, p in inspect.signature(WristEnv.__init__).parameters.items()
+                if k not in ("self", "scenario")}
         unknown = set(kwargs) - set(args)
         if unknown:
             raise TypeError(f"unexpected arguments {sorted(unknown)}")

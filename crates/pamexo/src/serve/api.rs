@@ -20,6 +20,21 @@ use std::sync::Arc;
 
 type Shared = State<Arc<App>>;
 
+/// The files of a session folder that may be downloaded: what every session writes, and the
+/// protocol and profile a console session ran.
+const DOWNLOADS: [&str; 7] = {
+    let f = crate::therapy::SESSION_FILES;
+    [
+        f[0],
+        f[1],
+        f[2],
+        f[3],
+        f[4],
+        "patient.toml",
+        "protocol.toml",
+    ]
+};
+
 /// Every route, behind the guard and the body limit.
 pub fn router(app: Arc<App>) -> Router {
     Router::new()
@@ -77,6 +92,13 @@ impl ApiError {
     }
     fn internal(message: impl std::fmt::Display) -> Self {
         Self::new(StatusCode::INTERNAL_SERVER_ERROR, message.to_string())
+    }
+    /// The store refused a patient's name (taken).
+    fn name(e: super::store::StoreError) -> Self {
+        ApiError {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            body: json!({"error": e.0, "field": "name"}),
+        }
     }
     /// A checked field's error: 422 with the key (without the file's table), the value and what
     /// is allowed.
@@ -245,7 +267,7 @@ async fn patients(State(app): Shared) -> ApiResult {
     let rows = app.db().patients()?;
     let list: Vec<Value> = rows
         .iter()
-        .map(|r| json!({"id": r.id, "name": r.name, "profile": Profile::parse(&r.profile, "stored profile").ok().map(|p| profile_json(&p))}))
+        .map(|r| json!({"id": r.id, "name": r.name, "profile": stored_profile(&r.profile).ok().map(|p| profile_json(&p))}))
         .collect();
     Ok(Json(json!(list)))
 }
@@ -265,10 +287,7 @@ async fn create_patient(State(app): Shared, Json(body): Json<Value>) -> ApiResul
     let id = app
         .db()
         .add_patient(&profile.name, &text)
-        .map_err(|e| ApiError {
-            status: StatusCode::UNPROCESSABLE_ENTITY,
-            body: json!({"error": e.0, "field": "name"}),
-        })?;
+        .map_err(ApiError::name)?;
     Ok(Json(json!({"id": id})))
 }
 
@@ -281,10 +300,7 @@ async fn update_patient(
     let found = app
         .db()
         .update_patient(id, &profile.name, &text)
-        .map_err(|e| ApiError {
-            status: StatusCode::UNPROCESSABLE_ENTITY,
-            body: json!({"error": e.0, "field": "name"}),
-        })?;
+        .map_err(ApiError::name)?;
     if !found {
         return Err(ApiError::not_found("patient"));
     }
@@ -506,10 +522,8 @@ async fn session(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
         .lines()
         .filter_map(|l| serde_json::from_str(l).ok())
         .collect();
-    let files: Vec<&str> = crate::therapy::SESSION_FILES
-        .iter()
-        .chain(&["patient.toml", "protocol.toml"])
-        .copied()
+    let files: Vec<&str> = DOWNLOADS
+        .into_iter()
         .filter(|f| s.folder.join(f).is_file())
         .collect();
     let mut out = session_json(&s);
@@ -536,10 +550,9 @@ async fn session_file(
     State(app): Shared,
     Path((id, name)): Path<(i64, String)>,
 ) -> Result<Response, ApiError> {
-    let known = crate::therapy::SESSION_FILES
-        .iter()
-        .chain(&["patient.toml", "protocol.toml"])
-        .find(|f| **f == name)
+    let known = DOWNLOADS
+        .into_iter()
+        .find(|f| *f == name)
         .ok_or_else(|| ApiError::not_found("file"))?;
     let s = app
         .db()

@@ -44,33 +44,12 @@ fn patient_of(store: &Store, folder: &Path, name: Option<&str>) -> Result<Option
     }
 }
 
-fn status(summary: &Value) -> &'static str {
-    if summary["unexcused_breaches"].as_u64().unwrap_or(0) > 0 {
-        "breached"
-    } else if !summary["link_lost"].is_null() {
-        "link_lost"
-    } else if !summary["interrupted"].is_null() {
-        "stopped"
-    } else if !summary["trip"].is_null() {
-        "tripped"
-    } else {
-        "completed"
-    }
-}
-
-/// Imports one folder; returns what it did, in words.
+/// Imports one folder (a session folder: [`import_command`] checked them all); returns what
+/// it did, in words.
 fn import_one(store: &Store, folder: &Path) -> Result<String, Failure> {
     let folder = folder
         .canonicalize()
         .map_err(|e| Failure::input(format!("{}: {e}", folder.display())))?;
-    for f in ["trace.csv", "events.jsonl"] {
-        if !folder.join(f).is_file() {
-            return Err(Failure::input(format!(
-                "{}: no {f}: not a session folder",
-                folder.display()
-            )));
-        }
-    }
     if store.has_folder(&folder).map_err(|e| Failure::run(e.0))? {
         return Ok(format!("{}: indexed already", folder.display()));
     }
@@ -89,7 +68,7 @@ fn import_one(store: &Store, folder: &Path) -> Result<String, Failure> {
         .map_or(0.0, |d| d.as_secs_f64());
     let (status, verdict, summary) = match summary {
         Some(s) => (
-            status(&s),
+            super::store::status_of(&s),
             s["verdict"].as_str().unwrap_or("").to_string(),
             s,
         ),

@@ -8,7 +8,7 @@
 //! loses frames, never the loop's deadline).
 
 use pamexo_therapy::record::{event_json, LogEvent, Recorder, Row};
-use pamexo_therapy::session::{signal_name, Stop, StopSource};
+use pamexo_therapy::session::{Stop, StopSource};
 use pamexo_therapy::supervisor::EventKind;
 use serde_json::json;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
@@ -28,8 +28,8 @@ pub struct Watch {
     /// Nanoseconds after `epoch` of the operator's last heartbeat.
     last_beat: AtomicU64,
     estop: AtomicBool,
-    /// Why the operator is gone (0 here; 1 the connection closed; 2 the operator let go).
-    gone: AtomicUsize,
+    /// The operator's connection closed.
+    closed: AtomicBool,
     /// The server's signal flag (shared by every session).
     signal: Arc<AtomicUsize>,
     bound: Duration,
@@ -42,7 +42,7 @@ impl Watch {
             epoch: Instant::now(),
             last_beat: AtomicU64::new(0),
             estop: AtomicBool::new(false),
-            gone: AtomicUsize::new(0),
+            closed: AtomicBool::new(false),
             signal,
             bound,
         }
@@ -61,18 +61,18 @@ impl Watch {
 
     /// The operator's connection closed.
     pub fn connection_closed(&self) {
-        let _ = self
-            .gone
-            .compare_exchange(0, 1, Ordering::SeqCst, Ordering::SeqCst);
+        self.closed.store(true, Ordering::SeqCst);
     }
 }
 
 impl StopSource for Watch {
     fn stop(&self) -> Option<Stop> {
         if let Some(s) = self.signal.as_ref().stop() {
-            let name = signal_name(self.signal.load(Ordering::SeqCst));
             return Some(Stop {
-                cause: format!("{name} received by the console's server: safe state commanded"),
+                cause: format!(
+                    "{} received by the console's server: safe state commanded",
+                    s.name
+                ),
                 ..s
             });
         }
@@ -90,7 +90,7 @@ impl StopSource for Watch {
                 cause: "the operator pressed the emergency stop".into(),
             });
         }
-        if self.gone.load(Ordering::SeqCst) != 0 {
+        if self.closed.load(Ordering::SeqCst) {
             return lost("the operator's connection closed".into());
         }
         let since = self.epoch.elapsed().as_nanos() as u64 - self.last_beat.load(Ordering::SeqCst);
@@ -166,11 +166,12 @@ impl Hub {
 /// largest |torque| and pressure since the last frame, so no peak falls between frames) and
 /// every event at once.
 pub struct LiveRecorder<'a> {
-    pub inner: &'a mut dyn Recorder,
-    pub hub: &'a Hub,
-    pub session: i64,
-    pub every: u64,
-    pub rows: u64,
+    inner: &'a mut dyn Recorder,
+    hub: &'a Hub,
+    session: i64,
+    /// Rows between two frames.
+    every: u64,
+    rows: u64,
     peak_torque: f64,
     peak_pressure: f64,
 }

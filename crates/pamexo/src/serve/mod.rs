@@ -82,14 +82,20 @@ impl App {
         self.store.lock().unwrap_or_else(|p| p.into_inner())
     }
 
+    /// The session in progress (or the last one), locked. A poisoned lock is taken as it is:
+    /// what it guards is plain data, and the stop paths must never panic.
+    pub fn current(&self) -> std::sync::MutexGuard<'_, Option<run::Current>> {
+        self.current.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// The connection holding the operator's role, locked (as [`App::current`]).
+    pub fn operator(&self) -> std::sync::MutexGuard<'_, Option<u64>> {
+        self.operator.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
     /// The running session's ID, if one runs.
     pub fn running_id(&self) -> Option<i64> {
-        self.current
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .as_ref()
-            .filter(|c| !c.ended)
-            .map(|c| c.id)
+        self.current().as_ref().filter(|c| !c.ended).map(|c| c.id)
     }
 
     /// Which plant sessions run on, in words.
@@ -168,15 +174,7 @@ fn check_args(args: &Args) -> Result<SocketAddr, Failure> {
 pub fn serve_command(args: &Args) -> Result<(), Failure> {
     let addr = check_args(args)?;
     let (token, generated) = token(args, &addr)?;
-    let signal = Arc::new(AtomicUsize::new(0));
-    for sig in [
-        signal_hook::consts::SIGINT,
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGHUP,
-    ] {
-        signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize)
-            .map_err(|e| Failure::run(format!("cannot install the signal handler: {e}")))?;
-    }
+    let signal = crate::cleanup::stop_flag()?;
     if let Some(d) = &args.device {
         run::check_device(d, args.address.as_deref())?;
     }
@@ -254,12 +252,7 @@ async fn shutdown(app: Arc<App>) {
     while app.signal.load(Ordering::SeqCst) == 0 {
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
-    let handle = app
-        .current
-        .lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .as_mut()
-        .and_then(|c| c.thread.take());
+    let handle = app.current().as_mut().and_then(|c| c.thread.take());
     if let Some(h) = handle {
         let _ = tokio::task::spawn_blocking(move || h.join()).await;
     }

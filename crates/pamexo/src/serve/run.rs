@@ -8,7 +8,7 @@ use super::App;
 use crate::Failure;
 use pamexo_therapy::plant::Plant;
 use pamexo_therapy::record::FileRecorder;
-use pamexo_therapy::session::{Pacing, Protocol, SessionLog};
+use pamexo_therapy::session::{Pacing, Protocol};
 use pamexo_therapy::supervisor::Supervisor;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -101,13 +101,7 @@ fn prepare(app: &App, protocol_id: i64) -> Result<(i64, Protocol, PathBuf), Stri
 /// Starts a stored protocol for the operator connection `operator`; returns the session's id.
 /// One session runs at a time (one plant).
 pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64) -> Result<i64, String> {
-    if app
-        .current
-        .lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .as_ref()
-        .is_some_and(|c| !c.ended)
-    {
+    if app.running_id().is_some() {
         return Err("a session is running: one runs at a time".into());
     }
     let (patient, protocol, folder) = prepare(app, protocol_id)?;
@@ -137,7 +131,7 @@ pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64) -> Result<i64, Str
             .spawn(move || run_thread(&app, id, protocol, plant, sup, &folder, &watch))
             .map_err(|e| format!("cannot start the session's thread: {e}"))?
     };
-    *app.current.lock().unwrap_or_else(|p| p.into_inner()) = Some(Current {
+    *app.current() = Some(Current {
         id,
         watch,
         operator,
@@ -145,21 +139,6 @@ pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64) -> Result<i64, Str
         ended: false,
     });
     Ok(id)
-}
-
-/// How a session ended, for the index.
-fn status(log: &SessionLog) -> &'static str {
-    if log.unexcused().next().is_some() {
-        "breached"
-    } else if log.link_lost.is_some() {
-        "link_lost"
-    } else if log.interrupted.is_some() {
-        "stopped"
-    } else if log.trip().is_some() {
-        "tripped"
-    } else {
-        "completed"
-    }
 }
 
 /// The session's thread: the control loop, then the summary, the index and the pages told.
@@ -189,11 +168,10 @@ fn run_thread(
             Ok(log)
         });
     let (status, verdict, summary) = match &result {
-        Ok(log) => (
-            status(log),
-            log.verdict(),
-            crate::therapy::summary_json(log),
-        ),
+        Ok(log) => {
+            let summary = crate::therapy::summary_json(log);
+            (super::store::status_of(&summary), log.verdict(), summary)
+        }
         Err(e) => ("failed", e.clone(), json!({"error": e})),
     };
     if let Err(e) = app.db().end_session(id, status, &verdict, &summary) {
@@ -203,14 +181,7 @@ fn run_thread(
         json!({"type": "ended", "session": id, "status": status, "verdict": verdict}).to_string(),
         true,
     );
-    if let Some(c) = app
-        .current
-        .lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .as_mut()
-    {
-        if c.id == id {
-            c.ended = true;
-        }
+    if let Some(c) = app.current().as_mut().filter(|c| c.id == id) {
+        c.ended = true;
     }
 }

@@ -78,6 +78,29 @@ pub fn now() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
+/// How a session ended, from its summary (`summary.json`): the index's status.
+pub fn status_of(summary: &Value) -> &'static str {
+    if summary["unexcused_breaches"].as_u64().unwrap_or(0) > 0 {
+        "breached"
+    } else if !summary["link_lost"].is_null() {
+        "link_lost"
+    } else if !summary["interrupted"].is_null() {
+        "stopped"
+    } else if !summary["trip"].is_null() {
+        "tripped"
+    } else {
+        "completed"
+    }
+}
+
+fn patient_of(r: &rusqlite::Row<'_>) -> rusqlite::Result<PatientRow> {
+    Ok(PatientRow {
+        id: r.get(0)?,
+        name: r.get(1)?,
+        profile: r.get(2)?,
+    })
+}
+
 /// The open store.
 pub struct Store {
     conn: Connection,
@@ -180,15 +203,7 @@ impl Store {
             .conn
             .prepare("SELECT id, name, profile FROM patients ORDER BY name")
             .map_err(db)?;
-        let rows = q
-            .query_map([], |r| {
-                Ok(PatientRow {
-                    id: r.get(0)?,
-                    name: r.get(1)?,
-                    profile: r.get(2)?,
-                })
-            })
-            .map_err(db)?;
+        let rows = q.query_map([], patient_of).map_err(db)?;
         rows.collect::<std::result::Result<_, _>>().map_err(db)
     }
 
@@ -198,13 +213,7 @@ impl Store {
             .query_row(
                 "SELECT id, name, profile FROM patients WHERE id = ?1",
                 [id],
-                |r| {
-                    Ok(PatientRow {
-                        id: r.get(0)?,
-                        name: r.get(1)?,
-                        profile: r.get(2)?,
-                    })
-                },
+                patient_of,
             )
             .optional()
             .map_err(db)

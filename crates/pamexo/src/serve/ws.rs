@@ -23,7 +23,7 @@ pub async fn upgrade(State(app): State<Arc<App>>, ws: WebSocketUpgrade) -> Respo
 }
 
 fn role_message(app: &App, conn: u64) -> String {
-    let holder = *app.operator.lock().unwrap_or_else(|p| p.into_inner());
+    let holder = *app.operator();
     json!({"type": "role", "role": if holder == Some(conn) { "operator" } else { "watcher" }, "held": holder.is_some()})
         .to_string()
 }
@@ -75,26 +75,28 @@ async fn connection(app: Arc<App>, mut socket: WebSocket) {
     closed(&app, conn);
 }
 
-/// The connection is gone: its role goes, and a session it commands trips.
-fn closed(app: &App, conn: u64) {
+/// `conn` lets go of the operator's role, if it holds it; every page is told.
+fn release(app: &App, conn: u64) {
     {
-        let mut op = app.operator.lock().unwrap_or_else(|p| p.into_inner());
+        let mut op = app.operator();
         if *op == Some(conn) {
             *op = None;
         }
     }
-    if let Some(c) = app
-        .current
-        .lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .as_ref()
-    {
-        if c.operator == conn && !c.ended {
-            c.watch.connection_closed();
-        }
-    }
     app.hub
         .send(json!({"type": "role_changed"}).to_string(), false);
+}
+
+/// The connection is gone: its role goes, and a session it commands trips.
+fn closed(app: &App, conn: u64) {
+    if let Some(c) = app
+        .current()
+        .as_ref()
+        .filter(|c| c.operator == conn && !c.ended)
+    {
+        c.watch.connection_closed();
+    }
+    release(app, conn);
 }
 
 fn error(message: impl std::fmt::Display) -> Option<String> {
@@ -107,24 +109,17 @@ async fn command(app: &Arc<App>, conn: u64, text: &str) -> Option<String> {
         Ok(v) => v,
         Err(e) => return error(format!("not a JSON message: {e}")),
     };
-    let is_operator = || *app.operator.lock().unwrap_or_else(|p| p.into_inner()) == Some(conn);
+    let is_operator = || *app.operator() == Some(conn);
     match msg["type"].as_str().unwrap_or("") {
         "heartbeat" => {
-            if let Some(c) = app
-                .current
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .as_ref()
-            {
-                if c.operator == conn {
-                    c.watch.beat();
-                }
+            if let Some(c) = app.current().as_ref().filter(|c| c.operator == conn) {
+                c.watch.beat();
             }
             None
         }
         "stop" => {
             let at = super::store::now();
-            let current = app.current.lock().unwrap_or_else(|p| p.into_inner());
+            let current = app.current();
             match current.as_ref().filter(|c| !c.ended) {
                 Some(c) => {
                     c.watch.emergency_stop();
@@ -136,24 +131,13 @@ async fn command(app: &Arc<App>, conn: u64, text: &str) -> Option<String> {
             }
         }
         "claim" => {
-            {
-                let mut op = app.operator.lock().unwrap_or_else(|p| p.into_inner());
-                if op.is_none() {
-                    *op = Some(conn);
-                }
-            }
+            app.operator().get_or_insert(conn);
             app.hub
                 .send(json!({"type": "role_changed"}).to_string(), false);
             Some(role_message(app, conn))
         }
         "release" => {
-            let mut op = app.operator.lock().unwrap_or_else(|p| p.into_inner());
-            if *op == Some(conn) {
-                *op = None;
-            }
-            drop(op);
-            app.hub
-                .send(json!({"type": "role_changed"}).to_string(), false);
+            release(app, conn);
             Some(role_message(app, conn))
         }
         "role" => Some(role_message(app, conn)),
