@@ -22,11 +22,12 @@ pub const INPUT_VR: u32 = 1001;
 pub const PARAMETER_VR: u32 = 2001;
 
 /// The top-level tables whose numeric keys are parameters.
-pub const PARAMETER_TABLES: [&str; 8] = [
+pub const PARAMETER_TABLES: [&str; 9] = [
     "environment",
     "chamber",
     "plant",
     "joints",
+    "passive",
     "muscle",
     "valves",
     "initial",

@@ -11,6 +11,7 @@
 //! | [`chamber`] | pressure dynamics of a muscle chamber | Eqs. (5)-(6) |
 //! | [`muscle`] | contraction, volume and force laws | Eqs. (3), (4), (7) |
 //! | [`joint`] | rotational joint dynamics | Eqs. (8), (11) |
+//! | [`passive`] | the patient's passive wrist moment over both angles | beyond Eq. (11): Formica et al. 2012, Delp et al. 1996 |
 //! | [`relief`] | pressure relief valve on each muscle | ISO 4414, 5.4.5 |
 //! | [`model`] | compiled, immutable [`Model`] and the right-hand side | all of the above |
 //!
@@ -40,6 +41,7 @@ pub mod joint;
 pub mod model;
 pub mod muscle;
 pub mod orifice;
+pub mod passive;
 pub mod relief;
 pub mod valve;
 
@@ -51,6 +53,7 @@ pub use model::{
 };
 pub use muscle::{ForceLaw, Geometry, SarosiCoefficients};
 pub use orifice::{FlowLaw, Regularisation};
+pub use passive::{EndRange, PassiveWrist, Side};
 pub use relief::ReliefValve;
 pub use valve::{FlowControlValve, ValveState};
 

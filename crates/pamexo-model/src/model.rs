@@ -8,7 +8,8 @@
 //! with L_mount,i = L0 (1 - eps_mount,i), and by virtual work it adds
 //! tau_k += count_i · a_ik · F_i to every DOF. The paper-faithful antagonistic pair per DOF is the
 //! special case where each muscle has one non-zero arm; the coupled 2-DOF wrist gives each of its
-//! four muscles an arm on both DOFs.
+//! four muscles an arm on both DOFs. A patient's passive wrist ([`crate::passive`]) adds its
+//! moment to tau_k before Eq. (11) ([`Model::with_passive`]).
 //!
 //! # State layout
 //! `y = [theta_0, omega_0, (theta_1, omega_1), P_0, ..., P_{m-1}]`: angles in rad, rates in
@@ -21,6 +22,7 @@ use crate::gas::Gas;
 use crate::joint::Joint;
 use crate::muscle::{ForceLaw, Geometry};
 use crate::orifice::{Regularisation, Restriction};
+use crate::passive::PassiveWrist;
 use crate::relief::{CompiledRelief, ReliefValve};
 use crate::valve::{FlowControlValve, ValveState};
 
@@ -95,6 +97,8 @@ struct CompiledMuscle {
 pub struct Observation {
     /// Torque tau_k of the muscles on each DOF, N·m.
     pub torque: [f64; MAX_DOF],
+    /// Moment of the patient's passive wrist on each DOF ([`crate::passive`]), N·m (0 without).
+    pub passive: [f64; MAX_DOF],
     /// Tensile force of each muscle (one of a bank), N.
     pub force: [f64; MAX_MUSCLES],
     /// Contraction of each muscle, fraction.
@@ -130,7 +134,16 @@ pub struct Model {
     muscles: Vec<MuscleSpec>,
     compiled: Vec<CompiledMuscle>,
     relief: Option<CompiledRelief>,
+    passive: Option<CompiledPassive>,
     rt: f64,
+}
+
+/// The passive wrist with the model DOF of its `fe` and `ru` angles (`None`: the model lacks
+/// that DOF, whose angle is then 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CompiledPassive {
+    wrist: PassiveWrist,
+    dofs: [Option<usize>; 2],
 }
 
 impl Model {
@@ -167,6 +180,7 @@ impl Model {
             muscles,
             compiled,
             relief: None,
+            passive: None,
             rt: gas.gas_constant * environment.temperature,
         })
     }
@@ -206,6 +220,49 @@ impl Model {
             None => None,
         };
         Ok(m)
+    }
+
+    /// The same model with the patient's passive wrist (`None`: Eq. 11's linear spring alone),
+    /// see [`crate::passive`]. It acts on the DOFs named `fe` and `ru`; the model needs at
+    /// least one of them.
+    pub fn with_passive(&self, passive: Option<PassiveWrist>) -> Result<Model, ModelError> {
+        let mut m = self.clone();
+        m.passive = match passive {
+            Some(wrist) => {
+                wrist.check()?;
+                let dofs = [self.dof_index("fe"), self.dof_index("ru")];
+                if dofs == [None, None] {
+                    return Err(ModelError::Structure(format!(
+                        "the passive wrist acts on the DOFs fe and ru; this model has {}",
+                        self.dof_names.join(", ")
+                    )));
+                }
+                Some(CompiledPassive { wrist, dofs })
+            }
+            None => None,
+        };
+        Ok(m)
+    }
+
+    /// The patient's passive wrist, if the model has one.
+    pub fn passive(&self) -> Option<&PassiveWrist> {
+        self.passive.as_ref().map(|p| &p.wrist)
+    }
+
+    /// The passive wrist's moment on each model DOF at state `y`, N·m (zeros without one).
+    #[inline]
+    pub fn passive_moment(&self, y: &[f64]) -> [f64; MAX_DOF] {
+        let mut out = [0.0; MAX_DOF];
+        if let Some(p) = &self.passive {
+            let angle = |d: Option<usize>| d.map_or(0.0, |k| y[2 * k]);
+            let m = p.wrist.moment(angle(p.dofs[0]), angle(p.dofs[1]));
+            for (d, mk) in p.dofs.iter().zip(m) {
+                if let Some(k) = d {
+                    out[*k] = mk;
+                }
+            }
+        }
+        out
     }
 
     /// The relief valve setting, if the muscles have one.
@@ -372,11 +429,12 @@ impl Model {
                 *tk += m.count * arm * t.force;
             }
         }
+        let passive = self.passive_moment(y);
         for (k, joint) in self.joints.iter().enumerate() {
             let angle = y[2 * k];
             let rate = y[2 * k + 1];
             dy[2 * k] = rate;
-            dy[2 * k + 1] = joint.angular_acceleration(torque[k], angle, rate);
+            dy[2 * k + 1] = joint.angular_acceleration(torque[k] + passive[k], angle, rate);
         }
     }
 
@@ -418,6 +476,7 @@ impl Model {
                 o.torque[k] += m.count * m.arms[k] * t.force;
             }
         }
+        o.passive = self.passive_moment(y);
         o
     }
 }

@@ -217,6 +217,17 @@ impl PyScenario {
         Self::from_text(text, origin)
     }
 
+    /// A copy of this scenario with the wrist of patient `profile` (a built-in profile name or
+    /// a profile file): Eq. (11)'s stiffness and damping of each joint, and the profile's
+    /// passive wrist over both angles as the `[passive]` table when it has one. Plans and
+    /// sessions build their plant the same way.
+    fn with_patient(&self, profile: &str) -> PyResult<Self> {
+        let p = pamexo_therapy::Profile::load(profile).map_err(therapy_error)?;
+        let text = pamexo_therapy::profile::patient_scenario(&self.text, &p)
+            .map_err(|e| user_error(format!("{}: {e}", self.origin)))?;
+        Self::from_text(text, format!("{} with patient {}", self.origin, p.name))
+    }
+
     /// Sets `key` (a dotted path, any documented key, defaults included) to `value`; the text
     /// keeps its comments. A refused value leaves the scenario as it was.
     fn set(&mut self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {

@@ -1,6 +1,10 @@
 //! Checks a [`ScenarioSpec`] key by key and compiles it into a [`Simulation`] and
 //! [`SolverOptions`] (SI units, compiled model).
 
+mod passive;
+
+pub use passive::passive_wrist;
+
 use crate::error::ScenarioError;
 use crate::spec::*;
 use pamexo_model::muscle::TonduLopezParameters;
@@ -578,6 +582,7 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
     )
     .map_err(|e| c.err("(model)", "-", e.to_string()))?;
     let (model, safety_valves) = safety(&c, &spec.safety, model, amb.atmosphere)?;
+    let model = passive::passive(&c, &spec.passive, &spec.joints, model)?;
     let initial_state = initial_state(&c, &spec.initial, plant, &names, &model)?;
     let schedule = schedule(&c, &spec.schedule, &names, delay)?;
     let (end_time, output_interval) = output_grid(&c, &spec.simulation, &schedule)?;

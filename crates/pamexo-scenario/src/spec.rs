@@ -38,10 +38,79 @@ pub struct ScenarioSpec {
     /// `[safety]`: the relief valves and the supply shut-off valve.
     #[serde(default)]
     pub safety: SafetySpec,
+    /// `[passive]`: the patient's passive wrist beyond Eq. (11) (all zero: none).
+    #[serde(default)]
+    pub passive: PassiveSpec,
     /// `[reproduction]`: the device knobs of the paper's experiments, read by
     /// `pamexo reproduce` (ignored by `pamexo simulate`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reproduction: Option<ReproductionSpec>,
+}
+
+/// `[passive]`: the patient's passive wrist moment over both angles (`pamexo-model`'s
+/// `passive` module). Every slope and moment 0 (the default): no passive wrist, Eq. (11)'s
+/// `wrist_stiffness_n_m_per_rad` alone.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct PassiveSpec {
+    /// k_c, the off-diagonal stiffness between flexion/extension and radial/ulnar, N·m/rad.
+    pub coupling_n_m_per_rad: f64,
+    /// `[passive.flexion]`.
+    pub flexion: PassiveSideSpec,
+    /// `[passive.extension]`.
+    pub extension: PassiveSideSpec,
+    /// `[passive.radial]`.
+    pub radial: PassiveSideSpec,
+    /// `[passive.ulnar]`.
+    pub ulnar: PassiveSideSpec,
+}
+
+impl PassiveSpec {
+    /// The sides in the model's order: `[[flexion, extension], [radial, ulnar]]`, with names.
+    pub fn sides(&self) -> [[(&'static str, &PassiveSideSpec); 2]; 2] {
+        [
+            [("flexion", &self.flexion), ("extension", &self.extension)],
+            [("radial", &self.radial), ("ulnar", &self.ulnar)],
+        ]
+    }
+
+    /// Whether it sets any moment (a slope, the coupling or an end-range moment non-zero).
+    pub fn is_active(&self) -> bool {
+        self.coupling_n_m_per_rad != 0.0
+            || self
+                .sides()
+                .iter()
+                .flatten()
+                .any(|(_, s)| s.slope_n_m_per_rad != 0.0 || s.moment_n_m != 0.0)
+    }
+}
+
+/// One side of one DOF of `[passive]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PassiveSideSpec {
+    /// The slope near neutral on this side, N·m/rad.
+    pub slope_n_m_per_rad: f64,
+    /// Where the end-range stiffening begins, degrees from neutral (a magnitude).
+    pub onset_deg: f64,
+    /// The angle over which it grows by e, degrees.
+    pub scale_deg: f64,
+    /// The published angle (degrees from neutral, a magnitude) the end range is fitted at.
+    pub angle_deg: f64,
+    /// The published passive moment at `angle_deg`, N·m (0: no end-range stiffening).
+    pub moment_n_m: f64,
+}
+
+impl Default for PassiveSideSpec {
+    fn default() -> Self {
+        PassiveSideSpec {
+            slope_n_m_per_rad: 0.0,
+            onset_deg: 0.0,
+            scale_deg: 10.0,
+            angle_deg: 0.0,
+            moment_n_m: 0.0,
+        }
+    }
 }
 
 /// `[reproduction]`: what differs between the paper's experiments on the device. The mode-1

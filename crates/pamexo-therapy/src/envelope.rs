@@ -10,6 +10,9 @@
 //! - while it acts, |θ'| ≤ |T| / B, so it moves at most |T| d / B; after it ends, the wrist
 //!   coasts J |θ'| / B ≤ |T| d / B more: at most 2 |T| d / B in all;
 //! - with k > 0 a step of T overshoots its static deflection |T| / k at most twice: 2 |T| / k.
+//!   For a passive wrist over both angles k is its least stiffness
+//!   ([`pamexo_model::PassiveWrist::least_stiffness`]): its potential is at least ½ k |θ|², so
+//!   the energy T·θ that a constant torque puts in bounds |θ| by 2 |T| / k just the same.
 //!
 //! [`excursion`] is the smaller of the two. A spasm is inside the envelope when the wrist's
 //! angle at its onset plus that excursion stays inside the containment range, and |T| plus the
@@ -62,8 +65,9 @@ pub fn containment(model: &Model, dof: usize, torque_limit: f64) -> (f64, f64) {
 pub fn excursion(model: &Model, dof: usize, torque: f64, duration: f64) -> f64 {
     let j = &model.joints()[dof];
     let by_damping = 2.0 * torque.abs() * duration / (j.damping + j.wrist_damping);
-    if j.wrist_stiffness > 0.0 {
-        by_damping.min(2.0 * torque.abs() / j.wrist_stiffness)
+    let stiffness = j.wrist_stiffness + model.passive().map_or(0.0, |p| p.least_stiffness());
+    if stiffness > 0.0 {
+        by_damping.min(2.0 * torque.abs() / stiffness)
     } else {
         by_damping
     }

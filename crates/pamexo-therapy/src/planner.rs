@@ -351,20 +351,7 @@ pub fn scenario_text(
                 .ok_or("no mode-2 variant")?
         }
     };
-    for (k, d) in [("fe", 0), ("ru", 1)] {
-        text = set_value(
-            &text,
-            &format!("joints.{k}.wrist_stiffness_n_m_per_rad"),
-            profile.wrist[d].stiffness,
-            Some("patient profile"),
-        )?;
-        text = set_value(
-            &text,
-            &format!("joints.{k}.wrist_damping_n_m_s_per_rad"),
-            profile.wrist[d].damping,
-            Some("patient profile"),
-        )?;
-    }
+    text = crate::profile::patient_scenario(&text, profile)?;
     text = set_value(
         &text,
         "safety.relief_pressure_bar_abs",
@@ -717,10 +704,11 @@ pub fn plan_with(
         reason.push_str(&format!("; the best refused: {r}"));
     }
     if let Some(h) = request.hold_torque {
-        let w = profile.wrist[dof_index(request.direction)];
+        let dof = dof_index(request.direction);
+        let angle = request.direction.signed(request.angle);
         reason.push_str(&format!(
-            "; at rest the wrist's stiffness needs k_j theta = {:.2} N m at the target, against the {h:.2} N m asked",
-            w.stiffness * request.angle
+            "; at rest the wrist's elastic moment is {:.2} N m at the target, against the {h:.2} N m asked",
+            profile.elastic_moment(dof, angle)
         ));
     }
     Ok(Answer::Infeasible { reason, closest })

@@ -4,7 +4,8 @@
 //! `healthy`, in `profiles/`).
 
 use crate::error::{parse_toml, read_arg, Check, TherapyError};
-use pamexo_model::ValveState;
+use pamexo_model::{PassiveWrist, ValveState};
+use pamexo_scenario::spec::PassiveSpec;
 use serde::Deserialize;
 
 const PASSIVE: &str = include_str!("../profiles/passive.toml");
@@ -45,6 +46,8 @@ struct PatientSpec {
     fe: WristSpec,
     ru: WristSpec,
     range_deg: RangeSpec,
+    #[serde(default)]
+    passive: Option<PassiveSpec>,
 }
 
 fn four() -> f64 {
@@ -105,6 +108,18 @@ pub struct Profile {
     pub wrist: [Wrist; 2],
     /// Permitted angles per DOF (min, max), rad: fe (-flexion, +extension), ru (-radial, +ulnar).
     pub range: [(f64, f64); 2],
+    /// The passive wrist over both angles (`[patient.passive]`, the keys of a scenario's
+    /// `[passive]`), if the profile has one; its `wrist` stiffness is then 0.
+    pub passive: Option<Passive>,
+}
+
+/// A profile's passive wrist: the table as written (for the plant's scenario) and as fitted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Passive {
+    /// `[patient.passive]` as written.
+    pub spec: PassiveSpec,
+    /// The wrist it fits (`pamexo_model::passive`).
+    pub wrist: PassiveWrist,
 }
 
 impl Profile {
@@ -178,6 +193,7 @@ impl Profile {
                 SafeName::Exhaust => ValveState::Exhaust,
                 SafeName::Block => ValveState::Block,
             },
+            passive: passive(&c, p.passive, [&p.fe, &p.ru])?,
             wrist: [wrist("fe", &p.fe)?, wrist("ru", &p.ru)?],
             range: [
                 (
@@ -192,6 +208,29 @@ impl Profile {
         })
     }
 
+    /// The passive elastic moment that resists holding DOF `dof` (0 fe, 1 ru) at `angle` (rad)
+    /// with the other DOF at neutral, N·m, as a magnitude: Eq. (11)'s k_j |θ| plus the passive
+    /// wrist's.
+    pub fn elastic_moment(&self, dof: usize, angle: f64) -> f64 {
+        let linear = self.wrist[dof].stiffness * angle.abs();
+        let passive = self.passive.as_ref().map_or(0.0, |p| {
+            let mut at = [0.0; 2];
+            at[dof] = angle;
+            p.wrist.moment(at[0], at[1])[dof].abs()
+        });
+        linear + passive
+    }
+
+    /// The least stiffness of the wrist on DOF `dof`, N·m/rad: Eq. (11)'s k_j, or the passive
+    /// wrist's least stiffness over both DOFs ([`PassiveWrist::least_stiffness`]).
+    pub fn least_stiffness(&self, dof: usize) -> f64 {
+        self.wrist[dof].stiffness
+            + self
+                .passive
+                .as_ref()
+                .map_or(0.0, |p| p.wrist.least_stiffness())
+    }
+
     /// Loads a profile from a file path or a built-in name.
     pub fn load(arg: &str) -> Result<Self, TherapyError> {
         let (text, origin, _) = read_arg(
@@ -201,6 +240,85 @@ impl Profile {
         )?;
         Profile::parse(&text, &origin)
     }
+}
+
+/// Scenario `text` with the patient's wrist of `profile`: Eq. (11)'s k_j and B_j of both DOFs
+/// (`joints.<dof>.*`), and the passive wrist as the `[passive]` table when the profile has one
+/// (`text` must then have none). The plant of plans and sessions is built this way, and
+/// Python's `Scenario.with_patient`.
+pub fn patient_scenario(text: &str, profile: &Profile) -> Result<String, String> {
+    let mut text = text.to_string();
+    let spec: pamexo_scenario::spec::ScenarioSpec =
+        toml::from_str(&text).map_err(|e| format!("the scenario: {}", e.message()))?;
+    for (k, d) in [("fe", 0), ("ru", 1)] {
+        if !spec.joints.contains_key(k) {
+            continue;
+        }
+        text = pamexo_scenario::set_value(
+            &text,
+            &format!("joints.{k}.wrist_stiffness_n_m_per_rad"),
+            profile.wrist[d].stiffness,
+            Some("patient profile"),
+        )?;
+        text = pamexo_scenario::set_value(
+            &text,
+            &format!("joints.{k}.wrist_damping_n_m_s_per_rad"),
+            profile.wrist[d].damping,
+            Some("patient profile"),
+        )?;
+    }
+    let Some(passive) = &profile.passive else {
+        return Ok(text);
+    };
+    #[derive(serde::Serialize)]
+    struct Table<'a> {
+        passive: &'a PassiveSpec,
+    }
+    if spec.passive.is_active() || text.lines().any(|l| l.trim_start().starts_with("[passive")) {
+        return Err(
+            "the scenario already has a [passive] table; the patient's would replace it".into(),
+        );
+    }
+    let table = toml::to_string(&Table {
+        passive: &passive.spec,
+    })
+    .map_err(|e| format!("the patient's passive wrist cannot be written: {e}"))?;
+    Ok(format!(
+        "{text}\n# patient profile {}: the passive wrist\n{table}",
+        profile.name
+    ))
+}
+
+/// `[patient.passive]`, checked and fitted as a scenario's `[passive]`; Eq. (11)'s stiffness of
+/// each DOF must then be 0, so that no spring counts twice.
+fn passive(
+    c: &Check,
+    spec: Option<PassiveSpec>,
+    wrists: [&WristSpec; 2],
+) -> Result<Option<Passive>, TherapyError> {
+    let Some(spec) = spec else {
+        return Ok(None);
+    };
+    let wrist = pamexo_scenario::compile::passive_wrist(&spec, c.origin, "patient.passive")
+        .map_err(|e| match e {
+            pamexo_scenario::ScenarioError::Field {
+                key,
+                value,
+                allowed,
+                ..
+            } => c.err(&key, value, allowed),
+            other => c.err("patient.passive", "-", other.to_string()),
+        })?;
+    for (dof, w) in ["fe", "ru"].iter().zip(wrists) {
+        if w.wrist_stiffness_n_m_per_rad != 0.0 {
+            return Err(c.err(
+                &format!("patient.{dof}.wrist_stiffness_n_m_per_rad"),
+                w.wrist_stiffness_n_m_per_rad,
+                "must be 0 in a profile with [patient.passive] (the spring would count twice)",
+            ));
+        }
+    }
+    Ok(Some(Passive { spec, wrist }))
 }
 
 #[cfg(test)]
@@ -214,6 +332,52 @@ mod tests {
             assert_eq!(p.name, n);
             assert!(p.torque_limit <= 4.0);
         }
+    }
+
+    #[test]
+    fn the_healthy_patient_reaches_the_plant_and_a_linear_one_does_not() {
+        let base = pamexo_scenario::presets::base();
+        let healthy = Profile::parse(HEALTHY, "healthy").unwrap();
+        let text = patient_scenario(base, &healthy).unwrap();
+        let s = pamexo_scenario::parse(&text, "plant").unwrap();
+        let w = s
+            .simulation
+            .model
+            .passive()
+            .expect("the healthy patient's passive wrist");
+        assert_eq!(w, &healthy.passive.as_ref().unwrap().wrist);
+        assert_eq!(s.simulation.model.joints()[0].wrist_stiffness, 0.0);
+        // a second one is refused, not stacked
+        assert!(patient_scenario(&text, &healthy)
+            .unwrap_err()
+            .contains("[passive]"));
+        let linear = Profile::parse(PASSIVE, "passive").unwrap();
+        let s = pamexo_scenario::parse(&patient_scenario(base, &linear).unwrap(), "p").unwrap();
+        assert!(s.simulation.model.passive().is_none());
+        assert_eq!(s.simulation.model.joints()[0].wrist_stiffness, 3.0);
+        // the elastic moment the planner quotes: 1.2 N m at 90 degrees of extension
+        assert!((healthy.elastic_moment(0, 90f64.to_radians()) - 1.2).abs() < 1e-12);
+        assert!((linear.elastic_moment(0, -0.1) - 0.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_passive_wrist_with_a_linear_spring_is_refused_with_its_key() {
+        let t = HEALTHY.replacen(
+            "wrist_stiffness_n_m_per_rad = 0.0",
+            "wrist_stiffness_n_m_per_rad = 3.0",
+            1,
+        );
+        let e = Profile::parse(&t, "h.toml").unwrap_err().to_string();
+        assert!(
+            e.contains("patient.fe.wrist_stiffness_n_m_per_rad") && e.contains("twice"),
+            "{e}"
+        );
+        let t = HEALTHY.replace("moment_n_m = 1.2", "moment_n_m = 0.1");
+        let e = Profile::parse(&t, "h.toml").unwrap_err().to_string();
+        assert!(
+            e.contains("h.toml: patient.passive.extension.moment_n_m = 0.1"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -321,9 +321,9 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
                     &settings,
                     dof,
                     room,
-                    profile.wrist[1 - dof]
-                        .stiffness
-                        .min(profile.wrist[dof].stiffness),
+                    profile
+                        .least_stiffness(1 - dof)
+                        .min(profile.least_stiffness(dof)),
                 ) {
                     cases.push(Case {
                         label: format!(
@@ -452,7 +452,7 @@ fn randomised_campaign_over_profiles_faults_and_periods_keeps_every_limit() {
         let profile = profiles[j].clone();
         let period = 10f64.powf(rng.gen_range(-4.0f64..=-2.0));
         let n = [0, 0, 1, 1, 1, 1, 2, 2, 3, 3][rng.gen_range(0..10)];
-        let stiff = profile.wrist[0].stiffness.min(profile.wrist[1].stiffness) > 0.0;
+        let stiff = profile.least_stiffness(0).min(profile.least_stiffness(1)) > 0.0;
         let spasm_max = if stiff { 2.0f64 } else { 1.0 }.min(profile.torque_limit);
         let horizon = 1.0 + settings.schedule_length();
         let faults: Vec<Fault> = (0..n)

@@ -27,8 +27,10 @@ fn random_profile(rng: &mut ChaCha8Rng, j: usize) -> Profile {
         "block"
     };
     let mut wrist = String::new();
+    // a third of the patients have a passive wrist over both angles instead of Eq. (11)'s spring
+    let passive = rng.gen_bool(1.0 / 3.0);
     for dof in ["fe", "ru"] {
-        let k = if rng.gen_bool(0.3) {
+        let k = if passive || rng.gen_bool(0.3) {
             0.0
         } else {
             rng.gen_range(0.5..6.0)
@@ -37,6 +39,9 @@ fn random_profile(rng: &mut ChaCha8Rng, j: usize) -> Profile {
         wrist.push_str(&format!(
             "[patient.{dof}]\nwrist_stiffness_n_m_per_rad = {k}\nwrist_damping_n_m_s_per_rad = {b}\n"
         ));
+    }
+    if passive {
+        wrist.push_str(&random_passive(rng));
     }
     let text = format!(
         "[patient]\nname = \"random{j}\"\ntorque_limit_n_m = {}\nmax_pressure_bar_abs = {}\nmax_speed_deg_per_s = {}\nsafe_state = \"{safe}\"\n{wrist}[patient.range_deg]\nflexion = {}\nextension = {}\nradial = {}\nulnar = {}\n",
@@ -49,6 +54,40 @@ fn random_profile(rng: &mut ChaCha8Rng, j: usize) -> Profile {
         rng.gen_range(8.0..40.0),
     );
     Profile::parse(&text, "random").unwrap()
+}
+
+/// A random `[patient.passive]`: slopes 0.05 to 1.5 N m/rad per side, a coupling within the
+/// quadrants' bound, and each end range fitted to a moment beyond its slope's at 60 to 100
+/// degrees (flexion/extension) or 20 to 45 degrees (deviation).
+fn random_passive(rng: &mut ChaCha8Rng) -> String {
+    let mut slopes = [[0.0f64; 2]; 2];
+    let mut sides = String::new();
+    for (dof, names) in [["flexion", "extension"], ["radial", "ulnar"]]
+        .iter()
+        .enumerate()
+    {
+        for (i, name) in names.iter().enumerate() {
+            let slope = rng.gen_range(0.05..1.5);
+            slopes[dof][i] = slope;
+            let angle: f64 = if dof == 0 {
+                rng.gen_range(60.0..100.0)
+            } else {
+                rng.gen_range(20.0..45.0)
+            };
+            let onset = angle * rng.gen_range(0.3..0.8);
+            let scale = rng.gen_range(4.0..20.0);
+            let moment = slope * angle.to_radians() + rng.gen_range(0.1..2.0);
+            sides.push_str(&format!(
+                "[patient.passive.{name}]\nslope_n_m_per_rad = {slope}\nonset_deg = {onset}\nscale_deg = {scale}\nangle_deg = {angle}\nmoment_n_m = {moment}\n"
+            ));
+        }
+    }
+    let bound = slopes[0]
+        .iter()
+        .flat_map(|f| slopes[1].iter().map(move |r| (f * r).sqrt()))
+        .fold(f64::INFINITY, f64::min);
+    let coupling = bound * rng.gen_range(-0.9..0.9);
+    format!("[patient.passive]\ncoupling_n_m_per_rad = {coupling}\n{sides}")
 }
 
 fn random_exercise(rng: &mut ChaCha8Rng, profile: &Profile, i: usize) -> Exercise {

@@ -12,6 +12,7 @@ mod identify;
 mod output;
 mod plan_report;
 mod plot;
+mod profile;
 mod reproduce;
 mod serve;
 mod session_report;
@@ -61,6 +62,9 @@ enum Command {
     Plot(plot::Args),
     /// Plan a therapist's request for a patient: ranked, simulated settings of mode 1 or 2.
     Plan(therapy::PlanArgs),
+    /// Show a patient profile's wrist: the passive moment's stiffness and fitted points, and
+    /// with --out its moment maps as figures.
+    Profile(profile::Args),
     /// Run a therapy protocol through the safety supervisor on the simulated plant, or on a
     /// device over Modbus/TCP (--device).
     Session(therapy::SessionArgs),
@@ -188,6 +192,7 @@ fn main() -> ExitCode {
         Command::Reproduce(args) => reproduce::reproduce(&args),
         Command::Plot(args) => plot::run(&args),
         Command::Plan(args) => therapy::plan_command(&args),
+        Command::Profile(args) => profile::run(&args),
         Command::Session(args) => therapy::session_command(&args),
         Command::DeviceSim(args) => hardware::device_sim(&args),
         Command::Serve(args) => serve::serve_command(&args),

@@ -32,7 +32,11 @@ degrees, after the step. ``reward=f`` replaces it: ``f(observation, target_deg, 
 ``reset(seed=..., options=...)`` is deterministic for a seed. ``options`` may give ranges
 ``(low, high)`` drawn uniformly at every reset: ``stiffness_n_m_per_rad`` and
 ``damping_n_m_s_per_rad`` (the patient's wrist, every DOF), ``initial_angle_deg`` (every DOF),
-and ``target_deg`` (every DOF) for a new target.
+and ``target_deg`` (every DOF) for a new target. Any key of the passive wrist's ``[passive]``
+table (``"passive.extension.moment_n_m": (0.8, 1.6)``) is drawn the same way. For the realistic
+patient, pass ``scenario=Scenario.preset("wrist-paper").with_patient("healthy")`` and
+``profile="healthy"``: its joints' linear stiffness is then 0, and ``stiffness_n_m_per_rad`` is
+refused with the key.
 """
 
 from __future__ import annotations
@@ -131,10 +135,13 @@ class _Common:
     def _draw(self, rng: np.random.Generator, options: Optional[Dict[str, Any]]) -> Tuple[Scenario, np.ndarray]:
         """The scenario of one episode and its target, drawn from ``options``' ranges."""
         options = dict(options or {})
-        unknown = set(options) - set(RANGE_KEYS) - {"target_deg"}
+        passive = sorted(k for k in options if k.startswith("passive."))
+        unknown = set(options) - set(RANGE_KEYS) - {"target_deg"} - set(passive)
         if unknown:
-            raise ValueError(f"options {sorted(unknown)}: expected {sorted(RANGE_KEYS) + ['target_deg']}")
-        values = {}
+            raise ValueError(
+                f"options {sorted(unknown)}: expected {sorted(RANGE_KEYS) + ['target_deg']} or keys of the scenario's [passive] table"
+            )
+        values = {k: float(rng.uniform(*_check_range(k, options[k]))) for k in passive}
         for name, pattern in RANGE_KEYS.items():
             if name in options:
                 low, high = _check_range(name, options[name])

@@ -161,10 +161,10 @@ async fn as_form(
     }
 }
 
-/// A profile in the form's units and keys.
+/// A profile in the form's units and keys (its passive wrist's keys only when it has one).
 pub fn profile_json(p: &Profile) -> Value {
     let d = f64::to_degrees;
-    json!({
+    let mut out = json!({
         "name": p.name,
         "description": p.description,
         "torque_limit_n_m": p.torque_limit,
@@ -179,7 +179,26 @@ pub fn profile_json(p: &Profile) -> Value {
         "range_deg.extension": d(p.range[0].1),
         "range_deg.radial": -d(p.range[1].0),
         "range_deg.ulnar": d(p.range[1].1),
-    })
+    });
+    if let (Some(passive), Some(map)) = (&p.passive, out.as_object_mut()) {
+        let spec = &passive.spec;
+        map.insert(
+            "passive.coupling_n_m_per_rad".into(),
+            json!(spec.coupling_n_m_per_rad),
+        );
+        for (name, side) in spec.sides().iter().flatten() {
+            for (key, v) in [
+                ("slope_n_m_per_rad", side.slope_n_m_per_rad),
+                ("onset_deg", side.onset_deg),
+                ("scale_deg", side.scale_deg),
+                ("angle_deg", side.angle_deg),
+                ("moment_n_m", side.moment_n_m),
+            ] {
+                map.insert(format!("passive.{name}.{key}"), json!(v));
+            }
+        }
+    }
+    out
 }
 
 /// A form field's TOML value: text that reads as a number becomes one (the parser then checks

@@ -62,6 +62,9 @@ const PASSIVE = {
   "ru.wrist_stiffness_n_m_per_rad": "3", "ru.wrist_damping_n_m_s_per_rad": "0.06",
   "range_deg.flexion": "60", "range_deg.extension": "52", "range_deg.radial": "15", "range_deg.ulnar": "22",
 };
+// the passive wrist's fields: blank unless the profile has one
+const PASSIVE_WRIST = Object.fromEntries(
+  [...document.querySelectorAll('#patient-passive input')].map((el) => [el.name, ""]));
 let editing = null;
 
 function fillForm(form, values) {
@@ -117,7 +120,8 @@ function editPatient(p) {
   editing = p ? p.id : null;
   const form = $("patient-form");
   clearErrors(form, $("patient-error"));
-  fillForm(form, p ? { ...PASSIVE, ...p.profile, name: p.name } : PASSIVE);
+  fillForm(form, p ? { ...PASSIVE, ...PASSIVE_WRIST, ...p.profile, name: p.name } : { ...PASSIVE, ...PASSIVE_WRIST });
+  $("patient-passive").open = !!(p && p.profile && p.profile["passive.flexion.slope_n_m_per_rad"] !== undefined);
   text($("patient-form-title"), p ? `Edit ${p.name}` : "New patient");
   text($("patient-save"), p ? "Save changes" : "Create patient");
 }
