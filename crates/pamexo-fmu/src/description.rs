@@ -65,7 +65,19 @@ fn variable_xml(v: &Variable, x: &mut String) {
     x.push_str(">\n      <");
     x.push_str(ty);
     if let Some(u) = v.unit {
-        let _ = write!(x, " unit=\"{u}\"");
+        let _ = write!(x, " unit=\"{}\"", escape(u));
+    }
+    // an Integer's bounds are integers (xs:int), the nearest inside the range
+    let bound = |v: f64, up: bool| match ty {
+        "Integer" if up => format!("{}", v.floor().min(f64::from(i32::MAX)) as i64),
+        "Integer" => format!("{}", v.ceil().max(f64::from(i32::MIN)) as i64),
+        _ => format!("{v:e}"),
+    };
+    if let Some(lo) = v.range.0 {
+        let _ = write!(x, " min=\"{}\"", bound(lo, false));
+    }
+    if let Some(hi) = v.range.1 {
+        let _ = write!(x, " max=\"{}\"", bound(hi, true));
     }
     if let Some(s) = &v.start {
         let _ = write!(x, " start=\"{}\"", escape(s));
@@ -91,14 +103,27 @@ pub fn model_description(scenario: &Scenario, scenario_text: &str) -> Result<Str
         "  <CoSimulation modelIdentifier=\"{MODEL_IDENTIFIER}\" canHandleVariableCommunicationStepSize=\"true\" canInterpolateInputs=\"false\" maxOutputDerivativeOrder=\"0\" canRunAsynchronuously=\"false\" canBeInstantiatedOnlyOncePerProcess=\"false\" canNotUseMemoryManagementFunctions=\"true\" canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"false\" providesDirectionalDerivative=\"false\"/>"
     );
     x.push_str("  <UnitDefinitions>\n");
-    for (u, exps) in [
-        ("rad", "rad=\"1\""),
-        ("rad/s", "s=\"-1\" rad=\"1\""),
-        ("N.m", "kg=\"1\" m=\"2\" s=\"-2\""),
-        ("Pa", "kg=\"1\" m=\"-1\" s=\"-2\""),
-        ("N", "kg=\"1\" m=\"1\" s=\"-2\""),
-    ] {
-        let _ = writeln!(x, "    <Unit name=\"{u}\"><BaseUnit {exps}/></Unit>");
+    let mut written: Vec<&str> = Vec::new();
+    for (_, u, exps, factor) in crate::vars::UNITS {
+        if written.contains(&u) {
+            continue;
+        }
+        written.push(u);
+        let factor = if factor == 1.0 {
+            String::new()
+        } else {
+            format!(" factor=\"{factor:e}\"")
+        };
+        let exps = if exps.is_empty() {
+            String::new()
+        } else {
+            format!(" {exps}")
+        };
+        let _ = writeln!(
+            x,
+            "    <Unit name=\"{}\"><BaseUnit{exps}{factor}/></Unit>",
+            escape(u)
+        );
     }
     x.push_str("  </UnitDefinitions>\n");
     x.push_str("  <DefaultExperiment startTime=\"0\"");

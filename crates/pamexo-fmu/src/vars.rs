@@ -73,8 +73,10 @@ pub struct Variable {
     pub kind: Kind,
     /// Start value (inputs and parameters).
     pub start: Option<String>,
-    /// Unit (outputs).
+    /// Unit: a name of [`UNITS`] (outputs in SI; parameters in their key's own unit).
     pub unit: Option<&'static str>,
+    /// Least and largest value a parameter may take: the scenario's own checks ([`bounds`]).
+    pub range: (Option<f64>, Option<f64>),
     /// Description.
     pub description: String,
 }
@@ -91,6 +93,7 @@ pub fn variables(scenario: &Scenario) -> Result<Vec<Variable>, String> {
             kind: Kind::Output(o),
             start: None,
             unit: Some(unit),
+            range: (None, None),
             description,
         });
         vr += 1;
@@ -142,27 +145,105 @@ pub fn variables(scenario: &Scenario) -> Result<Vec<Variable>, String> {
             kind: Kind::Input(i),
             start: Some(initial[i].code().to_string()),
             unit: None,
+            range: (Some(-1.0), Some(1.0)),
             description: format!("5/3 valve of {}: +1 charge, 0 block, -1 exhaust", mu.name),
         });
     }
     let mut vr = PARAMETER_VR;
+    let checked = bounds(&scenario.spec)?;
     for (key, value) in parameters(&scenario.spec)? {
         let (kind, start) = match value {
             toml::Value::Integer(i) => (Kind::Integer(key.clone()), i.to_string()),
             toml::Value::Float(f) => (Kind::Real(key.clone()), format!("{f:e}")),
             _ => continue,
         };
+        let range = checked
+            .iter()
+            .find(|b| b.key == key)
+            .map_or((None, None), |b| {
+                let finite = |v: f64| v.is_finite().then_some(v);
+                (finite(b.min), finite(b.max))
+            });
         out.push(Variable {
+            unit: unit_of(&key).map(|u| u.0),
             name: key.clone(),
             vr,
             kind,
             start: Some(start),
-            unit: None,
+            range,
             description: format!("scenario key {key}"),
         });
         vr += 1;
     }
     Ok(out)
+}
+
+/// The range of every key that the scenario's compilation checks (`pamexo_scenario`'s
+/// `key_bounds`): the min and max an FMU declares.
+pub fn bounds(spec: &ScenarioSpec) -> Result<Vec<pamexo_scenario::compile::KeyBound>, String> {
+    pamexo_scenario::compile::key_bounds(spec.clone(), "fmu")
+        .map(|(_, b)| b)
+        .map_err(|e| e.to_string())
+}
+
+/// The units of the FMU: (name, the exponents of its SI base units as FMI attributes, factor
+/// to SI), by the suffix of a key's last name that carries it (longest suffixes first).
+pub const UNITS: [(&str, &str, &str, f64); 23] = [
+    (
+        "_n_m_s_per_rad",
+        "N.m.s/rad",
+        "kg=\"1\" m=\"2\" s=\"-1\" rad=\"-1\"",
+        1.0,
+    ),
+    (
+        "_n_m_per_rad",
+        "N.m/rad",
+        "kg=\"1\" m=\"2\" s=\"-2\" rad=\"-1\"",
+        1.0,
+    ),
+    ("_rad_per_s", "rad/s", "s=\"-1\" rad=\"1\"", 1.0),
+    ("_j_per_kg_k", "J/(kg.K)", "m=\"2\" s=\"-2\" K=\"-1\"", 1.0),
+    (
+        "_l_per_s_bar",
+        "L/(s.bar)",
+        "kg=\"-1\" m=\"4\" s=\"1\"",
+        1e-8,
+    ),
+    ("_kg_m2", "kg.m2", "kg=\"1\" m=\"2\"", 1.0),
+    ("_bar_abs", "bar", "kg=\"1\" m=\"-1\" s=\"-2\"", 1e5),
+    ("_mbar", "mbar", "kg=\"1\" m=\"-1\" s=\"-2\"", 100.0),
+    ("_bar", "bar", "kg=\"1\" m=\"-1\" s=\"-2\"", 1e5),
+    ("_pa", "Pa", "kg=\"1\" m=\"-1\" s=\"-2\"", 1.0),
+    ("_n_m", "N.m", "kg=\"1\" m=\"2\" s=\"-2\"", 1.0),
+    ("_mm2", "mm2", "m=\"2\"", 1e-6),
+    ("_ml", "mL", "m=\"3\"", 1e-6),
+    ("_mm", "mm", "m=\"1\"", 1e-3),
+    ("_m", "m", "m=\"1\"", 1.0),
+    ("_deg", "deg", "rad=\"1\"", std::f64::consts::PI / 180.0),
+    ("_rad", "rad", "rad=\"1\"", 1.0),
+    ("_ms", "ms", "s=\"1\"", 1e-3),
+    ("_s", "s", "s=\"1\"", 1.0),
+    ("_hz", "Hz", "s=\"-1\"", 1.0),
+    ("_k", "K", "K=\"1\"", 1.0),
+    ("_percent", "%", "", 0.01),
+    ("_n", "N", "kg=\"1\" m=\"1\" s=\"-2\"", 1.0),
+];
+
+/// The unit of a scenario key, from its last name's suffix, or that of the table it is a
+/// name in (`initial.pressures_bar_abs.fe_ext`); `None` for a pure number.
+pub fn unit_of(key: &str) -> Option<(&'static str, &'static str, f64)> {
+    let names: Vec<&str> = key
+        .split('.')
+        .map(|n| n.split('[').next().unwrap_or(n))
+        .collect();
+    for name in names.iter().rev().take(2) {
+        for (suffix, unit, base, factor) in &UNITS {
+            if name.ends_with(suffix) {
+                return Some((unit, base, *factor));
+            }
+        }
+    }
+    None
 }
 
 /// The numeric keys of the parameter tables, with their values, in key order.

@@ -77,6 +77,14 @@ def test_the_fmu_validates(tmp_path):
     assert names["valve_fe_ext"].causality == "input"
     assert names["theta_fe"].unit == "rad"
     assert names["joints.fe.inertia_kg_m2"].causality == "parameter"
+    # parameters carry the unit of their key and the scenario's range; counts are Integer
+    inertia = names["joints.fe.inertia_kg_m2"]
+    assert inertia.unit == "kg.m2" and float(inertia.min) == 1e-7 and float(inertia.max) == 10.0
+    assert names["environment.supply_bar_abs"].unit == "bar"
+    assert names["plant.muscles_per_side"].type == "Integer"
+    assert names["passive.ulnar.moment_n_m"].unit == "N.m"
+    units = {u.name: u for u in md.unitDefinitions}
+    assert float(units["bar"].baseUnit.factor) == 1e5
 
 
 # every switch on the 1 ms output grid, so that the trace's valve columns give the schedule

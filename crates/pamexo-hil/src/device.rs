@@ -596,6 +596,29 @@ fn encoders(
                 format!("{}: must be at least 4", e.counts_per_rev),
             ));
         }
+        // the count is a 32-bit register pair: the zero must be a count it can hold, and a
+        // turn must fit in it
+        if !(i64::from(i32::MIN)..=i64::from(i32::MAX)).contains(&e.zero_counts) {
+            return Err(fail.at(
+                &format!("{path}.zero_counts"),
+                format!(
+                    "{}: must be a 32-bit count, {} to {}",
+                    e.zero_counts,
+                    i32::MIN,
+                    i32::MAX
+                ),
+            ));
+        }
+        if e.counts_per_rev > f64::from(i32::MAX) {
+            return Err(fail.at(
+                &format!("{path}.counts_per_rev"),
+                format!(
+                    "{}: must be at most {} (a turn within the 32-bit count)",
+                    e.counts_per_rev,
+                    i32::MAX
+                ),
+            ));
+        }
         if e.direction != 1 && e.direction != -1 {
             return Err(fail.at(
                 &format!("{path}.direction"),
@@ -683,5 +706,22 @@ mod tests {
         let bad = EXAMPLE_DEVICE.replace("raw_max = 32000", "raw_max = \"lots\"");
         let e = Device::parse(&bad, "dev.toml", &m, &d).unwrap_err();
         assert!(e.line.is_some() && e.to_string().contains("raw_max"), "{e}");
+        // a zero no 32-bit count can hold, at its own line
+        let bad = EXAMPLE_DEVICE.replacen("zero_counts = 0 ", "zero_counts = 100000000000 ", 1);
+        let e = Device::parse(&bad, "dev.toml", &m, &d).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("inputs.encoder[0].zero_counts: 100000000000: must be a 32-bit count"),
+            "{e}"
+        );
+        assert_eq!(
+            e.line,
+            Some(
+                bad.lines()
+                    .position(|l| l.starts_with("zero_counts = 1"))
+                    .unwrap()
+                    + 1
+            )
+        );
     }
 }

@@ -20,6 +20,12 @@ pub const BUILTIN_CSV: &str = include_str!("../../../data/dmsp-10-250-force-map.
 /// is a unit mistake (a length column in the wrong unit).
 pub const MAX_CONTRACTION: f64 = 0.4;
 
+/// The largest gauge pressure a force map may hold, Pa (100 bar: ten times a PAM's rating).
+pub const MAX_GAUGE_PA: f64 = 100e5;
+
+/// The largest force a force map may hold, N (100 kN: far beyond the largest PAMs' 6 kN).
+pub const MAX_FORCE_N: f64 = 1e5;
+
 /// Default atmosphere for absolute-pressure data, kPa (standard atmosphere).
 pub const DEFAULT_ATMOSPHERE_KPA: f64 = 101.325;
 
@@ -271,15 +277,16 @@ impl Context<'_> {
             .has_headers(true)
             .from_reader(text.as_bytes());
         // the 1-based line of a record from its byte offset (the csv crate's own line count
-        // skips blank lines)
+        // skips blank lines), by a binary search in the newlines' offsets: linear in the file
+        let bytes = text.as_bytes();
+        let newlines: Vec<usize> = (0..bytes.len()).filter(|&i| bytes[i] == b'\n').collect();
         let line_of = |byte: u64| {
             // a record's position may be the blank line before it: count to its first cell
-            let bytes = text.as_bytes();
             let mut b = (byte as usize).min(bytes.len());
             while b < bytes.len() && bytes[b].is_ascii_whitespace() {
                 b += 1;
             }
-            bytes[..b].iter().filter(|c| **c == b'\n').count() + 1
+            newlines.partition_point(|&p| p < b) + 1
         };
         let csv_error = |e: csv::Error| {
             let line = e.position().map_or(meta.header_line, |p| line_of(p.byte()));
@@ -444,7 +451,29 @@ impl Context<'_> {
         if contraction > MAX_CONTRACTION {
             return Err(self.at(n, &names[cj], format!("{} gives contraction {:.1} %, beyond what a McKibben muscle reaches (at most {:.0} %): is the unit of the column right?", cells[cj], contraction * 100.0, MAX_CONTRACTION * 100.0)));
         }
+        if pressure > MAX_GAUGE_PA {
+            return Err(self.at(
+                n,
+                &names[pj],
+                format!(
+                    "{} gives {:.4e} bar gauge, beyond any muscle's (at most {} bar): is the unit of the column right?",
+                    cells[pj],
+                    pressure / 1e5,
+                    MAX_GAUGE_PA / 1e5
+                ),
+            ));
+        }
         let force = num(fj)?;
+        if force > MAX_FORCE_N {
+            return Err(self.at(
+                n,
+                &names[fj],
+                format!(
+                    "{} N is beyond any muscle's force (at most {MAX_FORCE_N:e} N): is the unit of the column right?",
+                    cells[fj]
+                ),
+            ));
+        }
         if force < 0.0 {
             return Err(self.at(
                 n,
@@ -526,6 +555,23 @@ mod tests {
             e.to_string().contains("is the unit of the column right"),
             "{e}"
         );
+        // numbers no muscle makes: the line, the column and the bound
+        let e = ForceMap::parse(
+            "pressure_kpa,contraction,force_n\n100,0.1,2\n100,0.1,1e308\n",
+            "d.csv",
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.starts_with("d.csv:3: force_n: 1e308 N is beyond"), "{e}");
+        let e = ForceMap::parse(
+            "pressure_kpa,contraction,force_n\n1e308,0.1,2\n",
+            "d.csv",
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.starts_with("d.csv:2: pressure_kpa: 1e308 gives"), "{e}");
     }
 
     #[test]

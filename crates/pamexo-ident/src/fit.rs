@@ -8,6 +8,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
+/// From this many points on, the starts run on every core.
+const PARALLEL_POINTS: usize = 5_000;
+
 /// Condition number of the scaled normal matrix above which a fit is reported ill-conditioned.
 pub const ILL_CONDITIONED: f64 = 1e10;
 
@@ -295,15 +298,24 @@ pub fn fit(map: &ForceMap, law: Law, options: &FitOptions) -> Result<FitResult, 
         points: &points,
     };
     let n = law.len();
-    let mut runs = Vec::with_capacity(options.starts);
-    for theta0 in start_points(map, law, options) {
+    let run = |theta0: &Vec<f64>| {
         let mut z0 = vec![0.0; n];
-        law.to_z(&theta0, l0, &mut z0);
-        let res = lm::solve(&problem, &z0, &options.lm);
-        if res.cost.is_finite() && res.z.iter().all(|v| v.is_finite()) {
-            runs.push(res);
-        }
-    }
+        law.to_z(theta0, l0, &mut z0);
+        lm::solve(&problem, &z0, &options.lm)
+    };
+    let starts = start_points(map, law, options);
+    // the starts are independent: on every core for a large map (the order, and so the result,
+    // is the same either way); a small map's starts take less than the threads' hand-over
+    let solved: Vec<_> = if points.len() >= PARALLEL_POINTS {
+        use rayon::prelude::*;
+        starts.par_iter().map(run).collect()
+    } else {
+        starts.iter().map(run).collect()
+    };
+    let runs: Vec<_> = solved
+        .into_iter()
+        .filter(|res| res.cost.is_finite() && res.z.iter().all(|v| v.is_finite()))
+        .collect();
     let best_i = (0..runs.len())
         .min_by(|&a, &b| runs[a].cost.total_cmp(&runs[b].cost))
         .ok_or(FitError::Failed { law: law.name() })?;

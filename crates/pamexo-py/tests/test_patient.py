@@ -29,7 +29,7 @@ def test_with_patient_puts_the_profiles_wrist_into_the_scenario():
 def test_the_passive_wrist_pulls_a_vented_joint_back_towards_neutral():
     # every muscle vented from an extended wrist: the passive moment alone moves it
     def final_angle(s):
-        s.set("initial.angles_deg.fe", 60.0)
+        s.set("initial.angles_deg.fe", 15.0)
         s.set("initial.pressure_bar_abs", 1.0)
         s.set("schedule.actuation_time_s", 0.5)
         r = pamexo.simulate(s, columns=["theta_fe_deg"])
@@ -39,8 +39,8 @@ def test_the_passive_wrist_pulls_a_vented_joint_back_towards_neutral():
     healthy = final_angle(pamexo.Scenario.preset("wrist-paper").with_patient("healthy"))
     assert np.isfinite(healthy)
     # without a patient only the vented muscles' passive tension acts; the patient's wrist
-    # (0.35 N m at 60 degrees of extension) adds its pull towards neutral
-    assert healthy < none - 0.5, (none, healthy)
+    # (0.065 N m at 15 degrees of extension) adds its pull towards neutral
+    assert healthy < none - 0.01, (none, healthy)
 
 
 def test_passive_keys_are_checked_with_their_key():

@@ -159,6 +159,37 @@ fn locate_exact(text: &str, parts: &[&str]) -> Option<usize> {
 /// Builds field errors for one origin.
 struct Checker<'a> {
     origin: &'a str,
+    /// Where each range check's bounds are recorded, when asked ([`key_bounds`]).
+    bounds: Option<&'a std::cell::RefCell<Vec<KeyBound>>>,
+}
+
+/// The range a key was checked against when a scenario compiled: what an FMU declares as a
+/// parameter's min and max. Open ends are given as the bound itself.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeyBound {
+    /// The dotted key.
+    pub key: String,
+    /// Its least allowed value (−inf: none).
+    pub min: f64,
+    /// Its largest allowed value (+inf: none).
+    pub max: f64,
+}
+
+/// Compiles `spec` as [`compile`] does and returns, with the scenario, the range of every key
+/// that was checked against one (in check order; a key checked twice keeps its tighter range).
+pub fn key_bounds(
+    spec: ScenarioSpec,
+    origin: &str,
+) -> Result<(Scenario, Vec<KeyBound>), ScenarioError> {
+    let cell = std::cell::RefCell::new(Vec::new());
+    let scenario = compile_checked(
+        spec,
+        &Checker {
+            origin,
+            bounds: Some(&cell),
+        },
+    )?;
+    Ok((scenario, cell.into_inner()))
 }
 
 /// A number as a reader wants it in a message: `1e-14` and `1e308`, not 14 zeros or 309
@@ -196,6 +227,9 @@ impl Checker<'_> {
         hi: (f64, bool),
         unit: &str,
     ) -> Result<f64, ScenarioError> {
+        if let Some(b) = self.bounds {
+            record(&mut b.borrow_mut(), key, lo.0, hi.0);
+        }
         let lo_ok = if lo.1 { v >= lo.0 } else { v > lo.0 };
         let hi_ok = if hi.1 { v <= hi.0 } else { v < hi.0 };
         if v.is_finite() && lo_ok && hi_ok {
@@ -230,6 +264,29 @@ impl Checker<'_> {
 
     fn non_negative(&self, key: &str, v: f64, unit: &str) -> Result<f64, ScenarioError> {
         self.range(key, v, (0.0, true), (f64::INFINITY, false), unit)
+    }
+
+    /// The bounds of a check that is not [`Checker::range`]'s, for [`key_bounds`].
+    fn note(&self, key: &str, min: f64, max: f64) {
+        if let Some(b) = self.bounds {
+            record(&mut b.borrow_mut(), key, min, max);
+        }
+    }
+
+    /// A time (s): 0 where `zero` allows it, else at least [`MIN_TIME_S`], and at most `max`.
+    fn time(&self, key: &str, v: f64, zero: bool, max: f64) -> Result<f64, ScenarioError> {
+        self.note(key, if zero { 0.0 } else { MIN_TIME_S }, max);
+        if v.is_finite() && ((zero && v == 0.0) || (MIN_TIME_S..=max).contains(&v)) {
+            return Ok(v);
+        }
+        Err(self.err(
+            key,
+            readable(v),
+            format!(
+                "must be {}{MIN_TIME_S:e} s (a microsecond, far below any valve's response) to {max} s",
+                if zero { "0 or " } else { "" }
+            ),
+        ))
     }
 
     fn required(&self, key: &str, v: Option<f64>, why: &str) -> Result<f64, ScenarioError> {
@@ -473,6 +530,13 @@ pub const MAX_OUTPUT_ROWS: f64 = 5e6;
 /// Most fixed steps of an RK4 run (a bound on its run time: minutes, not hours).
 pub const MAX_FIXED_STEPS: f64 = 1e9;
 
+/// The shortest non-zero time a schedule or run may name, s: shorter ones cannot be resolved
+/// next to the valves' millisecond responses, and 1e-308 s would stall the integrator.
+pub const MIN_TIME_S: f64 = 1e-6;
+
+/// The longest run, s (11.6 days).
+pub const MAX_RUN_S: f64 = 1e6;
+
 /// The valves of `[safety]` that a supervisor commands (the relief valves act by themselves and
 /// live in the model).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -543,16 +607,40 @@ fn safety(
 /// Checks every key of `spec` and compiles it, section by section in the file's order (so the
 /// first error reported is the first in the file). `origin` names the file in errors.
 pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioError> {
-    let c = Checker { origin };
-    let amb = environment(&c, &spec.environment)?;
-    let polytropic = chamber(&c, &spec.chamber, amb.gamma)?;
+    compile_checked(
+        spec,
+        &Checker {
+            origin,
+            bounds: None,
+        },
+    )
+}
+
+/// A key's range into `bounds`, the tighter where the key is there already.
+fn record(bounds: &mut Vec<KeyBound>, key: &str, min: f64, max: f64) {
+    match bounds.iter_mut().find(|b| b.key == key) {
+        Some(b) => {
+            b.min = b.min.max(min);
+            b.max = b.max.min(max);
+        }
+        None => bounds.push(KeyBound {
+            key: key.to_string(),
+            min,
+            max,
+        }),
+    }
+}
+
+fn compile_checked(spec: ScenarioSpec, c: &Checker) -> Result<Scenario, ScenarioError> {
+    let amb = environment(c, &spec.environment)?;
+    let polytropic = chamber(c, &spec.chamber, amb.gamma)?;
     let plant = &spec.plant;
-    let count = plant_layout(&c, plant)?;
-    let joints = joints(&c, &spec.joints, plant)?;
+    let count = plant_layout(c, plant)?;
+    let joints = joints(c, &spec.joints, plant)?;
     let m = &spec.muscle;
-    let force_law = force_law(&c, m)?;
+    let force_law = force_law(c, m)?;
     if let Some(r) = &spec.reproduction {
-        reproduction_openings(&c, r)?;
+        reproduction_openings(c, r)?;
     }
     let force_scale = c.range(
         "muscle.force_scale",
@@ -562,9 +650,9 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         "(a factor on the force law)",
     )?;
     let names = muscle_names(plant);
-    let (regularisation, delay) = valve_settings(&c, &spec.valves, &names)?;
-    force_scales_per_muscle(&c, m, &names)?;
-    let muscles = muscle_specs(&c, &spec, &names, &joints, force_law, (force_scale, count))?;
+    let (regularisation, delay) = valve_settings(c, &spec.valves, &names)?;
+    force_scales_per_muscle(c, m, &names)?;
+    let muscles = muscle_specs(c, &spec, &names, &joints, force_law, (force_scale, count))?;
     let model = Model::new(
         Gas {
             gas_constant: amb.r_gas,
@@ -581,12 +669,12 @@ pub fn compile(spec: ScenarioSpec, origin: &str) -> Result<Scenario, ScenarioErr
         muscles,
     )
     .map_err(|e| c.err("(model)", "-", e.to_string()))?;
-    let (model, safety_valves) = safety(&c, &spec.safety, model, amb.atmosphere)?;
-    let model = passive::passive(&c, &spec.passive, &spec.joints, model)?;
-    let initial_state = initial_state(&c, &spec.initial, plant, &names, &model)?;
-    let schedule = schedule(&c, &spec.schedule, &names, delay)?;
-    let (end_time, output_interval) = output_grid(&c, &spec.simulation, &schedule)?;
-    let solver = solver_options(&c, &spec.solver, end_time)?;
+    let (model, safety_valves) = safety(c, &spec.safety, model, amb.atmosphere)?;
+    let model = passive::passive(c, &spec.passive, &spec.joints, model)?;
+    let initial_state = initial_state(c, &spec.initial, plant, &names, &model)?;
+    let schedule = schedule(c, &spec.schedule, &names, delay)?;
+    let (end_time, output_interval) = output_grid(c, &spec.simulation, &schedule)?;
+    let solver = solver_options(c, &spec.solver, end_time)?;
     Ok(Scenario {
         name: spec.scenario.name.clone(),
         description: spec.scenario.description.clone(),
@@ -713,14 +801,11 @@ fn plant_layout(c: &Checker, plant: &PlantSpec) -> Result<f64, ScenarioError> {
     }
     let count = c.range(
         "plant.muscles_per_side",
-        plant.muscles_per_side,
+        f64::from(plant.muscles_per_side),
         (1.0, true),
         (16.0, true),
         "",
     )?;
-    if count.fract() != 0.0 {
-        return Err(c.err("plant.muscles_per_side", count, "must be a whole number"));
-    }
     if plant.structure == Structure::Coupled && count != 1.0 {
         return Err(c.err(
             "plant.muscles_per_side",
@@ -1040,7 +1125,88 @@ fn initial_state(
             .range(&key, *a, (-90.0, false), (90.0, false), "deg")?
             .to_radians();
     }
+    reachable_angles(c, init, model, &angles)?;
     Ok(model.state(&angles, &pressures))
+}
+
+/// Refuses initial angles that no muscle can take: one stretched beyond its thread length B
+/// (Eq. 7's braid would be straight) or contracted beyond B / sqrt(3) (the braid's 54.7 degrees,
+/// where a McKibben muscle stops pulling). The message names the angle key and the reachable
+/// range of that DOF with the others as given.
+fn reachable_angles(
+    c: &Checker,
+    init: &InitialSpec,
+    model: &Model,
+    angles: &[f64],
+) -> Result<(), ScenarioError> {
+    for m in model.muscles() {
+        let g = &m.geometry;
+        let mount = g.length(m.mount_contraction);
+        let length = mount - m.arms.iter().zip(angles).map(|(a, t)| a * t).sum::<f64>();
+        let shortest = g.thread_length / 3f64.sqrt();
+        if length > shortest && length < g.thread_length {
+            continue;
+        }
+        // the DOF with the largest share of the excursion names the key
+        let k = (0..angles.len())
+            .max_by(|&a, &b| {
+                (m.arms[a] * angles[a])
+                    .abs()
+                    .total_cmp(&(m.arms[b] * angles[b]).abs())
+            })
+            .unwrap_or(0);
+        let dof = &model.dof_names()[k];
+        let key = format!("initial.angles_deg.{dof}");
+        let value = init.angles_deg.get(dof).copied().unwrap_or(0.0);
+        let what = if length >= g.thread_length {
+            format!(
+                "stretches {} to {length:.4} m, beyond its thread length {:.4} m",
+                m.name, g.thread_length
+            )
+        } else {
+            format!(
+                "contracts {} to {length:.4} m, below {shortest:.4} m (its braid at 54.7 degrees)",
+                m.name
+            )
+        };
+        let (lo, hi) = angle_reach(model, angles, k);
+        return Err(c.err(
+            key,
+            value,
+            format!(
+                "{what}: the muscles take {dof} from {:.2} to {:.2} degrees (the other angles as given)",
+                lo.to_degrees(),
+                hi.to_degrees()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The open interval of DOF `k`'s angle (rad) in which every muscle's length stays between
+/// B / sqrt(3) and B, the other DOFs at `angles`.
+fn angle_reach(model: &Model, angles: &[f64], k: usize) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    for m in model.muscles() {
+        let a = m.arms[k];
+        if a == 0.0 {
+            continue;
+        }
+        let g = &m.geometry;
+        let others: f64 = (0..angles.len())
+            .filter(|&j| j != k)
+            .map(|j| m.arms[j] * angles[j])
+            .sum();
+        let base = g.length(m.mount_contraction) - others;
+        // shortest < base - a θ < B
+        let (t1, t2) = (
+            (base - g.thread_length) / a,
+            (base - g.thread_length / 3f64.sqrt()) / a,
+        );
+        lo = lo.max(t1.min(t2));
+        hi = hi.min(t1.max(t2));
+    }
+    (lo, hi)
 }
 
 /// A schedule error at `key`.
@@ -1098,20 +1264,8 @@ fn mode1_schedule(
     if idx.is_empty() {
         return Err(c.err("schedule.active", "[]", "must name at least one muscle"));
     }
-    let ta = c.range(
-        "schedule.actuation_time_s",
-        actuation_time_s,
-        (0.0, false),
-        (3600.0, true),
-        "s",
-    )?;
-    let th = c.range(
-        "schedule.hold_time_s",
-        hold_time_s,
-        (0.0, true),
-        (3600.0, true),
-        "s",
-    )?;
+    let ta = c.time("schedule.actuation_time_s", actuation_time_s, false, 3600.0)?;
+    let th = c.time("schedule.hold_time_s", hold_time_s, true, 3600.0)?;
     Schedule::mode1(&idx, ta, th).map_err(|e| schedule_err(c, "schedule", e))
 }
 
@@ -1153,6 +1307,14 @@ fn mode2_schedule(
     if cycles == 0 || cycles > 100_000 {
         return Err(c.err("schedule.cycles", cycles, "must lie in [1, 100000]"));
     }
+    let lasts = f64::from(cycles) / f;
+    if lasts > MAX_RUN_S {
+        return Err(c.err(
+            "schedule.frequency_hz",
+            readable(frequency_hz),
+            format!("gives {cycles} cycles lasting {lasts:.3e} s; at most {MAX_RUN_S:e} s are allowed: a frequency of at least {:.3e} Hz", f64::from(cycles) / MAX_RUN_S),
+        ));
+    }
     Schedule::mode2(&a, &b, f, cycles).map_err(|e| schedule_err(c, "schedule", e))
 }
 
@@ -1167,7 +1329,7 @@ fn timeline_schedule(
     let mut previous = 0.0;
     for (j, entry) in entries.iter().enumerate() {
         let key = format!("schedule.entries[{j}].time_s");
-        let t = c.range(&key, entry.time_s, (0.0, true), (1e6, true), "s")?;
+        let t = c.time(&key, entry.time_s, true, MAX_RUN_S)?;
         if t < previous {
             return Err(c.err(
                 key,
@@ -1201,9 +1363,14 @@ fn output_grid(
     sim: &SimulationSpec,
     schedule: &Schedule,
 ) -> Result<(f64, f64), ScenarioError> {
-    let settle = c.non_negative("simulation.settle_time_s", sim.settle_time_s, "s")?;
+    let settle = c.time(
+        "simulation.settle_time_s",
+        sim.settle_time_s,
+        true,
+        MAX_RUN_S,
+    )?;
     let end_time = match sim.end_time_s {
-        Some(t) => c.range("simulation.end_time_s", t, (0.0, false), (1e6, true), "s")?,
+        Some(t) => c.time("simulation.end_time_s", t, false, MAX_RUN_S)?,
         None => {
             let t = schedule.last_switch_time() + settle;
             if t <= 0.0 {
@@ -1263,6 +1430,7 @@ fn solver_options(
             Method::Rk4 { step }
         }
     };
+    c.note("solver.max_steps", 1.0, f64::INFINITY);
     Ok(SolverOptions {
         method,
         rtol: c.range("solver.rtol", s.rtol, (1e-14, true), (0.1, true), "")?,
@@ -1289,6 +1457,46 @@ mod tests {
     fn wrist() -> crate::spec::ScenarioSpec {
         let text = crate::presets::text("wrist-paper").unwrap();
         parse(&text, "wrist-paper").unwrap().spec
+    }
+
+    fn refusal(spec: crate::spec::ScenarioSpec) -> String {
+        compile(spec, "s.toml").unwrap_err().to_string()
+    }
+
+    #[test]
+    fn angles_no_muscle_can_take_and_vanishing_times_are_refused_with_their_key() {
+        let e = refusal(set_f64(&wrist(), "initial.angles_deg.fe", 89.999).unwrap());
+        assert!(
+            e.contains("s.toml: initial.angles_deg.fe = 89.999: stretches fe_flex")
+                && e.contains("beyond its thread length")
+                && e.contains("from -17.7"),
+            "{e}"
+        );
+        // inside the reach it compiles
+        compile(
+            set_f64(&wrist(), "initial.angles_deg.fe", 15.0).unwrap(),
+            "s",
+        )
+        .unwrap();
+        let e = refusal(set_f64(&wrist(), "schedule.actuation_time_s", 1e-308).unwrap());
+        assert!(
+            e.contains("schedule.actuation_time_s = 1e-308: must be 1e-6 s"),
+            "{e}"
+        );
+        let e = refusal(set_f64(&wrist(), "schedule.hold_time_s", 1e-308).unwrap());
+        assert!(
+            e.contains("schedule.hold_time_s = 1e-308: must be 0 or 1e-6 s"),
+            "{e}"
+        );
+        let e = refusal(set_f64(&wrist(), "simulation.settle_time_s", 1e-300).unwrap());
+        assert!(e.contains("simulation.settle_time_s"), "{e}");
+        let text = crate::presets::text("wrist-paper-mode2-0.5hz").unwrap();
+        let mode2 = parse(&text, "m2").unwrap().spec;
+        let e = refusal(set_f64(&mode2, "schedule.frequency_hz", 1e-308).unwrap());
+        assert!(
+            e.contains("schedule.frequency_hz = 1e-308: gives") && e.contains("at most 1e6 s"),
+            "{e}"
+        );
     }
 
     #[test]

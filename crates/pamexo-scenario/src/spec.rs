@@ -227,9 +227,13 @@ pub struct PlantSpec {
     pub structure: Structure,
     /// DOFs simulated: a subset of `["fe", "ru"]` (pairs), both (coupled).
     pub dofs: Vec<String>,
-    /// Pairs only: identical muscles in parallel per side.
-    #[serde(default = "one")]
-    pub muscles_per_side: f64,
+    /// Pairs only: identical muscles in parallel per side (a whole number).
+    #[serde(default = "one_muscle")]
+    pub muscles_per_side: u32,
+}
+
+fn one_muscle() -> u32 {
+    1
 }
 
 fn one() -> f64 {

@@ -11,6 +11,9 @@ use pamexo_sim::simulate;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
+/// The error of a check that a signal stopped.
+pub const INTERRUPTED: &str = "interrupted while checking the design";
+
 /// A base scenario, the varied keys and the metrics: everything but the points.
 #[derive(Debug, Clone)]
 pub struct Runner {
@@ -80,12 +83,33 @@ impl Runner {
     /// Checks every point before anything runs: the first one that does not compile is
     /// refused with its index, its values and the scenario's message (key, value, range).
     pub fn check(&self, points: &[Vec<f64>]) -> Result<(), String> {
-        let bad = points
-            .par_iter()
-            .enumerate()
-            .find_map_first(|(i, p)| self.scenario(p).err().map(|e| (i, p, e)));
+        self.check_until(points, &|| false)
+    }
+
+    /// As [`Runner::check`], but it gives up as soon as `stop` says so (a signal), with the
+    /// error [`INTERRUPTED`]; `stop` is asked once per point, from every thread.
+    pub fn check_until(
+        &self,
+        points: &[Vec<f64>],
+        stop: &(dyn Fn() -> bool + Sync),
+    ) -> Result<(), String> {
+        let bad = points.par_iter().enumerate().find_map_any(|(i, p)| {
+            if stop() {
+                return Some(None);
+            }
+            self.scenario(p).err().map(|e| Some((i, e)))
+        });
         match bad {
-            Some((i, p, e)) => Err(format!("point {i} ({}): {e}", self.describe(p))),
+            Some(None) => Err(INTERRUPTED.into()),
+            // the first bad point in order, as a file reader expects it
+            Some(Some(_)) => {
+                let (i, e) = points
+                    .par_iter()
+                    .enumerate()
+                    .find_map_first(|(i, p)| self.scenario(p).err().map(|e| (i, e)))
+                    .expect("a bad point was found");
+                Err(format!("point {i} ({}): {e}", self.describe(&points[i])))
+            }
             None => Ok(()),
         }
     }

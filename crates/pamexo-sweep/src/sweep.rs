@@ -102,6 +102,12 @@ fn design_line(text: &str, message: &str) -> Option<usize> {
 impl Sweep {
     /// Reads and checks a sweep file.
     pub fn load(path: &Path) -> Result<Sweep, SweepError> {
+        Sweep::load_until(path, &|| false)
+    }
+
+    /// As [`Sweep::load`], giving up with [`crate::run::INTERRUPTED`] as soon as `stop` says
+    /// so while the design's points are checked (a signal during a long check).
+    pub fn load_until(path: &Path, stop: &(dyn Fn() -> bool + Sync)) -> Result<Sweep, SweepError> {
         let origin = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| SweepError {
             origin: origin.clone(),
@@ -109,11 +115,21 @@ impl Sweep {
             message: format!("cannot read it: {e}"),
         })?;
         let dir = path.parent().unwrap_or(Path::new("."));
-        Sweep::from_text(&text, &origin, dir)
+        Sweep::from_text_until(&text, &origin, dir, stop)
     }
 
     /// Checks a sweep file's text; `dir` resolves a relative base file.
     pub fn from_text(text: &str, origin: &str, dir: &Path) -> Result<Sweep, SweepError> {
+        Sweep::from_text_until(text, origin, dir, &|| false)
+    }
+
+    /// As [`Sweep::from_text`], stopped by `stop` as [`Sweep::load_until`] is.
+    pub fn from_text_until(
+        text: &str,
+        origin: &str,
+        dir: &Path,
+        stop: &(dyn Fn() -> bool + Sync),
+    ) -> Result<Sweep, SweepError> {
         let fail = |line: Option<usize>, message: String| SweepError {
             origin: origin.to_string(),
             line,
@@ -155,7 +171,7 @@ impl Sweep {
             fail(line, m)
         })?;
         let points = design.points();
-        runner.check(&points).map_err(|m| {
+        runner.check_until(&points, stop).map_err(|m| {
             // the scenario's message follows the point's description
             let reason = m.split_once("): ").map_or(m.as_str(), |(_, r)| r);
             let key_line = design

@@ -324,22 +324,14 @@ fn exercise_settings(
             m.direction,
             Settings::Mode1 {
                 p_init: p_init(c, &key("mode1.p_init_bar_abs"), m.p_init_bar_abs, p_max)?,
-                actuation: c.range(
+                actuation: mode1_time(
+                    c,
                     &key("mode1.actuation_time_s"),
                     m.actuation_time_s,
-                    0.0,
                     false,
                     60.0,
-                    "s",
                 )?,
-                hold: c.range(
-                    &key("mode1.hold_time_s"),
-                    m.hold_time_s,
-                    0.0,
-                    true,
-                    600.0,
-                    "s",
-                )?,
+                hold: mode1_time(c, &key("mode1.hold_time_s"), m.hold_time_s, true, 600.0)?,
             },
         )
     } else if let Some(t) = &e.track {
@@ -353,19 +345,55 @@ fn exercise_settings(
             m.direction,
             Settings::Mode2 {
                 p_init: p_init(c, &key("mode2.p_init_bar_abs"), m.p_init_bar_abs, p_max)?,
-                frequency: c.range(
+                frequency: mode2_frequency(
+                    c,
                     &key("mode2.frequency_hz"),
                     m.frequency_hz,
-                    0.0,
-                    false,
-                    20.0,
-                    "Hz",
+                    m.cycles,
                 )?,
                 cycles: m.cycles,
             },
         )
     };
     Ok(chosen)
+}
+
+/// The longest exercise repetition, s: an hour.
+const MAX_REPETITION_S: f64 = 3600.0;
+
+/// A mode-2 frequency at `key` (Hz, up to 20) whose `cycles` last at most an hour.
+fn mode2_frequency(c: &Check, key: &str, hz: f64, cycles: u32) -> Result<f64, TherapyError> {
+    let f = c.range(key, hz, 0.0, false, 20.0, "Hz")?;
+    let lasts = f64::from(cycles) / f;
+    if lasts > MAX_REPETITION_S {
+        return Err(c.err(
+            key,
+            hz,
+            format!(
+                "gives {cycles} cycles lasting {lasts:.3e} s; a repetition lasts at most {MAX_REPETITION_S} s: at least {:.3e} Hz",
+                f64::from(cycles) / MAX_REPETITION_S
+            ),
+        ));
+    }
+    Ok(f)
+}
+
+/// A mode-1 time at `key` (s): `zero` allows 0, else at least `pamexo_scenario`'s shortest
+/// time (1 µs); at most `max`.
+fn mode1_time(c: &Check, key: &str, v: f64, zero: bool, max: f64) -> Result<f64, TherapyError> {
+    let t = c.range(key, v, 0.0, zero, max, "s")?;
+    if t > 0.0 && t < pamexo_scenario::compile::MIN_TIME_S {
+        return Err(c.err(
+            key,
+            v,
+            format!(
+                "must be {}at least {:e} s, at most {max} s",
+                if zero { "0 or " } else { "" },
+                pamexo_scenario::compile::MIN_TIME_S
+            ),
+        ));
+    }
+    Ok(t)
 }
 
 /// An initial pressure at `key`, bar abs, up to the patient's maximum `p_max`; in Pa abs.

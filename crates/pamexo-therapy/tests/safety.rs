@@ -290,4 +290,17 @@ fn periods_outside_the_allowed_range_and_endless_protocols_are_refused() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("periods are allowed"), "{e}");
+    // a vanishing mode-2 frequency is refused at its own key, not as the period
+    let text = base.replace("frequency_hz = 0.5", "frequency_hz = 1e-308");
+    let e = Protocol::parse(&text, "p.toml", None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("exercise[1].mode2.frequency_hz = 0.00") || e.contains("mode2.frequency_hz"),
+        "{e}"
+    );
+    assert!(
+        !e.contains("session.period_ms") && e.contains("at most 3600 s"),
+        "{e}"
+    );
 }

@@ -2,6 +2,11 @@
 //! timed for pamexo beside SciPy's `least_squares(method="lm")` from the same start points with
 //! the same residuals, analytic Jacobian and tolerances (`benches/baselines/scipy_fit.py`), run
 //! from this same command. Prints the time ratio and both final costs. Needs `pip install scipy`.
+//!
+//! Then a large map: the shipped map's rows repeated to 1,000,000 (100,000 with
+//! `PAMEXO_BENCH_QUICK`) with a deterministic ±0.5 N jitter on the force, read from CSV text and
+//! fitted (Sarosi, 10 starts): the time of each, once (a fit of six parameters is linear in the
+//! rows).
 
 use pamexo_ident::data::{ForceMap, BUILTIN_CSV};
 use pamexo_ident::fit::start_points;
@@ -10,6 +15,45 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
+
+/// The large map of the module docs: its CSV text.
+fn large_map_text(map: &ForceMap, rows: usize) -> String {
+    let mut text = String::with_capacity(rows * 24);
+    text.push_str("pressure_kpa,contraction,force_n\n");
+    for i in 0..rows {
+        let p = &map.points[i % map.points.len()];
+        // a fixed, well-spread jitter in [-0.5, 0.5] N (golden-ratio sequence)
+        let jitter =
+            ((i as f64 * 0.618_033_988_749_895).fract() - 0.5) * (p.force > 1.0) as u8 as f64;
+        let _ = writeln!(
+            text,
+            "{},{},{:.4}",
+            p.pressure / 1e3,
+            p.contraction,
+            p.force + jitter
+        );
+    }
+    text
+}
+
+/// Reads and fits the large map; prints both times.
+fn large_map(map: &ForceMap, quick: bool) {
+    let rows = if quick { 100_000 } else { 1_000_000 };
+    let text = large_map_text(map, rows);
+    let t0 = Instant::now();
+    let large = ForceMap::parse(&text, "large.csv", None).unwrap();
+    let read = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let r = fit(&large, Law::Sarosi, &FitOptions::default()).unwrap();
+    let fitted = t1.elapsed().as_secs_f64();
+    println!(
+        "large map: {} rows ({:.1} MB of CSV): read {read:.2} s, Sarosi fit {fitted:.2} s ({} starts, RMSE {:.3} N)",
+        large.points.len(),
+        text.len() as f64 / 1e6,
+        r.starts,
+        r.rmse
+    );
+}
 
 fn main() {
     let quick = std::env::var_os("PAMEXO_BENCH_QUICK").is_some();
@@ -35,6 +79,7 @@ fn main() {
         options.lm.ftol
     );
     println!("pamexo LM          {:>10.3} ms   best cost {:.9} N²   starts at best {}/{}   ({} residual evaluations)", ours * 1e3, result.cost, result.starts_at_best, result.starts, result.evaluations);
+    large_map(&map, quick);
 
     let mut problem = String::new();
     writeln!(

@@ -51,14 +51,18 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize)
             .map_err(|e| Failure::run(format!("cannot install the signal handler: {e}")))?;
     }
-    let sweep = Sweep::load(&args.sweep).map_err(Failure::input)?;
+    let loaded = Sweep::load_until(&args.sweep, &|| signal.load(Ordering::Relaxed) != 0);
     let sig = signal.load(Ordering::SeqCst);
-    if sig != 0 {
-        return Err(Failure::code(
-            128 + sig.min(127) as u8,
-            "interrupted while checking the sweep: nothing ran, nothing was written",
-        ));
-    }
+    let sweep = match loaded {
+        Err(e) if sig == 0 => return Err(Failure::input(e)),
+        Ok(s) if sig == 0 => s,
+        _ => {
+            return Err(Failure::code(
+                128 + sig.min(127) as u8,
+                "interrupted while checking the sweep: nothing ran, nothing was written",
+            ))
+        }
+    };
     let stop = AtomicBool::new(false);
     let total = sweep.points.len();
     let bar = if std::io::stderr().is_terminal() {

@@ -189,3 +189,45 @@ fn an_interrupted_sweep_keeps_the_finished_rows_in_a_valid_file() {
         stderr(&out)
     );
 }
+
+#[cfg(unix)]
+#[test]
+fn a_signal_stops_the_check_of_a_huge_design_at_once() {
+    // checking 10 million points takes minutes; SIGINT during the check ends it within a second
+    let dir = tempfile::tempdir().unwrap();
+    let huge = GRID
+        .replace(
+            "kind = \"grid\"",
+            "kind = \"lhs\"\nsamples = 10000000\nseed = 1",
+        )
+        .replace(
+            "values = [0.0, 1.0, 3.0]",
+            "distribution = \"uniform\"\nlow = 0.1\nhigh = 5.0",
+        );
+    std::fs::write(dir.path().join("huge.toml"), huge).unwrap();
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
+        .args(["sweep", "huge.toml", "--out", "t.csv"])
+        .current_dir(dir.path())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // past the design's generation (a few seconds), into the check
+    std::thread::sleep(std::time::Duration::from_secs(8));
+    let sent = std::time::Instant::now();
+    // SAFETY: kill(2) on the child's own pid with a valid signal number
+    assert_eq!(
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) },
+        0
+    );
+    let o = child.wait_with_output().unwrap();
+    let took = sent.elapsed();
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert!(
+        stderr(&o)
+            .contains("interrupted while checking the sweep: nothing ran, nothing was written"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!dir.path().join("t.csv").exists());
+    assert!(took.as_secs_f64() < 5.0, "took {took:?} after the signal");
+}

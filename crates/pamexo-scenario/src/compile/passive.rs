@@ -14,7 +14,15 @@ pub fn passive_wrist(
     origin: &str,
     prefix: &str,
 ) -> Result<PassiveWrist, ScenarioError> {
-    let c = Checker { origin };
+    let c = Checker {
+        origin,
+        bounds: None,
+    };
+    checked(&c, spec, prefix)
+}
+
+/// [`passive_wrist`] with the scenario's checker.
+fn checked(c: &Checker, spec: &PassiveSpec, prefix: &str) -> Result<PassiveWrist, ScenarioError> {
     let mut wrist = PassiveWrist {
         coupling: c.range(
             &format!("{prefix}.coupling_n_m_per_rad"),
@@ -72,7 +80,7 @@ pub(super) fn passive(
     joints: &BTreeMap<String, JointSpec>,
     model: Model,
 ) -> Result<Model, ScenarioError> {
-    let wrist = passive_wrist(spec, c.origin, "passive")?;
+    let wrist = checked(c, spec, "passive")?;
     if !spec.is_active() {
         return Ok(model);
     }
