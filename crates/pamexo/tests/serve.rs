@@ -208,6 +208,41 @@ fn a_form_error_names_the_field_the_value_and_the_range() {
 }
 
 #[test]
+fn a_patient_with_a_passive_wrist_keeps_it_and_is_planned_on_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
+    let mut form = json!({"name": "aniso", "torque_limit_n_m": "4", "max_pressure_bar_abs": "6",
+        "max_speed_deg_per_s": "60", "safe_state": "exhaust",
+        "fe.wrist_stiffness_n_m_per_rad": "0", "fe.wrist_damping_n_m_s_per_rad": "0.06",
+        "ru.wrist_stiffness_n_m_per_rad": "0", "ru.wrist_damping_n_m_s_per_rad": "0.06",
+        "range_deg.flexion": "60", "range_deg.extension": "52", "range_deg.radial": "15",
+        "range_deg.ulnar": "22", "passive.coupling_n_m_per_rad": "0.1",
+        "passive.flexion.slope_n_m_per_rad": "0.2", "passive.extension.slope_n_m_per_rad": "0.3",
+        "passive.radial.slope_n_m_per_rad": "0.5", "passive.ulnar.slope_n_m_per_rad": "0.5",
+        "passive.extension.onset_deg": "40", "passive.extension.scale_deg": "15",
+        "passive.extension.angle_deg": "90", "passive.extension.moment_n_m": "1.2",
+        // a blank field is left out, as in the form
+        "passive.flexion.moment_n_m": ""});
+    let p = s.call("POST", "/api/patients", Some(form.clone()));
+    let got = s.call("GET", &format!("/api/patients/{}", p["id"]), None);
+    assert_eq!(got["profile"]["passive.extension.moment_n_m"], 1.2, "{got}");
+    assert_eq!(got["profile"]["passive.coupling_n_m_per_rad"], 0.1, "{got}");
+    let plan = s.call(
+        "POST",
+        &format!("/api/patients/{}/plans", p["id"]),
+        Some(json!({"direction": "extension", "angle_deg": "5", "tolerance_deg": "1"})),
+    );
+    assert_eq!(plan["feasible"], true, "{plan}");
+    // the linear spring beside the passive wrist is refused at its field
+    form["name"] = json!("twice");
+    form["fe.wrist_stiffness_n_m_per_rad"] = json!("3");
+    let (st, _, b) = s.raw("POST", "/api/patients", &[], Some(form.to_string().as_bytes()));
+    assert_eq!(st, 422);
+    let e: Value = serde_json::from_slice(&b).unwrap();
+    assert_eq!(e["field"], "fe.wrist_stiffness_n_m_per_rad", "{e}");
+}
+
+#[test]
 fn an_infeasible_request_names_its_cause_and_the_reachable_angle_and_makes_no_protocol() {
     let dir = tempfile::tempdir().unwrap();
     let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
