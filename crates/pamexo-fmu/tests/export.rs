@@ -46,7 +46,9 @@ fn the_archive_holds_the_description_the_binary_and_the_scenario() {
     assert!(xml.contains("name=\"joints.fe.inertia_kg_m2\""));
     // every parameter carries its unit and the scenario's own range; counts are Integer
     let var = |name: &str| {
-        let at = xml.find(&format!("name=\"{name}\"")).unwrap_or_else(|| panic!("{name}"));
+        let at = xml
+            .find(&format!("name=\"{name}\""))
+            .unwrap_or_else(|| panic!("{name}"));
         xml[at..at + xml[at..].find("</ScalarVariable>").unwrap()].to_string()
     };
     let inertia = var("joints.fe.inertia_kg_m2");
@@ -56,11 +58,19 @@ fn the_archive_holds_the_description_the_binary_and_the_scenario() {
     );
     let supply = var("environment.supply_bar_abs");
     assert!(supply.contains("unit=\"bar\""), "{supply}");
-    assert!(xml.contains("<Unit name=\"bar\"><BaseUnit kg=\"1\" m=\"-1\" s=\"-2\" factor=\"1e5\"/>"));
+    assert!(
+        xml.contains("<Unit name=\"bar\"><BaseUnit kg=\"1\" m=\"-1\" s=\"-2\" factor=\"1e5\"/>")
+    );
     let count = var("plant.muscles_per_side");
-    assert!(count.contains("<Integer min=\"1\" max=\"16\" start=\"1\""), "{count}");
+    assert!(
+        count.contains("<Integer min=\"1\" max=\"16\" start=\"1\""),
+        "{count}"
+    );
     let slope = var("passive.extension.slope_n_m_per_rad");
-    assert!(slope.contains("unit=\"N.m/rad\" min=\"0e0\" max=\"1e2\""), "{slope}");
+    assert!(
+        slope.contains("unit=\"N.m/rad\" min=\"0e0\" max=\"1e2\""),
+        "{slope}"
+    );
     // every unit a variable names is defined
     for part in xml.split(" unit=\"").skip(1) {
         let unit = &part[..part.find('"').unwrap()];

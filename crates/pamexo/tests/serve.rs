@@ -236,7 +236,12 @@ fn a_patient_with_a_passive_wrist_keeps_it_and_is_planned_on_it() {
     // the linear spring beside the passive wrist is refused at its field
     form["name"] = json!("twice");
     form["fe.wrist_stiffness_n_m_per_rad"] = json!("3");
-    let (st, _, b) = s.raw("POST", "/api/patients", &[], Some(form.to_string().as_bytes()));
+    let (st, _, b) = s.raw(
+        "POST",
+        "/api/patients",
+        &[],
+        Some(form.to_string().as_bytes()),
+    );
     assert_eq!(st, 422);
     let e: Value = serde_json::from_slice(&b).unwrap();
     assert_eq!(e["field"], "fe.wrist_stiffness_n_m_per_rad", "{e}");
