@@ -165,7 +165,7 @@ pub fn variables(scenario: &Scenario) -> Result<Vec<Variable>, String> {
                 (finite(b.min), finite(b.max))
             });
         out.push(Variable {
-            unit: unit_of(&key).map(|u| u.0),
+            unit: unit_of(&key),
             name: key.clone(),
             vr,
             kind,
@@ -231,19 +231,17 @@ pub const UNITS: [(&str, &str, &str, f64); 23] = [
 
 /// The unit of a scenario key, from its last name's suffix, or that of the table it is a
 /// name in (`initial.pressures_bar_abs.fe_ext`); `None` for a pure number.
-pub fn unit_of(key: &str) -> Option<(&'static str, &'static str, f64)> {
+pub fn unit_of(key: &str) -> Option<&'static str> {
     let names: Vec<&str> = key
         .split('.')
         .map(|n| n.split('[').next().unwrap_or(n))
         .collect();
-    for name in names.iter().rev().take(2) {
-        for (suffix, unit, base, factor) in &UNITS {
-            if name.ends_with(suffix) {
-                return Some((unit, base, *factor));
-            }
-        }
-    }
-    None
+    names.iter().rev().take(2).find_map(|name| {
+        UNITS
+            .iter()
+            .find(|(suffix, ..)| name.ends_with(suffix))
+            .map(|u| u.1)
+    })
 }
 
 /// The numeric keys of the parameter tables, with their values, in key order.

@@ -97,8 +97,6 @@ struct CompiledMuscle {
 pub struct Observation {
     /// Torque tau_k of the muscles on each DOF, N·m.
     pub torque: [f64; MAX_DOF],
-    /// Moment of the patient's passive wrist on each DOF ([`crate::passive`]), N·m (0 without).
-    pub passive: [f64; MAX_DOF],
     /// Tensile force of each muscle (one of a bank), N.
     pub force: [f64; MAX_MUSCLES],
     /// Contraction of each muscle, fraction.
@@ -476,7 +474,6 @@ impl Model {
                 o.torque[k] += m.count * m.arms[k] * t.force;
             }
         }
-        o.passive = self.passive_moment(y);
         o
     }
 }

@@ -154,10 +154,8 @@ impl PassiveWrist {
         let mut least = f64::INFINITY;
         for f in &self.sides[0] {
             for r in &self.sides[1] {
-                let (a, b, c) = (f.slope, r.slope, self.coupling);
-                let mean = 0.5 * (a + b);
-                let half = (0.25 * (a - b) * (a - b) + c * c).sqrt();
-                least = least.min(mean - half);
+                let k = [[f.slope, self.coupling], [self.coupling, r.slope]];
+                least = least.min(principal(k).0);
             }
         }
         least
@@ -185,6 +183,21 @@ impl PassiveWrist {
         }
         Ok(())
     }
+}
+
+/// The principal stiffnesses (least, largest; N·m/rad) of a symmetric 2 × 2 stiffness `k`, and
+/// the angle of its least stiff axis from the flexion/extension axis towards +radial/ulnar,
+/// degrees in (−90, 90].
+pub fn principal(k: [[f64; 2]; 2]) -> (f64, f64, f64) {
+    let (a, b, c) = (k[0][0], k[1][1], k[0][1]);
+    let mean = 0.5 * (a + b);
+    let half = (0.25 * (a - b) * (a - b) + c * c).sqrt();
+    // the largest axis is at φ with tan 2φ = 2c / (a − b); the least is a right angle from it
+    let mut axis = (0.5 * (2.0 * c).atan2(a - b) + std::f64::consts::FRAC_PI_2).to_degrees();
+    if axis > 90.0 {
+        axis -= 180.0;
+    }
+    (mean - half, mean + half, axis)
 }
 
 #[cfg(test)]

@@ -93,7 +93,9 @@ impl Runner {
         points: &[Vec<f64>],
         stop: &(dyn Fn() -> bool + Sync),
     ) -> Result<(), String> {
-        let bad = points.par_iter().enumerate().find_map_any(|(i, p)| {
+        // the first bad point in order, as a file reader expects it; once `stop` says so, every
+        // point left answers at once
+        let bad = points.par_iter().enumerate().find_map_first(|(i, p)| {
             if stop() {
                 return Some(None);
             }
@@ -101,15 +103,7 @@ impl Runner {
         });
         match bad {
             Some(None) => Err(INTERRUPTED.into()),
-            // the first bad point in order, as a file reader expects it
-            Some(Some(_)) => {
-                let (i, e) = points
-                    .par_iter()
-                    .enumerate()
-                    .find_map_first(|(i, p)| self.scenario(p).err().map(|e| (i, e)))
-                    .expect("a bad point was found");
-                Err(format!("point {i} ({}): {e}", self.describe(&points[i])))
-            }
+            Some(Some((i, e))) => Err(format!("point {i} ({}): {e}", self.describe(&points[i]))),
             None => Ok(()),
         }
     }

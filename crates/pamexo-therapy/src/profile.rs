@@ -212,13 +212,22 @@ impl Profile {
     /// with the other DOF at neutral, N·m, as a magnitude: Eq. (11)'s k_j |θ| plus the passive
     /// wrist's.
     pub fn elastic_moment(&self, dof: usize, angle: f64) -> f64 {
-        let linear = self.wrist[dof].stiffness * angle.abs();
-        let passive = self.passive.as_ref().map_or(0.0, |p| {
-            let mut at = [0.0; 2];
-            at[dof] = angle;
-            p.wrist.moment(at[0], at[1])[dof].abs()
-        });
-        linear + passive
+        let mut at = [0.0; 2];
+        at[dof] = angle;
+        self.elastic_moments(at[0], at[1])[dof].abs()
+    }
+
+    /// The elastic moment `[M_fe, M_ru]` (N·m, signed: it pulls towards neutral) at angles
+    /// `fe`, `ru` (rad): Eq. (11)'s −k_j θ plus the passive wrist's.
+    pub fn elastic_moments(&self, fe: f64, ru: f64) -> [f64; 2] {
+        let passive = self
+            .passive
+            .as_ref()
+            .map_or([0.0; 2], |p| p.wrist.moment(fe, ru));
+        [
+            passive[0] - self.wrist[0].stiffness * fe,
+            passive[1] - self.wrist[1].stiffness * ru,
+        ]
     }
 
     /// The least stiffness of the wrist on DOF `dof`, N·m/rad: Eq. (11)'s k_j, or the passive

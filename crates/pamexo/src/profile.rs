@@ -4,6 +4,7 @@
 //! the stiffness ellipse per quadrant) as SVG and PNG.
 
 use crate::Failure;
+use pamexo_model::passive::principal;
 use pamexo_report::{Figure, Series, Span, Style};
 use pamexo_therapy::profile::Passive;
 use pamexo_therapy::Profile;
@@ -83,16 +84,15 @@ pub fn describe(profile: &Profile) -> String {
 fn passive_lines(s: &mut String, profile: &Profile, p: &Passive) {
     let w = &p.wrist;
     s.push_str("  passive wrist (moment over both angles):\n");
-    for (f, (fname, fsign)) in SIDES[0].iter().enumerate() {
-        for (r, (rname, rsign)) in SIDES[1].iter().enumerate() {
+    for (fname, fsign) in &SIDES[0] {
+        for (rname, rsign) in &SIDES[1] {
             let k = w.stiffness(0.01 * fsign, 0.01 * rsign);
-            let (least, most, axis) = ellipse(k);
+            let (least, most, axis) = principal(k);
             let _ = writeln!(
                 s,
                 "    {fname}-{rname}: K = [[{:.3}, {:.3}], [{:.3}, {:.3}]] N m/rad; principal {least:.3} and {most:.3}, the least stiff axis at {axis:.1} degrees from flexion/extension",
                 k[0][0], k[0][1], k[1][0], k[1][1]
             );
-            let _ = (f, r);
         }
     }
     for (dof, sides) in p.spec.sides().iter().enumerate() {
@@ -123,21 +123,6 @@ fn passive_lines(s: &mut String, profile: &Profile, p: &Passive) {
         "    least stiffness over the quadrants: {:.3} N m/rad (the spasm envelope's bound)",
         w.least_stiffness()
     );
-}
-
-/// The principal stiffnesses of a symmetric 2 × 2 `k` and the angle (degrees, from the FE axis
-/// towards +RU) of the least stiff axis.
-fn ellipse(k: [[f64; 2]; 2]) -> (f64, f64, f64) {
-    let (a, b, c) = (k[0][0], k[1][1], k[0][1]);
-    let mean = 0.5 * (a + b);
-    let half = (0.25 * (a - b) * (a - b) + c * c).sqrt();
-    // the eigenvector of mean - half: angle φ with tan 2φ = 2c / (a - b)
-    let axis = 0.5 * (2.0 * c).atan2(a - b) + std::f64::consts::FRAC_PI_2;
-    let mut deg = axis.to_degrees();
-    while deg > 90.0 {
-        deg -= 180.0;
-    }
-    (mean - half, mean + half, deg)
 }
 
 /// The moment figures of a profile: one per DOF, and the stiffness ellipses.
@@ -215,18 +200,12 @@ fn moment_figure(profile: &Profile, dof: usize, others: &[f64]) -> Figure {
     }
 }
 
-/// The elastic moment on `dof` at its angle `own` and the other DOF's `other` (rad), N·m:
-/// the passive wrist's, or Eq. (11)'s −k_j θ.
+/// The elastic moment on `dof` at its angle `own` and the other DOF's `other` (rad), N·m.
 fn moment(profile: &Profile, dof: usize, own: f64, other: f64) -> f64 {
     let mut at = [0.0; 2];
     at[dof] = own;
     at[1 - dof] = other;
-    let linear = -profile.wrist[dof].stiffness * own;
-    linear
-        + profile
-            .passive
-            .as_ref()
-            .map_or(0.0, |p| p.wrist.moment(at[0], at[1])[dof])
+    profile.elastic_moments(at[0], at[1])[dof]
 }
 
 /// The stiffness ellipse near neutral (Formica et al. 2012's form): for each unit displacement
@@ -281,7 +260,7 @@ mod tests {
         // the least stiff axis lies between ulnar flexion and radial extension, about 20 degrees
         // from the FE axis: negative angles towards ulnar when flexing
         let k = p.passive.as_ref().unwrap().wrist.stiffness(-0.01, 0.01);
-        let (least, most, axis) = ellipse(k);
+        let (least, most, axis) = principal(k);
         assert!(least < most);
         assert!((-25.0..-15.0).contains(&axis), "{axis}");
         let figs = figures(&p);

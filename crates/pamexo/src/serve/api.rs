@@ -180,25 +180,25 @@ pub fn profile_json(p: &Profile) -> Value {
         "range_deg.radial": -d(p.range[1].0),
         "range_deg.ulnar": d(p.range[1].1),
     });
+    // the passive wrist's keys are its table's, flattened to the form's dotted names
     if let (Some(passive), Some(map)) = (&p.passive, out.as_object_mut()) {
-        let spec = &passive.spec;
-        map.insert(
-            "passive.coupling_n_m_per_rad".into(),
-            json!(spec.coupling_n_m_per_rad),
-        );
-        for (name, side) in spec.sides().iter().flatten() {
-            for (key, v) in [
-                ("slope_n_m_per_rad", side.slope_n_m_per_rad),
-                ("onset_deg", side.onset_deg),
-                ("scale_deg", side.scale_deg),
-                ("angle_deg", side.angle_deg),
-                ("moment_n_m", side.moment_n_m),
-            ] {
-                map.insert(format!("passive.{name}.{key}"), json!(v));
-            }
-        }
+        flatten("passive", &json!(passive.spec), map);
     }
     out
+}
+
+/// `value`'s leaves into `map` under dotted names below `prefix`.
+fn flatten(prefix: &str, value: &Value, map: &mut Map<String, Value>) {
+    match value {
+        Value::Object(o) => {
+            for (k, v) in o {
+                flatten(&format!("{prefix}.{k}"), v, map);
+            }
+        }
+        leaf => {
+            map.insert(prefix.to_string(), leaf.clone());
+        }
+    }
 }
 
 /// A form field's TOML value: text that reads as a number becomes one (the parser then checks
