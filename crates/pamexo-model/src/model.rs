@@ -458,6 +458,43 @@ impl Model {
         torque
     }
 
+    /// Whether the volume guard [`MIN_VOLUME_FRACTION`] holds any muscle's chamber at state
+    /// `y`: Eq. (7)'s volume at the muscle's length alone, without the flows and forces of
+    /// [`Model::observe`].
+    pub fn volume_guarded(&self, y: &[f64]) -> bool {
+        (0..self.muscles.len()).any(|i| {
+            let (length, _) = self.muscle_length(i, y);
+            self.muscles[i].geometry.volume(length) < self.compiled[i].volume_floor
+        })
+    }
+
+    /// Whether the volume guard holds any muscle at any of the states `ys` (each laid out as
+    /// [`Model::state_len`]). Eq. (7)'s V(L) is concave for L > 0 (V'' = -6 L / (4 pi n²)), so
+    /// over a set of states each muscle's least volume is at its shortest or its longest
+    /// length: two volumes per muscle decide, however many the states.
+    pub fn volume_guarded_anywhere<'a, I>(&self, ys: I) -> bool
+    where
+        I: Iterator<Item = &'a [f64]> + Clone,
+    {
+        (0..self.muscles.len()).any(|i| {
+            let (lo, hi) = ys
+                .clone()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
+                    let l = self.muscle_length(i, y).0;
+                    (lo.min(l), hi.max(l))
+                });
+            if lo > hi {
+                return false; // no state
+            }
+            if lo <= 0.0 || hi.is_nan() {
+                // outside the concave branch: state by state
+                return ys.clone().any(|y| self.volume_guarded(y));
+            }
+            let (g, floor) = (&self.muscles[i].geometry, self.compiled[i].volume_floor);
+            g.volume(lo) < floor || g.volume(hi) < floor
+        })
+    }
+
     /// Everything derived from state `y` under `valves`, for traces and controllers.
     pub fn observe(&self, valves: &[ValveState], y: &[f64]) -> Observation {
         let mut o = Observation::default();

@@ -58,6 +58,12 @@ impl Trace {
         &self.states[row * self.stride..(row + 1) * self.stride]
     }
 
+    /// The first non-finite state value, as (row, slot), in one pass over the states.
+    pub fn first_non_finite(&self) -> Option<(usize, usize)> {
+        let i = self.states.iter().position(|v| !v.is_finite())?;
+        Some((i / self.stride, i % self.stride))
+    }
+
     /// The series of state slot `slot`.
     pub fn slot(&self, slot: usize) -> Vec<f64> {
         (0..self.len()).map(|r| self.state(r)[slot]).collect()
@@ -179,14 +185,23 @@ impl Trace {
     }
 
     /// Whether the volume guard of the model acted at any output time.
-    pub fn volume_guard_active(&self, model: &Model, schedule: &Schedule) -> bool {
-        (0..self.len()).any(|r| {
-            let states = &schedule.switches()[self.segments[r]].states;
-            model
-                .observe(&states[..model.muscle_count()], self.state(r))
-                .volume_guarded
-                .iter()
-                .any(|g| *g)
-        })
+    pub fn volume_guard_active(&self, model: &Model) -> bool {
+        model.volume_guarded_anywhere(self.states.chunks_exact(self.stride))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_first_non_finite_value_is_found_by_row_and_slot() {
+        let mut t = Trace::with_capacity(3, 4);
+        t.push(0.0, &[1.0, 2.0, 3.0, 99.0], 0);
+        t.push(0.1, &[1.0, 2.0, 3.0, f64::NAN], 0); // past the stride: not kept
+        assert_eq!(t.first_non_finite(), None);
+        t.push(0.2, &[1.0, f64::INFINITY, f64::NAN], 0);
+        t.push(0.3, &[f64::NAN, 2.0, 3.0], 0);
+        assert_eq!(t.first_non_finite(), Some((2, 1)));
     }
 }

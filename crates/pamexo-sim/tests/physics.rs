@@ -533,3 +533,41 @@ fn torque_columns_alone_equal_the_full_observation() {
         assert!(c.values.iter().any(|v| v.abs() > 1e-3), "{}", c.name);
     }
 }
+
+#[test]
+fn the_volume_guard_alone_agrees_with_the_full_observation() {
+    let model = pair_model();
+    let valves = [ValveState::Block; 2];
+    let mut seen = [false; 2];
+    // from well inside the muscles' reach to past the thread length of each side
+    let states: Vec<Vec<f64>> = (-200..=200)
+        .map(|step| {
+            let mut y = vec![0.0; model.state_len()];
+            y[model.angle_index(0)] = step as f64 * 0.01;
+            y[model.pressure_index(0)] = 4e5;
+            y[model.pressure_index(1)] = 4e5;
+            y
+        })
+        .collect();
+    for y in &states {
+        let full = model.observe(&valves, y).volume_guarded[..2]
+            .iter()
+            .any(|g| *g);
+        assert_eq!(model.volume_guarded(y), full, "angle {} rad", y[0]);
+        seen[usize::from(full)] = true;
+    }
+    assert_eq!(seen, [true, true], "both outcomes occur over the sweep");
+    // over any window of states (in order or not), the two extreme lengths decide as every
+    // state does
+    let mut outcomes = [0; 2];
+    for a in (0..states.len()).step_by(13) {
+        for b in (a..=states.len()).step_by(29) {
+            let window = &states[a..b];
+            let each = window.iter().any(|y| model.volume_guarded(y));
+            let rev = window.iter().rev().map(Vec::as_slice);
+            assert_eq!(model.volume_guarded_anywhere(rev), each, "states {a}..{b}");
+            outcomes[usize::from(each)] += 1;
+        }
+    }
+    assert!(outcomes[0] > 10 && outcomes[1] > 10, "{outcomes:?}");
+}

@@ -1,6 +1,7 @@
 //! The JSON summary of one run: per column its extremes (with their times) and final value,
 //! the integrator's settings and counters, the valve switches and any warnings.
 
+use pamexo_model::Model;
 use pamexo_scenario::Scenario;
 use pamexo_sim::{Column, Method, Trace};
 use serde_json::json;
@@ -9,13 +10,44 @@ use serde_json::json;
 pub fn warnings(scenario: &Scenario, trace: &Trace) -> Vec<String> {
     let sim = &scenario.simulation;
     let mut warnings = Vec::new();
-    if trace.volume_guard_active(&sim.model, &sim.schedule) {
+    if trace.volume_guard_active(&sim.model) {
         warnings.push(format!(
             "a muscle's chamber volume fell below {} of its rest volume (over-stretched beyond its thread length); the volume guard held it there",
             pamexo_model::model::MIN_VOLUME_FRACTION
         ));
     }
     warnings
+}
+
+/// The first non-finite state value (angle, rate or pressure), as an error naming its column:
+/// the check of a run whose derived columns nobody reads.
+pub fn check_state_finite(origin: &str, trace: &Trace, model: &Model) -> Result<(), String> {
+    let Some((r, slot)) = trace.first_non_finite() else {
+        return Ok(());
+    };
+    let name = state_column(model, slot).unwrap_or_else(|| format!("state slot {slot}"));
+    Err(format!(
+        "{origin}: column {name} is not finite at t = {} s (row {r}); please report this as a bug",
+        trace.times[r]
+    ))
+}
+
+/// The trace column that holds state slot `slot` (layout of [`Model`]).
+pub fn state_column(model: &Model, slot: usize) -> Option<String> {
+    let dofs = model.dof_names();
+    (0..dofs.len())
+        .find_map(|k| {
+            if model.angle_index(k) == slot {
+                Some(format!("theta_{}_deg", dofs[k]))
+            } else {
+                (model.rate_index(k) == slot).then(|| format!("omega_{}_deg_per_s", dofs[k]))
+            }
+        })
+        .or_else(|| {
+            (0..model.muscle_count())
+                .find(|&i| model.pressure_index(i) == slot)
+                .map(|i| format!("p_{}_bar_abs", model.muscles()[i].name))
+        })
 }
 
 /// The first non-finite value of any column, as an error naming it.
@@ -108,4 +140,32 @@ pub fn summary(
         "switches": switches,
         "warnings": warnings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_state_slot_names_the_column_that_holds_it() {
+        let (s, _) = pamexo_scenario::load("wrist-paper-ta0.3").unwrap();
+        let (model, schedule) = (&s.simulation.model, &s.simulation.schedule);
+        let trace = pamexo_sim::simulate(&s.simulation, &s.solver).unwrap();
+        let columns = trace.columns(model, schedule);
+        for slot in 0..model.state_len() {
+            let name = state_column(model, slot).unwrap();
+            let col = columns.iter().find(|c| c.name == name).unwrap();
+            // the column's unit: degrees for angles and rates, bar for pressures
+            let scale = if name.starts_with("p_") {
+                1.0 / pamexo_model::BAR
+            } else {
+                1f64.to_degrees()
+            };
+            for (r, v) in col.values.iter().enumerate() {
+                assert!((trace.state(r)[slot] * scale - v).abs() <= 1e-9 * v.abs().max(1.0));
+            }
+        }
+        assert_eq!(state_column(model, model.state_len()), None);
+        assert!(check_state_finite("t", &trace, model).is_ok());
+    }
 }

@@ -237,12 +237,143 @@ fn baseline(
     }
 }
 
+/// The one-DOF mode-1 run of the whole-process comparison: the preset with its flexion pair
+/// alone (the paper's Fig. 17 run), written as a scenario file.
+fn one_dof_text() -> String {
+    let text = pamexo_scenario::presets::text("wrist-paper").expect("preset");
+    let cut = |t: &str, from: &str, to: &str| {
+        let (a, rest) = t.split_once(from).expect("section in the preset");
+        let (_, b) = rest.split_once(to).expect("next section in the preset");
+        format!("{a}{to}{b}")
+    };
+    let edits = [
+        ("dofs = [\"fe\", \"ru\"]", "dofs = [\"fe\"]"),
+        (
+            "angles_deg = { fe = 0.0, ru = 0.0 }",
+            "angles_deg = { fe = 0.0 }",
+        ),
+        ("active = [\"fe_ext\", \"ru_uln\"]", "active = [\"fe_ext\"]"),
+    ];
+    let mut t = cut(&text, "[joints.ru]", "[muscle]");
+    for (from, to) in edits {
+        assert!(t.contains(from), "the preset no longer holds {from}");
+        t = t.replace(from, to);
+    }
+    t
+}
+
+/// One mode-1 run as a whole process, `n` times each, the two programs alternated: `pamexo
+/// simulate FILE` (parse, compile, solve, metrics) against the CVODE program on the same
+/// equations, parameters and tolerances (read its parameters, solve). Twice: writing nothing
+/// (`--no-trace`; the C program's `-`), then each writing its trace (pamexo's CSV of every
+/// column, the C program's state columns). Start-up, reading and writing count on both sides.
+fn whole_process(dir: &Path, cvode: &Path, n: usize) {
+    let file = dir.join("one-dof.toml");
+    std::fs::write(&file, one_dof_text()).unwrap();
+    let scenario = pamexo_scenario::load(file.to_str().unwrap())
+        .expect("one-DOF scenario")
+        .0;
+    let p = dir.join("one-dof.txt");
+    std::fs::write(&p, params(&scenario.simulation, &scenario.solver, 1)).unwrap();
+    println!(
+        "\n## whole process, one mode-1 run (one DOF, t_a = 1.5 s, the preset's solver and rtol {:e}), {n} runs each, alternated",
+        scenario.solver.rtol
+    );
+    let (csv, txt) = (dir.join("one-dof.csv"), dir.join("one-dof-cvode.txt"));
+    let pamexo = || {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_pamexo"));
+        c.arg("simulate").arg(&file);
+        c
+    };
+    for writes in [false, true] {
+        let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+        for _ in 0..n {
+            let mut cmd = pamexo();
+            if writes {
+                cmd.arg("--force").arg("--out").arg(&csv);
+            } else {
+                cmd.arg("--no-trace");
+            }
+            ours.push(time_process(&mut cmd));
+            let mut cmd = Command::new(cvode);
+            cmd.arg(&p);
+            if writes {
+                cmd.arg(&txt);
+            } else {
+                cmd.arg("-");
+            }
+            theirs.push(time_process(&mut cmd));
+        }
+        let (a, alo, ahi) = median_spread(&ours);
+        let (b, blo, bhi) = median_spread(&theirs);
+        let what = if writes {
+            "each writing its trace (pamexo: CSV, every column; C: state columns)"
+        } else {
+            "writing nothing (pamexo --no-trace; C: -)"
+        };
+        println!("{what}: pamexo median {:.2} ms ({:.2} .. {:.2}); CVODE program {:.2} ms ({:.2} .. {:.2}); ratio pamexo / CVODE {:.2}",
+            a * 1e3, alo * 1e3, ahi * 1e3, b * 1e3, blo * 1e3, bhi * 1e3, a / b);
+    }
+    println!(
+        "the two traces differ by at most {:.2e} deg in the angle",
+        angle_difference(&csv, &txt)
+    );
+}
+
+/// The wall time of one process, which must succeed.
+fn time_process(cmd: &mut Command) -> f64 {
+    let t0 = Instant::now();
+    let out = cmd.output().expect("runs");
+    let t = t0.elapsed().as_secs_f64();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    t
+}
+
+/// The largest difference, degrees, between pamexo's `theta_fe_deg` column and the C program's
+/// first column (radians), row by row on the shared output grid.
+fn angle_difference(csv: &Path, txt: &Path) -> f64 {
+    let csv = std::fs::read_to_string(csv).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "theta_fe_deg").unwrap();
+    let ours = lines.map(|l| l.split(',').nth(col).unwrap().parse::<f64>().unwrap());
+    let c = std::fs::read_to_string(txt).unwrap();
+    let theirs = c.lines().map(|l| {
+        l.split_whitespace()
+            .next()
+            .unwrap()
+            .parse::<f64>()
+            .unwrap()
+            .to_degrees()
+    });
+    ours.zip(theirs)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+}
+
+fn median_spread(v: &[f64]) -> (f64, f64, f64) {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    (s[s.len() / 2], s[0], s[s.len() - 1])
+}
+
 fn main() {
     let quick = std::env::var_os("PAMEXO_BENCH_QUICK").is_some();
     let rounds = if quick { 2 } else { 5 };
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("engine-bench");
     std::fs::create_dir_all(&dir).unwrap();
     let cvode = build_cvode(&dir);
+    if let Ok(exe) = &cvode {
+        whole_process(&dir, exe, if quick { 31 } else { 101 });
+    }
+    // `cargo bench --bench engine -- whole`: the whole-process comparison alone
+    if std::env::args().skip(1).any(|a| a == "whole") {
+        return;
+    }
     let python = std::env::var("PAMEXO_PYTHON").unwrap_or_else(|_| "python3".into());
     let scipy = scipy_available(&python);
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/baselines/scipy_wrist.py");

@@ -7,11 +7,15 @@
 use crate::Failure;
 use std::io::Write;
 
-/// A line on stderr; a failed write is ignored (the logs on disk hold everything).
+/// A line on stderr, written whole in one call (stderr is unbuffered: `writeln!` would make a
+/// system call per piece, and lines of two threads could interleave); a failed write is
+/// ignored (the logs on disk hold everything).
 macro_rules! note {
     ($($arg:tt)*) => {{
         use std::io::Write as _;
-        let _ = writeln!(std::io::stderr(), $($arg)*);
+        let mut line = format!($($arg)*);
+        line.push('\n');
+        let _ = std::io::stderr().write_all(line.as_bytes());
     }};
 }
 pub(crate) use note;

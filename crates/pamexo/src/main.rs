@@ -162,8 +162,28 @@ impl Failure {
     }
 }
 
+/// The command line. `pamexo simulate …` is parsed against its own arguments alone: building
+/// the whole tree of subcommands costs as much as a short run's parse and compile (about
+/// 0.5 ms). The arguments are the same type, so what it accepts is what the tree accepts; help,
+/// versions and every refusal come from the whole tree, so their texts are the same too.
+fn parse_cli(args: Vec<std::ffi::OsString>) -> Result<Cli, clap::Error> {
+    use clap::{Args, FromArgMatches};
+    if args.get(1).is_some_and(|a| a == "simulate") {
+        let sub = simulate::Args::augment_args(clap::Command::new("simulate"));
+        if let Ok(args) = sub
+            .try_get_matches_from(&args[1..])
+            .and_then(|m| simulate::Args::from_arg_matches(&m))
+        {
+            return Ok(Cli {
+                command: Command::Simulate(args),
+            });
+        }
+    }
+    Cli::try_parse_from(args)
+}
+
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
+    let cli = match parse_cli(std::env::args_os().collect()) {
         Ok(cli) => cli,
         Err(e) => {
             let _ = e.print();
@@ -238,11 +258,73 @@ fn main() -> ExitCode {
             ))),
         },
     };
+    // an interruption that is removing the temporary files ends the process itself (128 + the
+    // signal), not an error that its removal caused here
+    cleanup::settle();
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
             crate::console::note!("error: {}", f.message);
             ExitCode::from(f.code)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn both(words: &[&str]) -> (Result<Cli, String>, Result<Cli, String>) {
+        let args: Vec<std::ffi::OsString> = words.iter().map(Into::into).collect();
+        let whole = Cli::try_parse_from(args.clone()).map_err(|e| e.to_string());
+        (parse_cli(args).map_err(|e| e.to_string()), whole)
+    }
+
+    #[test]
+    fn simulate_parses_alone_as_it_does_in_the_whole_tree() {
+        let cases: &[&[&str]] = &[
+            &["pamexo", "simulate", "wrist-paper", "--no-trace"],
+            &[
+                "pamexo",
+                "simulate",
+                "x.toml",
+                "--out",
+                "t.csv",
+                "--summary",
+                "s.json",
+                "--force",
+            ],
+            &[
+                "pamexo",
+                "simulate",
+                "x.toml",
+                "--out=t.parquet",
+                "--set",
+                "a=1",
+                "--set",
+                "b=\"c\"",
+            ],
+            &["pamexo", "simulate", "x.toml", "--plot", "d", "--no-trace"],
+        ];
+        for words in cases {
+            let (fast, whole) = both(words);
+            let (Ok(fast), Ok(whole)) = (fast, whole) else {
+                panic!("{words:?} should parse");
+            };
+            assert_eq!(format!("{fast:?}"), format!("{whole:?}"), "{words:?}");
+        }
+        // refusals and help: the whole tree's own texts
+        let bad: &[&[&str]] = &[
+            &["pamexo", "simulate"],
+            &["pamexo", "simulate", "x.toml"],
+            &["pamexo", "simulate", "x.toml", "--no-trace", "--bogus"],
+            &["pamexo", "simulate", "--help"],
+            &["pamexo", "simulate", "x.toml", "--no-trace", "--set"],
+        ];
+        for words in bad {
+            let (fast, whole) = both(words);
+            assert!(fast.is_err() && whole.is_err(), "{words:?}");
+            assert_eq!(fast.err(), whole.err(), "{words:?}");
         }
     }
 }

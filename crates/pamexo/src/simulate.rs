@@ -96,10 +96,17 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let trace = simulate(sim, &scenario.solver)
         .map_err(|e| Failure::run(format!("{}: {e}", args.scenario)))?;
     let elapsed = started.elapsed();
-    let columns = trace.columns(&sim.model, &sim.schedule);
+    summary::check_state_finite(&args.scenario, &trace, &sim.model).map_err(Failure::run)?;
+    // The derived columns (the muscles' observations, a third of a short run's time) only
+    // for a file that holds them.
+    let columns = if out.is_some() || args.summary.is_some() || args.plot.is_some() {
+        trace.columns(&sim.model, &sim.schedule)
+    } else {
+        Vec::new()
+    };
     summary::check_finite(&args.scenario, &trace, &columns).map_err(Failure::run)?;
     let mut warnings = summary::warnings(&scenario, &trace);
-    warnings.extend(known_off(&args.scenario, &columns));
+    warnings.extend(known_off(&args.scenario, &trace, &sim.model));
     let mut outputs = Outputs::default();
     if let (Some(path), Some(format)) = (out, format) {
         outputs.stage(path, |w| match format {
@@ -122,7 +129,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         "{}: {} rows x {} columns {} ({} steps, {} rejected, {} rhs evaluations, {:.2} ms)",
         scenario.name,
         trace.len(),
-        columns.len(),
+        if columns.is_empty() {
+            sim.model.state_len() + 1
+        } else {
+            columns.len()
+        },
         out.map_or("computed, no trace written".to_string(), |p| format!(
             "to {}",
             p.display()
@@ -159,17 +170,20 @@ fn plot_run(
 
 /// Where the run uses a part of the shipped plant that the reproduction misses: a `wrist-paper`
 /// preset whose radial/ulnar joint moves (by more than 0.1 degree).
-fn known_off(scenario: &str, columns: &[pamexo_sim::Column]) -> Option<String> {
+fn known_off(
+    scenario: &str,
+    trace: &pamexo_sim::Trace,
+    model: &pamexo_model::Model,
+) -> Option<String> {
     if !scenario.starts_with("wrist-paper") {
         return None;
     }
-    let ru = columns.iter().find(|c| c.name == "theta_ru_deg")?;
-    let (lo, hi) = ru
-        .values
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(*v), hi.max(*v))
-        });
+    let k = model.dof_names().iter().position(|d| d == "ru")?;
+    let a = model.angle_index(k);
+    let (lo, hi) = (0..trace.len()).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+        let v = trace.state(r)[a].to_degrees();
+        (lo.min(v), hi.max(v))
+    });
     (hi - lo > 0.1)
         .then(pamexo_repro::known_off::radial_ulnar_warning)
         .flatten()

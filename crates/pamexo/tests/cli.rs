@@ -444,6 +444,51 @@ fn an_interrupted_command_exits_with_128_plus_the_signal_and_leaves_nothing() {
     assert!(left.is_empty(), "{left:?}");
 }
 
+#[cfg(unix)]
+#[test]
+fn an_interruption_while_results_are_written_removes_them_and_exits_with_128_plus_the_signal() {
+    // reproduce fills a temporary folder beside its target for seconds: SIGTERM once it exists
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
+        .args(["reproduce", "--out", "rep"])
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let staged = || {
+        std::fs::read_dir(dir.path()).unwrap().any(|e| {
+            e.unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with(".pamexo-")
+        })
+    };
+    let started = std::time::Instant::now();
+    while !staged() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "finished before it staged"
+        );
+        assert!(started.elapsed().as_secs() < 300, "never staged");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    // SAFETY: kill(2) on the child's own pid with a valid signal number
+    assert_eq!(
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) },
+        0
+    );
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(143), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("1 temporary file(s) removed; no result was replaced"),
+        "{}",
+        stderr(&out)
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
 #[test]
 fn the_templates_print_files_the_commands_accept() {
     let dir = tempfile::tempdir().unwrap();

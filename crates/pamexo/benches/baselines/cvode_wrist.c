@@ -8,7 +8,7 @@
  *   volume Eq. (7): V = L (B^2 - L^2) / (4 pi n^2) + V_dead;
  *   Sarosi Eq. (3), clamped at 0; joint Eq. (11).
  *
- * usage: cvode_wrist <params.txt> <solution-out.txt>
+ * usage: cvode_wrist <params.txt> <solution-out.txt | ->  ("-": solve, write nothing)
  * prints: "median_seconds <s> steps <n> rhs <n>" */
 #include <cvode/cvode.h>
 #include <math.h>
@@ -223,12 +223,16 @@ int main(int argc, char **argv) {
     times[rep] = (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec);
   }
   qsort(times, m.reps, sizeof(double), cmp);
-  FILE *o = fopen(argv[2], "w");
-  for (int r = 0; r < rows; r++) {
-    for (int i = 0; i < n; i++) fprintf(o, i ? " %.17g" : "%.17g", out[r * n + i]);
-    fprintf(o, "\n");
+  /* out.txt "-": solve without writing (the whole-process comparison with `--no-trace`) */
+  if (strcmp(argv[2], "-") != 0) {
+    FILE *o = fopen(argv[2], "w");
+    if (!o) { perror(argv[2]); return 2; }
+    for (int r = 0; r < rows; r++) {
+      for (int i = 0; i < n; i++) fprintf(o, i ? " %.17g" : "%.17g", out[r * n + i]);
+      fprintf(o, "\n");
+    }
+    fclose(o);
   }
-  fclose(o);
   printf("median_seconds %.9g steps %ld rhs %ld\n", times[m.reps / 2], steps, nfe);
   return 0;
 }
