@@ -330,10 +330,15 @@ impl Device {
                 let line = inner
                     .span()
                     .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+                // a syntax error belongs to no key (the path is then ".")
+                let message = match key.as_str() {
+                    "" | "." => format!("not a TOML file: {}", inner.message().trim()),
+                    _ => format!("key {key}: {}", inner.message().trim()),
+                };
                 DeviceError {
                     origin: origin.to_string(),
                     line,
-                    message: format!("key {key}: {}", inner.message().trim()),
+                    message,
                 }
             })?;
         let address = parse_address(&f.device.address).map_err(|m| fail.at("device.address", m))?;
@@ -367,6 +372,7 @@ impl Device {
                 format!("{bpc}: must be finite and positive"),
             ));
         }
+        check_layout(&fail, &f, muscles)?;
         let device = Device {
             origin: origin.to_string(),
             name: if f.device.name.is_empty() {
@@ -390,43 +396,99 @@ impl Device {
             supply,
             encoders,
         };
-        device
-            .check_layout()
-            .map_err(|(path, m)| fail.at(&path, m))?;
         Ok(device)
     }
+}
 
-    /// No coil or register serves twice, and each block fits one request.
-    fn check_layout(&self) -> Result<(), (String, String)> {
-        let mut coils = self.coils();
-        coils.sort_unstable();
-        if let Some(w) = coils.windows(2).find(|w| w[0] == w[1]) {
-            return Err(("valves".into(), format!("coil {} serves twice", w[0])));
+/// Where one address of the map is used: (address, key path).
+type Uses = Vec<(u16, String)>;
+
+/// The addresses of the file's coils, holding registers and input registers, each with the key
+/// that uses it; a two-register value (a 32-bit count or time, high word first) uses its
+/// address and the next, so it must start at 65534 or below.
+fn addresses(f: &File, muscles: &[String]) -> Result<(Uses, Uses, Uses), (String, String)> {
+    let mut coils: Uses = Vec::new();
+    for m in muscles {
+        if let Some(v) = f.valves.get(m) {
+            coils.push((v.charge_coil, format!("valves.{m}.charge_coil")));
+            coils.push((v.exhaust_coil, format!("valves.{m}.exhaust_coil")));
         }
-        let (_, n) = self.coil_block();
-        if n > 64 {
-            return Err((
-                "valves".into(),
-                format!("the coils span {n} addresses: at most 64 (one write request)"),
-            ));
-        }
-        let mut regs = self.input_registers();
-        regs.sort_unstable();
-        if let Some(w) = regs.windows(2).find(|w| w[0] == w[1]) {
-            return Err((
-                "inputs".into(),
-                format!("input register {} serves twice", w[0]),
-            ));
-        }
-        let (_, n) = self.input_block();
-        if n > 125 {
-            return Err((
-                "inputs".into(),
-                format!("the inputs span {n} registers: at most 125 (one read request)"),
-            ));
-        }
-        Ok(())
     }
+    coils.push((f.supply.shutoff_coil, "supply.shutoff_coil".into()));
+    coils.push((f.supply.dump_coil, "supply.dump_coil".into()));
+    let mut holding: Uses = vec![(f.watchdog.register, "watchdog.register".into())];
+    if let Some(r) = f.supply.regulator_register {
+        holding.push((r, "supply.regulator_register".into()));
+    }
+    let mut inputs: Uses = vec![(
+        f.inputs.sequence_register,
+        "inputs.sequence_register".into(),
+    )];
+    let mut pair = |r: u16, path: String| {
+        if r == u16::MAX {
+            return Err((path, format!("{r}: must be at most 65534 (two registers)")));
+        }
+        inputs.push((r, path.clone()));
+        inputs.push((r + 1, path));
+        Ok(())
+    };
+    if let Some(r) = f.inputs.time_register {
+        pair(r, "inputs.time_register".into())?;
+    }
+    for (j, e) in f.inputs.encoder.iter().enumerate() {
+        pair(e.register, format!("inputs.encoder[{j}].register"))?;
+        if let Some(r) = e.rate_register {
+            pair(r, format!("inputs.encoder[{j}].rate_register"))?;
+        }
+    }
+    for (j, p) in f.inputs.pressure.iter().enumerate() {
+        inputs.push((p.register, format!("inputs.pressure[{j}].register")));
+    }
+    Ok((coils, holding, inputs))
+}
+
+/// No coil or register serves twice, and the coils and the input registers each fit the one
+/// request that writes or reads them every period (64 coils, 125 registers; the holding
+/// registers are written one by one). Each refusal is at the key that uses the address a
+/// second time, or at the one farthest from its block's start.
+fn check_layout(fail: &Fail, f: &File, muscles: &[String]) -> Result<(), DeviceError> {
+    let (coils, holding, inputs) = addresses(f, muscles).map_err(|(p, m)| fail.at(&p, m))?;
+    for (what, uses, most) in [
+        ("coil", coils, Some(64)),
+        ("holding register", holding, None),
+        ("input register", inputs, Some(125)),
+    ] {
+        let mut sorted: Vec<&(u16, String)> = uses.iter().collect();
+        sorted.sort_by_key(|(a, _)| *a); // stable: the file's order within one address
+        if let Some(w) = sorted.windows(2).find(|w| w[0].0 == w[1].0) {
+            // at the use further down the file
+            let line = |path: &str| line_of_key(fail.text, path);
+            let (first, again) = if line(&w[1].1) >= line(&w[0].1) {
+                (w[0], w[1])
+            } else {
+                (w[1], w[0])
+            };
+            return Err(fail.at(
+                &again.1,
+                format!("{what} {} serves twice (also {})", again.0, first.1),
+            ));
+        }
+        let (lo, hi) = (sorted[0], sorted[sorted.len() - 1]);
+        let n = u32::from(hi.0) - u32::from(lo.0) + 1;
+        if most.is_some_and(|most| n > most) {
+            return Err(fail.at(
+                &hi.1,
+                format!(
+                    "{}: the {what}s span {n} addresses from {} ({}): at most {} (one request)",
+                    hi.0,
+                    lo.0,
+                    lo.1,
+                    most.unwrap_or(0)
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The 1-based line of the key `path` (`a.b[2].c`) in `text`, or of its nearest parent found.
@@ -452,9 +514,18 @@ fn line_of_key(text: &str, path: &str) -> Option<usize> {
                 None => break,
             }
         }
-        span = item.span().or(span);
+        span = item.span().or_else(|| first_child_span(item)).or(span);
     }
     span.map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
+}
+
+/// The earliest span among a table's entries: where an implicit table (`[valves]` written
+/// only as `[valves.fe_ext]`, ...) begins.
+fn first_child_span(item: &toml_edit::Item) -> Option<std::ops::Range<usize>> {
+    item.as_table_like()?
+        .iter()
+        .filter_map(|(_, v)| v.span().or_else(|| first_child_span(v)))
+        .min_by_key(|s| s.start)
 }
 
 /// An error in a device file at a key path, with the key's line.
@@ -479,6 +550,12 @@ fn valve_coils(
     specs: &BTreeMap<String, ValveSpec>,
     muscles: &[String],
 ) -> Result<Vec<(u16, u16)>, DeviceError> {
+    if let Some(extra) = specs.keys().find(|k| !muscles.contains(k)) {
+        return Err(fail.at(
+            &format!("valves.{extra}"),
+            format!("not a muscle of the plant ({})", muscles.join(", ")),
+        ));
+    }
     let mut valves = Vec::new();
     for m in muscles {
         let v = specs.get(m).ok_or_else(|| {
@@ -491,12 +568,6 @@ fn valve_coils(
             )
         })?;
         valves.push((v.charge_coil, v.exhaust_coil));
-    }
-    if let Some(extra) = specs.keys().find(|k| !muscles.contains(k)) {
-        return Err(fail.at(
-            &format!("valves.{extra}"),
-            format!("not a muscle of the plant ({})", muscles.join(", ")),
-        ));
     }
     Ok(valves)
 }
@@ -703,6 +774,21 @@ mod tests {
         let bad = EXAMPLE_DEVICE.replace("[valves.ru_rad]", "[valves.ru_radial]");
         let e = Device::parse(&bad, "dev.toml", &m, &d).unwrap_err();
         assert!(e.to_string().contains("ru_rad"), "{e}");
+        // a syntax error is not blamed on a key
+        let bad = EXAMPLE_DEVICE.replace("connect_timeout_ms = 500", "connect_timeout_ms = 00");
+        let e = Device::parse(&bad, "dev.toml", &m, &d).unwrap_err();
+        assert!(e.to_string().contains("not a TOML file"), "{e}");
+        assert!(!e.to_string().contains("key ."), "{e}");
+        assert_eq!(
+            e.line,
+            Some(
+                bad.lines()
+                    .position(|l| l.starts_with("connect_timeout_ms"))
+                    .unwrap()
+                    + 1
+            ),
+            "{e}"
+        );
         let bad = EXAMPLE_DEVICE.replace("raw_max = 32000", "raw_max = \"lots\"");
         let e = Device::parse(&bad, "dev.toml", &m, &d).unwrap_err();
         assert!(e.line.is_some() && e.to_string().contains("raw_max"), "{e}");
@@ -723,5 +809,80 @@ mod tests {
                     + 1
             )
         );
+    }
+
+    /// The 1-based line of the first line of `text` that starts with `start`.
+    fn line(text: &str, start: &str) -> usize {
+        text.lines().position(|l| l.starts_with(start)).unwrap() + 1
+    }
+
+    #[test]
+    fn a_layout_error_names_the_key_that_uses_the_address_again_at_its_line() {
+        let (m, d) = names();
+        let cases: &[(&str, &str, &str, &str)] = &[
+            // (replace, with, the message's text, the line that starts with)
+            (
+                "exhaust_coil = 3\n",
+                "exhaust_coil = 2\n",
+                "valves.fe_flex.exhaust_coil: coil 2 serves twice (also valves.fe_flex.charge_coil)",
+                "exhaust_coil = 2",
+            ),
+            (
+                "dump_coil = 9 ",
+                "dump_coil = 8 ",
+                "supply.dump_coil: coil 8 serves twice (also supply.shutoff_coil)",
+                "dump_coil = 8",
+            ),
+            (
+                "# regulator_register = 101",
+                "regulator_register = 100",
+                "supply.regulator_register: holding register 100 serves twice (also watchdog.register)",
+                "regulator_register = 100",
+            ),
+            (
+                "time_register = 14 ",
+                "time_register = 5 ",
+                "inputs.pressure[4].register: input register 5 serves twice (also inputs.time_register)",
+                "register = 5",
+            ),
+            (
+                "rate_register = 12",
+                "rate_register = 65535",
+                "inputs.encoder[1].rate_register: 65535: must be at most 65534 (two registers)",
+                "rate_register = 65535",
+            ),
+            (
+                "rate_register = 12",
+                "rate_register = 400",
+                "inputs.encoder[1].rate_register: 401: the input registers span 402 addresses from 0 (inputs.sequence_register): at most 125",
+                "rate_register = 400",
+            ),
+            (
+                "shutoff_coil = 8 ",
+                "shutoff_coil = 80 ",
+                "supply.shutoff_coil: 80: the coils span 81 addresses",
+                "shutoff_coil = 80",
+            ),
+            // a misspelt valve at its own table, a missing one at the first valve table
+            (
+                "[valves.ru_rad]",
+                "[valves.ru_radial]",
+                "valves.ru_radial: not a muscle of the plant",
+                "[valves.ru_radial]",
+            ),
+            (
+                "[valves.ru_rad]\ncharge_coil = 6\nexhaust_coil = 7\n",
+                "",
+                "valves: no valve for muscle \"ru_rad\"",
+                "[valves.fe_ext]",
+            ),
+        ];
+        for (from, to, message, at) in cases {
+            assert!(EXAMPLE_DEVICE.contains(from), "{from}");
+            let bad = EXAMPLE_DEVICE.replacen(from, to, 1);
+            let e = Device::parse(&bad, "dev.toml", &m, &d).unwrap_err();
+            assert!(e.to_string().contains(message), "{from}: {e}");
+            assert_eq!(e.line, Some(line(&bad, at)), "{from}: {e}");
+        }
     }
 }
