@@ -264,36 +264,6 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
 }
 
 #[no_mangle]
-pub unsafe extern "C" fn fmi2EnterInitializationMode(c: *mut c_void) -> Status {
-    unsafe { with(c, |_| OK) }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2ExitInitializationMode(c: *mut c_void) -> Status {
-    unsafe {
-        with(c, |comp| {
-            let r = comp.instance.exit_initialization();
-            comp.result(r)
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2Terminate(c: *mut c_void) -> Status {
-    unsafe { with(c, |_| OK) }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> Status {
-    unsafe {
-        with(c, |comp| {
-            let r = comp.instance.reset();
-            comp.result(r)
-        })
-    }
-}
-
-#[no_mangle]
 pub unsafe extern "C" fn fmi2GetReal(
     c: *mut c_void,
     vr: *const c_uint,
@@ -324,42 +294,6 @@ pub unsafe extern "C" fn fmi2GetInteger(
                 Ok(())
             });
             comp.result(r)
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2GetBoolean(
-    c: *mut c_void,
-    _vr: *const c_uint,
-    n: usize,
-    _value: *mut c_int,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(if n == 0 {
-                Ok(())
-            } else {
-                Err("this FMU has no Boolean variables".into())
-            })
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2GetString(
-    c: *mut c_void,
-    _vr: *const c_uint,
-    n: usize,
-    _value: *mut *const c_char,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(if n == 0 {
-                Ok(())
-            } else {
-                Err("this FMU has no String variables".into())
-            })
         })
     }
 }
@@ -398,42 +332,6 @@ pub unsafe extern "C" fn fmi2SetInteger(
                 .zip(v)
                 .try_for_each(|(r, x)| comp.instance.set_integer(*r, *x));
             comp.result(r)
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2SetBoolean(
-    c: *mut c_void,
-    _vr: *const c_uint,
-    n: usize,
-    _value: *const c_int,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(if n == 0 {
-                Ok(())
-            } else {
-                Err("this FMU has no Boolean variables".into())
-            })
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2SetString(
-    c: *mut c_void,
-    _vr: *const c_uint,
-    n: usize,
-    _value: *const *const c_char,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(if n == 0 {
-                Ok(())
-            } else {
-                Err("this FMU has no String variables".into())
-            })
         })
     }
 }
@@ -487,131 +385,6 @@ pub unsafe extern "C" fn fmi2FreeFMUstate(c: *mut c_void, state: *mut *mut c_voi
 }
 
 #[no_mangle]
-pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
-    c: *mut c_void,
-    _s: *mut c_void,
-    _size: *mut usize,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(Err(
-                "serialising the FMU state is not supported (canSerializeFMUstate = false)".into(),
-            ))
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2SerializeFMUstate(
-    c: *mut c_void,
-    _s: *mut c_void,
-    _b: *mut c_char,
-    _n: usize,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(Err(
-                "serialising the FMU state is not supported (canSerializeFMUstate = false)".into(),
-            ))
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
-    c: *mut c_void,
-    _b: *const c_char,
-    _n: usize,
-    _s: *mut *mut c_void,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(Err(
-                "serialising the FMU state is not supported (canSerializeFMUstate = false)".into(),
-            ))
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
-    c: *mut c_void,
-    _u: *const c_uint,
-    _nu: usize,
-    _k: *const c_uint,
-    _nk: usize,
-    _dk: *const c_double,
-    _du: *mut c_double,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(Err(
-                "directional derivatives are not provided (providesDirectionalDerivative = false)"
-                    .into(),
-            ))
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
-    c: *mut c_void,
-    _vr: *const c_uint,
-    _n: usize,
-    _o: *const c_int,
-    _v: *const c_double,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(Err(
-                "the inputs are discrete valve states: no input derivatives".into(),
-            ))
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
-    c: *mut c_void,
-    _vr: *const c_uint,
-    _n: usize,
-    _o: *const c_int,
-    _v: *mut c_double,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(Err(
-                "output derivatives are not provided (maxOutputDerivativeOrder = 0)".into(),
-            ))
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2DoStep(
-    c: *mut c_void,
-    t: c_double,
-    h: c_double,
-    _no_rollback: c_int,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            let r = comp.instance.do_step(t, h);
-            comp.result(r)
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2CancelStep(c: *mut c_void) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(Err("steps run to completion: nothing to cancel".into()))
-        })
-    }
-}
-
-#[no_mangle]
 pub unsafe extern "C" fn fmi2GetStatus(c: *mut c_void, _kind: c_int, value: *mut Status) -> Status {
     unsafe {
         with(c, |comp| {
@@ -644,19 +417,6 @@ pub unsafe extern "C" fn fmi2GetRealStatus(
 }
 
 #[no_mangle]
-pub unsafe extern "C" fn fmi2GetIntegerStatus(
-    c: *mut c_void,
-    _kind: c_int,
-    _value: *mut c_int,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(Err("fmi2GetIntegerStatus: no integer status".into()))
-        })
-    }
-}
-
-#[no_mangle]
 pub unsafe extern "C" fn fmi2GetBooleanStatus(
     c: *mut c_void,
     kind: c_int,
@@ -675,15 +435,102 @@ pub unsafe extern "C" fn fmi2GetBooleanStatus(
     }
 }
 
-#[no_mangle]
-pub unsafe extern "C" fn fmi2GetStringStatus(
-    c: *mut c_void,
-    _kind: c_int,
-    _value: *mut *const c_char,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            comp.result(Err("fmi2GetStringStatus: no pending status".into()))
-        })
-    }
+/// Entry points that hand their call to one method of the [`Instance`] and report its result.
+macro_rules! delegated {
+    ($($name:ident($($arg:ident: $ty:ty),*) => $method:ident($($pass:ident),*);)*) => {$(
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(c: *mut c_void, $($arg: $ty),*) -> Status {
+            unsafe {
+                with(c, |comp| {
+                    let r = comp.instance.$method($($pass),*);
+                    comp.result(r)
+                })
+            }
+        }
+    )*};
+}
+
+delegated! {
+    fmi2ExitInitializationMode() => exit_initialization();
+    fmi2Reset() => reset();
+    fmi2DoStep(t: c_double, h: c_double, _no_rollback: c_int) => do_step(t, h);
+}
+
+/// Entry points with nothing to do in this FMU's life cycle.
+macro_rules! nothing_to_do {
+    ($($name:ident;)*) => {$(
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(c: *mut c_void) -> Status {
+            unsafe { with(c, |_| OK) }
+        }
+    )*};
+}
+
+nothing_to_do! {
+    fmi2EnterInitializationMode;
+    fmi2Terminate;
+}
+
+/// Entry points of a variable type this FMU does not have: an empty list is fine, any variable
+/// is an error that says so.
+macro_rules! no_variables {
+    ($($name:ident($value:ty) => $kind:literal;)*) => {$(
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(
+            c: *mut c_void,
+            _vr: *const c_uint,
+            n: usize,
+            _value: $value,
+        ) -> Status {
+            unsafe {
+                with(c, |comp| {
+                    comp.result(if n == 0 {
+                        Ok(())
+                    } else {
+                        Err(concat!("this FMU has no ", $kind, " variables").into())
+                    })
+                })
+            }
+        }
+    )*};
+}
+
+no_variables! {
+    fmi2GetBoolean(*mut c_int) => "Boolean";
+    fmi2GetString(*mut *const c_char) => "String";
+    fmi2SetBoolean(*const c_int) => "Boolean";
+    fmi2SetString(*const *const c_char) => "String";
+}
+
+/// Entry points of capabilities this FMU does not declare: an error that says which flag of
+/// the model description declines it, whatever the arguments.
+macro_rules! declined {
+    ($($name:ident($($arg:ident: $ty:ty),*) => $why:expr;)*) => {$(
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(c: *mut c_void, $($arg: $ty),*) -> Status {
+            unsafe { with(c, |comp| comp.result(Err($why.into()))) }
+        }
+    )*};
+}
+
+const NO_SERIALISING: &str =
+    "serialising the FMU state is not supported (canSerializeFMUstate = false)";
+
+declined! {
+    fmi2SerializedFMUstateSize(_s: *mut c_void, _size: *mut usize) => NO_SERIALISING;
+    fmi2SerializeFMUstate(_s: *mut c_void, _b: *mut c_char, _n: usize) => NO_SERIALISING;
+    fmi2DeSerializeFMUstate(_b: *const c_char, _n: usize, _s: *mut *mut c_void) => NO_SERIALISING;
+    fmi2GetDirectionalDerivative(
+        _u: *const c_uint, _nu: usize, _k: *const c_uint, _nk: usize, _dk: *const c_double,
+        _du: *mut c_double
+    ) => "directional derivatives are not provided (providesDirectionalDerivative = false)";
+    fmi2SetRealInputDerivatives(
+        _vr: *const c_uint, _n: usize, _o: *const c_int, _v: *const c_double
+    ) => "the inputs are discrete valve states: no input derivatives";
+    fmi2GetRealOutputDerivatives(
+        _vr: *const c_uint, _n: usize, _o: *const c_int, _v: *mut c_double
+    ) => "output derivatives are not provided (maxOutputDerivativeOrder = 0)";
+    fmi2CancelStep() => "steps run to completion: nothing to cancel";
+    fmi2GetIntegerStatus(_kind: c_int, _value: *mut c_int) => "fmi2GetIntegerStatus: no integer status";
+    fmi2GetStringStatus(_kind: c_int, _value: *mut *const c_char) => "fmi2GetStringStatus: no pending status";
 }

@@ -1,11 +1,13 @@
-//! Errors of reading and checking a scenario: each names where (file), which key, the value and
-//! what is allowed.
+//! Errors of reading and checking an input file (a scenario here; the therapy crate's protocols,
+//! requests and profiles too): each names where (file), which key, the value and what is
+//! allowed. One type for every input, so that a caller (the console's form, the CLI) reads
+//! every file's error the same way.
 
 use thiserror::Error;
 
-/// A scenario that cannot be used.
+/// An input that cannot be used.
 #[derive(Debug, Clone, PartialEq, Error)]
-pub enum ScenarioError {
+pub enum InputError {
     /// The file could not be read.
     #[error("{origin}: cannot read: {message}")]
     Read {
@@ -38,12 +40,36 @@ pub enum ScenarioError {
     },
 }
 
-impl ScenarioError {
+impl InputError {
     /// The key path of the error, if it has one.
     pub fn key(&self) -> Option<&str> {
         match self {
-            ScenarioError::Read { .. } => None,
-            ScenarioError::Parse { key, .. } | ScenarioError::Field { key, .. } => Some(key),
+            InputError::Read { .. } => None,
+            InputError::Parse { key, .. } | InputError::Field { key, .. } => Some(key),
         }
     }
+}
+
+/// A scenario that cannot be used.
+pub type ScenarioError = InputError;
+
+/// Deserialises TOML `text` into `T`; a wrong type, a missing or unknown key is a
+/// [`InputError::Parse`] that names the key path (`(document)` for a syntax error) and the
+/// parser's message with its line and column.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    origin: &str,
+) -> Result<T, InputError> {
+    serde_path_to_error::deserialize(toml::Deserializer::new(text)).map_err(|e| {
+        let key = e.path().to_string();
+        InputError::Parse {
+            origin: origin.to_string(),
+            key: if key.is_empty() || key == "." {
+                "(document)".into()
+            } else {
+                key
+            },
+            message: e.into_inner().to_string().trim().to_string(),
+        }
+    })
 }

@@ -27,7 +27,7 @@ pub mod presets;
 pub mod spec;
 
 pub use compile::{compile, locate, parse, SafetyValves, Scenario};
-pub use error::ScenarioError;
+pub use error::{InputError, ScenarioError};
 pub use keys::{set_raw, set_value};
 
 /// Reads a scenario from a file path, or a built-in preset when no such file exists.

@@ -2,39 +2,15 @@
 
 use thiserror::Error;
 
+pub use pamexo_scenario::InputError;
+
 /// A therapy input or run that cannot be used.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum TherapyError {
-    /// A file could not be read.
-    #[error("{origin}: cannot read: {message}")]
-    Read {
-        /// File or built-in name.
-        origin: String,
-        /// Reason.
-        message: String,
-    },
-    /// Not valid TOML, a wrong type, a missing or unknown key.
-    #[error("{origin}: {key}:\n{message}")]
-    Parse {
-        /// File or built-in name.
-        origin: String,
-        /// Key path.
-        key: String,
-        /// Parser message with line and column.
-        message: String,
-    },
-    /// A value out of range.
-    #[error("{origin}: {key} = {value}: {allowed}")]
-    Field {
-        /// File or built-in name.
-        origin: String,
-        /// Key path.
-        key: String,
-        /// The value.
-        value: String,
-        /// The allowed range.
-        allowed: String,
-    },
+    /// A file or built-in text that cannot be used (unreadable, not TOML, a wrong, missing or
+    /// unknown key, a value out of range): the same type as a scenario's errors.
+    #[error(transparent)]
+    Input(#[from] InputError),
     /// A simulation failed.
     #[error("{0}")]
     Run(String),
@@ -52,18 +28,7 @@ pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
     text: &str,
     origin: &str,
 ) -> Result<T, TherapyError> {
-    serde_path_to_error::deserialize(toml::Deserializer::new(text)).map_err(|e| {
-        let key = e.path().to_string();
-        TherapyError::Parse {
-            origin: origin.to_string(),
-            key: if key.is_empty() || key == "." {
-                "(document)".into()
-            } else {
-                key
-            },
-            message: e.into_inner().to_string().trim().to_string(),
-        }
-    })
+    Ok(pamexo_scenario::error::parse_toml(text, origin)?)
 }
 
 /// Range checks that name the origin.
@@ -73,12 +38,12 @@ pub(crate) struct Check<'a> {
 
 impl Check<'_> {
     pub fn err(&self, key: &str, value: impl ToString, allowed: impl Into<String>) -> TherapyError {
-        TherapyError::Field {
+        TherapyError::Input(InputError::Field {
             origin: self.origin.to_string(),
             key: key.to_string(),
             value: value.to_string(),
             allowed: allowed.into(),
-        }
+        })
     }
 
     /// `lo < v <= hi` (or `lo <= v` when `lo_incl`).
@@ -115,7 +80,7 @@ pub(crate) fn read_arg(
     builtins: &str,
 ) -> Result<(String, String, bool), TherapyError> {
     if std::path::Path::new(arg).exists() {
-        let text = std::fs::read_to_string(arg).map_err(|e| TherapyError::Read {
+        let text = std::fs::read_to_string(arg).map_err(|e| InputError::Read {
             origin: arg.into(),
             message: e.to_string(),
         })?;
@@ -123,9 +88,10 @@ pub(crate) fn read_arg(
     } else if let Some(t) = builtin(arg) {
         Ok((t.to_string(), format!("built-in {arg}"), false))
     } else {
-        Err(TherapyError::Read {
+        Err(InputError::Read {
             origin: arg.into(),
             message: format!("no such file (or {builtins})"),
-        })
+        }
+        .into())
     }
 }

@@ -42,7 +42,7 @@ pub mod stepper;
 pub mod supervisor;
 pub mod vent;
 
-pub use error::TherapyError;
+pub use error::{InputError, TherapyError};
 
 /// The wrist's muscles, in the order of protocol files and traces.
 pub const MUSCLES: [&str; 4] = ["fe_ext", "fe_flex", "ru_uln", "ru_rad"];

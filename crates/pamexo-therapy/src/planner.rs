@@ -608,7 +608,7 @@ pub fn plan_with(
         hi
     };
     if request.angle > permitted {
-        return Err(TherapyError::Field {
+        return Err(TherapyError::Input(crate::error::InputError::Field {
             origin: "request".into(),
             key: "request.angle_deg".into(),
             value: format!("{:.1}", request.angle.to_degrees()),
@@ -617,7 +617,7 @@ pub fn plan_with(
                 request.direction.name(),
                 permitted.to_degrees()
             ),
-        });
+        }));
     }
     let mut feasible = Vec::new();
     let mut within_limits = Vec::new();

@@ -309,15 +309,7 @@ fn passive(
         return Ok(None);
     };
     let wrist = pamexo_scenario::compile::passive_wrist(&spec, c.origin, "patient.passive")
-        .map_err(|e| match e {
-            pamexo_scenario::ScenarioError::Field {
-                key,
-                value,
-                allowed,
-                ..
-            } => c.err(&key, value, allowed),
-            other => c.err("patient.passive", "-", other.to_string()),
-        })?;
+        .map_err(TherapyError::Input)?;
     for (dof, w) in ["fe", "ru"].iter().zip(wrists) {
         if w.wrist_stiffness_n_m_per_rad != 0.0 {
             return Err(c.err(

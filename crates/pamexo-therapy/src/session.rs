@@ -243,7 +243,7 @@ fn session_profile(
     match base_dir.map(|d| d.join(&s.profile)).filter(|p| p.exists()) {
         Some(p) => Profile::load(&p.to_string_lossy()),
         None => Profile::load(&s.profile).map_err(|e| match e {
-            TherapyError::Read { message, .. } => {
+            TherapyError::Input(crate::error::InputError::Read { message, .. }) => {
                 c.err("session.profile", format!("{:?}", s.profile), message)
             }
             other => other,

@@ -14,6 +14,7 @@ use axum::routing::{get, post};
 use axum::{Json, Router};
 use pamexo_therapy::planner::{plan, Answer, Request};
 use pamexo_therapy::profile::Profile;
+use pamexo_therapy::InputError;
 use pamexo_therapy::TherapyError;
 use serde_json::{json, Map, Value};
 use std::sync::Arc;
@@ -109,14 +110,14 @@ impl ApiError {
                 .to_string()
         };
         let body = match &e {
-            TherapyError::Field {
+            TherapyError::Input(InputError::Field {
                 key,
                 value,
                 allowed,
                 ..
-            } => json!({
+            }) => json!({
                 "error": format!("{key} = {value}: {allowed}"), "field": strip(key), "value": value, "allowed": allowed}),
-            TherapyError::Parse { key, message, .. } => json!({
+            TherapyError::Input(InputError::Parse { key, message, .. }) => json!({
                 "error": format!("{key}: {message}"), "field": strip(key), "allowed": message}),
             other => json!({"error": other.to_string()}),
         };
