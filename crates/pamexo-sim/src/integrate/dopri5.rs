@@ -6,7 +6,8 @@
 #![allow(clippy::needless_range_loop)] // the stage loops read like the Butcher tableau
 
 use super::{
-    empty_segment, next_step, non_finite, wants, OdeSystem, SegmentEnd, Sink, Stats, Tolerances,
+    begin_segment, emit_step, next_step, non_finite, step_wants, OdeSystem, SegmentEnd, Sink,
+    Stats, Tolerances,
 };
 
 const C2: f64 = 1.0 / 5.0;
@@ -178,14 +179,10 @@ impl Dopri5 {
         end: SegmentEnd,
     ) -> Result<(), StepFailure> {
         let n = sys.len();
-        self.stats.segments += 1;
-        let span = t1 - t0;
-        if span <= 0.0 {
-            empty_segment(sink, t1, y, end);
+        let Some(span) = begin_segment(sys, &mut self.stats, t0, t1, y, &mut self.k[0], sink, end)
+        else {
             return Ok(());
-        }
-        sys.rhs(t0, y, &mut self.k[0]);
-        self.stats.rhs_evaluations += 1;
+        };
         let mut h = self.initial_step(sys, t0, y, span);
         let mut t = t0;
         let mut fac_old: f64 = 1e-4;
@@ -230,14 +227,12 @@ impl Dopri5 {
                     }
                 }
                 let t_new = if last { t1 } else { t + h };
-                let step_end = if last { end } else { SegmentEnd::Open };
-                if wants(sink, t_new, step_end).is_some() {
+                if step_wants(sink, t_new, last, end) {
                     self.prepare_dense(h, y, n);
-                    while let Some(tn) = wants(sink, t_new, step_end) {
-                        let theta = ((tn - t) / h).clamp(0.0, 1.0);
-                        self.interpolate(theta, n);
-                        sink.emit(tn, &self.out);
-                    }
+                    let dense = &self.dense;
+                    emit_step(sink, t, h, t_new, last, end, &mut self.out, |theta, out| {
+                        interpolate(dense, theta, &mut out[..n]);
+                    });
                 }
                 y[..n].copy_from_slice(&self.y_new[..n]);
                 self.k.swap(0, 6); // FSAL: f(t+h, y_new) is the next k1
@@ -337,14 +332,15 @@ impl Dopri5 {
                     + D7 * k[6][i]);
         }
     }
+}
 
-    /// The continuous extension at `theta` in [0, 1] into `self.out`.
-    #[inline]
-    fn interpolate(&mut self, theta: f64, n: usize) {
-        let [r1, r2, r3, r4, r5] = &self.dense;
-        let th1 = 1.0 - theta;
-        for i in 0..n {
-            self.out[i] = r1[i] + theta * (r2[i] + th1 * (r3[i] + theta * (r4[i] + th1 * r5[i])));
-        }
+/// The continuous extension of the step whose coefficients `dense` holds, at `theta` in
+/// [0, 1], into `out` (Hairer, Nørsett and Wanner I, Sect. II.6, code DOPRI5).
+#[inline]
+fn interpolate(dense: &[Vec<f64>; 5], theta: f64, out: &mut [f64]) {
+    let [r1, r2, r3, r4, r5] = dense;
+    let th1 = 1.0 - theta;
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = r1[i] + theta * (r2[i] + th1 * (r3[i] + theta * (r4[i] + th1 * r5[i])));
     }
 }

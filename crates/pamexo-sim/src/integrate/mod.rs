@@ -110,6 +110,62 @@ pub(crate) fn wants(sink: &dyn Sink, t_end: f64, end: SegmentEnd) -> Option<f64>
     inside.then_some(tn)
 }
 
+/// The start that every integrator shares: counts the segment; a segment of zero length hands
+/// `y` at `t1` to the sink when it closes the run and returns `None`; any other evaluates
+/// f(t0, y) into `f0` and returns the span.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn begin_segment<S: OdeSystem>(
+    sys: &S,
+    stats: &mut Stats,
+    t0: f64,
+    t1: f64,
+    y: &[f64],
+    f0: &mut [f64],
+    sink: &mut dyn Sink,
+    end: SegmentEnd,
+) -> Option<f64> {
+    stats.segments += 1;
+    let span = t1 - t0;
+    if span <= 0.0 {
+        empty_segment(sink, t1, y, end);
+        return None;
+    }
+    sys.rhs(t0, y, f0);
+    stats.rhs_evaluations += 1;
+    Some(span)
+}
+
+/// The output of an accepted step that every integrator shares: the sink gets each time it
+/// wants inside the step of size `h` from `t` to `t_new` (`t_new` too when the step is the
+/// `last` of a segment that closes the run). `fill(theta, out)` writes the step's continuous
+/// extension at theta = (t_out - t) / h into `out`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub(crate) fn emit_step(
+    sink: &mut dyn Sink,
+    t: f64,
+    h: f64,
+    t_new: f64,
+    last: bool,
+    end: SegmentEnd,
+    out: &mut [f64],
+    mut fill: impl FnMut(f64, &mut [f64]),
+) {
+    let step_end = if last { end } else { SegmentEnd::Open };
+    while let Some(tn) = wants(sink, t_new, step_end) {
+        fill(((tn - t) / h).clamp(0.0, 1.0), out);
+        sink.emit(tn, out);
+    }
+}
+
+/// Whether the sink wants any time inside the step (see [`emit_step`]): DOPRI5 then prepares
+/// its dense output.
+#[inline]
+pub(crate) fn step_wants(sink: &dyn Sink, t_new: f64, last: bool, end: SegmentEnd) -> bool {
+    let step_end = if last { end } else { SegmentEnd::Open };
+    wants(sink, t_new, step_end).is_some()
+}
+
 /// A segment of zero length: the sink gets `y` at `t1` when the segment closes the run.
 pub(crate) fn empty_segment(sink: &mut dyn Sink, t1: f64, y: &[f64], end: SegmentEnd) {
     if end == SegmentEnd::Closed {

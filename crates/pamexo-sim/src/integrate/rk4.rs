@@ -8,7 +8,7 @@
 #![allow(clippy::needless_range_loop)] // the stage loops read like the Butcher tableau
 
 use super::dopri5::StepFailure;
-use super::{empty_segment, hermite, wants, OdeSystem, SegmentEnd, Sink, Stats};
+use super::{begin_segment, emit_step, hermite, OdeSystem, SegmentEnd, Sink, Stats};
 
 /// The fixed-step RK4 integrator with its workspace.
 #[derive(Debug, Clone)]
@@ -78,20 +78,16 @@ impl Rk4 {
         end: SegmentEnd,
     ) -> Result<(), StepFailure> {
         let n = sys.len();
-        self.stats.segments += 1;
-        let span = t1 - t0;
-        if span <= 0.0 {
-            empty_segment(sink, t1, y, end);
+        let Some(span) = begin_segment(sys, &mut self.stats, t0, t1, y, &mut self.k[0], sink, end)
+        else {
             return Ok(());
-        }
+        };
         let wanted = ((span / self.step) - 1e-9).ceil().max(1.0);
         if wanted.is_nan() || wanted > self.max_steps as f64 {
             return Err(StepFailure::TooManySteps { time: t0 });
         }
         let steps = wanted as usize;
         let h = span / steps as f64;
-        sys.rhs(t0, y, &mut self.k[0]);
-        self.stats.rhs_evaluations += 1;
         for s in 0..steps {
             let t = t0 + s as f64 * h;
             let last = s + 1 == steps;
@@ -103,20 +99,10 @@ impl Rk4 {
                 return Err(StepFailure::NonFinite { time: t, slot });
             }
             self.stats.accepted_steps += 1;
-            let step_end = if last { end } else { SegmentEnd::Open };
-            while let Some(tn) = wants(sink, t_new, step_end) {
-                let th = ((tn - t) / h).clamp(0.0, 1.0);
-                hermite(
-                    &mut self.out[..n],
-                    th,
-                    h,
-                    y,
-                    &self.k[0],
-                    &self.y_new,
-                    &self.f_end,
-                );
-                sink.emit(tn, &self.out);
-            }
+            let (f0, y1, f1) = (&self.k[0], &self.y_new, &self.f_end);
+            emit_step(sink, t, h, t_new, last, end, &mut self.out, |theta, out| {
+                hermite(&mut out[..n], theta, h, y, f0, y1, f1);
+            });
             y[..n].copy_from_slice(&self.y_new[..n]);
             std::mem::swap(&mut self.k[0], &mut self.f_end);
         }

@@ -15,7 +15,7 @@
 #![allow(clippy::needless_range_loop)] // the stage loops read like the method's tableau
 
 use super::{
-    empty_segment, hermite, next_step, non_finite, wants, OdeSystem, SegmentEnd, Sink, Stats,
+    begin_segment, emit_step, hermite, next_step, non_finite, OdeSystem, SegmentEnd, Sink, Stats,
     Tolerances,
 };
 use crate::integrate::dopri5::StepFailure;
@@ -280,14 +280,10 @@ impl Rodas4 {
         end: SegmentEnd,
     ) -> Result<(), StepFailure> {
         let n = sys.len();
-        self.stats.segments += 1;
-        let span = t1 - t0;
-        if span <= 0.0 {
-            empty_segment(sink, t1, y, end);
+        let Some(span) = begin_segment(sys, &mut self.stats, t0, t1, y, &mut self.f0, sink, end)
+        else {
             return Ok(());
-        }
-        sys.rhs(t0, y, &mut self.f0);
-        self.stats.rhs_evaluations += 1;
+        };
         let mut h = (1e-4 * span).max(1e-7).min(self.max_step).min(span);
         let mut t = t0;
         let mut steps = 0usize;
@@ -309,20 +305,10 @@ impl Rodas4 {
                 let t_new = if last { t1 } else { t + h };
                 sys.rhs(t_new, &self.y_new, &mut self.f1);
                 self.stats.rhs_evaluations += 1;
-                let step_end = if last { end } else { SegmentEnd::Open };
-                while let Some(tn) = wants(sink, t_new, step_end) {
-                    let theta = ((tn - t) / h).clamp(0.0, 1.0);
-                    hermite(
-                        &mut self.out[..n],
-                        theta,
-                        h,
-                        y,
-                        &self.f0,
-                        &self.y_new,
-                        &self.f1,
-                    );
-                    sink.emit(tn, &self.out);
-                }
+                let (f0, y1, f1) = (&self.f0, &self.y_new, &self.f1);
+                emit_step(sink, t, h, t_new, last, end, &mut self.out, |theta, out| {
+                    hermite(&mut out[..n], theta, h, y, f0, y1, f1);
+                });
                 y[..n].copy_from_slice(&self.y_new[..n]);
                 std::mem::swap(&mut self.f0, &mut self.f1);
                 fresh_jacobian = false;
