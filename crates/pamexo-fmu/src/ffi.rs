@@ -299,44 +299,6 @@ pub unsafe extern "C" fn fmi2GetInteger(
 }
 
 #[no_mangle]
-pub unsafe extern "C" fn fmi2SetReal(
-    c: *mut c_void,
-    vr: *const c_uint,
-    n: usize,
-    value: *const c_double,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            let (vr, v) = (slice(vr, n), slice(value, n));
-            let r = vr
-                .iter()
-                .zip(v)
-                .try_for_each(|(r, x)| comp.instance.set_real(*r, *x));
-            comp.result(r)
-        })
-    }
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi2SetInteger(
-    c: *mut c_void,
-    vr: *const c_uint,
-    n: usize,
-    value: *const c_int,
-) -> Status {
-    unsafe {
-        with(c, |comp| {
-            let (vr, v) = (slice(vr, n), slice(value, n));
-            let r = vr
-                .iter()
-                .zip(v)
-                .try_for_each(|(r, x)| comp.instance.set_integer(*r, *x));
-            comp.result(r)
-        })
-    }
-}
-
-#[no_mangle]
 pub unsafe extern "C" fn fmi2GetFMUstate(c: *mut c_void, state: *mut *mut c_void) -> Status {
     unsafe {
         with(c, |comp| {
@@ -533,4 +495,34 @@ declined! {
     fmi2CancelStep() => "steps run to completion: nothing to cancel";
     fmi2GetIntegerStatus(_kind: c_int, _value: *mut c_int) => "fmi2GetIntegerStatus: no integer status";
     fmi2GetStringStatus(_kind: c_int, _value: *mut *const c_char) => "fmi2GetStringStatus: no pending status";
+}
+
+/// The setters: each value reference in turn, stopping at the first the instance refuses
+/// (a fixed parameter after initialisation, an unknown reference, a value out of range).
+macro_rules! setters {
+    ($($name:ident($value:ty) => $method:ident;)*) => {$(
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(
+            c: *mut c_void,
+            vr: *const c_uint,
+            n: usize,
+            value: *const $value,
+        ) -> Status {
+            unsafe {
+                with(c, |comp| {
+                    let (vr, v) = (slice(vr, n), slice(value, n));
+                    let r = vr
+                        .iter()
+                        .zip(v)
+                        .try_for_each(|(r, x)| comp.instance.$method(*r, *x));
+                    comp.result(r)
+                })
+            }
+        }
+    )*};
+}
+
+setters! {
+    fmi2SetReal(c_double) => set_real;
+    fmi2SetInteger(c_int) => set_integer;
 }
