@@ -8,7 +8,7 @@
 
 use numpy::IntoPyArray;
 use pamexo_model::ValveState;
-use pamexo_scenario::{keys, parse, presets, set_raw};
+use pamexo_scenario::{compile, keys, parse, presets};
 use pamexo_sweep::design::{Design, DesignSpec};
 use pamexo_sweep::{metrics, summary, RunOptions, Runner};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
@@ -40,11 +40,13 @@ fn presets_list() -> Vec<String> {
     presets::names().into_iter().map(String::from).collect()
 }
 
-/// A scenario: its text (comments kept, the source of truth) and its compiled form.
+/// A scenario: its document (the text with every comment, edited in place by `set`) and its
+/// compiled form (compiled from the spec that each `set` edits, without parsing the text
+/// again).
 #[pyclass(module = "pamexo._native", name = "Scenario")]
 #[derive(Clone)]
 struct PyScenario {
-    text: String,
+    doc: toml_edit::DocumentMut,
     origin: String,
     compiled: pamexo_scenario::Scenario,
 }
@@ -142,17 +144,31 @@ fn to_python(py: Python<'_>, value: &toml::Value) -> PyResult<Py<PyAny>> {
 }
 
 impl PyScenario {
-    /// Sets each (key, TOML literal) in the text, then compiles once; nothing changes when
-    /// one is refused.
+    /// Sets each (key, TOML literal) in the spec, compiles once, then writes them into the
+    /// document; nothing changes when one is refused.
     fn apply(&mut self, pairs: &[(String, String)]) -> PyResult<()> {
-        let mut text = self.text.clone();
+        let mut spec = self.compiled.spec.clone();
+        let mut values = Vec::with_capacity(pairs.len());
         for (key, literal) in pairs {
-            text = set_raw(&text, key, literal, None).map_err(user_error)?;
+            let value: toml_edit::Value = literal.parse().map_err(|e| {
+                user_error(format!("key {key}: {literal:?} is not a TOML value: {e}"))
+            })?;
+            spec = keys::set(&spec, key, keys::plain(&value)).map_err(user_error)?;
+            values.push(value);
         }
         let what: Vec<String> = pairs.iter().map(|(k, v)| format!("{k} = {v}")).collect();
-        let compiled = parse(&text, &format!("{} with {}", self.origin, what.join(", ")))
-            .map_err(|e| user_error(e.to_string()))?;
-        self.text = text;
+        let origin = format!("{} with {}", self.origin, what.join(", "));
+        let compiled = compile(spec, &origin).map_err(|e| user_error(e.to_string()))?;
+        // one key edits the document in place (a refusal leaves it as it was); several edit
+        // a copy, so that none is written when one is refused
+        let mut copy = (pairs.len() > 1).then(|| self.doc.clone());
+        let doc = copy.as_mut().unwrap_or(&mut self.doc);
+        for ((key, _), value) in pairs.iter().zip(values) {
+            keys::set_in_document(doc, key, value, None).map_err(user_error)?;
+        }
+        if let Some(doc) = copy {
+            self.doc = doc;
+        }
         self.compiled = compiled;
         Ok(())
     }
@@ -172,8 +188,11 @@ impl PyScenario {
 
     fn from_text(text: String, origin: String) -> PyResult<Self> {
         let compiled = parse(&text, &origin).map_err(|e| user_error(e.to_string()))?;
+        let doc = text
+            .parse()
+            .map_err(|e| user_error(format!("{origin}: not valid TOML: {e}")))?;
         Ok(PyScenario {
-            text,
+            doc,
             origin,
             compiled,
         })
@@ -223,7 +242,7 @@ impl PyScenario {
     /// sessions build their plant the same way.
     fn with_patient(&self, profile: &str) -> PyResult<Self> {
         let p = pamexo_therapy::Profile::load(profile).map_err(therapy_error)?;
-        let text = pamexo_therapy::profile::patient_scenario(&self.text, &p)
+        let text = pamexo_therapy::profile::patient_scenario(&self.doc.to_string(), &p)
             .map_err(|e| user_error(format!("{}: {e}", self.origin)))?;
         Self::from_text(text, format!("{} with patient {}", self.origin, p.name))
     }
@@ -266,7 +285,7 @@ impl PyScenario {
         let me = slf.borrow();
         (
             slf.get_type().into_any(),
-            (me.text.clone(), me.origin.clone()),
+            (me.doc.to_string(), me.origin.clone()),
         )
     }
 
@@ -289,7 +308,7 @@ impl PyScenario {
 
     /// The scenario as TOML text (comments kept).
     fn to_toml(&self) -> String {
-        self.text.clone()
+        self.doc.to_string()
     }
 
     /// The scenario's name.

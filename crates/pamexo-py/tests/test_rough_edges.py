@@ -136,3 +136,21 @@ def test_a_link_that_cannot_connect_is_a_link_error():
     with pytest.raises(pamexo.LinkError, match="cannot connect") as e:
         pamexo.Plant.over_device("wrist-paper", address="127.0.0.1:9")
     assert e.value.tripped is False and e.value.safe_state_confirmed is None
+
+
+def test_the_text_and_the_compiled_scenario_agree_after_sets():
+    # set edits the compiled spec and the commented text separately: both must say the same
+    s = pamexo.Scenario.preset("wrist-paper-ta0.3")
+    s.set("joints.fe.inertia_kg_m2", 0.021)
+    s.set("initial.angles_deg.fe", 1.5)
+    s.set("safety.relief_pressure_bar_abs", 6.2)
+    s.set("solver.max_steps", 5000.0)
+    s.set_many({"muscle.force_scale": 0.9, "schedule.actuation_time_s": 0.25})
+    again = pamexo.Scenario.from_toml(s.to_toml())
+    for key in ["joints.fe.inertia_kg_m2", "initial.angles_deg", "safety.relief_pressure_bar_abs",
+                "solver.max_steps", "muscle.force_scale", "schedule.actuation_time_s"]:
+        assert again.get(key) == s.get(key), key
+    a = pamexo.simulate(s, columns=["theta_fe_deg"]).trace["theta_fe_deg"]
+    b = pamexo.simulate(again, columns=["theta_fe_deg"]).trace["theta_fe_deg"]
+    assert a.shape == b.shape and (a == b).all()
+    assert "# paper: Eq. (5)" in s.to_toml()

@@ -185,12 +185,39 @@ const COMMENT_COLUMN: usize = 42;
 fn set_item(
     text: &str,
     key: &str,
-    mut value: toml_edit::Value,
+    value: toml_edit::Value,
     comment: Option<&str>,
 ) -> Result<String, String> {
     let mut doc: toml_edit::DocumentMut = text
         .parse()
         .map_err(|e| format!("the scenario text is not valid TOML: {e}"))?;
+    let inserted = set_in_document(&mut doc, key, value, comment)?;
+    let out = doc.to_string();
+    if inserted {
+        let checked: Result<crate::spec::ScenarioSpec, _> =
+            serde_path_to_error::deserialize(toml::Deserializer::new(&out));
+        if let Err(e) = checked {
+            let message = e.inner().message().trim().to_string();
+            return Err(if message.starts_with("unknown field") {
+                format!("key {key}: no such key in the scenario format (docs/scenario.md lists every key)")
+            } else {
+                format!("key {key}: {message}")
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Replaces (or adds, in its table) the value of `key` in a parsed scenario document, keeping
+/// every comment; `comment` replaces the value's own comment when given. Returns whether the key
+/// was added: the caller then checks that the format knows it (as [`set_raw`] does, or by
+/// setting the same key in the spec with [`set`]).
+pub fn set_in_document(
+    doc: &mut toml_edit::DocumentMut,
+    key: &str,
+    mut value: toml_edit::Value,
+    comment: Option<&str>,
+) -> Result<bool, String> {
     let path = steps(key)?;
     // a comment can only follow a value on its own line, not one inside an inline table or array
     let own_line = own_line(doc.as_table(), &path);
@@ -232,20 +259,24 @@ fn set_item(
     value.decor_mut().set_prefix(prefix.to_string());
     value.decor_mut().set_suffix(suffix);
     *old = value;
-    let out = doc.to_string();
-    if inserted {
-        let checked: Result<crate::spec::ScenarioSpec, _> =
-            serde_path_to_error::deserialize(toml::Deserializer::new(&out));
-        if let Err(e) = checked {
-            let message = e.inner().message().trim().to_string();
-            return Err(if message.starts_with("unknown field") {
-                format!("key {key}: no such key in the scenario format (docs/scenario.md lists every key)")
-            } else {
-                format!("key {key}: {message}")
-            });
-        }
+    Ok(inserted)
+}
+
+/// A `toml_edit` value (a literal parsed with its layout) as a plain TOML value, for [`set`].
+pub fn plain(value: &toml_edit::Value) -> Value {
+    match value {
+        toml_edit::Value::String(s) => Value::String(s.value().clone()),
+        toml_edit::Value::Integer(i) => Value::Integer(*i.value()),
+        toml_edit::Value::Float(f) => Value::Float(*f.value()),
+        toml_edit::Value::Boolean(b) => Value::Boolean(*b.value()),
+        toml_edit::Value::Datetime(d) => Value::Datetime(*d.value()),
+        toml_edit::Value::Array(a) => Value::Array(a.iter().map(plain).collect()),
+        toml_edit::Value::InlineTable(t) => Value::Table(
+            t.iter()
+                .map(|(k, v)| (k.to_string(), plain(v)))
+                .collect(),
+        ),
     }
-    Ok(out)
 }
 
 /// Whether the value at `path` is written as its own `key = value` line (its parents are all
