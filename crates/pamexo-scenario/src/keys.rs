@@ -271,11 +271,9 @@ pub fn plain(value: &toml_edit::Value) -> Value {
         toml_edit::Value::Boolean(b) => Value::Boolean(*b.value()),
         toml_edit::Value::Datetime(d) => Value::Datetime(*d.value()),
         toml_edit::Value::Array(a) => Value::Array(a.iter().map(plain).collect()),
-        toml_edit::Value::InlineTable(t) => Value::Table(
-            t.iter()
-                .map(|(k, v)| (k.to_string(), plain(v)))
-                .collect(),
-        ),
+        toml_edit::Value::InlineTable(t) => {
+            Value::Table(t.iter().map(|(k, v)| (k.to_string(), plain(v))).collect())
+        }
     }
 }
 
