@@ -97,7 +97,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         .map_err(|e| Failure::run(format!("{}: {e}", args.scenario)))?;
     let elapsed = started.elapsed();
     summary::check_state_finite(&args.scenario, &trace, &sim.model).map_err(Failure::run)?;
-    // The derived columns (the muscles' observations, a third of a short run's time) only
+    // The derived columns (the muscles' observations, about a tenth of a short run) only
     // for a file that holds them.
     let columns = if out.is_some() || args.summary.is_some() || args.plot.is_some() {
         trace.columns(&sim.model, &sim.schedule)
