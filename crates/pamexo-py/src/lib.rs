@@ -144,27 +144,25 @@ fn to_python(py: Python<'_>, value: &toml::Value) -> PyResult<Py<PyAny>> {
 }
 
 impl PyScenario {
-    /// Sets each (key, TOML literal) in the spec, compiles once, then writes them into the
+    /// Sets each (key, TOML value) in the spec, compiles once, then writes them into the
     /// document; nothing changes when one is refused.
-    fn apply(&mut self, pairs: &[(String, String)]) -> PyResult<()> {
+    fn apply(&mut self, pairs: Vec<(String, toml_edit::Value)>) -> PyResult<()> {
         let mut spec = self.compiled.spec.clone();
-        let mut values = Vec::with_capacity(pairs.len());
-        for (key, literal) in pairs {
-            let value: toml_edit::Value = literal.parse().map_err(|e| {
-                user_error(format!("key {key}: {literal:?} is not a TOML value: {e}"))
-            })?;
-            spec = keys::set(&spec, key, keys::plain(&value)).map_err(user_error)?;
-            values.push(value);
+        for (key, value) in &pairs {
+            spec = keys::set(&spec, key, keys::plain(value)).map_err(user_error)?;
         }
-        let what: Vec<String> = pairs.iter().map(|(k, v)| format!("{k} = {v}")).collect();
+        let what: Vec<String> = pairs
+            .iter()
+            .map(|(k, v)| format!("{k} = {}", v.to_string().trim()))
+            .collect();
         let origin = format!("{} with {}", self.origin, what.join(", "));
         let compiled = compile(spec, &origin).map_err(|e| user_error(e.to_string()))?;
         // one key edits the document in place (a refusal leaves it as it was); several edit
         // a copy, so that none is written when one is refused
         let mut copy = (pairs.len() > 1).then(|| self.doc.clone());
         let doc = copy.as_mut().unwrap_or(&mut self.doc);
-        for ((key, _), value) in pairs.iter().zip(values) {
-            keys::set_in_document(doc, key, value, None).map_err(user_error)?;
+        for (key, value) in pairs {
+            keys::set_in_document(doc, &key, value, None).map_err(user_error)?;
         }
         if let Some(doc) = copy {
             self.doc = doc;
@@ -173,17 +171,17 @@ impl PyScenario {
         Ok(())
     }
 
-    /// `value` as the TOML literal of `key`: a whole float where the key holds an integer
-    /// (`solver.max_steps = 5000.0`) is written as that integer.
-    fn literal(&self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<String> {
+    /// `value` as the TOML value of `key`: a whole float where the key holds an integer
+    /// (`solver.max_steps = 5000.0`) is that integer.
+    fn toml_value(&self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<toml_edit::Value> {
         let v = to_toml(value, key)?;
         // only a whole float asks for the key's type (which reads the whole spec)
         if let Some(i) = v.as_float().and_then(keys::whole) {
             if let Ok(toml::Value::Integer(_)) = keys::get(&self.compiled.spec, key) {
-                return Ok(i.to_string());
+                return Ok(toml_edit::Value::from(i));
             }
         }
-        Ok(v.to_string().trim().to_string())
+        Ok(v)
     }
 
     fn from_text(text: String, origin: String) -> PyResult<Self> {
@@ -250,8 +248,8 @@ impl PyScenario {
     /// Sets `key` (a dotted path, any documented key, defaults included) to `value`; the text
     /// keeps its comments. A refused value leaves the scenario as it was.
     fn set(&mut self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
-        let literal = self.literal(key, value)?;
-        self.apply(&[(key.to_string(), literal)])
+        let value = self.toml_value(key, value)?;
+        self.apply(vec![(key.to_string(), value)])
     }
 
     /// Sets several keys at once: a dict key -> value, or (key, value) pairs. They are checked
@@ -275,9 +273,9 @@ impl PyScenario {
         };
         let pairs = items
             .iter()
-            .map(|(k, v)| Ok((k.clone(), self.literal(k, v)?)))
+            .map(|(k, v)| Ok((k.clone(), self.toml_value(k, v)?)))
             .collect::<PyResult<Vec<_>>>()?;
-        self.apply(&pairs)
+        self.apply(pairs)
     }
 
     /// Pickling and copying: a scenario is its text and where it came from.

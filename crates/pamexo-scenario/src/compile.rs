@@ -58,15 +58,7 @@ pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
                 message: rest.trim().to_string(),
             };
         }
-        ScenarioError::Parse {
-            origin: origin.to_string(),
-            key: if key.is_empty() || key == "." {
-                "(document)".into()
-            } else {
-                key
-            },
-            message,
-        }
+        ScenarioError::parse(origin, key, &message)
     })?;
     compile(spec, origin).map_err(|e| match e {
         ScenarioError::Field {

@@ -41,6 +41,20 @@ pub enum InputError {
 }
 
 impl InputError {
+    /// A [`InputError::Parse`] at the serde key path `key`; the document itself (a syntax
+    /// error, whose path is empty or `.`) is named `(document)`.
+    pub fn parse(origin: &str, key: String, message: &str) -> InputError {
+        InputError::Parse {
+            origin: origin.to_string(),
+            key: if key.is_empty() || key == "." {
+                "(document)".into()
+            } else {
+                key
+            },
+            message: message.to_string(),
+        }
+    }
+
     /// The key path of the error, if it has one.
     pub fn key(&self) -> Option<&str> {
         match self {
@@ -62,14 +76,6 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(
 ) -> Result<T, InputError> {
     serde_path_to_error::deserialize(toml::Deserializer::new(text)).map_err(|e| {
         let key = e.path().to_string();
-        InputError::Parse {
-            origin: origin.to_string(),
-            key: if key.is_empty() || key == "." {
-                "(document)".into()
-            } else {
-                key
-            },
-            message: e.into_inner().to_string().trim().to_string(),
-        }
+        InputError::parse(origin, key, e.into_inner().to_string().trim())
     })
 }

@@ -4,6 +4,39 @@ use crate::integrate::Stats;
 use crate::schedule::Schedule;
 use pamexo_model::{Model, BAR};
 
+/// The trace column of DOF `dof`'s angle.
+fn angle_column(dof: &str) -> String {
+    format!("theta_{dof}_deg")
+}
+
+/// The trace column of DOF `dof`'s rate.
+fn rate_column(dof: &str) -> String {
+    format!("omega_{dof}_deg_per_s")
+}
+
+/// The trace column of muscle `muscle`'s pressure.
+fn pressure_column(muscle: &str) -> String {
+    format!("p_{muscle}_bar_abs")
+}
+
+/// The trace column that holds state slot `slot` of `model` (see [`Trace::columns`]).
+pub fn state_column(model: &Model, slot: usize) -> Option<String> {
+    let dofs = model.dof_names();
+    (0..dofs.len())
+        .find_map(|k| {
+            if model.angle_index(k) == slot {
+                Some(angle_column(&dofs[k]))
+            } else {
+                (model.rate_index(k) == slot).then(|| rate_column(&dofs[k]))
+            }
+        })
+        .or_else(|| {
+            (0..model.muscle_count())
+                .find(|&i| model.pressure_index(i) == slot)
+                .map(|i| pressure_column(&model.muscles()[i].name))
+        })
+}
+
 /// States on the output grid.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Trace {
@@ -144,10 +177,10 @@ impl Trace {
             let radius = model.joints()[k].radius;
             let a = model.angle_index(k);
             let w = model.rate_index(k);
-            add(format!("theta_{name}_deg"), &|| {
+            add(angle_column(name), &|| {
                 (0..rows).map(|r| self.state(r)[a].to_degrees()).collect()
             });
-            add(format!("omega_{name}_deg_per_s"), &|| {
+            add(rate_column(name), &|| {
                 (0..rows).map(|r| self.state(r)[w].to_degrees()).collect()
             });
             add(format!("torque_{name}_n_m"), &|| {
@@ -160,7 +193,7 @@ impl Trace {
         for (i, m) in model.muscles().iter().enumerate() {
             let p = model.pressure_index(i);
             let n = &m.name;
-            add(format!("p_{n}_bar_abs"), &|| {
+            add(pressure_column(n), &|| {
                 (0..rows).map(|r| self.state(r)[p] / BAR).collect()
             });
             add(format!("force_{n}_n"), &|| {

@@ -3,6 +3,7 @@
 
 use pamexo_model::Model;
 use pamexo_scenario::Scenario;
+use pamexo_sim::trace::state_column;
 use pamexo_sim::{Column, Method, Trace};
 use serde_json::json;
 
@@ -30,24 +31,6 @@ pub fn check_state_finite(origin: &str, trace: &Trace, model: &Model) -> Result<
         "{origin}: column {name} is not finite at t = {} s (row {r}); please report this as a bug",
         trace.times[r]
     ))
-}
-
-/// The trace column that holds state slot `slot` (layout of [`Model`]).
-pub fn state_column(model: &Model, slot: usize) -> Option<String> {
-    let dofs = model.dof_names();
-    (0..dofs.len())
-        .find_map(|k| {
-            if model.angle_index(k) == slot {
-                Some(format!("theta_{}_deg", dofs[k]))
-            } else {
-                (model.rate_index(k) == slot).then(|| format!("omega_{}_deg_per_s", dofs[k]))
-            }
-        })
-        .or_else(|| {
-            (0..model.muscle_count())
-                .find(|&i| model.pressure_index(i) == slot)
-                .map(|i| format!("p_{}_bar_abs", model.muscles()[i].name))
-        })
 }
 
 /// The first non-finite value of any column, as an error naming it.

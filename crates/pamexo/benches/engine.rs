@@ -21,7 +21,7 @@
 #[path = "baselines/params.rs"]
 mod baseline_params;
 
-use baseline_params::{build_cvode, params, scipy_available};
+use baseline_params::{build_cvode, median_spread, params, scipy_available, time_process};
 use pamexo_model::Model;
 use pamexo_scenario::Scenario;
 use pamexo_sim::{simulate, Method, Simulation, SolverOptions, Trace};
@@ -320,19 +320,6 @@ fn whole_process(dir: &Path, cvode: &Path, n: usize) {
     );
 }
 
-/// The wall time of one process, which must succeed.
-fn time_process(cmd: &mut Command) -> f64 {
-    let t0 = Instant::now();
-    let out = cmd.output().expect("runs");
-    let t = t0.elapsed().as_secs_f64();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    t
-}
-
 /// The largest difference, degrees, between pamexo's `theta_fe_deg` column and the C program's
 /// first column (radians), row by row on the shared output grid.
 fn angle_difference(csv: &Path, txt: &Path) -> f64 {
@@ -353,12 +340,6 @@ fn angle_difference(csv: &Path, txt: &Path) -> f64 {
     ours.zip(theirs)
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max)
-}
-
-fn median_spread(v: &[f64]) -> (f64, f64, f64) {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    (s[s.len() / 2], s[0], s[s.len() - 1])
 }
 
 fn main() {

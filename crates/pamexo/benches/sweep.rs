@@ -22,7 +22,7 @@
 #[path = "baselines/params.rs"]
 mod baseline_params;
 
-use baseline_params::{build_cvode, params, scipy_available};
+use baseline_params::{build_cvode, median_spread, params, scipy_available, time_process};
 use pamexo_scenario::{presets, set_value};
 use pamexo_sweep::design::{Design, DesignSpec, DistributionName, Kind, ParameterSpec};
 use pamexo_sweep::{RunOptions, Runner};
@@ -78,12 +78,6 @@ fn point_text(keys: &[String], point: &[f64]) -> String {
         text = set_value(&text, k, *v, None).expect("a settable key");
     }
     text
-}
-
-fn median_spread(v: &[f64]) -> (f64, f64, f64) {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    (s[s.len() / 2], s[0], s[s.len() - 1])
 }
 
 /// Runs per second of the command-line program, once per point.
@@ -163,24 +157,14 @@ fn whole_process(dir: &Path, cvode: &Path, n: usize) {
     let (scenario, _) = pamexo_scenario::load(BASE).expect("preset");
     let p = dir.join("whole.txt");
     std::fs::write(&p, params(&scenario.simulation, &scenario.solver, 1)).unwrap();
-    let time = |cmd: &mut Command| {
-        let t0 = Instant::now();
-        let out = cmd.output().expect("runs");
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        t0.elapsed().as_secs_f64()
-    };
     let (mut ours, mut theirs) = (Vec::new(), Vec::new());
     for _ in 0..n {
-        ours.push(time(
+        ours.push(time_process(
             Command::new(env!("CARGO_BIN_EXE_pamexo"))
                 .args(["simulate", BASE, "--force", "--out"])
                 .arg(dir.join("whole.csv")),
         ));
-        theirs.push(time(
+        theirs.push(time_process(
             Command::new(cvode).arg(&p).arg(dir.join("whole-cvode.txt")),
         ));
     }

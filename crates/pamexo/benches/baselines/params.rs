@@ -1,11 +1,13 @@
 //! Shared by the benchmarks that run the outside baselines (`engine`, `sweep`): a run's
-//! description in the baselines' parameter format, and whether SciPy is there.
+//! description in the baselines' parameter format, whether SciPy is there, and the timing of
+//! whole processes (one run's wall time, medians and spread).
 
 use pamexo_model::{FlowLaw, ForceLaw, Model, Regularisation};
 use pamexo_sim::{Simulation, SolverOptions};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::time::Instant;
 
 /// The run's description in the baselines' parameter format.
 pub fn params(sim: &Simulation, o: &SolverOptions, reps: usize) -> String {
@@ -128,4 +130,24 @@ pub fn build_cvode(dir: &Path) -> Result<PathBuf, String> {
                 .unwrap_or("")
         ))
     }
+}
+
+/// The median, lowest and highest of `v` (not empty).
+pub fn median_spread(v: &[f64]) -> (f64, f64, f64) {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    (s[s.len() / 2], s[0], s[s.len() - 1])
+}
+
+/// The wall time, s, of one process, which must succeed.
+pub fn time_process(cmd: &mut Command) -> f64 {
+    let t0 = Instant::now();
+    let out = cmd.output().expect("runs");
+    let t = t0.elapsed().as_secs_f64();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    t
 }
