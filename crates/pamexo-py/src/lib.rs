@@ -408,7 +408,7 @@ fn design_points(py: Python<'_>, design_json: &str) -> PyResult<(Vec<String>, Ve
     let spec: DesignSpec = serde_json::from_str(design_json)
         .map_err(|e| PyValueError::new_err(format!("design: {e}")))?;
     let design = Design::from_spec(&spec).map_err(PyValueError::new_err)?;
-    let points = py.detach(|| design.points());
+    let points = py.detach(|| design.points().to_rows());
     Ok((design.keys(), points))
 }
 
@@ -444,6 +444,7 @@ fn sweep_points<'py>(
     }
     let runner =
         Runner::new(base.compiled.spec.clone(), &base.origin, keys, metrics).map_err(user_error)?;
+    let points = pamexo_sweep::Points::from_rows(points);
     let table = py
         .detach(|| -> Result<_, String> {
             runner.check(&points)?;
@@ -482,6 +483,7 @@ fn check_sweep(
 ) -> PyResult<()> {
     let runner =
         Runner::new(base.compiled.spec.clone(), &base.origin, keys, metrics).map_err(user_error)?;
+    let points = pamexo_sweep::Points::from_rows(points);
     py.detach(|| runner.check(&points)).map_err(user_error)
 }
 

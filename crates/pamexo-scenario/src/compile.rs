@@ -38,28 +38,12 @@ pub struct Scenario {
 
 /// Parses and compiles scenario text; `origin` names the file in errors.
 pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
-    let deserializer = toml::Deserializer::new(text);
-    let spec: ScenarioSpec = serde_path_to_error::deserialize(deserializer).map_err(|e| {
-        let key = e.path().to_string();
-        let message = e.into_inner().to_string().trim().to_string();
-        // a schedule error names its key inside the table: report the full key at its line
-        if let Some((inner, rest)) = message
-            .split_once(crate::spec::SCHEDULE_KEY_PREFIX)
-            .and_then(|(_, r)| r.split_once("`: "))
-        {
-            let key = format!("schedule.{inner}");
-            let origin = match locate(text, &key) {
-                Some(line) => format!("{origin}:{line}"),
-                None => origin.to_string(),
-            };
-            return ScenarioError::Parse {
-                origin,
-                key,
-                message: rest.trim().to_string(),
-            };
-        }
-        ScenarioError::parse(origin, key, &message)
-    })?;
+    // the plain parse first; only a failed one runs again to learn the failing key's path
+    // (tracking the path costs a tenth of a short run's start)
+    let spec: ScenarioSpec = match serde::Deserialize::deserialize(toml::Deserializer::new(text)) {
+        Ok(spec) => spec,
+        Err(first) => return Err(parse_error(text, origin, first)),
+    };
     compile(spec, origin).map_err(|e| match e {
         ScenarioError::Field {
             origin,
@@ -80,6 +64,35 @@ pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
         }
         other => other,
     })
+}
+
+/// The error of a scenario text that does not parse (`first`): the key's path (from a second,
+/// tracked parse, which fails the same way) at its line.
+fn parse_error(text: &str, origin: &str, first: toml::de::Error) -> ScenarioError {
+    let deserializer = toml::Deserializer::new(text);
+    let e = match serde_path_to_error::deserialize::<_, ScenarioSpec>(deserializer) {
+        Err(e) => e,
+        Ok(_) => return ScenarioError::parse(origin, String::new(), first.to_string().trim()),
+    };
+    let key = e.path().to_string();
+    let message = e.into_inner().to_string().trim().to_string();
+    // a schedule error names its key inside the table: report the full key at its line
+    if let Some((inner, rest)) = message
+        .split_once(crate::spec::SCHEDULE_KEY_PREFIX)
+        .and_then(|(_, r)| r.split_once("`: "))
+    {
+        let key = format!("schedule.{inner}");
+        let origin = match locate(text, &key) {
+            Some(line) => format!("{origin}:{line}"),
+            None => origin.to_string(),
+        };
+        return ScenarioError::Parse {
+            origin,
+            key,
+            message: rest.trim().to_string(),
+        };
+    }
+    ScenarioError::parse(origin, key, &message)
 }
 
 /// The 1-based line of a dotted key path such as `joints.fe.inertia_kg_m2` or

@@ -199,62 +199,128 @@ impl Design {
         self.parameters.iter().map(|(k, _)| k.clone()).collect()
     }
 
-    /// Every point, one value per key in the order of [`Design::keys`].
-    pub fn points(&self) -> Vec<Vec<f64>> {
-        match self.kind {
-            Kind::Grid => self.grid(),
-            Kind::Random => {
-                let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-                (0..self.samples)
-                    .map(|_| {
-                        self.parameters
-                            .iter()
-                            .map(|(_, d)| d.quantile(rng.gen::<f64>()))
-                            .collect()
+    /// The points, one value per key in the order of [`Design::keys`]: a grid's and a random
+    /// design's are made one at a time when asked for; a Latin hypercube's columns are drawn
+    /// here.
+    pub fn points(&self) -> Points {
+        let source = match self.kind {
+            Kind::Grid => Source::Grid(
+                self.parameters
+                    .iter()
+                    .map(|(_, d)| match d {
+                        Distribution::Values(v) => v.clone(),
+                        _ => unreachable!("a grid holds value lists"),
                     })
-                    .collect()
-            }
+                    .collect(),
+            ),
+            Kind::Random => Source::Random {
+                seed: self.seed,
+                distributions: self.parameters.iter().map(|(_, d)| d.clone()).collect(),
+            },
             Kind::Lhs => {
                 let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
                 let n = self.samples;
-                let columns: Vec<Vec<f64>> = self
-                    .parameters
-                    .iter()
-                    .map(|(_, d)| {
-                        let mut strata: Vec<usize> = (0..n).collect();
-                        strata.shuffle(&mut rng);
-                        strata
-                            .into_iter()
-                            .map(|s| d.quantile((s as f64 + rng.gen::<f64>()) / n as f64))
-                            .collect()
-                    })
-                    .collect();
-                (0..n)
-                    .map(|i| columns.iter().map(|c| c[i]).collect())
-                    .collect()
+                Source::Columns(
+                    self.parameters
+                        .iter()
+                        .map(|(_, d)| {
+                            let mut strata: Vec<usize> = (0..n).collect();
+                            strata.shuffle(&mut rng);
+                            strata
+                                .into_iter()
+                                .map(|s| d.quantile((s as f64 + rng.gen::<f64>()) / n as f64))
+                                .collect()
+                        })
+                        .collect(),
+                )
             }
+        };
+        Points {
+            len: self.samples,
+            source,
+        }
+    }
+}
+
+/// A design's points, one at a time ([`Points::point`]). A grid's point is its index written
+/// in the mixed radix of the value lists, and a random design's is read from the seeded
+/// stream at the point's own position, so neither holds a table of its points: a design of ten
+/// million points is checked and run without one. A Latin hypercube's strata are joint over
+/// all points, so it keeps its columns (8 bytes per value). Points given as rows (Python) are
+/// kept as they are.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Points {
+    len: usize,
+    source: Source,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Source {
+    /// The value list of each key; the last key varies fastest.
+    Grid(Vec<Vec<f64>>),
+    /// Each value is the quantile of one `f64` of the seeded ChaCha8 stream, point after point
+    /// and key after key.
+    Random {
+        seed: u64,
+        distributions: Vec<Distribution>,
+    },
+    /// One column of values per key.
+    Columns(Vec<Vec<f64>>),
+    /// One row per point.
+    Rows(Vec<Vec<f64>>),
+}
+
+impl Points {
+    /// Points given row by row (each of one length: the caller checks it).
+    pub fn from_rows(rows: Vec<Vec<f64>>) -> Points {
+        Points {
+            len: rows.len(),
+            source: Source::Rows(rows),
         }
     }
 
-    fn grid(&self) -> Vec<Vec<f64>> {
-        let lists: Vec<&Vec<f64>> = self
-            .parameters
-            .iter()
-            .map(|(_, d)| match d {
-                Distribution::Values(v) => v,
-                _ => unreachable!("a grid holds value lists"),
-            })
-            .collect();
-        (0..self.samples)
-            .map(|mut i| {
+    /// The number of points.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there is no point.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Point `i` (below [`Points::len`]), one value per key.
+    pub fn point(&self, i: usize) -> Vec<f64> {
+        match &self.source {
+            Source::Grid(lists) => {
+                let mut rest = i;
                 let mut point = vec![0.0; lists.len()];
                 for (j, list) in lists.iter().enumerate().rev() {
-                    point[j] = list[i % list.len()];
-                    i /= list.len();
+                    point[j] = list[rest % list.len()];
+                    rest /= list.len();
                 }
                 point
-            })
-            .collect()
+            }
+            Source::Random {
+                seed,
+                distributions,
+            } => {
+                let mut rng = ChaCha8Rng::seed_from_u64(*seed);
+                // every value takes one u64 of the stream: two of its 32-bit words
+                rng.set_word_pos(2 * (i as u128) * distributions.len() as u128);
+                distributions
+                    .iter()
+                    .map(|d| d.quantile(rng.gen::<f64>()))
+                    .collect()
+            }
+            Source::Columns(columns) => columns.iter().map(|c| c[i]).collect(),
+            Source::Rows(rows) => rows[i].clone(),
+        }
+    }
+
+    /// Every point as a row.
+    pub fn to_rows(&self) -> Vec<Vec<f64>> {
+        (0..self.len).map(|i| self.point(i)).collect()
     }
 }
 
@@ -410,11 +476,42 @@ mod tests {
             vec![values("a", &[1.0, 2.0]), values("b", &[10.0, 20.0, 30.0])],
         ))
         .unwrap();
-        let p = d.points();
+        let p = d.points().to_rows();
         assert_eq!(p.len(), 6);
         assert_eq!(p[0], vec![1.0, 10.0]);
         assert_eq!(p[2], vec![1.0, 30.0]);
         assert_eq!(p[3], vec![2.0, 10.0]);
+        assert_eq!(p[5], vec![2.0, 30.0]);
+    }
+
+    #[test]
+    fn a_random_point_made_alone_is_the_one_the_stream_gives_in_order() {
+        let d = Design::from_spec(&spec(
+            Kind::Random,
+            Some(300),
+            vec![
+                uniform("a", 0.0, 1.0),
+                uniform("b", 10.0, 20.0),
+                uniform("c", -1.0, 1.0),
+            ],
+        ))
+        .unwrap();
+        // the stream drawn in order, point after point and key after key
+        let mut rng = ChaCha8Rng::seed_from_u64(d.seed);
+        let in_order: Vec<Vec<f64>> = (0..300)
+            .map(|_| {
+                d.parameters
+                    .iter()
+                    .map(|(_, dist)| dist.quantile(rng.gen::<f64>()))
+                    .collect()
+            })
+            .collect();
+        let points = d.points();
+        assert_eq!(points.len(), 300);
+        for i in [299, 0, 7, 150, 21] {
+            assert_eq!(points.point(i), in_order[i], "point {i}");
+        }
+        assert_eq!(points.to_rows(), in_order);
     }
 
     #[test]
@@ -426,7 +523,7 @@ mod tests {
             vec![uniform("a", 0.0, 1.0), uniform("b", 10.0, 20.0)],
         ))
         .unwrap();
-        let p = d.points();
+        let p = d.points().to_rows();
         for (j, (lo, hi)) in [(0.0, 1.0), (10.0, 20.0)].iter().enumerate() {
             let mut strata: Vec<usize> = p
                 .iter()
@@ -436,12 +533,12 @@ mod tests {
             assert_eq!(strata, (0..n as usize).collect::<Vec<_>>());
         }
         // the same seed gives the same points; another seed others
-        assert_eq!(p, d.points());
+        assert_eq!(p, d.points().to_rows());
         let other = Design {
             seed: 4,
             ..d.clone()
         };
-        assert_ne!(p, other.points());
+        assert_ne!(p, other.points().to_rows());
     }
 
     #[test]

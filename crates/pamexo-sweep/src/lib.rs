@@ -22,7 +22,7 @@
 //! let keys = vec!["joints.fe.wrist_stiffness_n_m_per_rad".to_string()];
 //! let metrics = vec!["range:theta_fe_deg".to_string(), "peak_abs:torque_fe_n_m".to_string()];
 //! let runner = Runner::new(base.spec, "example", keys, Some(metrics)).unwrap();
-//! let points = vec![vec![0.0], vec![3.0]];
+//! let points = pamexo_sweep::Points::from_rows(vec![vec![0.0], vec![3.0]]);
 //! runner.check(&points).unwrap();
 //! let table = runner.run(&points, 0, &RunOptions::default()).unwrap();
 //! assert!(table.rows[1].metrics[0] < table.rows[0].metrics[0]); // a stiffer wrist moves less
@@ -37,7 +37,7 @@ pub mod summary;
 pub mod sweep;
 pub mod table;
 
-pub use design::{Design, Distribution, Kind};
+pub use design::{Design, Distribution, Kind, Points};
 pub use metrics::Metric;
 pub use run::{RunOptions, Runner};
 pub use sweep::{Sweep, SweepError};

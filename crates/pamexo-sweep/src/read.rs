@@ -3,8 +3,10 @@
 //! NaN; the time column `time_s` must be finite and never decrease. Every error names the
 //! file, and the line and column where there is one.
 
-use arrow_array::{Array, ArrayRef};
-use arrow_schema::DataType;
+use parquet::basic::{ConvertedType, LogicalType};
+use parquet::column::reader::{ColumnReader, ColumnReaderImpl};
+use parquet::file::reader::{FileReader, SerializedFileReader};
+use parquet::schema::types::ColumnDescriptor;
 use std::path::Path;
 
 /// Cells a trace may hold at most (rows × columns): 50 million, 400 MB of numbers.
@@ -135,80 +137,174 @@ fn read_csv(path: &Path) -> Result<Columns, String> {
     Ok((names, columns))
 }
 
+/// A Parquet file's top-level columns: each flat numeric column by value (see [`Numbers`]),
+/// every other one (text, nested, dates and times) as NaN.
 fn read_parquet(path: &Path) -> Result<Columns, String> {
     let shown = path.display();
     let file = std::fs::File::open(path).map_err(|e| format!("{shown}: cannot read: {e}"))?;
-    let builder = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
-        .map_err(|e| format!("{shown}: not a Parquet file: {e}"))?;
-    let rows = builder.metadata().file_metadata().num_rows().max(0) as usize;
-    let names: Vec<String> = builder
-        .schema()
-        .fields()
-        .iter()
-        .map(|f| f.name().clone())
-        .collect();
+    let reader =
+        SerializedFileReader::new(file).map_err(|e| format!("{shown}: not a Parquet file: {e}"))?;
+    let meta = reader.metadata().file_metadata();
+    let rows = meta.num_rows().max(0) as usize;
+    let schema = meta.schema_descr();
+    let fields = schema.root_schema().get_fields();
+    let names: Vec<String> = fields.iter().map(|f| f.name().to_string()).collect();
     if rows.saturating_mul(names.len()) > MAX_CELLS {
         return Err(format!(
             "{shown}: {rows} rows × {} columns: expected at most {MAX_CELLS} cells (thin it first)",
             names.len()
         ));
     }
+    // the leaf that stands for each top-level field: only a flat field has one of its own
+    let mut leaf: Vec<Option<usize>> = vec![None; fields.len()];
+    for (i, c) in schema.columns().iter().enumerate() {
+        if c.path().parts().len() == 1 && c.max_rep_level() == 0 {
+            leaf[schema.get_column_root_idx(i)] = Some(i);
+        }
+    }
     let mut columns: Vec<Vec<f64>> = vec![Vec::with_capacity(rows); names.len()];
-    let reader = builder
-        .build()
-        .map_err(|e| format!("{shown}: cannot read: {e}"))?;
-    for batch in reader {
-        let batch = batch.map_err(|e| format!("{shown}: cannot read: {e}"))?;
-        for (c, array) in columns.iter_mut().zip(batch.columns()) {
-            push_numbers(c, array);
+    for g in 0..reader.num_row_groups() {
+        let group = reader
+            .get_row_group(g)
+            .map_err(|e| format!("{shown}: cannot read row group {g}: {e}"))?;
+        let group_rows = group.metadata().num_rows().max(0) as usize;
+        for (out, leaf) in columns.iter_mut().zip(&leaf) {
+            let Some(i) = *leaf else {
+                out.extend(std::iter::repeat_n(f64::NAN, group_rows));
+                continue;
+            };
+            let name = &names[schema.get_column_root_idx(i)];
+            let descr = schema.column(i);
+            let (numbers, max_def) = (Numbers::of(&descr), descr.max_def_level());
+            let column = group
+                .get_column_reader(i)
+                .map_err(|e| format!("{shown}: column {name}: cannot read: {e}"))?;
+            read_numbers(column, numbers, max_def, group_rows, out)
+                .map_err(|e| format!("{shown}: column {name}: cannot read: {e}"))?;
         }
     }
     Ok((names, columns))
 }
 
-/// Appends an Arrow column as numbers: floats, integers and booleans by value, anything else
-/// (text) as NaN; nulls as NaN.
-fn push_numbers(out: &mut Vec<f64>, a: &ArrayRef) {
-    use arrow_array::cast::AsArray;
-    use arrow_array::types::{
-        Float32Type, Float64Type, Int16Type, Int32Type, Int64Type, Int8Type, UInt16Type,
-        UInt32Type, UInt64Type, UInt8Type,
-    };
-    macro_rules! prim {
-        ($t:ty) => {{
-            let p = a.as_primitive::<$t>();
-            out.extend((0..p.len()).map(|i| {
-                if p.is_null(i) {
-                    f64::NAN
-                } else {
-                    p.value(i) as f64
-                }
-            }));
-        }};
-    }
-    match a.data_type() {
-        DataType::Float64 => prim!(Float64Type),
-        DataType::Float32 => prim!(Float32Type),
-        DataType::Int8 => prim!(Int8Type),
-        DataType::Int16 => prim!(Int16Type),
-        DataType::Int32 => prim!(Int32Type),
-        DataType::Int64 => prim!(Int64Type),
-        DataType::UInt8 => prim!(UInt8Type),
-        DataType::UInt16 => prim!(UInt16Type),
-        DataType::UInt32 => prim!(UInt32Type),
-        DataType::UInt64 => prim!(UInt64Type),
-        DataType::Boolean => {
-            let b = a.as_boolean();
-            out.extend((0..b.len()).map(|i| {
-                if b.is_null(i) {
-                    f64::NAN
-                } else {
-                    f64::from(u8::from(b.value(i)))
-                }
-            }));
+/// How a flat Parquet column's values read as numbers.
+#[derive(Clone, Copy)]
+enum Numbers {
+    /// As they are: floats, booleans and plain or signed integers.
+    Plain,
+    /// Unsigned integers, whose bits the file keeps in a signed type.
+    Unsigned,
+    /// Decimals: the stored integer over 10^scale.
+    Decimal(i32),
+    /// Not numbers (text, dates, times, intervals): NaN.
+    Not,
+}
+
+impl Numbers {
+    fn of(c: &ColumnDescriptor) -> Numbers {
+        match c.logical_type_ref() {
+            Some(LogicalType::Integer(t)) if !t.is_signed => Numbers::Unsigned,
+            Some(LogicalType::Integer(_)) => Numbers::Plain,
+            Some(LogicalType::Decimal(d)) => Numbers::Decimal(d.scale),
+            Some(_) => Numbers::Not,
+            None => match c.converted_type() {
+                ConvertedType::NONE
+                | ConvertedType::INT_8
+                | ConvertedType::INT_16
+                | ConvertedType::INT_32
+                | ConvertedType::INT_64 => Numbers::Plain,
+                ConvertedType::UINT_8
+                | ConvertedType::UINT_16
+                | ConvertedType::UINT_32
+                | ConvertedType::UINT_64 => Numbers::Unsigned,
+                ConvertedType::DECIMAL => Numbers::Decimal(c.type_scale()),
+                _ => Numbers::Not,
+            },
         }
-        _ => out.extend(std::iter::repeat_n(f64::NAN, a.len())),
     }
+}
+
+/// Appends `rows` values of one column chunk to `out` as numbers; a null (a definition level
+/// below `max_def`) reads as NaN.
+fn read_numbers(
+    column: ColumnReader,
+    numbers: Numbers,
+    max_def: i16,
+    rows: usize,
+    out: &mut Vec<f64>,
+) -> parquet::errors::Result<()> {
+    use ColumnReader as C;
+    let unsigned = matches!(numbers, Numbers::Unsigned);
+    let scale = match numbers {
+        Numbers::Decimal(s) => 10f64.powi(s),
+        _ => 1.0,
+    };
+    match (column, numbers) {
+        (_, Numbers::Not)
+        | (C::Int96ColumnReader(_), _)
+        | (C::ByteArrayColumnReader(_), _)
+        | (C::FixedLenByteArrayColumnReader(_), _) => {
+            out.extend(std::iter::repeat_n(f64::NAN, rows));
+            Ok(())
+        }
+        (C::BoolColumnReader(r), _) => {
+            read_chunk(r, max_def, rows, out, |b| f64::from(u8::from(b)))
+        }
+        (C::Int32ColumnReader(r), _) if unsigned => {
+            read_chunk(r, max_def, rows, out, |v| v as u32 as f64)
+        }
+        (C::Int32ColumnReader(r), _) => read_chunk(r, max_def, rows, out, |v| v as f64 / scale),
+        (C::Int64ColumnReader(r), _) if unsigned => {
+            read_chunk(r, max_def, rows, out, |v| v as u64 as f64)
+        }
+        (C::Int64ColumnReader(r), _) => read_chunk(r, max_def, rows, out, |v| v as f64 / scale),
+        (C::FloatColumnReader(r), _) => read_chunk(r, max_def, rows, out, f64::from),
+        (C::DoubleColumnReader(r), _) => read_chunk(r, max_def, rows, out, |v| v),
+    }
+}
+
+/// Reads up to `rows` records of a flat column, in batches, through `convert`; a record whose
+/// definition level is below `max_def` is a null (NaN).
+fn read_chunk<T: parquet::data_type::DataType>(
+    mut r: ColumnReaderImpl<T>,
+    max_def: i16,
+    rows: usize,
+    out: &mut Vec<f64>,
+    convert: impl Fn(T::T) -> f64,
+) -> parquet::errors::Result<()>
+where
+    T::T: Copy,
+{
+    const BATCH: usize = 8192;
+    let nullable = max_def > 0;
+    let (mut values, mut defs) = (Vec::with_capacity(BATCH), Vec::with_capacity(BATCH));
+    let mut left = rows;
+    while left > 0 {
+        values.clear();
+        defs.clear();
+        let (records, _, _) = r.read_records(
+            left.min(BATCH),
+            nullable.then_some(&mut defs),
+            None,
+            &mut values,
+        )?;
+        if records == 0 {
+            break;
+        }
+        if nullable {
+            let mut next = values.iter();
+            out.extend(
+                defs.iter()
+                    .map(|&d| match (d == max_def).then(|| next.next()).flatten() {
+                        Some(&v) => convert(v),
+                        None => f64::NAN,
+                    }),
+            );
+        } else {
+            out.extend(values.iter().map(|&v| convert(v)));
+        }
+        left -= records;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -299,5 +395,140 @@ mod tests {
         let (names, cols) = read_trace(&p).unwrap();
         assert_eq!(names, ["time_s", "valve_fe_ext_state"]);
         assert_eq!(cols[1], [1.0, 0.0, -1.0]);
+    }
+
+    #[test]
+    fn a_sweep_table_in_parquet_reads_back_with_its_unsigned_counts_and_text_as_nan() {
+        let t = crate::table::Table {
+            keys: vec!["plant.supply_bar".into()],
+            metrics: vec!["max:theta_fe_deg".into()],
+            rows: vec![
+                crate::table::Row {
+                    run: 0,
+                    values: vec![5.5],
+                    metrics: vec![f64::NAN],
+                    status: "failed".into(),
+                    rhs_evaluations: 7,
+                },
+                crate::table::Row {
+                    run: u64::MAX - 2047, // above i64::MAX: read as unsigned, not negative
+                    values: vec![6.0],
+                    metrics: vec![-3.25],
+                    status: "ok".into(),
+                    rhs_evaluations: 1 << 40,
+                },
+            ],
+        };
+        let mut bytes = Vec::new();
+        t.write_parquet(&mut bytes).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("t.parquet");
+        std::fs::write(&p, bytes).unwrap();
+        let (names, cols) = read_parquet(&p).unwrap();
+        assert_eq!(
+            names,
+            [
+                "run",
+                "plant.supply_bar",
+                "max:theta_fe_deg",
+                "status",
+                "rhs_evaluations"
+            ]
+        );
+        assert_eq!(cols[0], [0.0, (u64::MAX - 2047) as f64]);
+        assert_eq!(cols[1], [5.5, 6.0]);
+        assert!(cols[2][0].is_nan() && cols[2][1] == -3.25);
+        assert!(cols[3].iter().all(|v| v.is_nan()));
+        assert_eq!(cols[4], [7.0, (1u64 << 40) as f64]);
+    }
+
+    #[test]
+    fn foreign_parquet_columns_read_as_numbers_nulls_and_nan() {
+        use parquet::data_type::{BoolType, ByteArray, ByteArrayType, DoubleType, Int32Type};
+        use parquet::file::writer::SerializedFileWriter;
+        let schema = parquet::schema::parser::parse_message_type(
+            "message m {
+                REQUIRED DOUBLE time_s;
+                OPTIONAL DOUBLE x;
+                REQUIRED INT32 cents (DECIMAL(9, 2));
+                REQUIRED INT32 count (INTEGER(32, false));
+                REQUIRED BOOLEAN on;
+                REQUIRED BYTE_ARRAY note (UTF8);
+                REQUIRED INT32 day (DATE);
+                OPTIONAL group pair { REQUIRED DOUBLE a; REQUIRED DOUBLE b; }
+            }",
+        )
+        .unwrap();
+        let mut bytes = Vec::new();
+        let props = std::sync::Arc::new(Default::default());
+        let mut w = SerializedFileWriter::new(&mut bytes, schema.into(), props).unwrap();
+        let mut g = w.next_row_group().unwrap();
+        let mut col = |f: &mut dyn FnMut(&mut parquet::file::writer::SerializedColumnWriter)| {
+            let mut c = g.next_column().unwrap().unwrap();
+            f(&mut c);
+            c.close().unwrap();
+        };
+        col(&mut |c| {
+            c.typed::<DoubleType>()
+                .write_batch(&[0.0, 1.0, 2.0], None, None)
+                .unwrap();
+        });
+        col(&mut |c| {
+            let defs = [1, 0, 1];
+            c.typed::<DoubleType>()
+                .write_batch(&[4.5, 6.5], Some(&defs), None)
+                .unwrap();
+        });
+        col(&mut |c| {
+            c.typed::<Int32Type>()
+                .write_batch(&[125, -5, 0], None, None)
+                .unwrap();
+        });
+        col(&mut |c| {
+            c.typed::<Int32Type>()
+                .write_batch(&[-1, 2, 3], None, None)
+                .unwrap();
+        });
+        col(&mut |c| {
+            c.typed::<BoolType>()
+                .write_batch(&[true, false, true], None, None)
+                .unwrap();
+        });
+        col(&mut |c| {
+            let v: Vec<ByteArray> = ["a", "b", "c"].map(ByteArray::from).to_vec();
+            c.typed::<ByteArrayType>()
+                .write_batch(&v, None, None)
+                .unwrap();
+        });
+        col(&mut |c| {
+            c.typed::<Int32Type>()
+                .write_batch(&[19000, 19001, 19002], None, None)
+                .unwrap();
+        });
+        for _ in 0..2 {
+            col(&mut |c| {
+                let defs = [1, 1, 0];
+                c.typed::<DoubleType>()
+                    .write_batch(&[1.0, 2.0], Some(&defs), None)
+                    .unwrap();
+            });
+        }
+        g.close().unwrap();
+        w.close().unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("foreign.parquet");
+        std::fs::write(&p, bytes).unwrap();
+        let (names, cols) = read_trace(&p).unwrap();
+        assert_eq!(
+            names,
+            ["time_s", "x", "cents", "count", "on", "note", "day", "pair"]
+        );
+        assert!(cols[1][0] == 4.5 && cols[1][1].is_nan() && cols[1][2] == 6.5);
+        assert_eq!(cols[2], [1.25, -0.05, 0.0]);
+        assert_eq!(cols[3], [f64::from(u32::MAX), 2.0, 3.0]);
+        assert_eq!(cols[4], [1.0, 0.0, 1.0]);
+        for c in [5, 6, 7] {
+            assert!(cols[c].iter().all(|v| v.is_nan()), "{}", names[c]);
+        }
     }
 }

@@ -3,6 +3,7 @@
 //! metrics. Points run in parallel on a rayon pool; the table lists them in point order, so the
 //! result does not depend on the thread count.
 
+use crate::design::Points;
 use crate::metrics::{self, Metric};
 use crate::table::{Row, Table};
 use pamexo_scenario::spec::ScenarioSpec;
@@ -82,7 +83,7 @@ impl Runner {
 
     /// Checks every point before anything runs: the first one that does not compile is
     /// refused with its index, its values and the scenario's message (key, value, range).
-    pub fn check(&self, points: &[Vec<f64>]) -> Result<(), String> {
+    pub fn check(&self, points: &Points) -> Result<(), String> {
         self.check_until(points, &|| false)
     }
 
@@ -90,20 +91,23 @@ impl Runner {
     /// error [`INTERRUPTED`]; `stop` is asked once per point, from every thread.
     pub fn check_until(
         &self,
-        points: &[Vec<f64>],
+        points: &Points,
         stop: &(dyn Fn() -> bool + Sync),
     ) -> Result<(), String> {
         // the first bad point in order, as a file reader expects it; once `stop` says so, every
-        // point left answers at once
-        let bad = points.par_iter().enumerate().find_map_first(|(i, p)| {
+        // point left answers at once. Each point is made when its turn comes.
+        let bad = (0..points.len()).into_par_iter().find_map_first(|i| {
             if stop() {
                 return Some(None);
             }
-            self.scenario(p).err().map(|e| Some((i, e)))
+            self.scenario(&points.point(i)).err().map(|e| Some((i, e)))
         });
         match bad {
             Some(None) => Err(INTERRUPTED.into()),
-            Some(Some((i, e))) => Err(format!("point {i} ({}): {e}", self.describe(&points[i]))),
+            Some(Some((i, e))) => Err(format!(
+                "point {i} ({}): {e}",
+                self.describe(&points.point(i))
+            )),
             None => Ok(()),
         }
     }
@@ -143,22 +147,16 @@ impl Runner {
 
     /// Runs `points` (numbered from `first`), in parallel; the rows come in point order. With a
     /// stop flag set midway, the table holds the points that finished.
-    pub fn run(
-        &self,
-        points: &[Vec<f64>],
-        first: u64,
-        options: &RunOptions,
-    ) -> Result<Table, String> {
+    pub fn run(&self, points: &Points, first: u64, options: &RunOptions) -> Result<Table, String> {
         let done = AtomicUsize::new(0);
         let work = || -> Vec<Option<Row>> {
-            points
-                .par_iter()
-                .enumerate()
-                .map(|(i, p)| {
+            (0..points.len())
+                .into_par_iter()
+                .map(|i| {
                     if options.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
                         return None;
                     }
-                    let row = self.run_point(first + i as u64, p);
+                    let row = self.run_point(first + i as u64, &points.point(i));
                     let n = done.fetch_add(1, Ordering::Relaxed) + 1;
                     if let Some(progress) = options.progress {
                         progress(n);

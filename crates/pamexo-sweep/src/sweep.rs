@@ -21,7 +21,7 @@
 //! metrics against the base scenario's columns, and every point against the scenario's ranges.
 //! Errors name the file, the line and the key.
 
-use crate::design::{Design, DesignSpec};
+use crate::design::{Design, DesignSpec, Points};
 use crate::run::{RunOptions, Runner};
 use crate::table::Table;
 use serde::Deserialize;
@@ -67,7 +67,7 @@ pub struct Sweep {
     /// The design.
     pub design: Design,
     /// Its points.
-    pub points: Vec<Vec<f64>>,
+    pub points: Points,
 }
 
 /// The 1-based line of the first line of `text` that `matches` accepts, after skipping

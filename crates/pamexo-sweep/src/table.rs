@@ -1,13 +1,14 @@
 //! Tables and their files: a sweep's results and a run's trace, as CSV (numbers written by
-//! `ryu`, the shortest text that reads back to the same float) or Parquet (Arrow columns,
-//! Snappy-compressed).
+//! `ryu`, the shortest text that reads back to the same float) or Parquet (one row group of
+//! flat, required columns, Snappy-compressed), written through the `parquet` crate's column
+//! writers: no Arrow arrays are built on the way.
 
-use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt64Array};
-use arrow_schema::{DataType, Field, Schema};
 use pamexo_sim::Column;
-use parquet::arrow::ArrowWriter;
-use parquet::basic::Compression;
+use parquet::basic::{Compression, LogicalType, Repetition, Type as Physical};
+use parquet::data_type::{ByteArray, ByteArrayType, DoubleType, Int64Type};
 use parquet::file::properties::WriterProperties;
+use parquet::file::writer::SerializedFileWriter;
+use parquet::schema::types::Type;
 use std::io::Write;
 use std::sync::Arc;
 
@@ -131,45 +132,98 @@ impl Table {
         out.flush()
     }
 
-    /// Parquet: `run` and `rhs_evaluations` as unsigned integers, numbers as doubles, `status`
-    /// as text.
+    /// Parquet: `run` and `rhs_evaluations` as unsigned 64-bit integers, numbers as doubles,
+    /// `status` as UTF-8 text.
     pub fn write_parquet(&self, w: &mut dyn Write) -> std::io::Result<()> {
-        let mut fields = vec![Field::new("run", DataType::UInt64, false)];
-        let mut columns: Vec<ArrayRef> = vec![Arc::new(UInt64Array::from_iter_values(
-            self.rows.iter().map(|r| r.run),
-        ))];
+        let count = |name: &str, values: Vec<u64>| {
+            // unsigned integers are stored as INT64 with the unsigned annotation (the Parquet
+            // format's rule): the bits are the same
+            ParquetColumn::Unsigned(
+                name.to_string(),
+                values.into_iter().map(|v| v as i64).collect(),
+            )
+        };
+        let mut columns = vec![count("run", self.rows.iter().map(|r| r.run).collect())];
         for (name, values) in self.numeric_columns() {
-            fields.push(Field::new(name, DataType::Float64, false));
-            columns.push(Arc::new(Float64Array::from(values)));
+            columns.push(ParquetColumn::Double(name.to_string(), values));
         }
-        fields.push(Field::new("status", DataType::Utf8, false));
-        columns.push(Arc::new(StringArray::from_iter_values(
-            self.rows.iter().map(|r| r.status.as_str()),
-        )));
-        fields.push(Field::new("rhs_evaluations", DataType::UInt64, false));
-        columns.push(Arc::new(UInt64Array::from_iter_values(
-            self.rows.iter().map(|r| r.rhs_evaluations),
-        )));
-        write_batch(fields, columns, w)
+        columns.push(ParquetColumn::Text(
+            "status".into(),
+            self.rows
+                .iter()
+                .map(|r| ByteArray::from(r.status.as_str()))
+                .collect(),
+        ));
+        columns.push(count(
+            "rhs_evaluations",
+            self.rows.iter().map(|r| r.rhs_evaluations).collect(),
+        ));
+        write_columns(&columns, w)
     }
 }
 
-fn write_batch(
-    fields: Vec<Field>,
-    columns: Vec<ArrayRef>,
-    w: &mut dyn Write,
-) -> std::io::Result<()> {
-    let io = |e: &dyn std::fmt::Display| std::io::Error::other(e.to_string());
-    let schema = Arc::new(Schema::new(fields));
-    let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| io(&e))?;
+/// One required column of a Parquet file, with its name.
+enum ParquetColumn {
+    /// Doubles.
+    Double(String, Vec<f64>),
+    /// Unsigned 64-bit integers, their bits as INT64.
+    Unsigned(String, Vec<i64>),
+    /// UTF-8 text.
+    Text(String, Vec<ByteArray>),
+}
+
+impl ParquetColumn {
+    /// The column's schema: a required leaf of the message.
+    fn schema(&self) -> parquet::errors::Result<Type> {
+        let (name, physical, logical) = match self {
+            ParquetColumn::Double(n, _) => (n, Physical::DOUBLE, None),
+            ParquetColumn::Unsigned(n, _) => {
+                (n, Physical::INT64, Some(LogicalType::integer(64, false)))
+            }
+            ParquetColumn::Text(n, _) => (n, Physical::BYTE_ARRAY, Some(LogicalType::String)),
+        };
+        Type::primitive_type_builder(name, physical)
+            .with_repetition(Repetition::REQUIRED)
+            .with_logical_type(logical)
+            .build()
+    }
+}
+
+/// Writes `columns` (of equal length) as one Snappy-compressed row group.
+fn write_columns(columns: &[ParquetColumn], w: &mut dyn Write) -> std::io::Result<()> {
+    let io = |e: parquet::errors::ParquetError| std::io::Error::other(e.to_string());
+    let fields = columns
+        .iter()
+        .map(|c| c.schema().map(Arc::new))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(io)?;
+    let schema = Type::group_type_builder("schema")
+        .with_fields(fields)
+        .build()
+        .map_err(io)?;
     let props = WriterProperties::builder()
         .set_compression(Compression::SNAPPY)
         .build();
-    // the Arrow writer needs a Send sink: write into memory, then out
+    // the file writer needs a Send sink: write into memory, then out
     let mut buffer = Vec::new();
-    let mut writer = ArrowWriter::try_new(&mut buffer, schema, Some(props)).map_err(|e| io(&e))?;
-    writer.write(&batch).map_err(|e| io(&e))?;
-    writer.close().map_err(|e| io(&e))?;
+    let mut file =
+        SerializedFileWriter::new(&mut buffer, Arc::new(schema), Arc::new(props)).map_err(io)?;
+    let mut group = file.next_row_group().map_err(io)?;
+    for c in columns {
+        let mut writer = group
+            .next_column()
+            .map_err(io)?
+            .ok_or_else(|| std::io::Error::other("the Parquet schema has fewer columns"))?;
+        match c {
+            ParquetColumn::Double(_, v) => writer.typed::<DoubleType>().write_batch(v, None, None),
+            ParquetColumn::Unsigned(_, v) => writer.typed::<Int64Type>().write_batch(v, None, None),
+            ParquetColumn::Text(_, v) => writer.typed::<ByteArrayType>().write_batch(v, None, None),
+        }
+        .map_err(io)?;
+        writer.close().map_err(io)?;
+    }
+    group.close().map_err(io)?;
+    file.close().map_err(io)?;
     w.write_all(&buffer)
 }
 
@@ -211,15 +265,11 @@ pub fn write_trace_csv(w: &mut dyn Write, columns: &[Column]) -> std::io::Result
 
 /// Writes trace columns as Parquet (every column a double).
 pub fn write_trace_parquet(w: &mut dyn Write, columns: &[Column]) -> std::io::Result<()> {
-    let fields = columns
+    let columns: Vec<ParquetColumn> = columns
         .iter()
-        .map(|c| Field::new(&c.name, DataType::Float64, false))
+        .map(|c| ParquetColumn::Double(c.name.clone(), c.values.clone()))
         .collect();
-    let arrays = columns
-        .iter()
-        .map(|c| Arc::new(Float64Array::from(c.values.clone())) as ArrayRef)
-        .collect();
-    write_batch(fields, arrays, w)
+    write_columns(&columns, w)
 }
 
 #[cfg(test)]

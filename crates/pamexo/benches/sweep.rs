@@ -201,14 +201,14 @@ fn main() {
     let cli_files: Vec<PathBuf> = (0..n_cli)
         .map(|i| {
             let f = dir.join(format!("point-{i}.toml"));
-            std::fs::write(&f, point_text(&keys, &points[i])).unwrap();
+            std::fs::write(&f, point_text(&keys, &points.point(i))).unwrap();
             f
         })
         .collect();
     let scipy = scipy_available(&python);
     let scipy_files: Vec<PathBuf> = (0..n_scipy)
         .map(|i| {
-            let s = pamexo_scenario::parse(&point_text(&keys, &points[i]), "point").unwrap();
+            let s = pamexo_scenario::parse(&point_text(&keys, &points.point(i)), "point").unwrap();
             let f = dir.join(format!("scipy-{i}.txt"));
             std::fs::write(&f, params(&s.simulation, &s.solver, 1)).unwrap();
             f
