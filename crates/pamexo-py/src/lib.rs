@@ -147,10 +147,11 @@ impl PyScenario {
     /// Sets each (key, TOML value) in the spec, compiles once, then writes them into the
     /// document; nothing changes when one is refused.
     fn apply(&mut self, pairs: Vec<(String, toml_edit::Value)>) -> PyResult<()> {
-        let mut spec = self.compiled.spec.clone();
-        for (key, value) in &pairs {
-            spec = keys::set(&spec, key, keys::plain(value)).map_err(user_error)?;
-        }
+        let plain: Vec<(&str, toml::Value)> = pairs
+            .iter()
+            .map(|(k, v)| (k.as_str(), keys::plain(v)))
+            .collect();
+        let spec = keys::set_many(&self.compiled.spec, &plain).map_err(user_error)?;
         let what: Vec<String> = pairs
             .iter()
             .map(|(k, v)| format!("{k} = {}", v.to_string().trim()))

@@ -1,10 +1,11 @@
 //! One typed way to read and set any scenario key by its dotted path
 //! (`joints.fe.inertia_kg_m2`, `initial.angles_deg.fe`, `schedule.entries[2].time_s`).
 //!
-//! - On a [`ScenarioSpec`] ([`get`], [`set`]): the spec is serialised to a TOML value, the key
-//!   is read or replaced there and the result deserialised again, so every key of the format,
-//!   defaults included, is reachable, and a wrong key or type is refused by the same checks
-//!   as a file (unknown keys, types), with the key path in the message.
+//! - On a [`ScenarioSpec`] ([`get`], [`set`]): the spec (for a set, only the sections the keys
+//!   name) is serialised to a TOML value, the key is read or replaced there and the result
+//!   deserialised again, so every key of the format, defaults included, is reachable, and a
+//!   wrong key or type is refused by the same checks as a file (unknown keys, types), with the
+//!   key path in the message.
 //! - On a scenario *text* ([`set_value`], [`set_raw`]): the text is parsed as a TOML document
 //!   (`toml_edit`) and the value replaced in it, keeping every comment and the layout; the
 //!   value's own comment is kept or replaced.
@@ -48,13 +49,16 @@ fn steps(key: &str) -> Result<Vec<Step<'_>>, String> {
     Ok(out)
 }
 
-fn to_value(spec: &ScenarioSpec) -> Result<Value, String> {
-    Value::try_from(spec).map_err(|e| format!("the scenario cannot be written as TOML: {e}"))
-}
-
 /// The value of `key` in `spec` (defaults included), or an error naming the key.
 pub fn get(spec: &ScenarioSpec, key: &str) -> Result<Value, String> {
-    let root = to_value(spec)?;
+    // only the key's section is written out, where it is one that is always there
+    let section = key
+        .split_once('.')
+        .and_then(|(s, _)| Some((s, section_value(spec, s)?)));
+    let root = match section {
+        Some((s, value)) => Value::Table(toml::map::Map::from_iter([(s.to_string(), value?)])),
+        None => to_toml(spec)?,
+    };
     let mut node = &root;
     for step in steps(key)? {
         node = match (step, node) {
@@ -82,9 +86,124 @@ pub fn get_f64(spec: &ScenarioSpec, key: &str) -> Result<f64, String> {
 /// `spec` with `key` set to `value`. A key that the format does not have, or a value of the
 /// wrong type, is refused with the key path. Ranges are checked when the spec is compiled.
 pub fn set(spec: &ScenarioSpec, key: &str, value: Value) -> Result<ScenarioSpec, String> {
-    let mut root = to_value(spec)?;
-    insert(&mut root, key, value)?;
-    from_value(root, key)
+    set_many(spec, &[(key, value)])
+}
+
+/// `spec` with every `(key, value)` of `pairs` set, checked together (as [`set`] for each).
+/// Only the sections the keys name go through a TOML value and back (each alone, with all its
+/// keys); the rest of the spec is cloned as it is. A key of a section the spec leaves out
+/// (`reproduction`), or a bare section name, takes the whole spec's round trip.
+pub fn set_many(spec: &ScenarioSpec, pairs: &[(&str, Value)]) -> Result<ScenarioSpec, String> {
+    let mut out = spec.clone();
+    let mut done: Vec<&str> = Vec::new();
+    for (key, _) in pairs {
+        let section = key.split_once('.').map_or(*key, |(s, _)| s);
+        if done.contains(&section) {
+            continue;
+        }
+        done.push(section);
+        let these: Vec<(&str, &Value)> = pairs
+            .iter()
+            .filter(|(k, _)| k.strip_prefix(section).is_some_and(|r| r.starts_with('.')))
+            .map(|(k, v)| (*k, v))
+            .collect();
+        let set = if these.is_empty() {
+            None
+        } else {
+            set_section(&mut out, spec, section, &these)
+        };
+        match set {
+            Some(result) => result?,
+            None => return set_whole(spec, pairs),
+        }
+    }
+    Ok(out)
+}
+
+/// The sections a key path can start with, each reachable alone: the spec's fields that are
+/// always present (`reproduction` is optional and goes through the whole spec).
+macro_rules! sections {
+    ($($field:ident),*) => {
+        /// Section `name` of `spec` as a TOML value, or None for a name that is not one.
+        fn section_value(spec: &ScenarioSpec, name: &str) -> Option<Result<Value, String>> {
+            match name {
+                $(stringify!($field) => Some(to_toml(&spec.$field)),)*
+                _ => None,
+            }
+        }
+
+        /// Section `name` of `out` replaced by that of `spec` with `pairs` set, or None for a
+        /// name that is not one.
+        fn set_section(
+            out: &mut ScenarioSpec,
+            spec: &ScenarioSpec,
+            name: &str,
+            pairs: &[(&str, &Value)],
+        ) -> Option<Result<(), String>> {
+            match name {
+                $(stringify!($field) => {
+                    Some(round_trip(&spec.$field, name, pairs).map(|v| out.$field = v))
+                })*
+                _ => None,
+            }
+        }
+    };
+}
+
+sections!(
+    scenario,
+    environment,
+    chamber,
+    plant,
+    joints,
+    muscle,
+    valves,
+    initial,
+    schedule,
+    simulation,
+    solver,
+    safety,
+    passive
+);
+
+fn to_toml<T: serde::Serialize>(part: &T) -> Result<Value, String> {
+    Value::try_from(part).map_err(|e| format!("the scenario cannot be written as TOML: {e}"))
+}
+
+/// One section of the spec with `pairs` (full key paths inside `section`) set, through a TOML
+/// value. The section goes back under its own name (a one-entry table), so errors name the full
+/// key and the path inside the spec exactly as [`set_whole`]'s do.
+fn round_trip<T: serde::Serialize + serde::de::DeserializeOwned>(
+    part: &T,
+    section: &str,
+    pairs: &[(&str, &Value)],
+) -> Result<T, String> {
+    let part = Value::try_from(part)
+        .map_err(|e| format!("the scenario cannot be written as TOML: {e}"))?;
+    let mut root = Value::Table(toml::map::Map::from_iter([(section.to_string(), part)]));
+    for (key, value) in pairs {
+        insert(&mut root, key, (*value).clone())?;
+    }
+    let mut back: std::collections::BTreeMap<String, T> = serde_path_to_error::deserialize(root)
+        .map_err(|e| {
+            format!(
+                "key {}: {} (at {})",
+                pairs[0].0,
+                e.inner().to_string().trim(),
+                e.path()
+            )
+        })?;
+    back.remove(section)
+        .ok_or_else(|| format!("key {}: the section {section} went missing", pairs[0].0))
+}
+
+/// `pairs` set through the whole spec's TOML value.
+fn set_whole(spec: &ScenarioSpec, pairs: &[(&str, Value)]) -> Result<ScenarioSpec, String> {
+    let mut root = to_toml(spec)?;
+    for (key, value) in pairs {
+        insert(&mut root, key, value.clone())?;
+    }
+    from_value(root, pairs.first().map_or("", |p| p.0))
 }
 
 /// `v` as an integer when it is a whole number that a float holds exactly (|v| ≤ 2⁵³).
@@ -104,7 +223,12 @@ fn keep_integer(existing: Option<&Value>, value: Value) -> Value {
 }
 
 fn insert(root: &mut Value, key: &str, value: Value) -> Result<(), String> {
-    let path = steps(key)?;
+    insert_at(root, key, key, value)
+}
+
+/// Sets `path` (relative to `root`) to `value`; errors name `key`.
+fn insert_at(root: &mut Value, path: &str, key: &str, value: Value) -> Result<(), String> {
+    let path = steps(path)?;
     let (last, parents) = path.split_last().expect("a path has at least one step");
     let mut node = root;
     for step in parents {
@@ -143,11 +267,8 @@ fn from_value(root: Value, key: &str) -> Result<ScenarioSpec, String> {
 
 /// `spec` with every `(key, number)` of `pairs` set, in one pass (as [`set`] for each).
 pub fn set_many_f64(spec: &ScenarioSpec, pairs: &[(&str, f64)]) -> Result<ScenarioSpec, String> {
-    let mut root = to_value(spec)?;
-    for (key, value) in pairs {
-        insert(&mut root, key, Value::Float(*value))?;
-    }
-    from_value(root, pairs.first().map_or("", |p| p.0))
+    let pairs: Vec<(&str, Value)> = pairs.iter().map(|(k, v)| (*k, Value::Float(*v))).collect();
+    set_many(spec, &pairs)
 }
 
 /// `spec` with the number `value` at `key`.
@@ -467,6 +588,67 @@ mod tests {
         assert_eq!(m[1].name, "fe_flex");
         assert_eq!(m[1].force_scale, 1.2 * b[1].force_scale);
         assert_eq!(m[0].force_scale, b[0].force_scale);
+    }
+
+    #[test]
+    fn a_section_set_alone_gives_what_the_whole_spec_gives() {
+        let s = crate::parse(&crate::presets::text("wrist-paper").unwrap(), "p")
+            .unwrap()
+            .spec;
+        let cases: Vec<Vec<(&str, Value)>> = vec![
+            vec![("joints.fe.radius_m", Value::Float(0.07))],
+            vec![("solver.max_steps", Value::Float(5000.0))],
+            vec![("solver.max_steps", Value::Float(5000.5))],
+            vec![("schedule.hold_time_s", Value::Float(0.9))],
+            vec![("schedule.colour", Value::Float(0.9))],
+            vec![("schedule.kind", Value::String("mode9".into()))],
+            vec![("initial.angles_deg.fe", Value::Float(3.0))],
+            vec![("muscle.colour", Value::Float(1.0))],
+            vec![("muscle.force_law", Value::Float(1.0))],
+            vec![("safety.relief_pressure_bar_abs", Value::Float(6.0))],
+            vec![("scenario.name", Value::String("x".into()))],
+            vec![("plant.dofs", Value::Array(vec![Value::String("fe".into())]))],
+            vec![(
+                "reproduction.mode2_5hz.charge_effective_area_mm2",
+                Value::Float(2.0),
+            )],
+            vec![("nothing.at_all", Value::Float(1.0))],
+            vec![("joints", Value::Float(1.0))],
+            vec![
+                ("joints.fe.radius_m", Value::Float(0.07)),
+                ("solver.rtol", Value::Float(1e-7)),
+                ("joints.ru.inertia_kg_m2", Value::Float(4e-3)),
+            ],
+            vec![
+                ("joints.fe.radius_m", Value::Float(0.07)),
+                ("joints.fe.colour", Value::Float(1.0)),
+            ],
+        ];
+        for pairs in cases {
+            let by_section = set_many(&s, &pairs);
+            let whole = set_whole(&s, &pairs);
+            assert_eq!(by_section, whole, "{pairs:?}");
+        }
+        // and a read of one section gives what the whole spec holds
+        let whole = to_toml(&s).unwrap();
+        for key in [
+            "joints.fe.radius_m",
+            "solver.max_steps",
+            "schedule.kind",
+            "reproduction.mode2_5hz.charge_effective_area_mm2",
+            "initial.angles_deg.ru",
+        ] {
+            let mut node = &whole;
+            for step in steps(key).unwrap() {
+                node = match (step, node) {
+                    (Step::Key(k), Value::Table(t)) => &t[k],
+                    _ => unreachable!(),
+                };
+            }
+            assert_eq!(&get(&s, key).unwrap(), node, "{key}");
+        }
+        assert!(get(&s, "joints.fe.nothing").is_err());
+        assert!(get(&s, "nothing.at_all").is_err());
     }
 
     #[test]
