@@ -5,8 +5,9 @@
 //!
 //!     cargo run --release -p pamexo-therapy --example step_cost
 //!
-//! The bound it prints: with a supervisor that cost nothing, two cores could not step more
-//! environments per second than 2 / (the plant's own 1 ms).
+//! The bounds it prints: two cores that scaled perfectly could not take more supervised steps
+//! per second than 2 / (one supervised step), nor more unsupervised ones than 2 / (the plant's
+//! own 1 ms).
 
 use pamexo_model::ValveState;
 use pamexo_therapy::plant::{Plant, SimulatedPlant};
@@ -31,7 +32,7 @@ fn main() {
     let model = scenario.simulation.model.clone();
     let n_m = model.muscle_count();
     let blocked = vec![ValveState::Block; n_m];
-    let y = scenario.simulation.initial_state.clone();
+    let y = scenario.simulation.initial_state[..model.state_len()].to_vec();
     let mut dy = vec![0.0; y.len()];
     let rhs = best_of(7, 200_000, || {
         model.rhs(black_box(&blocked), black_box(&y), &mut dy);
@@ -63,8 +64,8 @@ fn main() {
         supervised / rhs
     );
     println!(
-        "bound on 2 cores: at most {:.0} steps/s with a supervisor that cost nothing; {:.0} steps/s with this one",
-        2.0 / plant_ms,
-        2.0 / supervised
+        "bound on 2 cores: at most {:.0} supervised steps/s ({:.0} with a supervisor that cost nothing)",
+        2.0 / supervised,
+        2.0 / plant_ms
     );
 }
