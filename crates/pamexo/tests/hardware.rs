@@ -196,12 +196,21 @@ fn the_example_protocol_over_the_wire_gives_the_results_of_the_simulated_plant()
         "tripped at {tw} s over the wire, {ts} s simulated (stall {stall} s)"
     );
     for dof in ["fe", "ru"] {
+        // during a stall the device's plant runs on under the last command, at most at the
+        // wrist's peak speed: the same allowance as the trip time's, in degrees
+        let speed = [&sim, &wire]
+            .iter()
+            .map(|s| s["peak_speed_deg_per_s"][dof].as_f64().unwrap())
+            .fold(0.0, f64::max);
         for i in 0..2 {
             let (a, b) = (
                 sim["range_deg"][dof][i].as_f64().unwrap(),
                 wire["range_deg"][dof][i].as_f64().unwrap(),
             );
-            assert!((a - b).abs() < 0.3, "range {dof}[{i}]: {a} vs {b}");
+            assert!(
+                (a - b).abs() < 0.3 + speed * stall,
+                "range {dof}[{i}]: {a} vs {b} (peak speed {speed} deg/s, stall {stall} s)"
+            );
         }
     }
     let (a, b) = (
