@@ -178,21 +178,14 @@ fn round_trip<T: serde::Serialize + serde::de::DeserializeOwned>(
     section: &str,
     pairs: &[(&str, &Value)],
 ) -> Result<T, String> {
-    let part = Value::try_from(part)
-        .map_err(|e| format!("the scenario cannot be written as TOML: {e}"))?;
-    let mut root = Value::Table(toml::map::Map::from_iter([(section.to_string(), part)]));
+    let mut root = Value::Table(toml::map::Map::from_iter([(
+        section.to_string(),
+        to_toml(part)?,
+    )]));
     for (key, value) in pairs {
         insert(&mut root, key, (*value).clone())?;
     }
-    let mut back: std::collections::BTreeMap<String, T> = serde_path_to_error::deserialize(root)
-        .map_err(|e| {
-            format!(
-                "key {}: {} (at {})",
-                pairs[0].0,
-                e.inner().to_string().trim(),
-                e.path()
-            )
-        })?;
+    let mut back: std::collections::BTreeMap<String, T> = from_value(root, pairs[0].0)?;
     back.remove(section)
         .ok_or_else(|| format!("key {}: the section {section} went missing", pairs[0].0))
 }
@@ -223,12 +216,7 @@ fn keep_integer(existing: Option<&Value>, value: Value) -> Value {
 }
 
 fn insert(root: &mut Value, key: &str, value: Value) -> Result<(), String> {
-    insert_at(root, key, key, value)
-}
-
-/// Sets `path` (relative to `root`) to `value`; errors name `key`.
-fn insert_at(root: &mut Value, path: &str, key: &str, value: Value) -> Result<(), String> {
-    let path = steps(path)?;
+    let path = steps(key)?;
     let (last, parents) = path.split_last().expect("a path has at least one step");
     let mut node = root;
     for step in parents {
@@ -255,7 +243,9 @@ fn insert_at(root: &mut Value, path: &str, key: &str, value: Value) -> Result<()
     Ok(())
 }
 
-fn from_value(root: Value, key: &str) -> Result<ScenarioSpec, String> {
+/// `root` read back as `T` (the whole spec, or a section under its name); errors name `key`
+/// and the path inside the spec.
+fn from_value<T: serde::de::DeserializeOwned>(root: Value, key: &str) -> Result<T, String> {
     serde_path_to_error::deserialize(root).map_err(|e| {
         format!(
             "key {key}: {} (at {})",

@@ -168,12 +168,11 @@ fn read_parquet(path: &Path) -> Result<Columns, String> {
             .get_row_group(g)
             .map_err(|e| format!("{shown}: cannot read row group {g}: {e}"))?;
         let group_rows = group.metadata().num_rows().max(0) as usize;
-        for (out, leaf) in columns.iter_mut().zip(&leaf) {
+        for ((out, leaf), name) in columns.iter_mut().zip(&leaf).zip(&names) {
             let Some(i) = *leaf else {
                 out.extend(std::iter::repeat_n(f64::NAN, group_rows));
                 continue;
             };
-            let name = &names[schema.get_column_root_idx(i)];
             let descr = schema.column(i);
             let (numbers, max_def) = (Numbers::of(&descr), descr.max_def_level());
             let column = group
@@ -233,32 +232,32 @@ fn read_numbers(
     out: &mut Vec<f64>,
 ) -> parquet::errors::Result<()> {
     use ColumnReader as C;
-    let unsigned = matches!(numbers, Numbers::Unsigned);
-    let scale = match numbers {
-        Numbers::Decimal(s) => 10f64.powi(s),
-        _ => 1.0,
-    };
+    use Numbers::{Decimal, Plain, Unsigned};
     match (column, numbers) {
-        (_, Numbers::Not)
-        | (C::Int96ColumnReader(_), _)
-        | (C::ByteArrayColumnReader(_), _)
-        | (C::FixedLenByteArrayColumnReader(_), _) => {
+        (C::BoolColumnReader(r), Plain) => {
+            read_chunk(r, max_def, rows, out, |b| f64::from(u8::from(b)))
+        }
+        (C::Int32ColumnReader(r), Plain) => read_chunk(r, max_def, rows, out, f64::from),
+        (C::Int32ColumnReader(r), Unsigned) => {
+            read_chunk(r, max_def, rows, out, |v| v as u32 as f64)
+        }
+        (C::Int32ColumnReader(r), Decimal(s)) => {
+            read_chunk(r, max_def, rows, out, |v| f64::from(v) / 10f64.powi(s))
+        }
+        (C::Int64ColumnReader(r), Plain) => read_chunk(r, max_def, rows, out, |v| v as f64),
+        (C::Int64ColumnReader(r), Unsigned) => {
+            read_chunk(r, max_def, rows, out, |v| v as u64 as f64)
+        }
+        (C::Int64ColumnReader(r), Decimal(s)) => {
+            read_chunk(r, max_def, rows, out, |v| v as f64 / 10f64.powi(s))
+        }
+        (C::FloatColumnReader(r), Plain) => read_chunk(r, max_def, rows, out, f64::from),
+        (C::DoubleColumnReader(r), Plain) => read_chunk(r, max_def, rows, out, |v| v),
+        // text, INT96 timestamps, fixed-length bytes, and anything annotated as not a number
+        _ => {
             out.extend(std::iter::repeat_n(f64::NAN, rows));
             Ok(())
         }
-        (C::BoolColumnReader(r), _) => {
-            read_chunk(r, max_def, rows, out, |b| f64::from(u8::from(b)))
-        }
-        (C::Int32ColumnReader(r), _) if unsigned => {
-            read_chunk(r, max_def, rows, out, |v| v as u32 as f64)
-        }
-        (C::Int32ColumnReader(r), _) => read_chunk(r, max_def, rows, out, |v| v as f64 / scale),
-        (C::Int64ColumnReader(r), _) if unsigned => {
-            read_chunk(r, max_def, rows, out, |v| v as u64 as f64)
-        }
-        (C::Int64ColumnReader(r), _) => read_chunk(r, max_def, rows, out, |v| v as f64 / scale),
-        (C::FloatColumnReader(r), _) => read_chunk(r, max_def, rows, out, f64::from),
-        (C::DoubleColumnReader(r), _) => read_chunk(r, max_def, rows, out, |v| v),
     }
 }
 
@@ -311,9 +310,9 @@ where
 mod tests {
     use super::*;
 
-    fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
+    fn write(dir: &Path, name: &str, contents: impl AsRef<[u8]>) -> std::path::PathBuf {
         let p = dir.join(name);
-        std::fs::write(&p, text).unwrap();
+        std::fs::write(&p, contents).unwrap();
         p
     }
 
@@ -390,8 +389,7 @@ mod tests {
         ];
         let mut bytes = Vec::new();
         crate::table::write_trace_parquet(&mut bytes, &columns).unwrap();
-        let p = dir.path().join("t.parquet");
-        std::fs::write(&p, bytes).unwrap();
+        let p = write(dir.path(), "t.parquet", bytes);
         let (names, cols) = read_trace(&p).unwrap();
         assert_eq!(names, ["time_s", "valve_fe_ext_state"]);
         assert_eq!(cols[1], [1.0, 0.0, -1.0]);
@@ -422,8 +420,7 @@ mod tests {
         let mut bytes = Vec::new();
         t.write_parquet(&mut bytes).unwrap();
         let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("t.parquet");
-        std::fs::write(&p, bytes).unwrap();
+        let p = write(dir.path(), "t.parquet", bytes);
         let (names, cols) = read_parquet(&p).unwrap();
         assert_eq!(
             names,
@@ -516,8 +513,7 @@ mod tests {
         g.close().unwrap();
         w.close().unwrap();
         let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("foreign.parquet");
-        std::fs::write(&p, bytes).unwrap();
+        let p = write(dir.path(), "foreign.parquet", bytes);
         let (names, cols) = read_trace(&p).unwrap();
         assert_eq!(
             names,

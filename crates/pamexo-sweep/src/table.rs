@@ -9,6 +9,7 @@ use parquet::data_type::{ByteArray, ByteArrayType, DoubleType, Int64Type};
 use parquet::file::properties::WriterProperties;
 use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::types::Type;
+use std::borrow::Cow;
 use std::io::Write;
 use std::sync::Arc;
 
@@ -135,44 +136,38 @@ impl Table {
     /// Parquet: `run` and `rhs_evaluations` as unsigned 64-bit integers, numbers as doubles,
     /// `status` as UTF-8 text.
     pub fn write_parquet(&self, w: &mut dyn Write) -> std::io::Result<()> {
-        let count = |name: &str, values: Vec<u64>| {
-            // unsigned integers are stored as INT64 with the unsigned annotation (the Parquet
-            // format's rule): the bits are the same
-            ParquetColumn::Unsigned(
-                name.to_string(),
-                values.into_iter().map(|v| v as i64).collect(),
-            )
+        // unsigned integers are stored as INT64 with the unsigned annotation (the Parquet
+        // format's rule): the bits are the same
+        let count = |name, values: &dyn Fn(&Row) -> u64| {
+            ParquetColumn::Unsigned(name, self.rows.iter().map(|r| values(r) as i64).collect())
         };
-        let mut columns = vec![count("run", self.rows.iter().map(|r| r.run).collect())];
+        let mut columns = vec![count("run", &|r| r.run)];
         for (name, values) in self.numeric_columns() {
-            columns.push(ParquetColumn::Double(name.to_string(), values));
+            columns.push(ParquetColumn::Double(name, Cow::Owned(values)));
         }
         columns.push(ParquetColumn::Text(
-            "status".into(),
+            "status",
             self.rows
                 .iter()
                 .map(|r| ByteArray::from(r.status.as_str()))
                 .collect(),
         ));
-        columns.push(count(
-            "rhs_evaluations",
-            self.rows.iter().map(|r| r.rhs_evaluations).collect(),
-        ));
+        columns.push(count("rhs_evaluations", &|r| r.rhs_evaluations));
         write_columns(&columns, w)
     }
 }
 
 /// One required column of a Parquet file, with its name.
-enum ParquetColumn {
-    /// Doubles.
-    Double(String, Vec<f64>),
+enum ParquetColumn<'a> {
+    /// Doubles (a trace's columns are borrowed, not copied).
+    Double(&'a str, Cow<'a, [f64]>),
     /// Unsigned 64-bit integers, their bits as INT64.
-    Unsigned(String, Vec<i64>),
+    Unsigned(&'a str, Vec<i64>),
     /// UTF-8 text.
-    Text(String, Vec<ByteArray>),
+    Text(&'a str, Vec<ByteArray>),
 }
 
-impl ParquetColumn {
+impl ParquetColumn<'_> {
     /// The column's schema: a required leaf of the message.
     fn schema(&self) -> parquet::errors::Result<Type> {
         let (name, physical, logical) = match self {
@@ -267,7 +262,7 @@ pub fn write_trace_csv(w: &mut dyn Write, columns: &[Column]) -> std::io::Result
 pub fn write_trace_parquet(w: &mut dyn Write, columns: &[Column]) -> std::io::Result<()> {
     let columns: Vec<ParquetColumn> = columns
         .iter()
-        .map(|c| ParquetColumn::Double(c.name.clone(), c.values.clone()))
+        .map(|c| ParquetColumn::Double(&c.name, Cow::Borrowed(&c.values)))
         .collect();
     write_columns(&columns, w)
 }
