@@ -209,7 +209,7 @@ impl State {
     /// normally open dump valves open).
     fn safe_state(&mut self) -> Result<(), String> {
         self.coils.iter_mut().for_each(|c| *c = false);
-        self.apply_coils()
+        self.apply_coils("its own watchdog")
     }
 
     fn check_faults(&mut self) {
@@ -284,8 +284,9 @@ impl State {
         sd * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
 
-    /// The valves and safety valves as the coils command them.
-    fn apply_coils(&mut self) -> Result<(), String> {
+    /// The valves and safety valves as the coils command them; `by` names who set the coils
+    /// (the host, or the terminal's own watchdog) for the log.
+    fn apply_coils(&mut self, by: &str) -> Result<(), String> {
         if self.tripped {
             return Ok(());
         }
@@ -307,7 +308,7 @@ impl State {
         self.plant.apply(&valves[..n]).map_err(|e| e.to_string())?;
         if self.supply_open && !open {
             self.plant.shut_off_supply().map_err(|e| e.to_string())?;
-            self.log("supply shut off by the host".into());
+            self.log(format!("supply shut off by {by}"));
         }
         self.supply_open &= open;
         if dump {
@@ -350,7 +351,7 @@ impl State {
                 }
                 let from = (addr - lo) as usize;
                 self.coils[from..from + coils.len()].copy_from_slice(&coils);
-                self.apply_coils()
+                self.apply_coils("the host")
                     .map_err(|_| ExceptionCode::ServerDeviceFailure)?;
                 Ok(Some(Response::WriteMultipleCoils(addr, coils.len() as u16)))
             }

@@ -22,6 +22,9 @@ pub enum TherapyError {
     /// names the device, the request and the cause.
     #[error("{0}")]
     Device(String),
+    /// A stop from outside (a signal) ended the work before it finished; the signal's name.
+    #[error("interrupted by {0}")]
+    Interrupted(String),
 }
 
 pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(

@@ -52,6 +52,20 @@ pub use profile::Profile;
 /// joint with 300 N (66.5 MPa against the 70 MPa yield of PLA+, Sect. 2.2).
 pub const DEVICE_FORCE_LIMIT_N: f64 = 300.0;
 
+/// The largest leak of the device's fault model, m² (0.7 mm²): the effective area of a leak
+/// from one muscle to atmosphere that the supervisor is shown to hold on every built-in profile
+/// and on a wrist without stiffness with a 1 N·m limit, in any muscle, at any phase and at
+/// every period (`examples/leak_limits.rs` computes it: the least is 0.71 to 0.84 mm², the
+/// stiff profile's flexor leaking during a hold, where the wrist's own stiffness swings it
+/// back faster than any valve can brake; docs/therapy.md, "Leaks"). A hose that comes off its
+/// fitting (4 to 13 mm² for hoses of 2.5 to 4 mm bore) is larger: the device's fault model
+/// assumes hoses secured at both ends, and a protocol's `leak` fault is accepted up to this
+/// size only.
+pub const MAX_LEAK_AREA: f64 = MAX_LEAK_MM2 * 1e-6;
+
+/// [`MAX_LEAK_AREA`] in mm², as protocol files give it.
+pub const MAX_LEAK_MM2: f64 = 0.7;
+
 /// How far above the profile's largest pressure a muscle may go before it counts as a breach,
 /// Pa (5 mbar): a muscle charged to its supply rises a little above it when the joint
 /// compresses it; the relief valves (cracking at the largest pressure, fully open 3 mbar above)

@@ -9,7 +9,7 @@ use crate::error::TherapyError;
 use crate::planner::{plan_with, Answer, Request, Settings};
 use crate::profile::Profile;
 use crate::record::{LogEvent, Recorder, Row};
-use crate::session::{run, Exercise, Pacing, Protocol, SessionLog};
+use crate::session::{run, Exercise, Pacing, Protocol, SessionLog, StopSource};
 use std::io;
 use std::sync::atomic::AtomicUsize;
 
@@ -55,12 +55,24 @@ fn where_at(protocol: &Protocol, events: &[LogEvent], time: f64) -> String {
 /// trip or breach (module docs). On success, the dry run's log (its peaks are what the session
 /// will do without a fault).
 pub fn preflight(protocol: &Protocol) -> Result<SessionLog, TherapyError> {
+    preflight_until(protocol, &AtomicUsize::new(0))
+}
+
+/// [`preflight`], asking `stop` every period as a session does: a stop (a signal) ends the dry
+/// run within one period with [`TherapyError::Interrupted`].
+pub fn preflight_until(
+    protocol: &Protocol,
+    stop: &dyn StopSource,
+) -> Result<SessionLog, TherapyError> {
     let mut dry = protocol.clone();
     dry.faults.clear();
     // as fast as it computes: the plant is simulated, whatever the session's pacing
     dry.pacing = Pacing::Fast;
     let mut events = Events::default();
-    let log = run(&dry, &mut events, &AtomicUsize::new(0))?;
+    let log = run(&dry, &mut events, stop)?;
+    if let Some(signal) = log.interrupted {
+        return Err(TherapyError::Interrupted(signal));
+    }
     let refuse = |what: String| {
         Err(TherapyError::Unsafe(format!(
             "the protocol cannot be run safely for patient {:?}: {what}; change the exercise (a lower P_init, a longer actuation, a lower frequency) or the profile",

@@ -31,6 +31,11 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 /// 0.1 ms, 20,000 s at 1 ms).
 pub const MAX_PERIODS: f64 = 2e7;
 
+/// Longest protocol, s of plant time (one hour): a therapy session on a wrist device lasts
+/// 30 to 60 minutes, and a longer program is several sessions, each checked by its own dry run
+/// (which simulates the whole protocol before anything moves).
+pub const MAX_SESSION_S: f64 = 3600.0;
+
 /// Plant time the safe state is held after an interruption before the session ends, s.
 pub const INTERRUPT_SETTLE_S: f64 = 1.0;
 
@@ -304,17 +309,18 @@ fn exercise_settings(
     let key = |k: &str| format!("exercise[{j}].{k}");
     let p_max = profile.max_pressure / 1e5;
     let chosen = if let Some(r) = &e.request {
-        let text = format!(
-            "[request]\n{}",
-            toml::to_string(r).map_err(|x| c.err(&key("request"), "-", x.to_string()))?
-        );
+        let body = toml::to_string(r)
+            .map_err(|x| c.err(&key("request"), "(the request table)", x.to_string()))?;
+        let text = format!("[request]\n{body}");
+        // the request as the file gave it, on one line
+        let given = format!("{{ {} }}", body.trim().replace('\n', ", "));
         let request = Request::parse(&text, &format!("{origin}: {}", key("request")))?;
         match plan(profile, &request, 1)? {
             Answer::Plans(p) => (request.direction, p[0].settings),
             Answer::Infeasible { reason, .. } => {
                 return Err(c.err(
                     &key("request"),
-                    "-",
+                    given,
                     format!("cannot be planned for this patient: {reason}"),
                 ))
             }
@@ -448,7 +454,7 @@ fn fault(c: &Check, (j, fs): (usize, &FaultSpec)) -> Result<Fault, TherapyError>
         "valve_stuck_open" => FaultKind::ValveStuckOpen(muscle()?),
         "valve_stuck_closed" => FaultKind::ValveStuckClosed(muscle()?),
         "supply_jump" => FaultKind::SupplyJump(c.range(&key("supply_bar_abs"), fs.supply_bar_abs.unwrap_or(f64::NAN), 1.0, false, 12.0, "bar abs")? * 1e5),
-        "leak" => FaultKind::Leak(muscle()?, c.range(&key("leak_area_mm2"), fs.leak_area_mm2.unwrap_or(f64::NAN), 0.0, false, 10.0, "mm²")? * 1e-6),
+        "leak" => FaultKind::Leak(muscle()?, c.range(&key("leak_area_mm2"), fs.leak_area_mm2.unwrap_or(f64::NAN), 0.0, false, crate::MAX_LEAK_MM2, "mm²: the largest leak of the device's fault model, which the supervisor is shown to hold (docs/therapy.md, \"Leaks\")")? * 1e-6),
         "angle_sensor_frozen" => FaultKind::AngleSensorFrozen(dof()?),
         "angle_sensor_nan" => FaultKind::AngleSensorNan(dof()?),
         "shutoff_stuck" => FaultKind::ShutoffStuck,
@@ -508,6 +514,15 @@ impl Protocol {
             exercises,
             faults,
         };
+        if protocol.duration() > MAX_SESSION_S {
+            return Err(c.err(
+                "exercise",
+                format!("{:.0} s of plant time", protocol.duration()),
+                format!(
+                    "a protocol of at most {MAX_SESSION_S:.0} s (one hour: a therapy session lasts 30 to 60 minutes; split a longer program into sessions): fewer repetitions, shorter rests or fewer exercises"
+                ),
+            ));
+        }
         let periods = protocol.duration() / period;
         if periods > MAX_PERIODS {
             return Err(c.err(
@@ -608,6 +623,9 @@ pub struct SessionLog {
     /// The largest model residuals the supervisor saw before a trip (the floor its thresholds
     /// must stand above).
     pub residuals: crate::supervisor::Residuals,
+    /// The first failed write of the session's log (a full disk, an I/O error): the session
+    /// tripped on it, held the safe state and recorded what it still could.
+    pub write_failed: Option<String>,
 }
 
 impl SessionLog {
@@ -799,9 +817,8 @@ struct Runner<'a> {
     last: Option<Sensors>,
 }
 
-fn io(e: std::io::Error) -> TherapyError {
-    TherapyError::Run(format!("cannot write the session log: {e}"))
-}
+/// The event kind a failed write trips with.
+const WRITE_FAILED: crate::supervisor::EventKind = crate::supervisor::EventKind::WriteFailed;
 
 impl Runner<'_> {
     fn time(&self) -> f64 {
@@ -809,9 +826,26 @@ impl Runner<'_> {
     }
 
     fn emit(&mut self, e: LogEvent) -> Result<(), TherapyError> {
-        self.rec.event(&e).map_err(io)?;
+        // after a failed write, each event is still tried: a disk may have room again
+        let written = self.rec.event(&e);
         self.log.events.push(e);
+        self.wrote(written);
         Ok(())
+    }
+
+    /// A write of the log failed: a fault like any other. The first failure trips the
+    /// supervisor (the profile's reaction, supply shut off), so the session holds the safe
+    /// state before anything else; the rows after it are not written.
+    fn wrote(&mut self, result: std::io::Result<()>) {
+        let Err(e) = result else {
+            return;
+        };
+        if self.log.write_failed.is_some() {
+            return;
+        }
+        let cause = format!("the session's log could not be written ({e}): safe state commanded");
+        self.log.write_failed = Some(e.to_string());
+        self.sup.stop_by(self.time(), WRITE_FAILED, &cause);
     }
 
     /// What happened this period: the plant's truth, or (on hardware) the sensors with the
@@ -892,7 +926,10 @@ impl Runner<'_> {
             reaction: self.sup.reaction(),
             missed_deadlines: self.clock.as_ref().map_or(0, Scheduler::missed),
         };
-        self.rec.row(&row).map_err(io)?;
+        if self.log.write_failed.is_none() {
+            let written = self.rec.row(&row);
+            self.wrote(written);
+        }
         if let Some(clock) = &mut self.clock {
             clock.wait();
         }
@@ -903,6 +940,8 @@ impl Runner<'_> {
         for (time, what) in self.plant.take_injected() {
             self.emit(LogEvent::Fault { time, what })?;
         }
+        // a write that failed this period trips now: its events go out next period
+        self.emit_trips()?;
         Ok(self.sup.reaction().is_some() || self.log.interrupted.is_some())
     }
 
@@ -1175,6 +1214,7 @@ pub fn run_on(
             timing: None,
             tracking: vec![None; protocol.exercises.len()],
             residuals: Default::default(),
+            write_failed: None,
         },
         periods: 0,
         sup_events: 0,
@@ -1208,6 +1248,7 @@ pub fn run_on(
     r.log.duration = r.time();
     let (time, completed) = (r.time(), r.log.completed);
     r.emit(LogEvent::End { time, completed })?;
-    r.rec.flush().map_err(io)?;
+    let flushed = r.rec.flush();
+    r.wrote(flushed);
     Ok(r.log)
 }

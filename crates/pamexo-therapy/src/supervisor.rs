@@ -41,6 +41,7 @@
 //! every muscle, and until it is open a counterweight that exhausted while a spasm shortens it
 //! would let the other muscle's torque grow (docs/therapy.md, "Venting against a spasm").
 
+mod leak;
 mod stopping;
 
 pub use stopping::{
@@ -247,6 +248,8 @@ pub enum EventKind {
     OperatorStop,
     /// The operator's console fell silent: its heartbeat is late or its connection closed.
     OperatorLost,
+    /// The session's log could not be written (a full disk, an I/O error, a vanished folder).
+    WriteFailed,
 }
 
 impl EventKind {
@@ -265,6 +268,7 @@ impl EventKind {
             EventKind::Interrupted => "interrupted",
             EventKind::OperatorStop => "operator_stop",
             EventKind::OperatorLost => "operator_lost",
+            EventKind::WriteFailed => "write_failed",
         }
     }
 }
@@ -355,6 +359,10 @@ struct Compared<'a> {
     allowance: &'a [f64; MAX_MUSCLES],
     /// Per DOF, the summed external impulses, N·m·s.
     rate_sum: [f64; MAX_DOF],
+    /// Per muscle, the pressure residual at the previous sample, Pa.
+    previous: [f64; MAX_MUSCLES],
+    /// The time between the two samples, s.
+    h: f64,
 }
 
 /// The supervisor.
@@ -384,6 +392,9 @@ pub struct Supervisor {
     seq_since: [(u64, f64); MAX_DOF],
     /// The last start the stopping check passed.
     stop_passed: std::cell::Cell<Option<[f64; MAX_STATE]>>,
+    /// The reaction chosen for the first leak found (`supervisor/leak.rs`), kept for the
+    /// findings after it.
+    leak_choice: std::cell::Cell<Option<Reaction>>,
     /// The muscles' dump valves as an orifice (Eqs. 1-2), with their response time, s.
     dump: Option<(pamexo_model::orifice::Restriction, f64)>,
 }
@@ -549,6 +560,7 @@ impl Supervisor {
             peaks: Residuals::default(),
             stopping_work: std::cell::Cell::new((0, 0)),
             stop_passed: std::cell::Cell::new(None),
+            leak_choice: std::cell::Cell::new(None),
             seq_since: [(u64::MAX, f64::NAN); MAX_DOF],
         })
     }
@@ -581,6 +593,7 @@ impl Supervisor {
         self.angle_failed = [None; MAX_DOF];
         self.seq_since = [(u64::MAX, f64::NAN); MAX_DOF];
         self.stop_passed.set(None);
+        self.leak_choice.set(None);
     }
 
     /// Whether DOF `k`'s angle sensor has delivered no new sample for longer than
@@ -941,6 +954,13 @@ impl Supervisor {
         if h.is_nan() || h <= 0.0 {
             return Vec::new();
         }
+        // an angle sensor without a new sample says nothing of this period's motion (a frozen
+        // sensor, until it is old enough to fail): the model is not compared with it, and the
+        // window starts again at the next new sample
+        if (0..m.dofs()).any(|k| s.angle_seq[k] == prev.angle_seq[k]) {
+            self.window = None;
+            return Vec::new();
+        }
         // the prediction runs on the measured supply line; a step in it starts a new window
         if (prev.supply - self.predict.environment().supply).abs() > 100.0 {
             let supply = prev.supply.max(m.environment().atmosphere);
@@ -988,11 +1008,18 @@ impl Supervisor {
         }
         let elapsed = s.time - w.start;
         self.note_peaks(&y, &predicted, &rate_sum);
+        let mut previous = [0.0; MAX_MUSCLES];
+        for (i, r) in previous.iter_mut().enumerate().take(n_m) {
+            let j = self.model.pressure_index(i);
+            *r = anchor[j] - w.state[j];
+        }
         let compared = Compared {
             measured: &y,
             predicted: &predicted,
             allowance: &allowance,
             rate_sum,
+            previous,
+            h,
         };
         let findings = self.residual_findings(&compared, &applied, elapsed);
         self.window = Some(if elapsed >= self.config.window - 1e-12 {
@@ -1121,6 +1148,14 @@ impl Supervisor {
             let j = m.pressure_index(i);
             let r = y[j] - predicted[j];
             if r.abs() > self.config.pressure_residual + compared.allowance[i] {
+                // air leaving where the valve cannot let it out: the leak's reaction
+                let rate = (r - compared.previous[i]) / compared.h;
+                let leak = self.leak_area(i, y, rate);
+                let reaction = if r < 0.0 {
+                    self.leak_reaction(i, leak, y)
+                } else {
+                    Reaction::Vent
+                };
                 out.push(Finding {
                     kind: EventKind::PressureMismatch,
                     cause: format!(
@@ -1135,8 +1170,9 @@ impl Supervisor {
                         ("predicted_bar_abs".into(), predicted[j] / 1e5),
                         ("residual_pa".into(), r),
                         ("allowed_pa".into(), self.config.pressure_residual + compared.allowance[i]),
+                        ("leak_mm2".into(), leak * 1e6),
                     ],
-                    reaction: Reaction::Vent,
+                    reaction,
                 });
                 break;
             }

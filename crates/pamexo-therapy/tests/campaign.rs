@@ -6,7 +6,7 @@
 mod common;
 
 use common::{check, protocol, run_to, Verdict};
-use pamexo_therapy::planner::{plan, Answer, Direction, Request, Settings};
+use pamexo_therapy::planner::{Direction, Settings};
 use pamexo_therapy::plant::{Fault, FaultKind};
 use pamexo_therapy::session::Exercise;
 use pamexo_therapy::supervisor::SupervisorConfig;
@@ -14,46 +14,19 @@ use pamexo_therapy::Profile;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// The test profiles: the three built-ins, a passive wrist without stiffness and a passive
-/// wrist with a low torque limit (0.63 N m), each with both safe states.
 fn profiles() -> Vec<Profile> {
-    let mut out = Vec::new();
-    for name in ["passive", "stiff", "healthy", "passive-k0", "passive-low"] {
-        let base = pamexo_therapy::profile::builtin(name.split('-').next().unwrap()).unwrap();
-        let text = match name {
-            "passive-k0" => base.replace(
-                "wrist_stiffness_n_m_per_rad = 3.0",
-                "wrist_stiffness_n_m_per_rad = 0.0",
-            ),
-            "passive-low" => base.replace("torque_limit_n_m = 4.0 ", "torque_limit_n_m = 0.63 "),
-            _ => base.to_string(),
-        }
-        .replace("name = \"passive\"", &format!("name = \"{name}\""));
-        for safe in ["exhaust", "block"] {
-            let t = text
-                .replace("safe_state = \"exhaust\"", "safe_state = \"SAFE\"")
-                .replace("safe_state = \"block\"", "safe_state = \"SAFE\"")
-                .replace("SAFE", safe);
-            out.push(Profile::parse(&t, name).unwrap());
-        }
-    }
-    out
+    common::test_profiles()
+        .into_iter()
+        .filter(|p| p.name != "k0-1nm")
+        .collect()
 }
 
 fn exercise(direction: Direction, settings: Settings) -> Exercise {
     common::exercise(direction, settings, 0.3)
 }
 
-/// The top plan of 5 degrees in `direction` for `profile`.
 fn planned(profile: &Profile, direction: Direction) -> Settings {
-    let text = format!(
-        "[request]\ndirection = \"{}\"\nangle_deg = 5.0\ntolerance_deg = 1.0\n",
-        direction.name()
-    );
-    match plan(profile, &Request::parse(&text, "r").unwrap(), 1).unwrap() {
-        Answer::Plans(p) => p[0].settings,
-        Answer::Infeasible { reason, .. } => panic!("{}: {reason}", profile.name),
-    }
+    common::planned(profile, direction)
 }
 
 /// Longest time from a fault's exposure to the trip for magnitudes above the detection floor:
@@ -143,17 +116,7 @@ fn run_case(c: &Case) -> Outcome {
 }
 
 fn run_all(cases: &[Case]) -> Vec<Outcome> {
-    let chunks: Vec<&[Case]> = cases.chunks(cases.len().div_ceil(2).max(1)).collect();
-    std::thread::scope(|s| {
-        let handles: Vec<_> = chunks
-            .iter()
-            .map(|chunk| s.spawn(move || chunk.iter().map(run_case).collect::<Vec<_>>()))
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap())
-            .collect()
-    })
+    common::in_two(cases, run_case)
 }
 
 /// The done criteria on one outcome; returns what failed.

@@ -72,11 +72,42 @@ pub fn load_device(
     if let Some(a) = addr {
         device.address = address(a, "--address")?;
     }
+    one_supply_without_regulator(protocol, &device, arg)?;
     Ok(SessionDevice {
         device,
         model,
         safety: scenario.safety,
     })
+}
+
+/// A device without a regulator keeps the supply where it was set by hand: a protocol whose
+/// exercises start at different pressures cannot run on it (the second would trip on the
+/// supply check), so it is refused before anything starts, naming the exercise and the key.
+fn one_supply_without_regulator(
+    protocol: &Protocol,
+    device: &Device,
+    arg: &str,
+) -> Result<(), Failure> {
+    if device.regulator.is_some() {
+        return Ok(());
+    }
+    let first = protocol.exercises[0].settings.p_init();
+    let Some((j, other)) = protocol
+        .exercises
+        .iter()
+        .enumerate()
+        .find(|(_, e)| (e.settings.p_init() - first).abs() > 1.0)
+    else {
+        return Ok(());
+    };
+    Err(Failure::input(format!(
+        "the protocol's exercise[{j}] ({:?}) starts at P_init {:.2} bar abs and exercise[0] ({:?}) at {:.2}: the device {arg} ({}) has no regulator (supply.regulator_register is not set), so its supply stays where it is set by hand and one protocol runs at one P_init; give every exercise the same P_init, or use a device with a regulator",
+        other.name,
+        other.settings.p_init() / 1e5,
+        protocol.exercises[0].name,
+        first / 1e5,
+        device.name,
+    )))
 }
 
 /// Connects to the device of `protocol` and checks it (nothing moves before): the plant and

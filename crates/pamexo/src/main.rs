@@ -31,6 +31,9 @@ pub const EXIT_FAILURE: u8 = 1;
 pub const EXIT_BREACH: u8 = 4;
 /// Exit code of a session that ended because the link to its device failed (no breach).
 pub const EXIT_LINK: u8 = 5;
+/// Exit code of a session whose log could not be written (a full disk, an I/O error, a vanished
+/// folder): it tripped on the failed write and held the safe state (no breach).
+pub const EXIT_WRITE: u8 = 6;
 
 #[derive(Debug, Parser)]
 #[command(

@@ -113,6 +113,14 @@ impl Outputs {
     }
 }
 
+/// Writes `bytes` to `path` through a temporary file beside it, renamed into place: a failed
+/// write (a full disk) leaves no partial file, and whatever was at `path` before stays.
+pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
+    let mut o = Outputs::default();
+    o.stage(path, |w| w.write_all(bytes))?;
+    o.commit()
+}
+
 /// Whether two output paths resolve to the same file (through `.`, `..` and links of their
 /// directories).
 fn same_file(a: &Path, b: &Path) -> bool {

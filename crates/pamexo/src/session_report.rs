@@ -137,5 +137,5 @@ pub fn write(
     let html = trace_page_inline(&title, &intro(log, summary), &trace, &figures, &decor)
         .map_err(|e| Failure::run(format!("{}: the report: {e}", dir.display())))?;
     let path = dir.join("report.html");
-    std::fs::write(&path, html).map_err(|e| Failure::run(format!("{}: {e}", path.display())))
+    crate::output::write_whole(&path, html.as_bytes())
 }

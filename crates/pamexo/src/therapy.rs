@@ -7,7 +7,7 @@ use pamexo_therapy::planner::{Answer, Direction, Plan, Request};
 use pamexo_therapy::preflight::plan;
 use pamexo_therapy::record::{breach_json, FileRecorder, LogEvent};
 use pamexo_therapy::session::{Protocol, SessionLog};
-use pamexo_therapy::Profile;
+use pamexo_therapy::{Profile, TherapyError};
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -439,10 +439,8 @@ pub(crate) fn write_session_summary(
     log: &SessionLog,
 ) -> Result<String, Failure> {
     let text = summary_text(log);
-    let write = |name: &str, body: String| {
-        std::fs::write(dir.join(name), body)
-            .map_err(|e| Failure::run(format!("{}: {e}", dir.join(name).display())))
-    };
+    let write =
+        |name: &str, body: String| crate::output::write_whole(&dir.join(name), body.as_bytes());
     write(
         "summary.json",
         serde_json::to_string_pretty(&summary_json(log)).expect("JSON") + "\n",
@@ -470,8 +468,13 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
         .transpose()?;
     let stop = crate::cleanup::stop_flag()?;
     // an exercise whose reaction could not stop the wrist inside the limits is refused now
-    pamexo_therapy::preflight::preflight(&protocol)
-        .map_err(|e| Failure::input(format!("{}: {e}", args.protocol)))?;
+    pamexo_therapy::preflight::preflight_until(&protocol, &*stop).map_err(|e| match e {
+        TherapyError::Interrupted(sig) => Failure::code(
+            128 + stop.load(Ordering::SeqCst).min(127) as u8,
+            format!("interrupted by {sig} during the dry run: nothing moved, nothing was written"),
+        ),
+        e => Failure::input(format!("{}: {e}", args.protocol)),
+    })?;
     let ours: Vec<std::ffi::OsString> = SESSION_FILES.iter().map(|f| (*f).into()).collect();
     crate::output::holds_only(&args.out, &ours, "a session")?;
     // connected and checked before anything is written: a session that never started leaves
@@ -511,14 +514,26 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
             .map_err(Failure::run)?
     };
     drop(rec);
-    let text = write_session_summary(&args.out, &log)?;
-    crate::console::stdout_best_effort(&text);
+    match write_session_summary(&args.out, &log) {
+        Ok(text) => crate::console::stdout_best_effort(&text),
+        // the disk that failed the log fails the summary too: the exit code says so below
+        Err(e) if log.write_failed.is_some() => {
+            crate::console::note!("warning: no summary: {}", e.message)
+        }
+        Err(e) => return Err(e),
+    }
     if let Some(sig) = &log.interrupted {
         let code = 128 + stop.load(Ordering::SeqCst).min(127) as u8;
         return Err(Failure::code(code, format!("session interrupted by {sig}")));
     }
     if log.unexcused().next().is_some() {
         return Err(Failure::code(crate::EXIT_BREACH, log.verdict()));
+    }
+    if let Some(cause) = &log.write_failed {
+        return Err(Failure::code(
+            crate::EXIT_WRITE,
+            format!("the session's log could not be written ({cause}): the supervisor tripped and held the safe state"),
+        ));
     }
     if let Some(cause) = &log.link_lost {
         return Err(Failure::code(

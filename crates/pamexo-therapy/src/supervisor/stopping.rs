@@ -94,7 +94,7 @@ impl Supervisor {
         };
         let mut found = None;
         for &r in reactions {
-            let (f, steps) = self.follow(r, start, |_, y, torque| {
+            let (f, steps) = self.follow(r, start, (None, false), |_, y, torque| {
                 let s = self.slack(y, torque);
                 for (a, b) in slack.iter_mut().zip(s) {
                     *a = a.min(b);
@@ -137,12 +137,14 @@ impl Supervisor {
             && (0..m.muscle_count()).all(|i| near(m.pressure_index(i), SAME_START[2]))
     }
 
-    /// Follows reaction `r` from `start`; `visit(t, y)` sees every step. Returns the first
-    /// breach and the steps taken.
-    fn follow(
+    /// Follows reaction `r` from `start`, with muscle `leak.0` leaking through the orifice
+    /// `leak.1` when given; `visit(t, y)` sees every step. Returns the first breach and the
+    /// steps taken; with `through` the path goes on past a breach to rest or the horizon.
+    pub(super) fn follow(
         &self,
         r: Reaction,
         start: &[f64; MAX_STATE],
+        (leak, through): (Option<(usize, &Restriction)>, bool),
         mut visit: impl FnMut(f64, &[f64; MAX_STATE], &[f64; MAX_DOF]),
     ) -> (Option<Finding>, usize) {
         let m = &self.predict;
@@ -154,6 +156,7 @@ impl Supervisor {
         let horizon = self.config.stop_horizon;
         let mut valves = [ValveState::Block; MAX_MUSCLES];
         let mut decide_at = 0.0;
+        let mut first = None;
         // the guard keeps room for what an undetected fault adds; the faults that trip into the
         // dump add none of the device's own (a spasm's speed is the patient's, an overpressure
         // adds none), so the dump keeps the full limit
@@ -185,9 +188,10 @@ impl Supervisor {
                     self.profile_reaction(),
                     speed_limit,
                 );
-                if f.is_some() {
+                if f.is_some() && !through {
                     return (f, steps);
                 }
+                first = first.or(f);
             }
             // at rest: slow and not accelerating (a held joint at a turning point is slow too)
             let at_rest = (0..n_d).all(|k| {
@@ -196,7 +200,7 @@ impl Supervisor {
                 w.abs() < REST_SPEED && accel.abs() < REST_ACCEL
             });
             if t >= horizon - 1e-12 || (t >= STOP_MIN - 1e-12 && at_rest) {
-                return (None, steps);
+                return (first, steps);
             }
             let step = if t < FINE_TIME - 1e-12 {
                 FINE_STEP
@@ -228,7 +232,7 @@ impl Supervisor {
                 _ => None,
             };
             let h = step.min(decide_at - t).max(1e-9);
-            y = midpoint(m, &valves[..n_m], dump, &y, h);
+            y = midpoint(m, &valves[..n_m], (dump, leak), &y, h);
             t += h;
             steps += 1;
         }
@@ -256,7 +260,7 @@ impl Supervisor {
         start: &[f64; MAX_STATE],
     ) -> (Vec<(f64, [f64; MAX_STATE])>, Option<String>) {
         let mut path = Vec::new();
-        let (f, _) = self.follow(r, start, |t, y, _| path.push((t, *y)));
+        let (f, _) = self.follow(r, start, (None, false), |t, y, _| path.push((t, *y)));
         (path, f.map(|f| f.cause))
     }
 }
@@ -265,18 +269,18 @@ impl Supervisor {
 fn midpoint(
     m: &pamexo_model::Model,
     valves: &[ValveState],
-    dump: Option<&Restriction>,
+    vents: Vents,
     y: &[f64; MAX_STATE],
     h: f64,
 ) -> [f64; MAX_STATE] {
     let n = m.state_len();
     let (mut k1, mut k2) = ([0.0; MAX_STATE], [0.0; MAX_STATE]);
-    rhs(m, valves, dump, &y[..n], &mut k1[..n]);
+    rhs(m, valves, vents, &y[..n], &mut k1[..n]);
     let mut mid = *y;
     for j in 0..n {
         mid[j] += 0.5 * h * k1[j];
     }
-    rhs(m, valves, dump, &mid[..n], &mut k2[..n]);
+    rhs(m, valves, vents, &mid[..n], &mut k2[..n]);
     let mut out = *y;
     for j in 0..n {
         out[j] += h * k2[j];
@@ -284,18 +288,25 @@ fn midpoint(
     out
 }
 
-/// The model's right-hand side (Eqs. 5-8, 11) with, when given, every muscle's dump valve open:
-/// an isothermal outflow to atmosphere through its orifice (Eq. 6 with the flow of Eqs. 1-2),
-/// as the simulated plant has it.
+/// What vents a muscle to atmosphere beside its directional valve on the stopping path: every
+/// muscle's dump valve (when open), and one muscle's leak.
+type Vents<'a> = (Option<&'a Restriction>, Option<(usize, &'a Restriction)>);
+
+/// The model's right-hand side (Eqs. 5-8, 11) with, when given, every muscle's dump valve open
+/// and one muscle leaking: an isothermal outflow to atmosphere through each orifice (Eq. 6 with
+/// the flow of Eqs. 1-2), as the simulated plant has it.
 fn rhs(
     m: &pamexo_model::Model,
     valves: &[ValveState],
-    dump: Option<&Restriction>,
+    (dump, leak): Vents,
     y: &[f64],
     dy: &mut [f64],
 ) {
     m.rhs(valves, y, dy);
-    if dump.is_some() {
-        crate::vent::subtract_outflow(m, valves, y, dy, |_| dump);
+    if dump.is_some() || leak.is_some() {
+        crate::vent::subtract_outflow(m, valves, y, dy, |i| {
+            let leaking = leak.filter(|(j, _)| *j == i).map(|(_, r)| r);
+            dump.into_iter().chain(leaking)
+        });
     }
 }

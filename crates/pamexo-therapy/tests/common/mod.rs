@@ -47,6 +47,86 @@ pub fn exercise(
     }
 }
 
+/// The test profiles: the three built-ins, a passive wrist without stiffness (`passive-k0`), a
+/// passive wrist with a low torque limit (0.63 N m, `passive-low`), each with both safe states,
+/// and a wrist without stiffness with a 1 N m limit (`k0-1nm`).
+pub fn test_profiles() -> Vec<Profile> {
+    let mut out = Vec::new();
+    for name in ["passive", "stiff", "healthy", "passive-k0", "passive-low"] {
+        let base = pamexo_therapy::profile::builtin(name.split('-').next().unwrap()).unwrap();
+        let text = match name {
+            "passive-k0" => base.replace(
+                "wrist_stiffness_n_m_per_rad = 3.0",
+                "wrist_stiffness_n_m_per_rad = 0.0",
+            ),
+            "passive-low" => base.replace("torque_limit_n_m = 4.0 ", "torque_limit_n_m = 0.63 "),
+            _ => base.to_string(),
+        }
+        .replace("name = \"passive\"", &format!("name = \"{name}\""));
+        for safe in ["exhaust", "block"] {
+            let t = text
+                .replace("safe_state = \"exhaust\"", "safe_state = \"SAFE\"")
+                .replace("safe_state = \"block\"", "safe_state = \"SAFE\"")
+                .replace("SAFE", safe);
+            out.push(Profile::parse(&t, name).unwrap());
+        }
+    }
+    out.push(Profile::parse(K0_1NM, "k0-1nm").unwrap());
+    out
+}
+
+/// A wrist without stiffness, lightly damped, with a 1 N m limit and a narrow range.
+const K0_1NM: &str = r#"[patient]
+name = "k0-1nm"
+torque_limit_n_m = 1.0
+max_pressure_bar_abs = 6.0
+max_speed_deg_per_s = 40.0
+safe_state = "exhaust"
+[patient.fe]
+wrist_stiffness_n_m_per_rad = 0.0
+wrist_damping_n_m_s_per_rad = 0.05
+[patient.ru]
+wrist_stiffness_n_m_per_rad = 0.0
+wrist_damping_n_m_s_per_rad = 0.05
+[patient.range_deg]
+flexion = 10.0
+extension = 10.0
+radial = 5.0
+ulnar = 5.0
+"#;
+
+/// The top plan of 5 degrees in `direction` for `profile`.
+pub fn planned(
+    profile: &Profile,
+    direction: pamexo_therapy::planner::Direction,
+) -> pamexo_therapy::planner::Settings {
+    use pamexo_therapy::planner::{plan, Answer, Request};
+    let text = format!(
+        "[request]\ndirection = \"{}\"\nangle_deg = 5.0\ntolerance_deg = 1.0\n",
+        direction.name()
+    );
+    match plan(profile, &Request::parse(&text, "r").unwrap(), 1).unwrap() {
+        Answer::Plans(p) => p[0].settings,
+        Answer::Infeasible { reason, .. } => panic!("{}: {reason}", profile.name),
+    }
+}
+
+/// `f` over `cases` on two threads (the machine's two cores), in order.
+pub fn in_two<C: Sync, O: Send>(cases: &[C], f: impl Fn(&C) -> O + Sync) -> Vec<O> {
+    let chunks: Vec<&[C]> = cases.chunks(cases.len().div_ceil(2).max(1)).collect();
+    let f = &f;
+    std::thread::scope(|s| {
+        let handles: Vec<_> = chunks
+            .iter()
+            .map(|chunk| s.spawn(move || chunk.iter().map(f).collect::<Vec<_>>()))
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    })
+}
+
 /// Runs a protocol on the simulated plant, writing into `dir`.
 pub fn run_to(protocol: &Protocol, dir: &Path) -> SessionLog {
     let mut rec = FileRecorder::create(dir).unwrap();

@@ -1,0 +1,223 @@
+//! The largest leak the supervisor holds: for each test profile and period, the largest
+//! effective leak area (mm²) in any muscle, at any of five phases of a planned 5-degree move
+//! (pre-charge, actuation, hold, return, rest), after which no limit of the profile breaks.
+//! Each (muscle, phase) is bisected over [0.05, 10] mm² (the session's own breach ledger); the
+//! table prints, per profile and period, the least of those and where it is reached.
+//!
+//!     cargo run --release -p pamexo-therapy --example leak_limits [-- STEPS]
+//!
+//! The figures set `safety.max_leak_area_mm2` (the device's fault model) and its period rule in
+//! docs/therapy.md, "Leaks".
+
+use pamexo_therapy::planner::{plan, Answer, Direction, Request, Settings};
+use pamexo_therapy::plant::{Fault, FaultKind};
+use pamexo_therapy::record::MemoryRecorder;
+use pamexo_therapy::session::{run, Exercise, Pacing, Protocol};
+use pamexo_therapy::Profile;
+use std::sync::atomic::AtomicUsize;
+
+/// A wrist without stiffness and a 1 N·m limit.
+const K0: &str = r#"[patient]
+name = "k0-1nm"
+torque_limit_n_m = 1.0
+max_pressure_bar_abs = 6.0
+max_speed_deg_per_s = 40.0
+safe_state = "exhaust"
+[patient.fe]
+wrist_stiffness_n_m_per_rad = 0.0
+wrist_damping_n_m_s_per_rad = 0.05
+[patient.ru]
+wrist_stiffness_n_m_per_rad = 0.0
+wrist_damping_n_m_s_per_rad = 0.05
+[patient.range_deg]
+flexion = 10.0
+extension = 10.0
+radial = 5.0
+ulnar = 5.0
+"#;
+
+fn profiles() -> Vec<Profile> {
+    let mut out: Vec<Profile> = pamexo_therapy::profile::BUILTIN
+        .iter()
+        .map(|n| Profile::parse(pamexo_therapy::profile::builtin(n).unwrap(), n).unwrap())
+        .collect();
+    out.push(Profile::parse(K0, "k0-1nm").unwrap());
+    out
+}
+
+fn planned(profile: &Profile, direction: Direction) -> Option<Settings> {
+    let text = format!(
+        "[request]\ndirection = \"{}\"\nangle_deg = 5.0\ntolerance_deg = 1.0\n",
+        direction.name()
+    );
+    match plan(profile, &Request::parse(&text, "r").ok()?, 1).ok()? {
+        Answer::Plans(p) => Some(p[0].settings),
+        Answer::Infeasible { .. } => None,
+    }
+}
+
+/// The five phase instants of one repetition after a 1 s pre-charge.
+fn phases(s: &Settings) -> [(&'static str, f64); 5] {
+    let (ta, hold) = match *s {
+        Settings::Mode1 {
+            actuation, hold, ..
+        } => (actuation, hold),
+        _ => (0.3, 0.3),
+    };
+    [
+        ("pre-charge", 0.5),
+        ("actuation", 1.0 + 0.5 * ta),
+        ("hold", 1.0 + ta + 0.5 * hold),
+        ("return", 1.0 + ta + hold + 0.5 * ta),
+        ("rest", 1.0 + 2.0 * ta + hold + 0.1),
+    ]
+}
+
+/// Whether a leak of `area` m² from muscle `m` at `at` s breaks no limit.
+fn held(p: &Profile, period: f64, ex: &Exercise, m: usize, at: f64, area: f64) -> bool {
+    let protocol = Protocol {
+        profile: p.clone(),
+        period,
+        pacing: Pacing::Fast,
+        precharge: 1.0,
+        settle: 1.0,
+        exercises: vec![ex.clone()],
+        faults: vec![Fault {
+            at,
+            kind: FaultKind::Leak(m, area),
+        }],
+    };
+    let mut rec = MemoryRecorder::default();
+    match run(&protocol, &mut rec, &AtomicUsize::new(0)) {
+        Ok(log) => log.breaches.is_empty(),
+        Err(_) => false,
+    }
+}
+
+/// The largest area in [lo, hi] m² held, by `steps` bisections in log scale (lo when even lo
+/// is not held, reported as 0).
+fn largest(held: impl Fn(f64) -> bool, steps: usize) -> f64 {
+    let (mut lo, mut hi) = (0.05e-6f64, 10e-6f64);
+    if held(hi) {
+        return hi;
+    }
+    if !held(lo) {
+        return 0.0;
+    }
+    for _ in 0..steps {
+        let mid = (lo * hi).sqrt();
+        if held(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+/// `probe PROFILE DIRECTION PERIOD_MS MUSCLE PHASE AREA_MM2`: one case, its trip and breaches.
+fn probe(a: &[String]) {
+    let p = profiles()
+        .into_iter()
+        .find(|p| p.name == a[0])
+        .expect("profile");
+    let direction = [Direction::Flexion, Direction::Ulnar]
+        .into_iter()
+        .find(|d| d.name() == a[1])
+        .expect("direction");
+    let settings = planned(&p, direction).expect("plan");
+    let period: f64 = a[2].parse::<f64>().unwrap() * 1e-3;
+    let m = pamexo_therapy::MUSCLES
+        .iter()
+        .position(|x| *x == a[3])
+        .expect("muscle");
+    let at = phases(&settings)
+        .iter()
+        .find(|x| x.0 == a[4])
+        .expect("phase")
+        .1;
+    let area: f64 = a[5].parse::<f64>().unwrap() * 1e-6;
+    let protocol = Protocol {
+        profile: p.clone(),
+        period,
+        pacing: Pacing::Fast,
+        precharge: 1.0,
+        settle: 1.0,
+        exercises: vec![Exercise {
+            name: "move".into(),
+            direction,
+            settings,
+            repetitions: 1,
+            rest: 0.3,
+        }],
+        faults: vec![Fault {
+            at,
+            kind: FaultKind::Leak(m, area),
+        }],
+    };
+    let mut rec = MemoryRecorder::default();
+    let log = run(&protocol, &mut rec, &AtomicUsize::new(0)).unwrap();
+    println!("{settings:?} fault at {at}");
+    for e in &log.events {
+        println!("{e:?}");
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().map(String::as_str) == Some("probe") {
+        return probe(&args[1..]);
+    }
+    let steps: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(6);
+    println!("| profile | move | period | largest leak held (mm²) | where it is least |");
+    println!("|---|---|---|---|---|");
+    for p in profiles() {
+        for direction in [Direction::Flexion, Direction::Ulnar] {
+            let Some(settings) = planned(&p, direction) else {
+                continue;
+            };
+            let ex = Exercise {
+                name: "move".into(),
+                direction,
+                settings,
+                repetitions: 1,
+                rest: 0.3,
+            };
+            for period in [1e-4, 1e-3, 1e-2] {
+                let cases: Vec<(usize, &str, f64)> = (0..4)
+                    .flat_map(|m| phases(&settings).map(|(n, at)| (m, n, at)))
+                    .collect();
+                let found: Vec<(f64, String)> = std::thread::scope(|s| {
+                    let hs: Vec<_> = cases
+                        .chunks(cases.len().div_ceil(2))
+                        .map(|chunk| {
+                            let (p, ex) = (&p, &ex);
+                            s.spawn(move || {
+                                chunk
+                                    .iter()
+                                    .map(|&(m, n, at)| {
+                                        let a = largest(|a| held(p, period, ex, m, at, a), steps);
+                                        (a, format!("{} at {n}", pamexo_therapy::MUSCLES[m]))
+                                    })
+                                    .collect::<Vec<_>>()
+                            })
+                        })
+                        .collect();
+                    hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
+                });
+                let worst = found.iter().min_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
+                println!(
+                    "| {} | {} | {} ms | {:.2} | {} |",
+                    p.name,
+                    direction.name(),
+                    period * 1e3,
+                    worst.0 * 1e6,
+                    worst.1
+                );
+            }
+        }
+    }
+}
