@@ -491,7 +491,9 @@ fn double_fault_campaign_reports_every_breach() {
         ]
     };
     let mut cases = Vec::new();
-    for profile in profiles().into_iter().take(2) {
+    // the full tier (PAMEXO_FULL=1) adds the stiff and healthy profiles
+    let full = std::env::var_os("PAMEXO_FULL").is_some();
+    for profile in profiles().into_iter().take(if full { 6 } else { 2 }) {
         let settings = planned(&profile, Direction::Flexion);
         let actuation = match settings {
             Settings::Mode1 { actuation, .. } => actuation,
@@ -525,13 +527,19 @@ fn double_fault_campaign_reports_every_breach() {
     let mut unreported = Vec::new();
     for o in &outcomes {
         let v = &o.verdict;
-        if v.torque_excess > 0.0 || v.pressure_excess > 0.005 || v.range_excess > 0.0 {
+        let speed = v.speed_excess_running.max(v.speed_excess_after_trip);
+        if v.torque_excess > 0.0
+            || v.pressure_excess > 0.005
+            || v.range_excess > 0.0
+            || speed > 1e-9
+        {
             breaching.push(format!(
-                "{}: torque {:+.3} N m, pressure {:+.2} mbar, range {:.2} deg",
+                "| {} | {:+.3} N m | {:+.2} mbar | {:.2} deg | {:+.1} deg/s |",
                 o.label,
                 v.torque_excess,
                 v.pressure_excess * 1e3,
-                v.range_excess
+                v.range_excess,
+                speed
             ));
             if v.reported_breaches.is_empty() {
                 unreported.push(o.label.clone());
