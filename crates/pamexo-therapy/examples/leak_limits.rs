@@ -16,25 +16,8 @@ use pamexo_therapy::session::{run, Exercise, Pacing, Protocol};
 use pamexo_therapy::Profile;
 use std::sync::atomic::AtomicUsize;
 
-/// A wrist without stiffness and a 1 N·m limit.
-const K0: &str = r#"[patient]
-name = "k0-1nm"
-torque_limit_n_m = 1.0
-max_pressure_bar_abs = 6.0
-max_speed_deg_per_s = 40.0
-safe_state = "exhaust"
-[patient.fe]
-wrist_stiffness_n_m_per_rad = 0.0
-wrist_damping_n_m_s_per_rad = 0.05
-[patient.ru]
-wrist_stiffness_n_m_per_rad = 0.0
-wrist_damping_n_m_s_per_rad = 0.05
-[patient.range_deg]
-flexion = 10.0
-extension = 10.0
-radial = 5.0
-ulnar = 5.0
-"#;
+/// A wrist without stiffness, lightly damped, with a 1 N·m limit (the campaigns' `k0-1nm`).
+const K0: &str = include_str!("../tests/data/k0-1nm.toml");
 
 fn profiles() -> Vec<Profile> {
     let mut out: Vec<Profile> = pamexo_therapy::profile::BUILTIN
@@ -56,26 +39,10 @@ fn planned(profile: &Profile, direction: Direction) -> Option<Settings> {
     }
 }
 
-/// The five phase instants of one repetition after a 1 s pre-charge.
-fn phases(s: &Settings) -> [(&'static str, f64); 5] {
-    let (ta, hold) = match *s {
-        Settings::Mode1 {
-            actuation, hold, ..
-        } => (actuation, hold),
-        _ => (0.3, 0.3),
-    };
-    [
-        ("pre-charge", 0.5),
-        ("actuation", 1.0 + 0.5 * ta),
-        ("hold", 1.0 + ta + 0.5 * hold),
-        ("return", 1.0 + ta + hold + 0.5 * ta),
-        ("rest", 1.0 + 2.0 * ta + hold + 0.1),
-    ]
-}
-
-/// Whether a leak of `area` m² from muscle `m` at `at` s breaks no limit.
-fn held(p: &Profile, period: f64, ex: &Exercise, m: usize, at: f64, area: f64) -> bool {
-    let protocol = Protocol {
+/// The one-repetition protocol of `ex` at `period` with a leak of `area` m² from muscle `m` at
+/// `at` s.
+fn leaking(p: &Profile, period: f64, ex: &Exercise, (m, at, area): (usize, f64, f64)) -> Protocol {
+    Protocol {
         profile: p.clone(),
         period,
         pacing: Pacing::Fast,
@@ -86,7 +53,12 @@ fn held(p: &Profile, period: f64, ex: &Exercise, m: usize, at: f64, area: f64) -
             at,
             kind: FaultKind::Leak(m, area),
         }],
-    };
+    }
+}
+
+/// Whether a leak of `area` m² from muscle `m` at `at` s breaks no limit.
+fn held(p: &Profile, period: f64, ex: &Exercise, m: usize, at: f64, area: f64) -> bool {
+    let protocol = leaking(p, period, ex, (m, at, area));
     let mut rec = MemoryRecorder::default();
     match run(&protocol, &mut rec, &AtomicUsize::new(0)) {
         Ok(log) => log.breaches.is_empty(),
@@ -131,30 +103,21 @@ fn probe(a: &[String]) {
         .iter()
         .position(|x| *x == a[3])
         .expect("muscle");
-    let at = phases(&settings)
+    let at = settings
+        .phases(1.0)
         .iter()
         .find(|x| x.0 == a[4])
         .expect("phase")
         .1;
     let area: f64 = a[5].parse::<f64>().unwrap() * 1e-6;
-    let protocol = Protocol {
-        profile: p.clone(),
-        period,
-        pacing: Pacing::Fast,
-        precharge: 1.0,
-        settle: 1.0,
-        exercises: vec![Exercise {
-            name: "move".into(),
-            direction,
-            settings,
-            repetitions: 1,
-            rest: 0.3,
-        }],
-        faults: vec![Fault {
-            at,
-            kind: FaultKind::Leak(m, area),
-        }],
+    let ex = Exercise {
+        name: "move".into(),
+        direction,
+        settings,
+        repetitions: 1,
+        rest: 0.3,
     };
+    let protocol = leaking(&p, period, &ex, (m, at, area));
     let mut rec = MemoryRecorder::default();
     let log = run(&protocol, &mut rec, &AtomicUsize::new(0)).unwrap();
     println!("{settings:?} fault at {at}");
@@ -188,7 +151,7 @@ fn main() {
             };
             for period in [1e-4, 1e-3, 1e-2] {
                 let cases: Vec<(usize, &str, f64)> = (0..4)
-                    .flat_map(|m| phases(&settings).map(|(n, at)| (m, n, at)))
+                    .flat_map(|m| settings.phases(1.0).map(|(n, at)| (m, n, at)))
                     .collect();
                 let found: Vec<(f64, String)> = std::thread::scope(|s| {
                     let hs: Vec<_> = cases

@@ -248,6 +248,29 @@ impl Settings {
         }
     }
 
+    /// An instant inside each phase of one repetition after a pre-charge of `precharge` s, s
+    /// from the repetition's start: the middle of the pre-charge, of the actuation, of the hold
+    /// and of the return (mode 1; a mode-2 or tracking move's first, middle and last third), and
+    /// 0.1 s into the rest. Fault campaigns inject at these.
+    pub fn phases(&self, precharge: f64) -> [(&'static str, f64); 5] {
+        let (a, h, r) = match *self {
+            Settings::Mode1 {
+                actuation, hold, ..
+            } => (actuation, hold, actuation),
+            _ => {
+                let third = self.schedule_length() / 3.0;
+                (third, third, third)
+            }
+        };
+        [
+            ("pre-charge", 0.5 * precharge),
+            ("actuation", precharge + 0.5 * a),
+            ("hold", precharge + a + 0.5 * h),
+            ("return", precharge + a + h + 0.5 * r),
+            ("rest", precharge + a + h + r + 0.1),
+        ]
+    }
+
     /// One line for tables.
     pub fn describe(&self) -> String {
         match *self {

@@ -26,23 +26,6 @@ use rand_chacha::ChaCha8Rng;
 /// The periods of the campaign, s.
 const PERIODS: [f64; 3] = [1e-4, 1e-3, 1e-2];
 
-/// The phases of one planned repetition after the campaign's 1 s pre-charge, s.
-fn phases(s: &Settings) -> [(&'static str, f64); 5] {
-    let (ta, hold) = match *s {
-        Settings::Mode1 {
-            actuation, hold, ..
-        } => (actuation, hold),
-        _ => (0.3, 0.3),
-    };
-    [
-        ("pre-charge", 0.5),
-        ("actuation", 1.0 + 0.5 * ta),
-        ("hold", 1.0 + ta + 0.5 * hold),
-        ("return", 1.0 + ta + hold + 0.5 * ta),
-        ("rest", 1.0 + 2.0 * ta + hold + 0.1),
-    ]
-}
-
 /// A value of `[lo, hi]`: the lower end for a quarter of the draws, the upper end for another
 /// quarter, uniform between for the rest.
 fn across(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
@@ -111,7 +94,7 @@ fn cases(n: usize, seed: u64) -> Vec<Case> {
                 .entry((profile.name.clone(), direction.name()))
                 .or_insert_with(|| common::planned(&profile, direction));
             let period = PERIODS[i % 3];
-            let (phase, at) = phases(&settings)[rng.gen_range(0..5)];
+            let (phase, at) = settings.phases(1.0)[rng.gen_range(0..5)];
             let kind = fault_kind(&mut rng, i / 3, settings.p_init());
             Case {
                 label: format!(

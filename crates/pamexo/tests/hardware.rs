@@ -2,22 +2,9 @@
 
 mod common;
 
-use common::{pamexo, stderr};
+use common::{pamexo, stderr, SHORT};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
-
-const SHORT: &str = r#"
-[session]
-profile = "passive"
-period_ms = 1.0
-pacing = "fast"
-precharge_s = 0.6
-settle_s = 0.3
-
-[[exercise]]
-name = "flexion"
-mode1 = { direction = "flexion", p_init_bar_abs = 6.0, actuation_time_s = 0.4, hold_time_s = 0.2 }
-"#;
 
 /// Starts `pamexo device-sim` for `protocol`'s plant on a free port for at most 30 s; returns
 /// it and its address.

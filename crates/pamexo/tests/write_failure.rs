@@ -6,22 +6,9 @@
 
 mod common;
 
-use common::{events, read_json, stderr};
+use common::{events, read_json, stderr, SHORT};
 use std::os::unix::process::CommandExt;
 use std::process::{Command, Output, Stdio};
-
-const SHORT: &str = r#"
-[session]
-profile = "passive"
-period_ms = 1.0
-pacing = "fast"
-precharge_s = 0.6
-settle_s = 0.3
-
-[[exercise]]
-name = "flexion"
-mode1 = { direction = "flexion", p_init_bar_abs = 6.0, actuation_time_s = 0.4, hold_time_s = 0.2 }
-"#;
 
 /// Largest file the limited run may write, bytes: the trace reaches it about 0.2 s into the
 /// session; the events and the summary stay below it.

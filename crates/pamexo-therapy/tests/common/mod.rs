@@ -76,24 +76,7 @@ pub fn test_profiles() -> Vec<Profile> {
 }
 
 /// A wrist without stiffness, lightly damped, with a 1 N m limit and a narrow range.
-const K0_1NM: &str = r#"[patient]
-name = "k0-1nm"
-torque_limit_n_m = 1.0
-max_pressure_bar_abs = 6.0
-max_speed_deg_per_s = 40.0
-safe_state = "exhaust"
-[patient.fe]
-wrist_stiffness_n_m_per_rad = 0.0
-wrist_damping_n_m_s_per_rad = 0.05
-[patient.ru]
-wrist_stiffness_n_m_per_rad = 0.0
-wrist_damping_n_m_s_per_rad = 0.05
-[patient.range_deg]
-flexion = 10.0
-extension = 10.0
-radial = 5.0
-ulnar = 5.0
-"#;
+const K0_1NM: &str = include_str!("../data/k0-1nm.toml");
 
 /// The top plan of 5 degrees in `direction` for `profile`.
 pub fn planned(
