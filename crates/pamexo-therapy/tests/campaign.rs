@@ -1,4 +1,5 @@
-//! Fault campaigns through the supervised session, checked by the independent checker of
+//! Fault campaigns through the supervised session (the exhaustive and the randomised ones in the
+//! full tier, `scripts/test-all.sh --full`; the double-fault one in both, larger in the full), checked by the independent checker of
 //! `common` on the written trace and events: the exhaustive single-fault campaign (every fault
 //! kind × muscle or DOF × profile × safe state × phase) and a seeded randomised campaign over
 //! profiles, exercises, fault combinations and periods across the allowed range.
@@ -242,6 +243,7 @@ fn single_faults(
 }
 
 #[test]
+#[ignore = "the full tier: 1,212 runs (scripts/test-all.sh --full)"]
 fn exhaustive_single_fault_campaign_keeps_every_limit() {
     let mut cases = Vec::new();
     for profile in profiles() {
@@ -384,6 +386,7 @@ fn defeats_backup(faults: &[Fault]) -> bool {
 }
 
 #[test]
+#[ignore = "the full tier: 320 protocols (scripts/test-all.sh --full)"]
 fn randomised_campaign_over_profiles_faults_and_periods_keeps_every_limit() {
     let mut rng = ChaCha8Rng::seed_from_u64(20261214);
     let profiles = profiles();

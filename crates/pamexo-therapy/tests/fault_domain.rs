@@ -10,8 +10,8 @@
 //! excuses leaves a limit; and every breach the checker sees, the program reported.
 //!
 //! - quick tier (CI): `single_faults_across_the_declared_domain_keep_every_limit`, 180 runs;
-//! - full tier: `PAMEXO_FULL=1 cargo test --release -p pamexo-therapy --test fault_domain --
-//!   --ignored`, 2,000 runs;
+//! - full tier (`scripts/test-all.sh --full`, or `cargo test --release -p pamexo-therapy --test
+//!   fault_domain -- --ignored`): 2,000 runs;
 //! - `PAMEXO_CAMPAIGN_SEED=N` draws another campaign (the default seed is fixed).
 
 mod common;
@@ -186,7 +186,7 @@ fn single_faults_across_the_declared_domain_keep_every_limit() {
 }
 
 #[test]
-#[ignore = "the full tier: 2,000 runs (PAMEXO_FULL=1, --ignored)"]
+#[ignore = "the full tier: 2,000 runs (scripts/test-all.sh --full)"]
 fn full_tier_of_the_fault_domain() {
     campaign(2000);
 }

@@ -5,8 +5,8 @@
 //! independent checker reads its trace and events. The claims: a fault-free protocol that runs
 //! neither trips nor breaks a limit; with one fault no limit breaks outside the spasm rule.
 //!
-//! `PAMEXO_CAMPAIGN_PROTOCOLS` sets the number of protocols (default 300) and
-//! `PAMEXO_CAMPAIGN_SEED` the seed.
+//! `PAMEXO_CAMPAIGN_PROTOCOLS` sets the number of protocols (default 80, and 300 in the full
+//! tier, `PAMEXO_FULL=1`) and `PAMEXO_CAMPAIGN_SEED` the seed.
 
 mod common;
 
@@ -277,7 +277,12 @@ fn random_patients_and_exercises_keep_every_limit_or_are_refused() {
     let n: usize = std::env::var("PAMEXO_CAMPAIGN_PROTOCOLS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(300);
+        // the full tier (PAMEXO_FULL=1) runs 300; CI's tier 80
+        .unwrap_or(if std::env::var_os("PAMEXO_FULL").is_some() {
+            300
+        } else {
+            80
+        });
     let seed: u64 = std::env::var("PAMEXO_CAMPAIGN_SEED")
         .ok()
         .and_then(|v| v.parse().ok())
