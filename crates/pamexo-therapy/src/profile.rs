@@ -113,6 +113,68 @@ pub struct Profile {
     pub passive: Option<Passive>,
 }
 
+impl Profile {
+    /// What differs between this profile and `now` (the same patient's profile as it is now),
+    /// in words with both values and the unit: the limits, the range, the safe state, the wrist.
+    /// Empty when they agree.
+    pub fn changes_to(&self, now: &Profile) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut num = |what: &str, a: f64, b: f64, unit: &str| {
+            if (a - b).abs() > 1e-9 * a.abs().max(b.abs()).max(1.0) {
+                out.push(format!("{what} {a:.2} -> {b:.2} {unit}"));
+            }
+        };
+        num("torque limit", self.torque_limit, now.torque_limit, "N m");
+        num(
+            "largest pressure",
+            self.max_pressure / 1e5,
+            now.max_pressure / 1e5,
+            "bar abs",
+        );
+        num(
+            "speed limit",
+            self.max_speed.to_degrees(),
+            now.max_speed.to_degrees(),
+            "deg/s",
+        );
+        let ends = [
+            ("flexion", -self.range[0].0, -now.range[0].0),
+            ("extension", self.range[0].1, now.range[0].1),
+            ("radial deviation", -self.range[1].0, -now.range[1].0),
+            ("ulnar deviation", self.range[1].1, now.range[1].1),
+        ];
+        for (what, a, b) in ends {
+            num(what, a.to_degrees(), b.to_degrees(), "deg");
+        }
+        for (k, dof) in ["fe", "ru"].iter().enumerate() {
+            let (a, b) = (self.wrist[k], now.wrist[k]);
+            num(
+                &format!("{dof} wrist stiffness"),
+                a.stiffness,
+                b.stiffness,
+                "N m/rad",
+            );
+            num(
+                &format!("{dof} wrist damping"),
+                a.damping,
+                b.damping,
+                "N m s/rad",
+            );
+        }
+        if self.safe_state != now.safe_state {
+            out.push(format!(
+                "safe state {} -> {}",
+                self.safe_state.name(),
+                now.safe_state.name()
+            ));
+        }
+        if self.passive != now.passive {
+            out.push("the passive wrist over both angles".into());
+        }
+        out
+    }
+}
+
 /// A profile's passive wrist: the table as written (for the plant's scenario) and as fitted.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Passive {

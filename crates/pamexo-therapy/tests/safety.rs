@@ -143,7 +143,8 @@ fn each_fault_class_gets_its_reaction_within_its_bound_at_every_period() {
             FaultKind::SupplyJump(7e5),
             Reaction::Vent,
         ),
-        ("leak", 1.5, FaultKind::Leak(1, 0.2e-6), Reaction::Vent),
+        // a leak's reaction is chosen by prediction: here the dump (docs/therapy.md, "Leaks")
+        ("leak", 1.5, FaultKind::Leak(1, 0.2e-6), Reaction::VentNow),
         (
             "angle frozen",
             1.1,
@@ -283,13 +284,23 @@ fn periods_outside_the_allowed_range_and_endless_protocols_are_refused() {
             "{bad}: {e}"
         );
     }
+    // under an hour of plant time but beyond 2e7 periods of 0.1 ms
     let text = base
         .replace("period_ms = 1.0", "period_ms = 0.1")
-        .replace("repetitions = 2", "repetitions = 1000");
+        .replace("repetitions = 2", "repetitions = 550");
     let e = Protocol::parse(&text, "p.toml", None)
         .unwrap_err()
         .to_string();
     assert!(e.contains("periods are allowed"), "{e}");
+    // beyond an hour at any period
+    let text = base.replace("repetitions = 2", "repetitions = 1000");
+    let e = Protocol::parse(&text, "p.toml", None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("p.toml: exercise = ") && e.contains("at most 3600 s"),
+        "{e}"
+    );
     // a vanishing mode-2 frequency is refused at its own key, not as the period
     let text = base.replace("frequency_hz = 0.5", "frequency_hz = 1e-308");
     let e = Protocol::parse(&text, "p.toml", None)

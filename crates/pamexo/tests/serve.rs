@@ -342,6 +342,47 @@ fn the_emergency_stop_trips_with_its_own_reason_and_the_safe_state() {
 }
 
 #[test]
+fn an_old_protocol_runs_against_the_limits_as_they_are_now_or_is_refused_naming_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
+    let proto = s.protocol("lowered", 1);
+    let patients = s.call("GET", "/api/patients", None);
+    let id = patients[0]["id"].as_i64().unwrap();
+    // the therapist lowers the permitted flexion (60 -> 2 deg) and the torque limit (4 -> 0.1)
+    let lowered = json!({
+        "name": "lowered", "description": "test patient", "torque_limit_n_m": "0.1",
+        "max_pressure_bar_abs": "6", "max_speed_deg_per_s": "60", "safe_state": "exhaust",
+        "fe.wrist_stiffness_n_m_per_rad": "3", "fe.wrist_damping_n_m_s_per_rad": "0.06",
+        "ru.wrist_stiffness_n_m_per_rad": "3", "ru.wrist_damping_n_m_s_per_rad": "0.06",
+        "range_deg.flexion": "2", "range_deg.extension": "52", "range_deg.radial": "15",
+        "range_deg.ulnar": "22"});
+    s.call("PUT", &format!("/api/patients/{id}"), Some(lowered));
+    let mut ws = s.live();
+    send(&mut ws, json!({"type": "claim"}));
+    until(&mut ws, Duration::from_secs(5), false, |m| {
+        m["type"] == "role" && m["role"] == "operator"
+    })
+    .expect("the operator's role");
+    send(&mut ws, json!({"type": "start", "protocol": proto}));
+    let (m, _) = until(&mut ws, Duration::from_secs(60), false, |m| {
+        m["type"] == "error" || m["type"] == "started"
+    })
+    .expect("an answer to start");
+    assert_eq!(
+        m["type"], "error",
+        "the 5-degree flexion must not start: {m}"
+    );
+    let why = m["message"].as_str().unwrap();
+    assert!(why.contains("limits changed"), "{why}");
+    assert!(why.contains("torque limit 4.00 -> 0.10 N m"), "{why}");
+    assert!(why.contains("flexion 60.00 -> 2.00 deg"), "{why}");
+    assert!(why.contains("plan it again"), "{why}");
+    // nothing ran, and no session was recorded
+    let sessions = s.call("GET", &format!("/api/patients/{id}/sessions"), None);
+    assert_eq!(sessions.as_array().map_or(0, Vec::len), 0, "{sessions}");
+}
+
+#[test]
 fn a_closed_operator_page_trips_operator_lost() {
     let dir = tempfile::tempdir().unwrap();
     let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);

@@ -11,6 +11,7 @@ pub mod import;
 mod live;
 mod run;
 mod store;
+mod view;
 mod ws;
 
 use crate::Failure;

@@ -66,15 +66,25 @@ fn plant_for(
     }
 }
 
-/// Reads a stored protocol into a new session folder (its `protocol.toml` and the
-/// `patient.toml` it names) and checks it as `pamexo session` does. The console's sessions
-/// are paced by the clock.
-fn prepare(app: &App, protocol_id: i64) -> Result<(i64, Protocol, PathBuf), String> {
-    let (patient, profile, text) = app
+/// Reads a stored protocol into a new session folder (its `protocol.toml`, and as the
+/// `patient.toml` it names the patient's profile as it is now) and checks it as `pamexo
+/// session` does; returns what changed in the profile since the protocol was made. The
+/// console's sessions are paced by the clock.
+fn prepare(app: &App, protocol_id: i64) -> Result<(i64, Protocol, PathBuf, Vec<String>), String> {
+    let (patient, made_for, text) = app
         .db()
         .protocol(protocol_id)
         .map_err(|e| e.0)?
         .ok_or_else(|| format!("protocol {protocol_id}: no such protocol"))?;
+    // a session runs against the patient's limits as they are now, not as they were when the
+    // protocol was made: the protocol is checked (its requests planned again) against them
+    let profile = app
+        .db()
+        .patient(patient)
+        .map_err(|e| e.0)?
+        .ok_or_else(|| format!("protocol {protocol_id}: its patient {patient} is gone"))?
+        .profile;
+    let changed = limit_changes(&made_for, &profile);
     let folder = new_folder(&app.data, protocol_id)?;
     let write = |name: &str, body: &str| {
         std::fs::write(folder.join(name), body)
@@ -89,12 +99,28 @@ fn prepare(app: &App, protocol_id: i64) -> Result<(i64, Protocol, PathBuf), Stri
             pamexo_therapy::preflight::preflight(&p).map(|_| p)
         });
     match checked {
-        Ok(p) => Ok((patient, p, folder)),
+        Ok(p) => Ok((patient, p, folder, changed)),
         Err(e) => {
             // nothing ran: the folder goes
             let _ = std::fs::remove_dir_all(&folder);
-            Err(e.to_string())
+            if changed.is_empty() {
+                return Err(e.to_string());
+            }
+            Err(format!(
+                "the patient's limits changed since this protocol was made ({}), and it does not fit them as they are now: {e}; plan it again for the current limits",
+                changed.join(", ")
+            ))
         }
+    }
+}
+
+/// What changed between the profile a protocol was made for and the patient's profile now, in
+/// words (empty when nothing did, or when the old text no longer parses).
+fn limit_changes(made_for: &str, now: &str) -> Vec<String> {
+    let parse = |t: &str| pamexo_therapy::Profile::parse(t, "patient.toml").ok();
+    match (parse(made_for), parse(now)) {
+        (Some(a), Some(b)) => a.changes_to(&b),
+        _ => Vec::new(),
     }
 }
 
@@ -104,7 +130,7 @@ pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64) -> Result<i64, Str
     if app.running_id().is_some() {
         return Err("a session is running: one runs at a time".into());
     }
-    let (patient, protocol, folder) = prepare(app, protocol_id)?;
+    let (patient, protocol, folder, changed) = prepare(app, protocol_id)?;
     let (plant, sup) = match plant_for(app, &protocol) {
         Ok(x) => x,
         Err(e) => {
@@ -121,7 +147,8 @@ pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64) -> Result<i64, Str
     app.hub.start(
         json!({"type": "started", "session": id, "patient": patient, "operator": operator,
                "period_ms": protocol.period * 1e3, "duration_s": protocol.duration(),
-               "profile": super::api::profile_json(&protocol.profile)})
+               "profile": super::view::profile_json(&protocol.profile),
+               "limits_changed": changed})
         .to_string(),
     );
     let thread = {
