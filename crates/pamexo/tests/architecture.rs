@@ -50,3 +50,59 @@ fn the_architecture_page_draws_the_crates_as_cargo_has_them() {
         "docs/architecture.md lacks {missing:?} and draws {extra:?}, which Cargo.toml does not have"
     );
 }
+
+/// The features `cargo tree` resolves for each package when it builds `args` (normal and build
+/// dependencies; with `-e dev` in `args` the dev-dependencies too).
+fn resolved_features(
+    root: &Path,
+    args: &[&str],
+) -> std::collections::BTreeMap<String, BTreeSet<String>> {
+    let out = std::process::Command::new(env!("CARGO"))
+        .args(["tree", "--offline", "-e", "features,normal,build"])
+        .args(args)
+        .args(["--prefix", "none", "-f", "{p} {f}"])
+        .current_dir(root)
+        .output()
+        .expect("cargo tree runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut map: std::collections::BTreeMap<String, BTreeSet<String>> = Default::default();
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let line = line.replace(" (*)", "");
+        let mut parts = line.split_whitespace();
+        // package lines are `NAME vVERSION [(PATH)] FEATURES`; the feature nodes are not
+        let (Some(name), Some(version)) = (parts.next(), parts.next()) else {
+            continue;
+        };
+        if !version.starts_with('v') {
+            continue;
+        }
+        let features = parts.filter(|p| !p.starts_with('(')).last().unwrap_or("");
+        map.entry(format!("{name} {version}")).or_default().extend(
+            features
+                .split(',')
+                .filter(|f| !f.is_empty())
+                .map(String::from),
+        );
+    }
+    map
+}
+
+#[test]
+fn the_python_extension_alone_resolves_the_features_of_the_whole_workspace() {
+    // maturin builds `-p pamexo-py` alone; with the workspace's features it reuses the
+    // workspace build's artifacts (docs/decisions.md, D91)
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let alone = resolved_features(&root, &["-p", "pamexo-py"]);
+    let all = resolved_features(&root, &["--workspace", "-e", "dev"]);
+    let differ: Vec<String> = alone
+        .iter()
+        .filter(|(k, f)| all.get(*k) != Some(f))
+        .map(|(k, f)| format!("{k}: alone {f:?}, in the workspace {:?}", all.get(k)))
+        .collect();
+    assert!(alone.len() > 50, "{alone:?}");
+    assert!(differ.is_empty(), "{}", differ.join("\n"));
+}
