@@ -80,7 +80,7 @@ fn resolved_features(
         if !version.starts_with('v') {
             continue;
         }
-        let features = parts.filter(|p| !p.starts_with('(')).last().unwrap_or("");
+        let features = parts.rfind(|p| !p.starts_with('(')).unwrap_or("");
         map.entry(format!("{name} {version}")).or_default().extend(
             features
                 .split(',')

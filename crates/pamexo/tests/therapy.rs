@@ -348,3 +348,132 @@ fn the_radial_ulnar_dof_is_flagged_where_the_reproduction_misses_it() {
         "{warnings:?}"
     );
 }
+
+/// A protocol of 3,300 s of plant time (under the one-hour bound) at a 10 ms period: its dry
+/// run takes minutes.
+const LONG: &str = r#"
+[session]
+profile = "healthy"
+period_ms = 10
+pacing = "fast"
+precharge_s = 1.0
+settle_s = 1.0
+
+[[exercise]]
+name = "flex"
+mode1 = { direction = "flexion", p_init_bar_abs = 6.0, actuation_time_s = 0.5, hold_time_s = 1.0 }
+repetitions = 300
+rest_s = 0.5
+
+[[exercise]]
+name = "swing"
+mode2 = { direction = "radial", p_init_bar_abs = 3.0, frequency_hz = 0.5, cycles = 3 }
+repetitions = 300
+rest_s = 0.5
+"#;
+
+#[test]
+fn sigint_and_sigterm_end_the_dry_run_within_a_second_and_nothing_is_written() {
+    for signal in [libc::SIGINT, libc::SIGTERM] {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("long.toml"), LONG).unwrap();
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
+            .args(["session", "long.toml", "--out", "s"])
+            .current_dir(dir.path())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        // the checks take well under a second; the dry run then runs for minutes
+        std::thread::sleep(std::time::Duration::from_millis(1500));
+        assert!(child.try_wait().unwrap().is_none(), "still in the dry run");
+        // SAFETY: kill(2) on the child's own pid with a valid signal number
+        assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, signal) }, 0);
+        let sent = std::time::Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(
+                sent.elapsed() < std::time::Duration::from_secs(5),
+                "signal {signal} not honoured within 5 s"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        };
+        let took = sent.elapsed();
+        let out = child.wait_with_output().unwrap();
+        assert_eq!(status.code(), Some(128 + signal), "{}", stderr(&out));
+        assert!(took < std::time::Duration::from_secs(1), "took {took:?}");
+        assert!(
+            stderr(&out).contains("during the dry run"),
+            "{}",
+            stderr(&out)
+        );
+        assert!(!dir.path().join("s").exists(), "nothing is written");
+    }
+}
+
+#[test]
+fn a_protocol_a_device_cannot_run_is_refused_before_anything_starts() {
+    // the example device has no regulator: one P_init per protocol
+    let dir = tempfile::tempdir().unwrap();
+    let two = r#"
+[session]
+profile = "passive"
+period_ms = 1.0
+pacing = "realtime"
+
+[[exercise]]
+name = "m1"
+mode1 = { direction = "flexion", p_init_bar_abs = 6.0, actuation_time_s = 0.5, hold_time_s = 1.0 }
+
+[[exercise]]
+name = "m2"
+mode2 = { direction = "extension", p_init_bar_abs = 3.0, frequency_hz = 0.5, cycles = 2 }
+"#;
+    std::fs::write(dir.path().join("two.toml"), two).unwrap();
+    // nothing listens at this address: the refusal must come before any connection
+    let out = pamexo(
+        &[
+            "session",
+            "two.toml",
+            "--device",
+            "example",
+            "--address",
+            "127.0.0.1:9",
+            "--out",
+            "s",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let e = stderr(&out);
+    assert!(
+        e.contains("exercise[1] (\"m2\") starts at P_init 3.00 bar abs")
+            && e.contains("supply.regulator_register"),
+        "{e}"
+    );
+    assert!(!e.contains("connecting"), "{e}");
+    assert!(!dir.path().join("s").exists());
+}
+
+#[test]
+fn a_request_that_cannot_be_planned_is_named_as_the_file_gives_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let protocol = include_str!("../../pamexo-therapy/profiles/protocol-example.toml").replace(
+        "request = { direction = \"flexion\", angle_deg = 5.0, tolerance_deg = 1.0 }",
+        "request = { direction = \"flexion\", angle_deg = 55.0, tolerance_deg = 1.0 }",
+    );
+    std::fs::write(dir.path().join("far.toml"), protocol).unwrap();
+    let out = pamexo(&["session", "far.toml", "--out", "s"], dir.path());
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let e = stderr(&out);
+    assert!(
+        e.contains("exercise[0].request = { ")
+            && e.contains("angle_deg = 55.0")
+            && e.contains("direction = \"flexion\"")
+            && e.contains("cannot be planned"),
+        "{e}"
+    );
+    assert!(!e.contains("= -:"), "{e}");
+}
