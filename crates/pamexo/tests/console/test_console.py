@@ -1,7 +1,8 @@
 """The therapist's console end to end in headless Chromium (Debian's package, driven by
 Playwright for Python): a patient with a bad value shows the field's error; a plan, a protocol
-and a session whose live plots receive frames; the emergency stop trips the session and the
-page shows the trip and the safe valve states; a second session whose operator's tab is closed
+and a session whose live plots receive frames; Space on another page (the header keeps the
+session's state and the emergency stop on every page) trips the session and the page shows the
+trip and the safe valve states; a second session whose operator's tab is closed
 trips (operator_lost); the review opens both. No page logs a console error. Screenshots at
 1280 x 800 and 1024 x 768 are kept in PAMEXO_ARTIFACTS (default: target/console-screenshots).
 
@@ -149,12 +150,19 @@ def test_the_console_end_to_end(server, browser):
     nav = page.evaluate("() => performance.getEntriesByType('navigation')[0].duration")
     print(f"the page loaded in {nav:.0f} ms (navigation timing)")
 
-    # session 1: the emergency stop, by its key
+    # session 1: the emergency stop from another page: the header keeps the session's state and
+    # the stop, and Space stops with the focus on the link just clicked
     start(page)
     time.sleep(1.0)
     c.shot("session-live-1280x800")
-    page.keyboard.press("Escape")
+    page.click("nav a[data-page=review]")
+    expect(page.locator("#estop-all")).to_be_visible()
+    expect(page.locator("#hdr-state")).to_contain_text("running")
+    page.keyboard.press(" ")
     expect(page.locator("body")).to_have_attribute("data-trip", "operator_stop", timeout=5_000)
+    expect(page.locator("#hdr-state")).to_contain_text("TRIPPED")
+    c.shot("review-tripped-header-1280x800")
+    page.click("nav a[data-page=session]")
     expect(page.locator("#st-supervisor")).to_contain_text("TRIPPED")
     expect(page.locator("#st-valves")).to_contain_text("supply shut off")
     assert "charge" not in page.locator("#st-valves").inner_text()

@@ -198,10 +198,13 @@ $("protocol-form").addEventListener("submit", async (ev) => {
 function connect() {
   const ws = new WebSocket(`ws://${location.host}/ws`);
   state.ws = ws;
-  ws.onopen = () => { text($("link"), "connected"); $("link").className = "badge good"; if (location.hash.startsWith("#session")) claim(); };
+  ws.onopen = () => { text($("link"), "connected"); $("link").className = "badge good"; state.linkLost = false; showState(); if (location.hash.startsWith("#session")) claim(); };
   ws.onclose = () => {
     text($("link"), "disconnected: reconnecting");
     $("link").className = "badge bad";
+    // what the server does now is not known here: the page says so, not "running"
+    state.linkLost = true;
+    showState();
     state.role = "watcher";
     setTimeout(connect, 1000);
   };
@@ -250,23 +253,50 @@ $("start").addEventListener("click", () => {
   const id = +$("protocol-select").value;
   if (!id) { text($("session-error"), "choose a protocol"); return; }
   text($("st-session"), "starting: checking the protocol (its preflight simulates it) ...");
+  showState();
+  // the button must not keep the focus: Space is the emergency stop
+  $("start").blur();
   sendWs({ type: "start", protocol: id });
 });
 $("claim").addEventListener("click", claim);
 
 function emergencyStop() {
-  $("estop").classList.add("pressed");
-  setTimeout(() => $("estop").classList.remove("pressed"), 300);
+  for (const id of ["estop", "estop-all"]) {
+    $(id).classList.add("pressed");
+    setTimeout(() => $(id).classList.remove("pressed"), 300);
+  }
   sendWs({ type: "stop" });
 }
 $("estop").addEventListener("click", emergencyStop);
+$("estop-all").addEventListener("click", emergencyStop);
+// Esc and Space stop the session from every page. Space does so on a focused button or link
+// too (a button keeps the focus after a click, and Space would press it again); only a field
+// that takes text or a choice keeps its Space
 document.addEventListener("keydown", (e) => {
-  if (!location.hash.startsWith("#session")) return;
-  if (e.key === "Escape" || (e.key === " " && !["INPUT", "SELECT", "TEXTAREA", "BUTTON"].includes(document.activeElement.tagName))) {
+  const typing = ["INPUT", "SELECT", "TEXTAREA"].includes(document.activeElement.tagName);
+  if (e.key === "Escape" || (e.key === " " && !typing)) {
     e.preventDefault();
     emergencyStop();
   }
 });
+
+// The header's copy of the session's state, shown on every page: the session and the
+// supervisor as the session page has them
+function showState() {
+  const session = $("st-session").textContent;
+  const sup = $("st-supervisor");
+  const h = $("hdr-state");
+  if (state.linkLost) {
+    text(h, "state unknown: no connection to the server");
+    h.className = "badge tripped";
+    return;
+  }
+  const tripped = sup.className === "tripped";
+  // a tripped session is shown as tripped, not as running beside it
+  const shown = tripped ? `${session.split(" ")[0]} ${sup.textContent}` : `${session}${sup.textContent !== "-" ? ` | ${sup.textContent}` : ""}`;
+  text(h, session === "none" ? "no session" : shown);
+  h.className = tripped ? "badge tripped" : (/running/.test(session) ? "badge running" : "badge");
+}
 
 const live = { charts: [], data: null, dirty: false, frames: 0, fpsAt: performance.now(), wrist: null, period: 1 };
 
@@ -306,6 +336,7 @@ function startLive(m) {
   text($("st-session"), `#${m.session} running (${fmt(m.duration_s, 1)} s planned)`);
   text($("st-supervisor"), "armed: watching every period");
   $("st-supervisor").className = "armed";
+  showState();
   $("events").textContent = "";
   live.limits = { range: [[-p["range_deg.flexion"], p["range_deg.extension"]], [-p["range_deg.radial"], p["range_deg.ulnar"]]], torque: p.torque_limit_n_m, pressure: p.max_pressure_bar_abs };
   const wv = $("wrist-views");
@@ -368,7 +399,7 @@ function draw() {
     text($("st-time"), `${fmt(f.t, 2)} s, ${f.exercise < 0 ? "settling after the exercises" : `exercise ${f.exercise + 1}, repetition ${f.repetition}`}`);
     text($("st-deadlines"), `${f.missed_deadlines} missed of ${f.periods} periods (${fmt(live.period, 1)} ms)`);
     text($("st-valves"), state.status.muscles.map((n, i) => `${n} ${VALVE_NAMES[f.valves[i]]}`).join(", ") + (f.shut_off ? "; supply shut off" : ""));
-    if (f.reaction) { text($("st-supervisor"), `TRIPPED: ${f.reaction}${live.trip ? ` (${live.trip})` : ""}`); $("st-supervisor").className = "tripped"; }
+    if (f.reaction) { text($("st-supervisor"), `TRIPPED: ${f.reaction}${live.trip ? ` (${live.trip})` : ""}`); $("st-supervisor").className = "tripped"; showState(); }
     live.dirty = false;
   }
   const now = performance.now();
@@ -404,12 +435,14 @@ function onEvent(e) {
     document.body.dataset.trip = e.kind;
     text($("st-supervisor"), `TRIPPED: ${e.reaction} (${live.trip})`);
     $("st-supervisor").className = "tripped";
+    showState();
   }
   const ol = $("events");
   ol.scrollTop = ol.scrollHeight;
 }
 function onEnded(m) {
   text($("st-session"), `#${m.session} ended: ${m.status}. ${m.verdict}`);
+  showState();
   document.body.dataset.ended = String(m.session);
   live.trip = null;
 }
