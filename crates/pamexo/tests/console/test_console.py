@@ -2,7 +2,8 @@
 Playwright for Python): a patient with a bad value shows the field's error; a plan, a protocol
 and a session whose live plots receive frames; Space on another page (the header keeps the
 session's state and the emergency stop on every page) trips the session and the page shows the
-trip and the safe valve states; a second session whose operator's tab is closed
+trip and the safe valve states; a server killed mid-session is shown as "state unknown", and after
+its restart the lost session is no longer shown as running; a second session whose operator's tab is closed
 trips (operator_lost); the review opens both. No page logs a console error. Screenshots at
 1280 x 800 and 1024 x 768 are kept in PAMEXO_ARTIFACTS (default: target/console-screenshots).
 
@@ -214,3 +215,45 @@ def test_the_console_end_to_end(server, browser):
     for name in ["patients-field-error-1280x800", "session-live-1280x800", "session-watching-1024x768", "review-1024x768"]:
         assert (ART / f"{name}.png").stat().st_size > 10_000
     del bpage
+
+
+def test_a_dead_server_is_shown_as_unknown_and_its_lost_session_not_as_running(tmp_path, browser):
+    data = str(tmp_path / "data")
+
+    def serve(listen):
+        proc = subprocess.Popen(
+            [BIN, "serve", "--listen", listen, "--data", data, "--heartbeat-ms", "2000"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        url = proc.stdout.readline().strip()
+        assert url.startswith("http://"), url
+        return proc, url
+
+    proc, url = serve("127.0.0.1:0")
+    try:
+        c = Console(browser, url)
+        make_patient_and_protocol(c)
+        page = c.page
+        start(page)
+        # the server dies mid-session: the page cannot know the state, and says so
+        proc.kill()
+        proc.wait(timeout=10)
+        expect(page.locator("#hdr-state")).to_contain_text("state unknown", timeout=10_000)
+        expect(page.locator("#hdr-state")).not_to_contain_text("running")
+        expect(page.locator("#st-supervisor")).to_contain_text("unknown")
+        expect(page.locator("#st-valves")).to_contain_text("unknown")
+        # a new server on the same port and data: the page reconnects, hears that nothing runs,
+        # and no longer shows the session as running or armed
+        proc, _ = serve(url.removeprefix("http://").split("/")[0])
+        expect(page.locator("#link")).to_contain_text("connected", timeout=20_000)
+        expect(page.locator("#st-session")).to_contain_text("not running on the server any more", timeout=10_000)
+        expect(page.locator("#hdr-state")).to_contain_text("not running on the server any more")
+        expect(page.locator("#hdr-state")).to_have_class("badge")
+        expect(page.locator("#st-supervisor")).not_to_contain_text("armed")
+        expect(page.locator("#st-valves")).to_have_text("-")
+        c.shot("session-server-restarted-1280x800")
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)

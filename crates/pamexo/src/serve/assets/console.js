@@ -202,8 +202,13 @@ function connect() {
   ws.onclose = () => {
     text($("link"), "disconnected: reconnecting");
     $("link").className = "badge bad";
-    // what the server does now is not known here: the page says so, not "running"
+    // what the server does now is not known here: the page says so, not "running" or "armed"
     state.linkLost = true;
+    if (state.session && document.body.dataset.ended !== String(state.session)) {
+      text($("st-supervisor"), "unknown: no connection to the server");
+      $("st-supervisor").className = "tripped";
+      text($("st-valves"), "unknown: no connection to the server");
+    }
     showState();
     state.role = "watcher";
     setTimeout(connect, 1000);
@@ -216,7 +221,7 @@ setInterval(() => { if (state.role === "operator") sendWs({ type: "heartbeat" })
 
 function onMessage(m) {
   switch (m.type) {
-    case "hello": state.conn = m.connection; text($("plant"), `plant: ${m.plant}`); break;
+    case "hello": state.conn = m.connection; text($("plant"), `plant: ${m.plant}`); onHello(m); break;
     case "role": state.role = m.role; showRole(m); break;
     case "role_changed": sendWs({ type: "role" }); break;
     case "started": startLive(m); break;
@@ -280,6 +285,21 @@ document.addEventListener("keydown", (e) => {
   }
 });
 
+// After a (re)connection the server says which session runs. One that the page showed as
+// running and that no longer runs ended while the page could not hear it (the server may have
+// died): the page does not go on showing it as running or armed.
+function onHello(m) {
+  const shown = state.session;
+  if (shown && m.running !== shown && document.body.dataset.ended !== String(shown)) {
+    text($("st-session"), `#${shown}: not running on the server any more (its status is in Review)`);
+    text($("st-supervisor"), "-");
+    $("st-supervisor").className = "";
+    text($("st-valves"), "-");
+    document.body.dataset.ended = String(shown);
+    showState();
+  }
+}
+
 // The header's copy of the session's state, shown on every page: the session and the
 // supervisor as the session page has them
 function showState() {
@@ -295,7 +315,7 @@ function showState() {
   // a tripped session is shown as tripped, not as running beside it
   const shown = tripped ? `${session.split(" ")[0]} ${sup.textContent}` : `${session}${sup.textContent !== "-" ? ` | ${sup.textContent}` : ""}`;
   text(h, session === "none" ? "no session" : shown);
-  h.className = tripped ? "badge tripped" : (/running/.test(session) ? "badge running" : "badge");
+  h.className = tripped ? "badge tripped" : (/ running \(/.test(session) ? "badge running" : "badge");
 }
 
 const live = { charts: [], data: null, dirty: false, frames: 0, fpsAt: performance.now(), wrist: null, period: 1 };
@@ -378,6 +398,12 @@ function push(arr, v) { arr.push(v); if (arr.length > WINDOW_POINTS) arr.shift()
 
 function onFrame(f) {
   if (!live.data || f.session !== state.session) return;
+  // a frame after a reconnection: the supervisor's state is known again
+  if (!f.reaction && $("st-supervisor").textContent.startsWith("unknown")) {
+    text($("st-supervisor"), "armed: watching every period");
+    $("st-supervisor").className = "armed";
+    showState();
+  }
   const [a, t, pr, v] = live.data, L = live.limits;
   const rows = [
     [a, [f.t, f.angle_deg[0], f.angle_deg[1], L.range[0][0], L.range[0][1], L.range[1][0], L.range[1][1]]],
