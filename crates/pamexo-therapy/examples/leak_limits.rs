@@ -6,6 +6,9 @@
 //!
 //!     cargo run --release -p pamexo-therapy --example leak_limits [-- STEPS]
 //!
+//! `-- grid` instead runs every size of a grid over the accepted range (0.02 to 0.7 mm²) in
+//! every case and prints those that break a limit; `-- probe ...` runs one case (any size).
+//!
 //! The figures set `safety.max_leak_area_mm2` (the device's fault model) and its period rule in
 //! docs/therapy.md, "Leaks".
 
@@ -126,10 +129,82 @@ fn probe(a: &[String]) {
     }
 }
 
+/// `grid`: every leak size of a grid over the accepted range, in every muscle, at every phase,
+/// profile, move and period; prints each case that breaks a limit and the count.
+fn grid() {
+    let sizes = [
+        0.02,
+        0.05,
+        0.1,
+        0.2,
+        0.35,
+        0.5,
+        0.6,
+        pamexo_therapy::MAX_LEAK_MM2,
+    ];
+    let mut cases = Vec::new();
+    for p in profiles() {
+        for direction in [Direction::Flexion, Direction::Ulnar] {
+            let Some(settings) = planned(&p, direction) else {
+                continue;
+            };
+            let ex = Exercise {
+                name: "move".into(),
+                direction,
+                settings,
+                repetitions: 1,
+                rest: 0.3,
+            };
+            for period in [1e-4, 1e-3, 1e-2] {
+                for m in 0..4 {
+                    for (phase, at) in settings.phases(1.0) {
+                        for a in sizes {
+                            cases.push((p.clone(), ex.clone(), period, m, phase, at, a));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let n = cases.len();
+    let failed: Vec<String> = std::thread::scope(|s| {
+        let hs: Vec<_> = cases
+            .chunks(n.div_ceil(2))
+            .map(|chunk| {
+                s.spawn(move || {
+                    chunk
+                        .iter()
+                        .filter(|(p, ex, period, m, _, at, a)| {
+                            !held(p, *period, ex, *m, *at, a * 1e-6)
+                        })
+                        .map(|(p, ex, period, m, phase, _, a)| {
+                            format!(
+                                "{} {} {} ms {} at {phase}: {a} mm²",
+                                p.name,
+                                ex.direction.name(),
+                                period * 1e3,
+                                pamexo_therapy::MUSCLES[*m]
+                            )
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
+    });
+    for f in &failed {
+        println!("breaks a limit: {f}");
+    }
+    println!("{} of {n} leaks break a limit", failed.len());
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.first().map(String::as_str) == Some("probe") {
         return probe(&args[1..]);
+    }
+    if args.first().map(String::as_str) == Some("grid") {
+        return grid();
     }
     let steps: usize = std::env::args()
         .nth(1)

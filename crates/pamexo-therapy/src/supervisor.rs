@@ -58,7 +58,7 @@ use residuals::*;
 
 pub use stopping::{
     FINE_STEP, FINE_TIME, REST_ACCEL, REST_SPEED, SAME_START, SLACK, STOP_HORIZON, STOP_MIN,
-    STOP_SPEED_GUARD, STOP_STEP,
+    STOP_RANGE_GUARD, STOP_SPEED_GUARD, STOP_STEP,
 };
 
 use crate::profile::Profile;

@@ -74,11 +74,14 @@ impl Supervisor {
             &obs.torque,
             &obs.force,
             reaction,
-            if speed {
-                self.profile.max_speed
-            } else {
-                f64::INFINITY
-            },
+            (
+                if speed {
+                    self.profile.max_speed
+                } else {
+                    f64::INFINITY
+                },
+                0.0,
+            ),
         )
     }
 
@@ -92,7 +95,7 @@ impl Supervisor {
         torque: &[f64; MAX_DOF],
         force: &[f64; MAX_MUSCLES],
         reaction: Reaction,
-        speed: f64,
+        (speed, range_guard): (f64, f64),
     ) -> Option<Finding> {
         let m = &self.model;
         let names = m.dof_names();
@@ -106,15 +109,20 @@ impl Supervisor {
         for k in 0..m.dofs() {
             let (lo, hi) = p.range[k];
             let a = state[m.angle_index(k)];
-            if a < lo || a > hi {
+            if a < lo + range_guard || a > hi - range_guard {
                 return Some(limit(
                     format!(
-                        "{} angle {} {:.2} degrees outside the permitted [{:.1}, {:.1}]",
+                        "{} angle {} {:.2} degrees outside the permitted [{:.1}, {:.1}]{}",
                         names[k],
                         label(),
                         a.to_degrees(),
                         lo.to_degrees(),
-                        hi.to_degrees()
+                        hi.to_degrees(),
+                        if range_guard > 0.0 {
+                            format!(" less {:.2} degrees", range_guard.to_degrees())
+                        } else {
+                            String::new()
+                        }
                     ),
                     format!("theta_{}_deg", names[k]),
                     a.to_degrees(),

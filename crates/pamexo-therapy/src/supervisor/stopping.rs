@@ -48,6 +48,12 @@ pub const STOP_HORIZON: f64 = 0.2;
 /// none of the device's speed.
 pub const STOP_SPEED_GUARD: f64 = 0.1;
 
+/// What the stopping path keeps clear of each end of the range, rad (0.01 degrees): what a
+/// leak below the detection floor drifts the wrist by while the reaction runs (the fault-domain
+/// grid measured 0.00014 degrees, a 0.02 mm² leak on a wrist without stiffness at 0.1 ms). Not
+/// kept on the dump path, as [`STOP_SPEED_GUARD`].
+pub const STOP_RANGE_GUARD: f64 = 0.01 * std::f64::consts::PI / 180.0;
+
 /// Below this speed on every joint (after [`STOP_MIN`]) the reaction has stopped the wrist,
 /// rad/s (1 deg/s).
 pub const REST_SPEED: f64 = std::f64::consts::PI / 180.0;
@@ -165,6 +171,13 @@ impl Supervisor {
         } else {
             (1.0 - STOP_SPEED_GUARD) * self.profile.max_speed
         };
+        // the same for the range: a leak below the detection floor drifts the wrist on while
+        // the reaction runs
+        let range_guard = if r == Reaction::VentNow {
+            0.0
+        } else {
+            STOP_RANGE_GUARD
+        };
         // the midpoint rule is stable for h < 2 J / B on a joint's damping
         let coarse = m.joints().iter().fold(self.config.stop_step, |h, j| {
             h.min(0.8 * 2.0 * j.inertia / (j.damping + j.wrist_damping).max(1e-12))
@@ -186,7 +199,7 @@ impl Supervisor {
                     &obs.torque,
                     &obs.force,
                     self.profile_reaction(),
-                    speed_limit,
+                    (speed_limit, range_guard),
                 );
                 if f.is_some() && !through {
                     return (f, steps);
