@@ -13,18 +13,8 @@ device="${2:-example}"
 bin="$PWD/target/release/pamexo"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"; kill $(jobs -p) 2>/dev/null || true' EXIT
-cat > "$work/short.toml" <<'TOML'
-[session]
-profile = "passive"
-period_ms = 1.0
-pacing = "fast"
-precharge_s = 0.6
-settle_s = 0.3
-
-[[exercise]]
-name = "flexion"
-mode1 = { direction = "flexion", p_init_bar_abs = 6.0, actuation_time_s = 0.4, hold_time_s = 0.2 }
-TOML
+# the hardware tests' short protocol
+cp crates/pamexo/tests/data/short-session.toml "$work/short.toml"
 
 # one session against a fresh simulator; prints "EXIT TRIP_KIND"
 one() {

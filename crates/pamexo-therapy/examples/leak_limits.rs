@@ -42,6 +42,35 @@ fn planned(profile: &Profile, direction: Direction) -> Option<Settings> {
     }
 }
 
+/// The profile's moves: the top plan of 5 degrees of flexion and of ulnar deviation, each as one
+/// repetition (a move the planner cannot reach is left out).
+fn moves(p: &Profile) -> Vec<Exercise> {
+    [Direction::Flexion, Direction::Ulnar]
+        .into_iter()
+        .filter_map(|direction| {
+            Some(Exercise {
+                name: "move".into(),
+                direction,
+                settings: planned(p, direction)?,
+                repetitions: 1,
+                rest: 0.3,
+            })
+        })
+        .collect()
+}
+
+/// `f` over `cases` on two threads (the machine's two cores), in order.
+fn in_two<C: Sync, O: Send>(cases: &[C], f: impl Fn(&C) -> O + Sync) -> Vec<O> {
+    let f = &f;
+    std::thread::scope(|s| {
+        let hs: Vec<_> = cases
+            .chunks(cases.len().div_ceil(2).max(1))
+            .map(|chunk| s.spawn(move || chunk.iter().map(f).collect::<Vec<_>>()))
+            .collect();
+        hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
+    })
+}
+
 /// The one-repetition protocol of `ex` at `period` with a leak of `area` m² from muscle `m` at
 /// `at` s.
 fn leaking(p: &Profile, period: f64, ex: &Exercise, (m, at, area): (usize, f64, f64)) -> Protocol {
@@ -96,11 +125,11 @@ fn probe(a: &[String]) {
         .into_iter()
         .find(|p| p.name == a[0])
         .expect("profile");
-    let direction = [Direction::Flexion, Direction::Ulnar]
+    let ex = moves(&p)
         .into_iter()
-        .find(|d| d.name() == a[1])
-        .expect("direction");
-    let settings = planned(&p, direction).expect("plan");
+        .find(|e| e.direction.name() == a[1])
+        .expect("a move of flexion or ulnar deviation that the planner reaches");
+    let settings = ex.settings;
     let period: f64 = a[2].parse::<f64>().unwrap() * 1e-3;
     let m = pamexo_therapy::MUSCLES
         .iter()
@@ -113,13 +142,6 @@ fn probe(a: &[String]) {
         .expect("phase")
         .1;
     let area: f64 = a[5].parse::<f64>().unwrap() * 1e-6;
-    let ex = Exercise {
-        name: "move".into(),
-        direction,
-        settings,
-        repetitions: 1,
-        rest: 0.3,
-    };
     let protocol = leaking(&p, period, &ex, (m, at, area));
     let mut rec = MemoryRecorder::default();
     let log = run(&protocol, &mut rec, &AtomicUsize::new(0)).unwrap();
@@ -144,20 +166,10 @@ fn grid() {
     ];
     let mut cases = Vec::new();
     for p in profiles() {
-        for direction in [Direction::Flexion, Direction::Ulnar] {
-            let Some(settings) = planned(&p, direction) else {
-                continue;
-            };
-            let ex = Exercise {
-                name: "move".into(),
-                direction,
-                settings,
-                repetitions: 1,
-                rest: 0.3,
-            };
+        for ex in moves(&p) {
             for period in [1e-4, 1e-3, 1e-2] {
                 for m in 0..4 {
-                    for (phase, at) in settings.phases(1.0) {
+                    for (phase, at) in ex.settings.phases(1.0) {
                         for a in sizes {
                             cases.push((p.clone(), ex.clone(), period, m, phase, at, a));
                         }
@@ -167,31 +179,20 @@ fn grid() {
         }
     }
     let n = cases.len();
-    let failed: Vec<String> = std::thread::scope(|s| {
-        let hs: Vec<_> = cases
-            .chunks(n.div_ceil(2))
-            .map(|chunk| {
-                s.spawn(move || {
-                    chunk
-                        .iter()
-                        .filter(|(p, ex, period, m, _, at, a)| {
-                            !held(p, *period, ex, *m, *at, a * 1e-6)
-                        })
-                        .map(|(p, ex, period, m, phase, _, a)| {
-                            format!(
-                                "{} {} {} ms {} at {phase}: {a} mm²",
-                                p.name,
-                                ex.direction.name(),
-                                period * 1e3,
-                                pamexo_therapy::MUSCLES[*m]
-                            )
-                        })
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
-    });
+    let failed: Vec<String> = in_two(&cases, |(p, ex, period, m, phase, at, a)| {
+        (!held(p, *period, ex, *m, *at, a * 1e-6)).then(|| {
+            format!(
+                "{} {} {} ms {} at {phase}: {a} mm²",
+                p.name,
+                ex.direction.name(),
+                period * 1e3,
+                pamexo_therapy::MUSCLES[*m]
+            )
+        })
+    })
+    .into_iter()
+    .flatten()
+    .collect();
     for f in &failed {
         println!("breaks a limit: {f}");
     }
@@ -213,44 +214,20 @@ fn main() {
     println!("| profile | move | period | largest leak held (mm²) | where it is least |");
     println!("|---|---|---|---|---|");
     for p in profiles() {
-        for direction in [Direction::Flexion, Direction::Ulnar] {
-            let Some(settings) = planned(&p, direction) else {
-                continue;
-            };
-            let ex = Exercise {
-                name: "move".into(),
-                direction,
-                settings,
-                repetitions: 1,
-                rest: 0.3,
-            };
+        for ex in moves(&p) {
             for period in [1e-4, 1e-3, 1e-2] {
                 let cases: Vec<(usize, &str, f64)> = (0..4)
-                    .flat_map(|m| settings.phases(1.0).map(|(n, at)| (m, n, at)))
+                    .flat_map(|m| ex.settings.phases(1.0).map(|(n, at)| (m, n, at)))
                     .collect();
-                let found: Vec<(f64, String)> = std::thread::scope(|s| {
-                    let hs: Vec<_> = cases
-                        .chunks(cases.len().div_ceil(2))
-                        .map(|chunk| {
-                            let (p, ex) = (&p, &ex);
-                            s.spawn(move || {
-                                chunk
-                                    .iter()
-                                    .map(|&(m, n, at)| {
-                                        let a = largest(|a| held(p, period, ex, m, at, a), steps);
-                                        (a, format!("{} at {n}", pamexo_therapy::MUSCLES[m]))
-                                    })
-                                    .collect::<Vec<_>>()
-                            })
-                        })
-                        .collect();
-                    hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
+                let found = in_two(&cases, |&(m, n, at)| {
+                    let a = largest(|a| held(&p, period, &ex, m, at, a), steps);
+                    (a, format!("{} at {n}", pamexo_therapy::MUSCLES[m]))
                 });
                 let worst = found.iter().min_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
                 println!(
                     "| {} | {} | {} ms | {:.2} | {} |",
                     p.name,
-                    direction.name(),
+                    ex.direction.name(),
                     period * 1e3,
                     worst.0 * 1e6,
                     worst.1

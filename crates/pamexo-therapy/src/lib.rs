@@ -58,7 +58,7 @@ pub const DEVICE_FORCE_LIMIT_N: f64 = 300.0;
 /// every period (`examples/leak_limits.rs` computes it: the least is 0.71 to 0.84 mm², the
 /// stiff profile's flexor leaking during a hold, where the wrist's own stiffness swings it
 /// back faster than any valve can brake; docs/therapy.md, "Leaks"). A hose that comes off its
-/// fitting (4 to 13 mm² for hoses of 2.5 to 4 mm bore) is larger: the device's fault model
+/// fitting (about 5 to 13 mm², the bore of a 2.5 to 4 mm hose) is larger: the device's fault model
 /// assumes hoses secured at both ends, and a protocol's `leak` fault is accepted up to this
 /// size only.
 pub const MAX_LEAK_AREA: f64 = MAX_LEAK_MM2 * 1e-6;

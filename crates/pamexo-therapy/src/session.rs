@@ -138,20 +138,17 @@ struct Runner<'a> {
     last: Option<Sensors>,
 }
 
-/// The event kind a failed write trips with.
-const WRITE_FAILED: crate::supervisor::EventKind = crate::supervisor::EventKind::WriteFailed;
-
 impl Runner<'_> {
     fn time(&self) -> f64 {
         self.periods as f64 * self.protocol.period
     }
 
-    fn emit(&mut self, e: LogEvent) -> Result<(), TherapyError> {
+    /// Records an event; a failed write is a fault ([`Runner::wrote`]), not an error.
+    fn emit(&mut self, e: LogEvent) {
         // after a failed write, each event is still tried: a disk may have room again
         let written = self.rec.event(&e);
         self.log.events.push(e);
         self.wrote(written);
-        Ok(())
     }
 
     /// A write of the log failed: a fault like any other. The first failure trips the
@@ -166,7 +163,11 @@ impl Runner<'_> {
         }
         let cause = format!("the session's log could not be written ({e}): safe state commanded");
         self.log.write_failed = Some(e.to_string());
-        self.sup.stop_by(self.time(), WRITE_FAILED, &cause);
+        self.sup.stop_by(
+            self.time(),
+            crate::supervisor::EventKind::WriteFailed,
+            &cause,
+        );
     }
 
     /// What happened this period: the plant's truth, or (on hardware) the sensors with the
@@ -176,22 +177,21 @@ impl Runner<'_> {
     }
 
     /// Logs the supervisor's events not logged yet.
-    fn emit_trips(&mut self) -> Result<(), TherapyError> {
+    fn emit_trips(&mut self) {
         while self.sup_events < self.sup.events.len() {
             let e = self.sup.events[self.sup_events].clone();
             self.sup_events += 1;
-            self.emit(LogEvent::Trip(e))?;
+            self.emit(LogEvent::Trip(e));
         }
-        Ok(())
     }
 
     /// Asks the stop source; on the first stop trips the supervisor with its kind.
-    fn check_stop(&mut self) -> Result<(), TherapyError> {
+    fn check_stop(&mut self) {
         if self.log.interrupted.is_some() {
-            return Ok(());
+            return;
         }
         let Some(stop) = self.stop.stop() else {
-            return Ok(());
+            return;
         };
         let time = self.time();
         self.sup.stop_by(time, stop.kind, &stop.cause);
@@ -199,7 +199,7 @@ impl Runner<'_> {
         self.emit(LogEvent::Interrupted {
             time,
             signal: stop.name,
-        })
+        });
     }
 
     /// One supervisor period; returns whether the exercises must stop (a trip or a signal).
@@ -209,13 +209,13 @@ impl Runner<'_> {
         exercise: i32,
         rep: u32,
     ) -> Result<bool, TherapyError> {
-        self.check_stop()?;
+        self.check_stop();
         let time = self.time();
         let dt = self.protocol.period;
         let n_m = self.plant.model().muscle_count();
         let s = self.plant.sensors();
         let out = self.sup.step(&s, &command[..n_m]);
-        self.emit_trips()?;
+        self.emit_trips();
         self.last = Some(s);
         if let Err(e) = crate::link::apply_output(&mut *self.plant, &out, n_m, &mut self.latched) {
             return self.link_failed(e);
@@ -223,10 +223,10 @@ impl Runner<'_> {
         let x = self.truth(&s, &out.valves);
         let (started, ended) = self.ledger.sample(time, dt, &x);
         for b in started {
-            self.emit(LogEvent::BreachStart(b))?;
+            self.emit(LogEvent::BreachStart(b));
         }
         for b in ended {
-            self.emit(LogEvent::BreachEnd(b))?;
+            self.emit(LogEvent::BreachEnd(b));
         }
         self.log.peaks.add(&x);
         let row = Row {
@@ -259,16 +259,16 @@ impl Runner<'_> {
         }
         self.periods += 1;
         for (time, what) in self.plant.take_injected() {
-            self.emit(LogEvent::Fault { time, what })?;
+            self.emit(LogEvent::Fault { time, what });
         }
-        // a write that failed this period trips now: its events go out next period
-        self.emit_trips()?;
+        // a write that failed this period has tripped the supervisor: its trip goes out now
+        self.emit_trips();
         Ok(self.sup.reaction().is_some() || self.log.interrupted.is_some())
     }
 
     /// The end of a session on hardware: the supply shut off and every valve blocked, so the
     /// device is left without pressure to give (not to its watchdog).
-    fn end_on_hardware(&mut self) -> Result<(), TherapyError> {
+    fn end_on_hardware(&mut self) {
         let n_m = self.plant.model().muscle_count();
         let time = self.time();
         let done = self
@@ -279,7 +279,7 @@ impl Runner<'_> {
             Ok(()) => "session end: supply shut off, valves blocked".to_string(),
             Err(e) => format!("session end: the supply could not be shut off ({e}); the device's watchdog must vent"),
         };
-        self.emit(LogEvent::Link { time, what })
+        self.emit(LogEvent::Link { time, what });
     }
 
     /// A command to the plant failed: a link failure trips the supervisor, the safe state is
@@ -308,9 +308,9 @@ impl Runner<'_> {
                 "no sample yet; the device's watchdog must vent".into()
             }
         };
-        self.emit_trips()?;
+        self.emit_trips();
         self.log.link_lost = Some(cause);
-        self.emit(LogEvent::Link { time, what })?;
+        self.emit(LogEvent::Link { time, what });
         Ok(true)
     }
 
@@ -325,7 +325,7 @@ impl Runner<'_> {
                     exercise: j,
                     repetition: rep,
                     settings: ex.settings.describe(),
-                })?;
+                });
                 let (ia, ib) = pair(self.plant.model(), ex.direction)?;
                 let stopped = match ex.settings {
                     Settings::Track { .. } => self.tracked(j, rep, ex, ia, ib)?,
@@ -531,15 +531,15 @@ pub fn run_on(
     r.log.timing = r.clock.as_ref().map(Scheduler::timing);
     r.log.residuals = r.sup.residual_peaks();
     if realtime && r.log.link_lost.is_none() {
-        r.end_on_hardware()?;
+        r.end_on_hardware();
     }
     for b in r.ledger.finish() {
-        r.emit(LogEvent::BreachEnd(b))?;
+        r.emit(LogEvent::BreachEnd(b));
     }
     r.log.breaches = r.ledger.all().cloned().collect();
     r.log.duration = r.time();
     let (time, completed) = (r.time(), r.log.completed);
-    r.emit(LogEvent::End { time, completed })?;
+    r.emit(LogEvent::End { time, completed });
     let flushed = r.rec.flush();
     r.wrote(flushed);
     Ok(r.log)

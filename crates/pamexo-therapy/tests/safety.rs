@@ -272,6 +272,23 @@ fn the_checker_sees_what_a_double_fault_does() {
 }
 
 #[test]
+fn a_leak_is_accepted_up_to_the_fault_models_largest_and_refused_beyond_it() {
+    let base = pamexo_therapy::session::EXAMPLE_PROTOCOL;
+    let with = |area: &str| base.replace("leak_area_mm2 = 0.2", &format!("leak_area_mm2 = {area}"));
+    assert!(Protocol::parse(&with("0.7"), "p.toml", None).is_ok());
+    assert!(Protocol::parse(&with("1e-9"), "p.toml", None).is_ok());
+    for bad in ["0.7001", "5.0", "0", "-0.1"] {
+        let e = Protocol::parse(&with(bad), "p.toml", None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("fault[0].leak_area_mm2") && e.contains("(0, 0.7] mm²"),
+            "{bad}: {e}"
+        );
+    }
+}
+
+#[test]
 fn periods_outside_the_allowed_range_and_endless_protocols_are_refused() {
     let base = pamexo_therapy::session::EXAMPLE_PROTOCOL;
     for bad in ["1e-308", "5e-324", "0.05", "10.5", "-1"] {

@@ -75,9 +75,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let mut zip = std::io::Cursor::new(Vec::new());
     pamexo_fmu::write_fmu(&scenario, &text, &binary, &mut zip).map_err(Failure::run)?;
     let bytes = zip.into_inner();
-    let mut outputs = Outputs::default();
-    outputs.stage(&args.out, |w| w.write_all(&bytes))?;
-    outputs.commit()?;
+    crate::output::write_whole(&args.out, &bytes)?;
     let n = pamexo_fmu::vars::variables(&scenario).map_err(Failure::run)?;
     let count = |f: fn(&pamexo_fmu::vars::Kind) -> bool| n.iter().filter(|v| f(&v.kind)).count();
     crate::console::note!(

@@ -97,9 +97,7 @@ pub(crate) fn plan_json(p: &Plan, direction: Direction) -> serde_json::Value {
 /// Writes the plan's page beside `out` (the path `--out` named), and says where.
 fn write_page(out: &std::path::Path, html: &str) -> Result<(), Failure> {
     let path = crate::plan_report::page_path(out);
-    let mut o = Outputs::default();
-    o.stage(&path, |w| w.write_all(html.as_bytes()))?;
-    o.commit()?;
+    crate::output::write_whole(&path, html.as_bytes())?;
     crate::console::note!("the closest plan drawn in {}", path.display());
     Ok(())
 }

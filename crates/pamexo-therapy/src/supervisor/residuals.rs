@@ -27,8 +27,9 @@ pub(super) struct Compared<'a> {
     allowance: &'a [f64; MAX_MUSCLES],
     /// Per DOF, the summed external impulses, N·m·s.
     rate_sum: [f64; MAX_DOF],
-    /// Per muscle, the pressure residual at the previous sample, Pa.
-    previous: [f64; MAX_MUSCLES],
+    /// The previous sample (measured) and the window's prediction at it: their difference is
+    /// the previous residual, which a finding reads (a leak's rate).
+    previous: (&'a [f64; MAX_STATE], &'a [f64; MAX_STATE]),
     /// The time between the two samples, s.
     h: f64,
 }
@@ -222,17 +223,12 @@ impl Supervisor {
         }
         let elapsed = s.time - w.start;
         self.note_peaks(&y, &predicted, &rate_sum);
-        let mut previous = [0.0; MAX_MUSCLES];
-        for (i, r) in previous.iter_mut().enumerate().take(n_m) {
-            let j = self.model.pressure_index(i);
-            *r = anchor[j] - w.state[j];
-        }
         let compared = Compared {
             measured: &y,
             predicted: &predicted,
             allowance: &allowance,
             rate_sum,
-            previous,
+            previous: (&anchor, &w.state),
             h,
         };
         let findings = self.residual_findings(&compared, &applied, elapsed);
@@ -363,7 +359,8 @@ impl Supervisor {
             let r = y[j] - predicted[j];
             if r.abs() > self.config.pressure_residual + compared.allowance[i] {
                 // air leaving where the valve cannot let it out: the leak's reaction
-                let rate = (r - compared.previous[i]) / compared.h;
+                let (before, predicted_before) = compared.previous;
+                let rate = (r - (before[j] - predicted_before[j])) / compared.h;
                 let leak = self.leak_area(i, y, rate);
                 let reaction = if r < 0.0 {
                     self.leak_reaction(i, leak, y)

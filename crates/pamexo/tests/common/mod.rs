@@ -33,15 +33,4 @@ pub fn events(dir: &Path) -> Vec<serde_json::Value> {
 }
 
 /// A short mode-1 session on the passive profile (1 ms, fast pacing): the hardware tests' protocol.
-pub const SHORT: &str = r#"
-[session]
-profile = "passive"
-period_ms = 1.0
-pacing = "fast"
-precharge_s = 0.6
-settle_s = 0.3
-
-[[exercise]]
-name = "flexion"
-mode1 = { direction = "flexion", p_init_bar_abs = 6.0, actuation_time_s = 0.4, hold_time_s = 0.2 }
-"#;
+pub const SHORT: &str = include_str!("../data/short-session.toml");
