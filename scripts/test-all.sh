@@ -49,7 +49,7 @@ stage "Python tests" "$venv/bin/python" -m pytest -q crates/pamexo-py/tests
 export PAMEXO_BIN="$target/release/pamexo"
 stage "the FMU under FMPy" "$venv/bin/python" -m pytest -q crates/pamexo-fmu/tests
 stage "the console in Chromium (Playwright; screenshots in target/console-screenshots)" \
-    "$venv/bin/python" -m pytest -q crates/pamexo/tests/console
+    "$venv/bin/python" -m pytest -q crates/pamexo-console/tests/browser
 notebooks() { (cd examples && "$venv/bin/python" -m pytest -q --nbmake ./*.ipynb); }
 stage "notebooks" notebooks
 echo "all tests passed"

@@ -1,5 +1,7 @@
 //! Hardware in the loop: the wrist's valve terminal over Modbus/TCP.
 //!
+//! - [`attach`]: a session's device, checked against the protocol, then connected and
+//!   supervised (the command line's and the console's sessions on hardware).
 //! - [`device`]: the device file, the register map of a terminal (valves, supply shut-off and
 //!   dump, pressure inputs with their scaling, encoders, watchdog).
 //! - [`client`]: [`client::ModbusPlant`], a [`pamexo_therapy::plant::Plant`] over the wire, so
@@ -31,6 +33,7 @@
 //! sim.stop();
 //! ```
 
+pub mod attach;
 pub mod client;
 pub mod device;
 pub mod server;

@@ -61,6 +61,17 @@ fn pair(model: &pamexo_model::Model, direction: Direction) -> Result<(usize, usi
     Ok((index(ag)?, index(an)?))
 }
 
+/// One repetition: exercise `j`'s repetition `rep` (from 1), moved by the agonist `ia`
+/// against the antagonist `ib` (muscle indices).
+#[derive(Clone, Copy)]
+struct Rep<'e> {
+    j: usize,
+    rep: u32,
+    ex: &'e Exercise,
+    ia: usize,
+    ib: usize,
+}
+
 /// The valve schedule of one repetition (agonist `ia`, antagonist `ib`).
 fn schedule_for(ia: usize, ib: usize, settings: &Settings) -> Result<Schedule, TherapyError> {
     match *settings {
@@ -328,8 +339,8 @@ impl Runner<'_> {
                 });
                 let (ia, ib) = pair(self.plant.model(), ex.direction)?;
                 let stopped = match ex.settings {
-                    Settings::Track { .. } => self.tracked(j, rep, ex, ia, ib)?,
-                    _ => self.scheduled(j, rep, ex, ia, ib)?,
+                    Settings::Track { .. } => self.tracked(Rep { j, rep, ex, ia, ib })?,
+                    _ => self.scheduled(Rep { j, rep, ex, ia, ib })?,
                 };
                 if stopped {
                     return Ok(());
@@ -357,14 +368,8 @@ impl Runner<'_> {
     }
 
     /// One repetition of mode 1 or 2: the pair pre-charged to P_init, then the schedule.
-    fn scheduled(
-        &mut self,
-        j: usize,
-        rep: u32,
-        ex: &Exercise,
-        ia: usize,
-        ib: usize,
-    ) -> Result<bool, TherapyError> {
+    fn scheduled(&mut self, r: Rep<'_>) -> Result<bool, TherapyError> {
+        let Rep { j, rep, ex, ia, ib } = r;
         let dt = self.protocol.period;
         let mut pre = [ValveState::Block; MAX_MUSCLES];
         pre[ia] = ValveState::Charge;
@@ -392,14 +397,8 @@ impl Runner<'_> {
     /// PD controller with acceleration feedforward (gains by pole placement at the bandwidth
     /// on the nominal joint) tracks a minimum-jerk move from where the joint is, every period
     /// from the sensors, through the supervisor; then the rest, vented.
-    fn tracked(
-        &mut self,
-        j: usize,
-        rep: u32,
-        ex: &Exercise,
-        ia: usize,
-        ib: usize,
-    ) -> Result<bool, TherapyError> {
+    fn tracked(&mut self, r: Rep<'_>) -> Result<bool, TherapyError> {
+        let Rep { j, rep, ex, ia, ib } = r;
         let Settings::Track {
             amplitude,
             duration,

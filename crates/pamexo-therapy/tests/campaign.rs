@@ -338,12 +338,7 @@ fn exhaustive_single_fault_campaign_keeps_every_limit() {
     );
     eprintln!("exhaustive campaign figures: {}", figures(&outcomes));
     assert!(only.is_some() || outcomes.len() >= 300);
-    assert!(
-        bad.is_empty(),
-        "{} failures:\n{}",
-        bad.len(),
-        bad.join("\n")
-    );
+    common::assert_no_failures(&bad);
 }
 
 /// Duration of the exhaustive campaign's spasms, s.
@@ -352,26 +347,14 @@ const SPASM_S: f64 = 0.3;
 /// A random fault at a time in [0, horizon) s.
 fn random_fault(rng: &mut ChaCha8Rng, horizon: f64, p_init: f64, spasm_max: f64) -> Fault {
     let at = rng.gen_range(0.0..horizon);
-    let m = rng.gen_range(0..4);
-    let k = rng.gen_range(0..2);
-    let kind = match rng.gen_range(0..10) {
-        0 => FaultKind::ValveStuckOpen(m),
-        1 => FaultKind::ValveStuckClosed(m),
-        2 => FaultKind::Leak(m, rng.gen_range(0.05..1.0) * 1e-6),
-        3 => {
-            let dp = rng.gen_range(0.3..2.0) * 1e5 * if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
-            FaultKind::SupplyJump((p_init + dp).clamp(1.05e5, 8e5))
-        }
-        4 => FaultKind::AngleSensorFrozen(k),
-        5 => FaultKind::AngleSensorNan(k),
-        6 | 7 => FaultKind::Spasm(
+    let kind = common::random_kind(rng, p_init, |rng, k| {
+        Some(FaultKind::Spasm(
             k,
             rng.gen_range(0.2..spasm_max) * if rng.gen_bool(0.5) { 1.0 } else { -1.0 },
             rng.gen_range(0.05..0.5),
-        ),
-        8 => FaultKind::ShutoffStuck,
-        _ => FaultKind::DumpStuck,
-    };
+        ))
+    })
+    .expect("a spasm is always drawn");
     Fault { at, kind }
 }
 
@@ -459,12 +442,7 @@ fn randomised_campaign_over_profiles_faults_and_periods_keeps_every_limit() {
     );
     eprintln!("randomised campaign figures: {}", figures(&outcomes));
     assert!(outcomes.len() >= 300 && free >= 30);
-    assert!(
-        bad.is_empty(),
-        "{} failures:\n{}",
-        bad.len(),
-        bad.join("\n")
-    );
+    common::assert_no_failures(&bad);
 }
 
 /// Every pair of single faults (the kinds of the exhaustive campaign, one muscle or DOF of each

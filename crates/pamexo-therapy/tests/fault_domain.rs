@@ -172,12 +172,7 @@ fn campaign(n: usize) {
         cases.len(),
         bad.len()
     );
-    assert!(
-        bad.is_empty(),
-        "{} failures:\n{}",
-        bad.len(),
-        bad.join("\n")
-    );
+    common::assert_no_failures(&bad);
 }
 
 #[test]

@@ -141,41 +141,26 @@ fn random_fault(
     let horizon = protocol.duration().min(6.0);
     let p = protocol.exercises[0].settings.p_init();
     let at = rng.gen_range(0.3..horizon);
-    let m = rng.gen_range(0..4);
-    let k = rng.gen_range(0..2);
-    let kind = match rng.gen_range(0..10) {
-        0 => FaultKind::ValveStuckOpen(m),
-        1 => FaultKind::ValveStuckClosed(m),
-        2 => FaultKind::Leak(m, rng.gen_range(0.05..1.0) * 1e-6),
-        3 => {
-            let dp = rng.gen_range(0.3..2.0) * 1e5 * if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
-            FaultKind::SupplyJump((p + dp).clamp(1.05e5, 8e5))
+    let kind = common::random_kind(rng, p, |rng, k| {
+        let sign = if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
+        let onset = if sign > 0.0 {
+            peaks.range[k].1
+        } else {
+            peaks.range[k].0
+        };
+        // the spasm's torque plus the device's must stay within the limit
+        let room = protocol.profile.torque_limit - peaks.torque;
+        if room <= 0.0 {
+            return None;
         }
-        4 => FaultKind::AngleSensorFrozen(k),
-        5 => FaultKind::AngleSensorNan(k),
-        6 | 7 => {
-            let sign = if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
-            let onset = if sign > 0.0 {
-                peaks.range[k].1
-            } else {
-                peaks.range[k].0
-            };
-            // the spasm's torque plus the device's must stay within the limit
-            let room = protocol.profile.torque_limit - peaks.torque;
-            if room <= 0.0 {
-                return None;
-            }
-            let spasm = (0..50).find_map(|_| {
-                let t = sign * rng.gen_range(0.2f64.min(room)..=room.min(2.0));
-                let d = rng.gen_range(0.05..0.5);
-                envelope::contained(model, &protocol.profile, k, t, d, onset, peaks.torque)
-                    .then_some((t, d))
-            })?;
-            FaultKind::Spasm(k, spasm.0, spasm.1)
-        }
-        8 => FaultKind::ShutoffStuck,
-        _ => FaultKind::DumpStuck,
-    };
+        let spasm = (0..50).find_map(|_| {
+            let t = sign * rng.gen_range(0.2f64.min(room)..=room.min(2.0));
+            let d = rng.gen_range(0.05..0.5);
+            envelope::contained(model, &protocol.profile, k, t, d, onset, peaks.torque)
+                .then_some((t, d))
+        })?;
+        Some(FaultKind::Spasm(k, spasm.0, spasm.1))
+    })?;
     Some(Fault { at, kind })
 }
 

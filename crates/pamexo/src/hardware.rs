@@ -3,7 +3,7 @@
 
 use crate::Failure;
 use pamexo_hil::device::parse_address;
-use pamexo_hil::{Device, DeviceSim, LinkFault, ModbusPlant, SimOptions};
+use pamexo_hil::{Device, DeviceSim, LinkFault, SimOptions};
 use pamexo_therapy::plant::SimulatedPlant;
 use pamexo_therapy::session::{self, Protocol};
 use std::net::SocketAddr;
@@ -52,94 +52,12 @@ fn address(arg: &str, what: &str) -> Result<SocketAddr, Failure> {
     parse_address(arg).map_err(|m| Failure::input(format!("{what} {m}")))
 }
 
-/// A session's device: its file checked against the protocol's plant, at `--address` when
-/// given, with the plant's nominal model.
-pub struct SessionDevice {
-    device: Device,
-    model: pamexo_model::Model,
-    safety: pamexo_scenario::SafetyValves,
-}
-
-/// The device file of a session, checked against the protocol's plant, with `--address`.
-pub fn load_device(
-    protocol: &Protocol,
-    arg: &str,
-    addr: Option<&str>,
-) -> Result<SessionDevice, Failure> {
-    let scenario = session::plant_scenario(protocol).map_err(Failure::run)?;
-    let model = scenario.simulation.model;
-    let mut device = Device::load_for(arg, &model).map_err(Failure::input)?;
-    if let Some(a) = addr {
-        device.address = address(a, "--address")?;
+/// A failure to attach a session's device, as the program's exit.
+pub fn attach_failure(e: pamexo_hil::attach::AttachError) -> Failure {
+    match e {
+        pamexo_hil::attach::AttachError::Input(m) => Failure::input(m),
+        pamexo_hil::attach::AttachError::Run(m) => Failure::run(m),
     }
-    one_supply_without_regulator(protocol, &device, arg)?;
-    Ok(SessionDevice {
-        device,
-        model,
-        safety: scenario.safety,
-    })
-}
-
-/// A device without a regulator keeps the supply where it was set by hand: a protocol whose
-/// exercises start at different pressures cannot run on it (the second would trip on the
-/// supply check), so it is refused before anything starts, naming the exercise and the key.
-fn one_supply_without_regulator(
-    protocol: &Protocol,
-    device: &Device,
-    arg: &str,
-) -> Result<(), Failure> {
-    if device.regulator.is_some() {
-        return Ok(());
-    }
-    let first = protocol.exercises[0].settings.p_init();
-    let Some((j, other)) = protocol
-        .exercises
-        .iter()
-        .enumerate()
-        .find(|(_, e)| (e.settings.p_init() - first).abs() > 1.0)
-    else {
-        return Ok(());
-    };
-    Err(Failure::input(format!(
-        "the protocol's exercise[{j}] ({:?}) starts at P_init {:.2} bar abs and exercise[0] ({:?}) at {:.2}: the device {arg} ({}) has no regulator (supply.regulator_register is not set), so its supply stays where it is set by hand and one protocol runs at one P_init; give every exercise the same P_init, or use a device with a regulator",
-        other.name,
-        other.settings.p_init() / 1e5,
-        protocol.exercises[0].name,
-        first / 1e5,
-        device.name,
-    )))
-}
-
-/// Connects to the device of `protocol` and checks it (nothing moves before): the plant and
-/// its supervisor. Nothing is written until this succeeds, so a device that is not there, never
-/// answers or answers garbage leaves an earlier session's folder as it was.
-pub fn connect(
-    protocol: &Protocol,
-    d: SessionDevice,
-) -> Result<(ModbusPlant, pamexo_therapy::supervisor::Supervisor), Failure> {
-    if !protocol.faults.is_empty() {
-        crate::console::note!(
-            "note: the protocol's {} fault(s) are not injected on a device (a simulated plant's faults; `pamexo device-sim --protocol` injects them)",
-            protocol.faults.len()
-        );
-    }
-    let config = pamexo_hil::supervisor_config(protocol.period, &d.device).with_safety(&d.safety);
-    crate::console::note!(
-        "connecting to {} at {} ...",
-        d.device.name,
-        d.device.address
-    );
-    let plant = ModbusPlant::connect(
-        d.device,
-        d.model.clone(),
-        config.pressure_range,
-        config.angle_range,
-    )
-    .map_err(Failure::run)?;
-    let sup =
-        pamexo_therapy::supervisor::Supervisor::new(d.model, protocol.profile.clone(), config)
-            .map_err(Failure::run)?;
-    Ok((plant, sup))
 }
 
 fn options(args: &DeviceSimArgs) -> Result<SimOptions, Failure> {

@@ -10,12 +10,10 @@ mod fmu;
 mod hardware;
 mod identify;
 mod output;
-mod plan_report;
 mod plot;
 mod profile;
 mod reproduce;
 mod serve;
-mod session_report;
 mod simulate;
 mod sweep;
 mod therapy;
@@ -75,7 +73,7 @@ enum Command {
     /// supervised sessions.
     Serve(serve::Args),
     /// Index session folders written by `pamexo session` in the console's store.
-    Import(serve::import::Args),
+    Import(serve::ImportArgs),
     /// Serve a simulated plant as a Modbus/TCP valve terminal (for `session --device`).
     DeviceSim(hardware::DeviceSimArgs),
     /// Device files (`pamexo session --device`, `pamexo device-sim --device`).
@@ -137,6 +135,16 @@ enum PresetAction {
 pub struct Failure {
     code: u8,
     message: String,
+}
+
+impl From<pamexo_console::Error> for Failure {
+    fn from(e: pamexo_console::Error) -> Self {
+        if e.is_input() {
+            Failure::input(e.message)
+        } else {
+            Failure::run(e.message)
+        }
+    }
 }
 
 impl Failure {
@@ -219,7 +227,7 @@ fn main() -> ExitCode {
         Command::Session(args) => therapy::session_command(&args),
         Command::DeviceSim(args) => hardware::device_sim(&args),
         Command::Serve(args) => serve::serve_command(&args),
-        Command::Import(args) => serve::import::import_command(&args),
+        Command::Import(args) => serve::import_command(&args),
         Command::Device {
             action: TemplateAction::Show,
         } => console::stdout(pamexo_hil::device::EXAMPLE_DEVICE),

@@ -28,40 +28,7 @@ pub struct Args {
 
 /// Reads the trace at `path`, labelled by its file name.
 pub fn load(path: &Path) -> Result<Trace, Failure> {
-    let (names, columns) = pamexo_sweep::read::read_trace(path).map_err(Failure::input)?;
-    Ok(Trace {
-        label: path.file_name().map_or_else(
-            || path.display().to_string(),
-            |n| n.to_string_lossy().into(),
-        ),
-        names,
-        columns,
-    })
-}
-
-/// A simulated run's columns as a trace to draw, labelled `label`.
-pub fn trace_of(label: String, columns: Vec<pamexo_sim::Column>) -> Trace {
-    let (names, columns) = columns.into_iter().map(|c| (c.name, c.values)).unzip();
-    Trace {
-        label,
-        names,
-        columns,
-    }
-}
-
-/// What a patient's profile draws on a trace's figures: the permitted range of motion per DOF
-/// (degrees), the torque limit and the pressure limit.
-pub fn patient_decor(p: &pamexo_therapy::Profile) -> Decor {
-    Decor {
-        ranges: ["fe", "ru"]
-            .iter()
-            .zip(p.range)
-            .map(|(d, (lo, hi))| (d.to_string(), lo.to_degrees(), hi.to_degrees()))
-            .collect(),
-        torque_limit: Some(p.torque_limit),
-        pressure_limit: Some(p.max_pressure / 1e5),
-        ..Decor::default()
-    }
+    Ok(pamexo_console::load_trace(path)?)
 }
 
 /// A short table of the trace: its span and the extremes of its angles, pressures and torques.

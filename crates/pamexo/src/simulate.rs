@@ -156,7 +156,7 @@ fn plot_run(
     scenario: &pamexo_scenario::Scenario,
     columns: &[pamexo_sim::Column],
 ) -> Result<(), Failure> {
-    let trace = crate::plot::trace_of(scenario.name.clone(), columns.to_vec());
+    let trace = pamexo_console::trace_of(scenario.name.clone(), columns.to_vec());
     let decor = pamexo_report::trace::Decor {
         supply: Some(scenario.simulation.model.environment().supply / 1e5),
         ..Default::default()

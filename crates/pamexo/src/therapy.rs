@@ -2,11 +2,10 @@
 
 use crate::output::Outputs;
 use crate::Failure;
-use pamexo_therapy::ledger::Breach;
-use pamexo_therapy::planner::{Answer, Direction, Plan, Request};
+use pamexo_therapy::planner::{Answer, Direction, Request};
 use pamexo_therapy::preflight::plan;
-use pamexo_therapy::record::{breach_json, FileRecorder, LogEvent};
-use pamexo_therapy::session::{Protocol, SessionLog};
+use pamexo_therapy::record::{FileRecorder, LogEvent};
+use pamexo_therapy::session::Protocol;
 use pamexo_therapy::{Profile, TherapyError};
 use serde_json::json;
 use std::fmt::Write as _;
@@ -73,30 +72,9 @@ fn warn_if_radial_ulnar(directions: impl IntoIterator<Item = Direction>) {
     }
 }
 
-/// One plan as JSON; `direction` gives the angles their sign (docs/model.md: extension and ulnar
-/// deviation positive, as in traces and summaries).
-pub(crate) fn plan_json(p: &Plan, direction: Direction) -> serde_json::Value {
-    let q = &p.prediction;
-    json!({
-        "settings": p.settings.describe(),
-        "p_init_bar_abs": p.settings.p_init() / 1e5,
-        "direction": direction.name(),
-        "dof": direction.dof().0,
-        "peak_angle_deg": direction.signed(q.peak_angle).to_degrees(),
-        "peak_torque_n_m": q.peak_torque,
-        "hold_torque_n_m": q.hold_torque,
-        "peak_pressure_bar_abs": q.peak_pressure / 1e5,
-        "peak_force_n": q.peak_force,
-        "peak_speed_deg_per_s": q.peak_speed.to_degrees(),
-        "time_to_target_s": q.time_to_target,
-        "air_used_g": q.air_used,
-        "score": p.score,
-    })
-}
-
 /// Writes the plan's page beside `out` (the path `--out` named), and says where.
 fn write_page(out: &std::path::Path, html: &str) -> Result<(), Failure> {
-    let path = crate::plan_report::page_path(out);
+    let path = pamexo_console::plan_page::page_path(out);
     crate::output::write_whole(&path, html.as_bytes())?;
     crate::console::note!("the closest plan drawn in {}", path.display());
     Ok(())
@@ -105,7 +83,7 @@ fn write_page(out: &std::path::Path, html: &str) -> Result<(), Failure> {
 /// Runs `pamexo plan`.
 pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
     if let Some(o) = &args.out {
-        let page = crate::plan_report::page_path(o);
+        let page = pamexo_console::plan_page::page_path(o);
         Outputs::check_targets(&[("--out", o), ("--out's page", &page)], args.force)?;
     }
     if args.plans == 0 || args.plans > 100 {
@@ -160,14 +138,14 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
                 .unwrap();
             }
             writeln!(s, "\nEvery plan was simulated on the calibrated wrist-paper plant with this patient's wrist (Eq. 11) and stays inside: torque {:.2} N m, range, speed {:.0} deg/s, pressure {:.1} bar abs, 300 N per muscle; each also ran through the supervisor on the simulated plant without a trip (its stopping check included).", profile.torque_limit, profile.max_speed.to_degrees(), profile.max_pressure / 1e5).unwrap();
-            json!({"patient": profile.name, "feasible": true, "plans": plans.iter().map(|p| plan_json(p, request.direction)).collect::<Vec<_>>()})
+            json!({"patient": profile.name, "feasible": true, "plans": plans.iter().map(|p| pamexo_console::records::plan_json(p, request.direction)).collect::<Vec<_>>()})
         }
         Answer::Infeasible { reason, closest } => {
             // said once, on stderr, and no plan file: there is no plan to write; the page
             // draws the closest plan and what it reaches beside what was asked
             crate::console::stdout_best_effort(&s);
             if let (Some(o), Some(c)) = (&args.out, closest) {
-                let html = crate::plan_report::page(
+                let html = pamexo_console::plan_page::page(
                     &profile,
                     &request,
                     std::slice::from_ref(c),
@@ -179,169 +157,18 @@ pub fn plan_command(args: &PlanArgs) -> Result<(), Failure> {
         }
     };
     if let (Some(o), Answer::Plans(plans)) = (&args.out, &answer) {
-        let html = crate::plan_report::page(&profile, &request, plans, None)?;
+        let html = pamexo_console::plan_page::page(&profile, &request, plans, None)?;
         let mut out = Outputs::default();
         out.stage(o, |w| {
             serde_json::to_writer_pretty(&mut *w, &json)?;
             writeln!(w)
         })?;
-        out.stage(&crate::plan_report::page_path(o), |w| {
+        out.stage(&pamexo_console::plan_page::page_path(o), |w| {
             w.write_all(html.as_bytes())
         })?;
         out.commit()?;
     }
     crate::console::stdout(&s)
-}
-
-fn breach_line(b: &Breach) -> String {
-    format!(
-        "{} {:.3}..{:.3} s: peak {:.4} beyond {:.4} for {:.3} s{}",
-        b.name,
-        b.start,
-        b.end,
-        b.peak_excess,
-        b.limit,
-        b.duration,
-        if b.excused {
-            " (a spasm's own torque; no muscle torque toward it)"
-        } else {
-            ""
-        }
-    )
-}
-
-pub(crate) fn summary_json(log: &SessionLog) -> serde_json::Value {
-    let p = &log.protocol.profile;
-    let k = &log.peaks;
-    json!({
-        "patient": p.name,
-        "period_ms": log.protocol.period * 1e3,
-        "exercises": log.protocol.exercises.iter().zip(&log.repetitions_done).zip(&log.tracking).map(|((e, d), t)| json!({"name": e.name, "settings": e.settings.describe(), "repetitions": e.repetitions, "repetitions_done": d, "tracking_error_deg": t.map(|t| json!({"rms": t.rms().to_degrees(), "max": t.max.to_degrees()}))})).collect::<Vec<_>>(),
-        "duration_s": log.duration,
-        "peak_torque_n_m": k.torque,
-        "torque_limit_n_m": p.torque_limit,
-        "peak_pressure_bar_abs": k.pressure / 1e5,
-        "max_pressure_bar_abs": p.max_pressure / 1e5,
-        "peak_speed_deg_per_s": {"fe": k.speed[0].to_degrees(), "ru": k.speed[1].to_degrees()},
-        "max_speed_deg_per_s": p.max_speed.to_degrees(),
-        "range_deg": {"fe": [k.range[0].0.to_degrees(), k.range[0].1.to_degrees()], "ru": [k.range[1].0.to_degrees(), k.range[1].1.to_degrees()]},
-        "events": log.events.len(),
-        "trip": log.trip().map(|t| json!({"time_s": t.time, "kind": t.kind.name(), "cause": t.cause, "reaction": t.reaction.name()})),
-        "findings": log.events.iter().filter_map(|e| match e { LogEvent::Trip(t) => Some(json!({"time_s": t.time, "kind": t.kind.name(), "cause": t.cause, "reaction": t.reaction.name(), "first": t.first})), _ => None }).collect::<Vec<_>>(),
-        "breaches": log.breaches.iter().map(breach_json).collect::<Vec<_>>(),
-        "unexcused_breaches": log.unexcused().count(),
-        "interrupted": log.interrupted,
-        "link_lost": log.link_lost,
-        "residual_peaks": json!({"pressure_pa": log.residuals.pressure, "external_torque_fe_n_m": log.residuals.torque[0], "external_torque_ru_n_m": log.residuals.torque[1]}),
-        "timing": log.timing.map(|t| json!({"period_ms": t.period * 1e3, "periods": t.periods, "missed_deadlines": t.missed, "lateness_us": {"p50": t.p50 * 1e6, "p99": t.p99 * 1e6, "p99_9": t.p999 * 1e6, "max": t.max * 1e6}})),
-        "completed": log.completed,
-        "verdict": log.verdict(),
-    })
-}
-
-fn summary_text(log: &SessionLog) -> String {
-    let p = &log.protocol;
-    let k = &log.peaks;
-    let mut s = String::new();
-    writeln!(
-        s,
-        "# Session: {} ({} exercises, period {} ms)\n",
-        p.profile.name,
-        p.exercises.len(),
-        p.period * 1e3
-    )
-    .unwrap();
-    for ((e, d), t) in p
-        .exercises
-        .iter()
-        .zip(&log.repetitions_done)
-        .zip(&log.tracking)
-    {
-        let tracking = t.map_or(String::new(), |t| {
-            format!(
-                "; tracking error rms {:.2} deg, max {:.2} deg",
-                t.rms().to_degrees(),
-                t.max.to_degrees()
-            )
-        });
-        writeln!(
-            s,
-            "- {}: {} — {d} of {} repetitions{tracking}",
-            e.name,
-            e.settings.describe(),
-            e.repetitions
-        )
-        .unwrap();
-    }
-    writeln!(
-        s,
-        "\npeak torque {:.3} N m (limit {:.2}); peak pressure {:.4} bar abs (limit {:.2} + {:.0} mbar margin); peak speed fe {:.1}, ru {:.1} deg/s (limit {:.0}); range fe {:.1} .. {:.1} deg, ru {:.1} .. {:.1} deg",
-        k.torque,
-        p.profile.torque_limit,
-        k.pressure / 1e5,
-        p.profile.max_pressure / 1e5,
-        pamexo_therapy::PRESSURE_MARGIN_PA / 100.0,
-        k.speed[0].to_degrees(),
-        k.speed[1].to_degrees(),
-        p.profile.max_speed.to_degrees(),
-        k.range[0].0.to_degrees(),
-        k.range[0].1.to_degrees(),
-        k.range[1].0.to_degrees(),
-        k.range[1].1.to_degrees()
-    )
-    .unwrap();
-    for e in &log.events {
-        if let Some(line) = event_line(e) {
-            writeln!(s, "- {line}").unwrap();
-        }
-    }
-    for b in &log.breaches {
-        writeln!(s, "- BREACH {}", breach_line(b)).unwrap();
-    }
-    if let Some(t) = &log.timing {
-        writeln!(s, "{}", timing_line(t)).unwrap();
-    }
-    writeln!(s, "{}", log.verdict()).unwrap();
-    s
-}
-
-/// The real-time loop's deadline accounting in one line.
-fn timing_line(t: &pamexo_therapy::realtime::Timing) -> String {
-    format!(
-        "real-time loop: {} periods of {} ms, {} missed deadlines; wake-up lateness p50 {:.0} µs, p99 {:.0} µs, p99.9 {:.0} µs, max {:.0} µs (a shared machine without SCHED_FIFO: these are what this run got, not a guarantee)",
-        t.periods,
-        t.period * 1e3,
-        t.missed,
-        t.p50 * 1e6,
-        t.p99 * 1e6,
-        t.p999 * 1e6,
-        t.max * 1e6
-    )
-}
-
-/// One event in words (None for those the summary leaves out).
-fn event_line(e: &LogEvent) -> Option<String> {
-    Some(match e {
-        LogEvent::Fault { time, what } => format!("{time:.4} s: fault injected: {what}"),
-        LogEvent::Trip(t) => format!(
-            "{:.4} s: {} ({}): {} -> {}",
-            t.time,
-            if t.first {
-                "SAFE STATE"
-            } else {
-                "after the trip"
-            },
-            t.kind.name(),
-            t.cause,
-            t.reaction.name()
-        ),
-        LogEvent::Interrupted { time, signal } => {
-            format!("{time:.4} s: {signal}: safe state commanded")
-        }
-        LogEvent::BreachStart(b) => format!("{:.4} s: BREACH of {} begins", b.start, b.name),
-        LogEvent::Link { time, what } => format!("{time:.4} s: link: {what}"),
-        _ => return None,
-    })
 }
 
 /// A recorder that passes everything on and tells the operator as it happens: every fault,
@@ -398,7 +225,7 @@ impl pamexo_therapy::record::Recorder for Live<'_> {
     }
 
     fn event(&mut self, event: &LogEvent) -> std::io::Result<()> {
-        if let Some(line) = event_line(event) {
+        if let Some(line) = pamexo_console::records::event_line(event) {
             match &self.status {
                 Some(pb) => pb.println(line),
                 None => crate::console::note!("{line}"),
@@ -420,37 +247,6 @@ impl Drop for Live<'_> {
     }
 }
 
-/// The files a session writes.
-pub(crate) const SESSION_FILES: [&str; 5] = [
-    "trace.csv",
-    "events.jsonl",
-    "summary.json",
-    "summary.md",
-    "report.html",
-];
-
-/// Writes a session's `summary.json`, `summary.md` and `report.html` beside its trace (whose
-/// recorder must be closed); returns the summary's text. A report that fails leaves the
-/// session's own files as they are, and says so.
-pub(crate) fn write_session_summary(
-    dir: &std::path::Path,
-    log: &SessionLog,
-) -> Result<String, Failure> {
-    let text = summary_text(log);
-    let write =
-        |name: &str, body: String| crate::output::write_whole(&dir.join(name), body.as_bytes());
-    write(
-        "summary.json",
-        serde_json::to_string_pretty(&summary_json(log)).expect("JSON") + "\n",
-    )?;
-    write("summary.md", text.clone())?;
-    // the report is drawn from the recorded trace
-    if let Err(e) = crate::session_report::write(dir, log, &text, event_line) {
-        crate::console::note!("warning: no report.html: {}", e.message);
-    }
-    Ok(text)
-}
-
 /// Runs `pamexo session`: the trace and the events are written while the session runs; SIGINT,
 /// SIGTERM and SIGHUP (a closed terminal) command the safe state, the logs are flushed and the
 /// exit code is 128 + signal.
@@ -462,7 +258,10 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
     let device = args
         .device
         .as_deref()
-        .map(|d| crate::hardware::load_device(&protocol, d, args.address.as_deref()))
+        .map(|d| {
+            pamexo_hil::attach::load_device(&protocol, d, args.address.as_deref())
+                .map_err(crate::hardware::attach_failure)
+        })
         .transpose()?;
     let stop = crate::cleanup::stop_flag()?;
     // an exercise whose reaction could not stop the wrist inside the limits is refused now
@@ -473,7 +272,10 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
         ),
         e => Failure::input(format!("{}: {e}", args.protocol)),
     })?;
-    let ours: Vec<std::ffi::OsString> = SESSION_FILES.iter().map(|f| (*f).into()).collect();
+    let ours: Vec<std::ffi::OsString> = pamexo_console::records::SESSION_FILES
+        .iter()
+        .map(|f| (*f).into())
+        .collect();
     crate::output::holds_only(&args.out, &ours, "a session")?;
     // connected and checked before anything is written: a session that never started leaves
     // the folder as it was
@@ -483,7 +285,9 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
             (Box::new(p), s)
         }
         Some(device) => {
-            let (p, s) = crate::hardware::connect(&protocol, device)?;
+            let (p, s) =
+                pamexo_hil::attach::connect(&protocol, device, &|n| crate::console::note!("{n}"))
+                    .map_err(crate::hardware::attach_failure)?;
             (Box::new(p), s)
         }
     };
@@ -512,13 +316,13 @@ pub fn session_command(args: &SessionArgs) -> Result<(), Failure> {
             .map_err(Failure::run)?
     };
     drop(rec);
-    match write_session_summary(&args.out, &log) {
+    match pamexo_console::records::write_session_summary(&args.out, &log) {
         Ok(text) => crate::console::stdout_best_effort(&text),
         // the disk that failed the log fails the summary too: the exit code says so below
         Err(e) if log.write_failed.is_some() => {
             crate::console::note!("warning: no summary: {}", e.message)
         }
-        Err(e) => return Err(e),
+        Err(e) => return Err(e.into()),
     }
     if let Some(sig) = &log.interrupted {
         let code = 128 + stop.load(Ordering::SeqCst).min(127) as u8;

@@ -38,17 +38,7 @@ fn edited(dir: &Path, file: &str, old: &str, new: &str) -> PathBuf {
 #[test]
 fn simulate_a_preset_writes_a_trace_with_units_and_a_summary() {
     let dir = tempfile::tempdir().unwrap();
-    let out = pamexo(
-        &[
-            "simulate",
-            "wrist-paper",
-            "--out",
-            "t.csv",
-            "--summary",
-            "s.json",
-        ],
-        dir.path(),
-    );
+    let out = common::simulate_paper(dir.path());
     assert!(out.status.success(), "{}", stderr(&out));
     let csv = std::fs::read_to_string(dir.path().join("t.csv")).unwrap();
     let mut lines = csv.lines();
@@ -428,6 +418,13 @@ fn an_interrupted_command_exits_with_128_plus_the_signal_and_leaves_nothing() {
         .spawn()
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1500));
+    terminate_and_check_nothing_left(child, dir.path(), "no result was replaced");
+}
+
+/// Sends SIGTERM to `child`, then checks its exit (143), that its stderr says `said`, and that
+/// `dir` is empty.
+#[cfg(unix)]
+fn terminate_and_check_nothing_left(child: std::process::Child, dir: &std::path::Path, said: &str) {
     // SAFETY: kill(2) on the child's own pid with a valid signal number
     assert_eq!(
         unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) },
@@ -435,12 +432,8 @@ fn an_interrupted_command_exits_with_128_plus_the_signal_and_leaves_nothing() {
     );
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(143), "{}", stderr(&out));
-    assert!(
-        stderr(&out).contains("no result was replaced"),
-        "{}",
-        stderr(&out)
-    );
-    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(stderr(&out).contains(said), "{}", stderr(&out));
+    let left: Vec<_> = std::fs::read_dir(dir).unwrap().collect();
     assert!(left.is_empty(), "{left:?}");
 }
 
@@ -473,20 +466,11 @@ fn an_interruption_while_results_are_written_removes_them_and_exits_with_128_plu
         assert!(started.elapsed().as_secs() < 300, "never staged");
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
-    // SAFETY: kill(2) on the child's own pid with a valid signal number
-    assert_eq!(
-        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) },
-        0
+    terminate_and_check_nothing_left(
+        child,
+        dir.path(),
+        "1 temporary file(s) removed; no result was replaced",
     );
-    let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(143), "{}", stderr(&out));
-    assert!(
-        stderr(&out).contains("1 temporary file(s) removed; no result was replaced"),
-        "{}",
-        stderr(&out)
-    );
-    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
-    assert!(left.is_empty(), "{left:?}");
 }
 
 #[test]

@@ -333,34 +333,23 @@ fn bad_device_files_and_unreachable_devices_are_refused_before_anything_moves() 
 #[test]
 fn fmu_export_checks_its_arguments_and_writes_nothing_on_bad_input() {
     let dir = tempfile::tempdir().unwrap();
-    let out = pamexo(&["fmu", "wrist-paper", "--out", "wrist.zip"], dir.path());
-    assert_eq!(out.status.code(), Some(2));
-    assert!(stderr(&out).contains("ends in .fmu"), "{}", stderr(&out));
-    let out = pamexo(
-        &[
-            "fmu",
-            "wrist-paper",
-            "--out",
-            "w.fmu",
-            "--binary",
-            "nowhere.so",
-        ],
-        dir.path(),
-    );
-    assert_eq!(out.status.code(), Some(2));
-    assert!(stderr(&out).contains("nowhere.so"), "{}", stderr(&out));
-    let out = pamexo(
-        &[
-            "fmu",
-            "wrist-paper",
-            "--out",
-            "w.fmu",
-            "--set",
-            "joints.fe.inertia_kg_m2=-1",
-        ],
-        dir.path(),
-    );
-    assert_eq!(out.status.code(), Some(2));
-    assert!(stderr(&out).contains("inertia_kg_m2"), "{}", stderr(&out));
+    let cases: [(&[&str], &str); 3] = [
+        (&["--out", "wrist.zip"], "ends in .fmu"),
+        (&["--out", "w.fmu", "--binary", "nowhere.so"], "nowhere.so"),
+        (
+            &["--out", "w.fmu", "--set", "joints.fe.inertia_kg_m2=-1"],
+            "inertia_kg_m2",
+        ),
+    ];
+    for (extra, said) in cases {
+        let args: Vec<&str> = ["fmu", "wrist-paper"]
+            .iter()
+            .chain(extra)
+            .copied()
+            .collect();
+        let out = pamexo(&args, dir.path());
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(stderr(&out).contains(said), "{args:?}: {}", stderr(&out));
+    }
     assert!(!dir.path().join("w.fmu").exists());
 }

@@ -74,14 +74,7 @@ fn bad_profiles_and_protocols_name_the_key_and_range() {
     for (name, text, expect) in cases {
         std::fs::write(dir.path().join(name), text).unwrap();
         let out = pamexo(&["plan", "--patient", name], dir.path());
-        assert_eq!(out.status.code(), Some(2), "{name}: {}", stderr(&out));
-        for e in *expect {
-            assert!(
-                stderr(&out).contains(e),
-                "{name}: expected {e:?} in {}",
-                stderr(&out)
-            );
-        }
+        common::assert_refused(&out, name, expect);
     }
     let protocol = include_str!("../../pamexo-therapy/profiles/protocol-example.toml");
     let cases: &[(&str, String, &[&str])] = &[
@@ -117,14 +110,7 @@ fn bad_profiles_and_protocols_name_the_key_and_range() {
     for (name, text, expect) in cases {
         std::fs::write(dir.path().join(name), text).unwrap();
         let out = pamexo(&["session", name, "--out", "s"], dir.path());
-        assert_eq!(out.status.code(), Some(2), "{name}: {}", stderr(&out));
-        for e in *expect {
-            assert!(
-                stderr(&out).contains(e),
-                "{name}: expected {e:?} in {}",
-                stderr(&out)
-            );
-        }
+        common::assert_refused(&out, name, expect);
         assert!(!dir.path().join("s").exists());
     }
 }
@@ -325,17 +311,7 @@ fn the_radial_ulnar_dof_is_flagged_where_the_reproduction_misses_it() {
             assert!(err.contains("docs/reproduction.md"), "{err}");
         }
     }
-    let out = pamexo(
-        &[
-            "simulate",
-            "wrist-paper",
-            "--out",
-            "t.csv",
-            "--summary",
-            "s.json",
-        ],
-        dir.path(),
-    );
+    let out = common::simulate_paper(dir.path());
     assert!(out.status.success(), "{}", stderr(&out));
     let summary: serde_json::Value = read_json(&dir.path().join("s.json"));
     let warnings = summary["warnings"].as_array().unwrap();

@@ -4,7 +4,7 @@
 
 #![allow(dead_code)]
 
-use pamexo_therapy::plant::Fault;
+use pamexo_therapy::plant::{Fault, FaultKind};
 use pamexo_therapy::record::FileRecorder;
 use pamexo_therapy::session::{run, Exercise, Pacing, Protocol, SessionLog};
 use pamexo_therapy::Profile;
@@ -300,4 +300,43 @@ pub fn limit_failures(v: &Verdict) -> Vec<String> {
         ));
     }
     bad
+}
+
+/// A random single fault's kind (the spasm's drawn by `spasm`, on DOF `k`; None when no spasm
+/// fits): each kind the device's fault model accepts, leaks within
+/// [`pamexo_therapy::MAX_LEAK_AREA`], supply jumps of 0.3-2 bar either way from `p_init`.
+#[allow(dead_code)]
+pub fn random_kind(
+    rng: &mut rand_chacha::ChaCha8Rng,
+    p_init: f64,
+    spasm: impl FnOnce(&mut rand_chacha::ChaCha8Rng, usize) -> Option<FaultKind>,
+) -> Option<FaultKind> {
+    use rand::Rng;
+    let m = rng.gen_range(0..4);
+    let k = rng.gen_range(0..2);
+    Some(match rng.gen_range(0..10) {
+        0 => FaultKind::ValveStuckOpen(m),
+        1 => FaultKind::ValveStuckClosed(m),
+        2 => FaultKind::Leak(m, rng.gen_range(0.05..=1.0) * pamexo_therapy::MAX_LEAK_AREA),
+        3 => {
+            let dp = rng.gen_range(0.3..2.0) * 1e5 * if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
+            FaultKind::SupplyJump((p_init + dp).clamp(1.05e5, 8e5))
+        }
+        4 => FaultKind::AngleSensorFrozen(k),
+        5 => FaultKind::AngleSensorNan(k),
+        6 | 7 => return spasm(rng, k),
+        8 => FaultKind::ShutoffStuck,
+        _ => FaultKind::DumpStuck,
+    })
+}
+
+/// Fails with every one of `bad` (a campaign's failed runs, one line each) unless it is empty.
+#[allow(dead_code)]
+pub fn assert_no_failures(bad: &[String]) {
+    assert!(
+        bad.is_empty(),
+        "{} failures:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
 }

@@ -34,3 +34,33 @@ pub fn events(dir: &Path) -> Vec<serde_json::Value> {
 
 /// A short mode-1 session on the passive profile (1 ms, fast pacing): the hardware tests' protocol.
 pub const SHORT: &str = include_str!("../data/short-session.toml");
+
+/// Checks that `out` is a refusal of bad input (exit code 2) whose message holds each of
+/// `expect`; `what` names the case in the failure.
+#[allow(dead_code)]
+pub fn assert_refused(out: &Output, what: &str, expect: &[&str]) {
+    assert_eq!(out.status.code(), Some(2), "{what}: {}", stderr(out));
+    for e in expect {
+        assert!(
+            stderr(out).contains(e),
+            "{what}: expected {e:?} in {}",
+            stderr(out)
+        );
+    }
+}
+
+/// `pamexo simulate wrist-paper --out t.csv --summary s.json` in `dir`.
+#[allow(dead_code)]
+pub fn simulate_paper(dir: &Path) -> Output {
+    pamexo(
+        &[
+            "simulate",
+            "wrist-paper",
+            "--out",
+            "t.csv",
+            "--summary",
+            "s.json",
+        ],
+        dir,
+    )
+}

@@ -4,27 +4,16 @@
 //! that name, which is then added; a folder with no summary (a killed session) is indexed as
 //! `incomplete`.
 
-use super::store::Store;
-use crate::Failure;
+use super::store::{SqliteStore, Store};
+use crate::Error;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
-/// `pamexo import` arguments.
-#[derive(Debug, clap::Args)]
-pub struct Args {
-    /// Session folders (each with the trace.csv and events.jsonl of a session).
-    #[arg(required = true)]
-    pub folders: Vec<PathBuf>,
-    /// The console's folder (as `pamexo serve --data`).
-    #[arg(long, default_value = "pamexo-data")]
-    pub data: PathBuf,
-}
-
 /// The patient of an imported session: found by name, or added from the folder's profile or a
 /// built-in one.
-fn patient_of(store: &Store, folder: &Path, name: Option<&str>) -> Result<Option<i64>, Failure> {
+fn patient_of(store: &dyn Store, folder: &Path, name: Option<&str>) -> Result<Option<i64>, Error> {
     let Some(name) = name else { return Ok(None) };
-    if let Some(id) = store.patient_named(name).map_err(|e| Failure::run(e.0))? {
+    if let Some(id) = store.patient_named(name).map_err(|e| Error::run(e.0))? {
         return Ok(Some(id));
     }
     let text = std::fs::read_to_string(folder.join("patient.toml"))
@@ -38,7 +27,7 @@ fn patient_of(store: &Store, folder: &Path, name: Option<&str>) -> Result<Option
             store
                 .add_patient(name, &t)
                 .map(Some)
-                .map_err(|e| Failure::run(e.0))
+                .map_err(|e| Error::run(e.0))
         }
         _ => Ok(None),
     }
@@ -46,18 +35,18 @@ fn patient_of(store: &Store, folder: &Path, name: Option<&str>) -> Result<Option
 
 /// Imports one folder (a session folder: [`import_command`] checked them all); returns what
 /// it did, in words.
-fn import_one(store: &Store, folder: &Path) -> Result<String, Failure> {
+fn import_one(store: &dyn Store, folder: &Path) -> Result<String, Error> {
     let folder = folder
         .canonicalize()
-        .map_err(|e| Failure::input(format!("{}: {e}", folder.display())))?;
-    if store.has_folder(&folder).map_err(|e| Failure::run(e.0))? {
+        .map_err(|e| Error::input(format!("{}: {e}", folder.display())))?;
+    if store.has_folder(&folder).map_err(|e| Error::run(e.0))? {
         return Ok(format!("{}: indexed already", folder.display()));
     }
     let summary: Option<Value> = std::fs::read_to_string(folder.join("summary.json"))
         .ok()
         .map(|t| {
             serde_json::from_str(&t).map_err(|e| {
-                Failure::input(format!("{}: {e}", folder.join("summary.json").display()))
+                Error::input(format!("{}: {e}", folder.join("summary.json").display()))
             })
         })
         .transpose()?;
@@ -82,25 +71,26 @@ fn import_one(store: &Store, folder: &Path) -> Result<String, Failure> {
     let patient = patient_of(store, &folder, summary["patient"].as_str())?;
     let id = store
         .import_session(patient, &folder, started, status, &verdict, &summary)
-        .map_err(|e| Failure::run(e.0))?;
+        .map_err(|e| Error::run(e.0))?;
     Ok(format!("{}: session {id} ({status})", folder.display()))
 }
 
-/// Runs `pamexo import`: every folder is checked before any is indexed.
-pub fn import_command(args: &Args) -> Result<(), Failure> {
-    let store = Store::open(&args.data).map_err(|e| Failure::run(e.0))?;
-    for f in &args.folders {
+/// Indexes `folders` in the store of the console's folder `data` (`pamexo import`): every
+/// folder is checked before any is indexed. Returns one line per folder, naming its session.
+pub fn import(folders: &[PathBuf], data: &Path) -> Result<String, Error> {
+    let store = SqliteStore::open(data).map_err(|e| Error::run(e.0))?;
+    for f in folders {
         if !f.join("trace.csv").is_file() || !f.join("events.jsonl").is_file() {
-            return Err(Failure::input(format!(
+            return Err(Error::input(format!(
                 "{}: not a session folder (expected trace.csv and events.jsonl in it); nothing imported",
                 f.display()
             )));
         }
     }
     let mut out = String::new();
-    for f in &args.folders {
+    for f in folders {
         out.push_str(&import_one(&store, f)?);
         out.push('\n');
     }
-    crate::console::stdout(&out)
+    Ok(out)
 }

@@ -25,7 +25,7 @@ type Shared = State<Arc<App>>;
 /// The files of a session folder that may be downloaded: what every session writes, and the
 /// protocol and profile a console session ran.
 const DOWNLOADS: [&str; 7] = {
-    let f = crate::therapy::SESSION_FILES;
+    let f = crate::records::SESSION_FILES;
     [
         f[0],
         f[1],
@@ -236,7 +236,7 @@ async fn status(State(app): Shared) -> ApiResult {
         "heartbeat_ms": app.heartbeat.as_millis() as u64,
         "frame_s": super::live::FRAME_S,
         "muscles": pamexo_therapy::MUSCLES,
-        "files": crate::therapy::SESSION_FILES,
+        "files": crate::records::SESSION_FILES,
     })))
 }
 
@@ -307,13 +307,13 @@ async fn make_plan(State(app): Shared, Path(id): Path<i64>, Json(body): Json<Val
     let (feasible, answer_json, page) = match &answer {
         Answer::Plans(plans) => (
             true,
-            json!({"feasible": true, "plans": plans.iter().map(|x| crate::therapy::plan_json(x, dir)).collect::<Vec<_>>()}),
-            crate::plan_report::page(&profile, &request, plans, None),
+            json!({"feasible": true, "plans": plans.iter().map(|x| crate::records::plan_json(x, dir)).collect::<Vec<_>>()}),
+            crate::plan_page::page(&profile, &request, plans, None),
         ),
         Answer::Infeasible { reason, closest } => (
             false,
-            json!({"feasible": false, "reason": reason, "closest": closest.as_ref().map(|c| crate::therapy::plan_json(c, dir))}),
-            crate::plan_report::page(&profile, &request, closest.as_slice(), Some(reason)),
+            json!({"feasible": false, "reason": reason, "closest": closest.as_ref().map(|c| crate::records::plan_json(c, dir))}),
+            crate::plan_page::page(&profile, &request, closest.as_slice(), Some(reason)),
         ),
     };
     let page = page.map_err(|f| ApiError::internal(f.message))?;

@@ -3,7 +3,7 @@
 //! fault's detection latency) and the breaches (shaded), beside the moving wrist. It is built
 //! from what the session recorded (`trace.csv`), so an interrupted session gets one too.
 
-use crate::Failure;
+use crate::Error;
 use pamexo_report::page::{escape, trace_page_inline};
 use pamexo_report::trace::{trace_figures, Decor, Trace, Trajectory};
 use pamexo_therapy::planner::Settings;
@@ -60,7 +60,7 @@ fn planned(log: &SessionLog) -> Vec<Trajectory> {
         }
         if cache[*exercise].is_none() {
             cache[*exercise] =
-                crate::plan_report::simulate_settings(&p.profile, ex.direction, &ex.settings).ok();
+                crate::plan_page::simulate_settings(&p.profile, ex.direction, &ex.settings).ok();
         }
         let Some(trace) = &cache[*exercise] else {
             continue;
@@ -107,7 +107,7 @@ fn decor(log: &SessionLog, words: impl Fn(&LogEvent) -> Option<String>) -> Decor
                 )
             })
             .collect(),
-        ..crate::plot::patient_decor(&log.protocol.profile)
+        ..crate::patient_decor(&log.protocol.profile)
     }
 }
 
@@ -127,15 +127,15 @@ pub fn write(
     log: &SessionLog,
     summary: &str,
     words: impl Fn(&LogEvent) -> Option<String>,
-) -> Result<(), Failure> {
-    let mut trace = crate::plot::load(&dir.join("trace.csv"))?;
+) -> Result<(), Error> {
+    let mut trace = crate::load_trace(&dir.join("trace.csv"))?;
     trace.label = format!("session ({})", log.protocol.profile.name);
     let decor = decor(log, words);
     let figures = trace_figures(&trace, None, &decor)
-        .map_err(|e| Failure::run(format!("{}: the report: {e}", dir.display())))?;
+        .map_err(|e| Error::run(format!("{}: the report: {e}", dir.display())))?;
     let title = format!("Session report: {}", log.protocol.profile.name);
     let html = trace_page_inline(&title, &intro(log, summary), &trace, &figures, &decor)
-        .map_err(|e| Failure::run(format!("{}: the report: {e}", dir.display())))?;
+        .map_err(|e| Error::run(format!("{}: the report: {e}", dir.display())))?;
     let path = dir.join("report.html");
-    crate::output::write_whole(&path, html.as_bytes())
+    crate::write_whole(&path, html.as_bytes())
 }

@@ -5,7 +5,7 @@
 
 use super::live::{LiveRecorder, Watch};
 use super::App;
-use crate::Failure;
+use crate::Error;
 use pamexo_therapy::plant::Plant;
 use pamexo_therapy::record::FileRecorder;
 use pamexo_therapy::session::{Pacing, Protocol};
@@ -25,9 +25,10 @@ pub struct Current {
 }
 
 /// Checks the device file at start-up against the shipped protocol's plant.
-pub fn check_device(device: &str, address: Option<&str>) -> Result<(), Failure> {
-    let p = Protocol::load("example").map_err(Failure::run)?;
-    crate::hardware::load_device(&p, device, address).map(|_| ())
+pub fn check_device(device: &str, address: Option<&str>) -> Result<(), Error> {
+    let p = Protocol::load("example").map_err(Error::run)?;
+    pamexo_hil::attach::load_device(&p, device, address)?;
+    Ok(())
 }
 
 /// A new session folder under `DATA/sessions`, named by the time and the protocol.
@@ -58,9 +59,10 @@ fn plant_for(
             Ok((Box::new(p), s))
         }
         Some((d, a)) => {
-            let dev =
-                crate::hardware::load_device(protocol, d, a.as_deref()).map_err(|f| f.message)?;
-            let (p, s) = crate::hardware::connect(protocol, dev).map_err(|f| f.message)?;
+            let dev = pamexo_hil::attach::load_device(protocol, d, a.as_deref())
+                .map_err(|e| e.to_string())?;
+            let (p, s) = pamexo_hil::attach::connect(protocol, dev, &|n| crate::note!("{n}"))
+                .map_err(|e| e.to_string())?;
             Ok((Box::new(p), s))
         }
     }
@@ -180,7 +182,7 @@ fn run_thread(
 ) {
     // this thread only: the server's other threads keep their priority
     for note in pamexo_therapy::realtime::prepare(app.realtime.0, false, app.realtime.1).notes {
-        crate::console::note!("session {id}: {note}");
+        crate::note!("session {id}: {note}");
     }
     let result = FileRecorder::create(folder)
         .map_err(|e| format!("{}: {e}", folder.display()))
@@ -191,18 +193,18 @@ fn run_thread(
                     .map_err(|e| e.to_string())?
             };
             drop(rec);
-            crate::therapy::write_session_summary(folder, &log).map_err(|f| f.message)?;
+            crate::records::write_session_summary(folder, &log).map_err(|f| f.message)?;
             Ok(log)
         });
     let (status, verdict, summary) = match &result {
         Ok(log) => {
-            let summary = crate::therapy::summary_json(log);
+            let summary = crate::records::summary_json(log);
             (super::store::status_of(&summary), log.verdict(), summary)
         }
         Err(e) => ("failed", e.clone(), json!({"error": e})),
     };
     if let Err(e) = app.db().end_session(id, status, &verdict, &summary) {
-        crate::console::note!("warning: session {id}: {e}");
+        crate::note!("warning: session {id}: {e}");
     }
     app.hub.send(
         json!({"type": "ended", "session": id, "status": status, "verdict": verdict}).to_string(),

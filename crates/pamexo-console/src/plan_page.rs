@@ -3,7 +3,7 @@
 //! the request's target band, and the next plans' angles dashed. For an infeasible request it
 //! draws the closest plan within every limit, with the range it reaches beside the one asked.
 
-use crate::Failure;
+use crate::Error;
 use pamexo_report::page::{escape, trace_page_inline};
 use pamexo_report::trace::{trace_figures, Band, Decor, Trace, Trajectory};
 use pamexo_therapy::planner::{scenario_text, Plan, Request};
@@ -16,7 +16,7 @@ pub fn page_path(out: &Path) -> PathBuf {
 }
 
 /// The trace of `plan` simulated on the patient's plant.
-fn simulate_plan(profile: &Profile, request: &Request, plan: &Plan) -> Result<Trace, Failure> {
+fn simulate_plan(profile: &Profile, request: &Request, plan: &Plan) -> Result<Trace, Error> {
     simulate_settings(profile, request.direction, &plan.settings)
 }
 
@@ -26,12 +26,12 @@ pub fn simulate_settings(
     profile: &Profile,
     direction: pamexo_therapy::planner::Direction,
     settings: &pamexo_therapy::planner::Settings,
-) -> Result<Trace, Failure> {
-    let text = scenario_text(profile, direction, settings).map_err(Failure::run)?;
-    let s = pamexo_scenario::parse(&text, "plan").map_err(Failure::run)?;
+) -> Result<Trace, Error> {
+    let text = scenario_text(profile, direction, settings).map_err(Error::run)?;
+    let s = pamexo_scenario::parse(&text, "plan").map_err(Error::run)?;
     let sim = &s.simulation;
-    let trace = pamexo_sim::simulate(sim, &s.solver).map_err(|e| Failure::run(e.to_string()))?;
-    Ok(crate::plot::trace_of(
+    let trace = pamexo_sim::simulate(sim, &s.solver).map_err(|e| Error::run(e.to_string()))?;
+    Ok(crate::trace_of(
         settings.describe(),
         trace.columns(&sim.model, &sim.schedule),
     ))
@@ -78,7 +78,7 @@ fn decor(
     Decor {
         planned,
         targets,
-        ..crate::plot::patient_decor(profile)
+        ..crate::patient_decor(profile)
     }
 }
 
@@ -89,9 +89,9 @@ pub fn page(
     request: &Request,
     plans: &[Plan],
     infeasible: Option<&str>,
-) -> Result<String, Failure> {
+) -> Result<String, Error> {
     let Some(best) = plans.first() else {
-        return Err(Failure::run("no plan to draw"));
+        return Err(Error::run("no plan to draw"));
     };
     let trace = simulate_plan(profile, request, best)?;
     let others = plans
@@ -105,10 +105,10 @@ pub fn page(
                 simulate_plan(profile, request, p)?,
             ))
         })
-        .collect::<Result<Vec<_>, Failure>>()?;
+        .collect::<Result<Vec<_>, Error>>()?;
     let reached = infeasible.map(|_| best.prediction.peak_angle);
     let decor = decor(profile, request, others, reached);
-    let figures = trace_figures(&trace, None, &decor).map_err(Failure::run)?;
+    let figures = trace_figures(&trace, None, &decor).map_err(Error::run)?;
     let (title, intro) = match infeasible {
         None => (
             format!("Plan for {}: {}", profile.name, best.settings.describe()),
@@ -126,5 +126,5 @@ pub fn page(
             ),
         ),
     };
-    trace_page_inline(&title, &intro, &trace, &figures, &decor).map_err(Failure::run)
+    trace_page_inline(&title, &intro, &trace, &figures, &decor).map_err(Error::run)
 }

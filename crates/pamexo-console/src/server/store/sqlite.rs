@@ -1,11 +1,10 @@
-//! The console's store: one SQLite file (`DATA/pamexo.sqlite`, WAL journal) with the patients
-//! (their profiles, as the profile files write them), the requests and their plans, the
-//! protocols made from plans, and the index of sessions. A session's trace and events stay
-//! files in its folder; the store points at the folder. The schema is versioned by
-//! `PRAGMA user_version`; [`MIGRATIONS`] take an older file to the present one.
+//! The console's store in one SQLite file (`DATA/pamexo.sqlite`, WAL journal, full
+//! synchronous writes). The schema is versioned by `PRAGMA user_version`; its migrations take
+//! an older file to the present one.
 
+use super::{now, PatientRow, PlanRow, Result, SessionRow, Store, StoreError};
 use rusqlite::{params, Connection, OptionalExtension};
-use serde_json::{json, Value};
+use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 /// The schema, one migration per version (version = index + 1).
@@ -55,42 +54,8 @@ CREATE TABLE sessions (
 CREATE INDEX sessions_by_patient ON sessions(patient_id, started);
 "];
 
-/// A store error, in words (the file and what failed).
-#[derive(Debug)]
-pub struct StoreError(pub String);
-
-impl std::fmt::Display for StoreError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-type Result<T> = std::result::Result<T, StoreError>;
-
 fn db(e: rusqlite::Error) -> StoreError {
     StoreError(format!("the store: {e}"))
-}
-
-/// Seconds since 1970.
-pub fn now() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
-/// How a session ended, from its summary (`summary.json`): the index's status.
-pub fn status_of(summary: &Value) -> &'static str {
-    if summary["unexcused_breaches"].as_u64().unwrap_or(0) > 0 {
-        "breached"
-    } else if !summary["link_lost"].is_null() {
-        "link_lost"
-    } else if !summary["interrupted"].is_null() {
-        "stopped"
-    } else if !summary["trip"].is_null() {
-        "tripped"
-    } else {
-        "completed"
-    }
 }
 
 fn patient_of(r: &rusqlite::Row<'_>) -> rusqlite::Result<PatientRow> {
@@ -101,47 +66,13 @@ fn patient_of(r: &rusqlite::Row<'_>) -> rusqlite::Result<PatientRow> {
     })
 }
 
-/// The open store.
-pub struct Store {
+/// The store in one SQLite file, open.
+pub struct SqliteStore {
     conn: Connection,
     path: PathBuf,
 }
 
-/// A patient as the store holds it.
-#[derive(Debug, Clone)]
-pub struct PatientRow {
-    pub id: i64,
-    pub name: String,
-    pub profile: String,
-}
-
-/// A stored plan.
-#[derive(Debug, Clone)]
-pub struct PlanRow {
-    pub patient: i64,
-    /// The request's fields, as the request file's `[request]` table.
-    pub request: Value,
-    /// The profile it was planned for (the profile file's text).
-    pub profile: String,
-    pub feasible: bool,
-    pub answer: Value,
-}
-
-/// A session's index entry.
-#[derive(Debug, Clone)]
-pub struct SessionRow {
-    pub id: i64,
-    pub patient_id: Option<i64>,
-    pub folder: PathBuf,
-    pub plant: String,
-    pub started: f64,
-    pub ended: Option<f64>,
-    pub status: String,
-    pub verdict: Option<String>,
-    pub summary: Option<Value>,
-}
-
-impl Store {
+impl SqliteStore {
     /// Opens (or creates) `DATA/pamexo.sqlite` and migrates it. A store from a newer pamexo is
     /// refused, not changed. Sessions left `running` by a server that died are marked `lost`.
     pub fn open(data: &Path) -> Result<Self> {
@@ -158,7 +89,7 @@ impl Store {
         conn.pragma_update(None, "foreign_keys", "ON").map_err(at)?;
         conn.busy_timeout(std::time::Duration::from_secs(5))
             .map_err(at)?;
-        let mut store = Store { conn, path };
+        let mut store = SqliteStore { conn, path };
         store.migrate()?;
         store
             .conn
@@ -168,14 +99,6 @@ impl Store {
             )
             .map_err(db)?;
         Ok(store)
-    }
-
-    /// The schema version of the file.
-    pub fn version(&self) -> Result<usize> {
-        self.conn
-            .pragma_query_value(None, "user_version", |r| r.get::<_, i64>(0))
-            .map(|v| v as usize)
-            .map_err(db)
     }
 
     fn migrate(&mut self) -> Result<()> {
@@ -197,8 +120,34 @@ impl Store {
         Ok(())
     }
 
-    /// Every patient, by name.
-    pub fn patients(&self) -> Result<Vec<PatientRow>> {
+    fn session_of(r: &rusqlite::Row<'_>) -> rusqlite::Result<SessionRow> {
+        let summary: Option<String> = r.get(8)?;
+        Ok(SessionRow {
+            id: r.get(0)?,
+            patient_id: r.get(1)?,
+            folder: PathBuf::from(r.get::<_, String>(2)?),
+            plant: r.get(3)?,
+            started: r.get(4)?,
+            ended: r.get(5)?,
+            status: r.get(6)?,
+            verdict: r.get(7)?,
+            summary: summary.and_then(|s| serde_json::from_str(&s).ok()),
+        })
+    }
+
+    const SESSION_COLUMNS: &'static str =
+        "id, patient_id, folder, plant, started, ended, status, verdict, summary";
+}
+
+impl Store for SqliteStore {
+    fn version(&self) -> Result<usize> {
+        self.conn
+            .pragma_query_value(None, "user_version", |r| r.get::<_, i64>(0))
+            .map(|v| v as usize)
+            .map_err(db)
+    }
+
+    fn patients(&self) -> Result<Vec<PatientRow>> {
         let mut q = self
             .conn
             .prepare("SELECT id, name, profile FROM patients ORDER BY name")
@@ -207,8 +156,7 @@ impl Store {
         rows.collect::<std::result::Result<_, _>>().map_err(db)
     }
 
-    /// One patient.
-    pub fn patient(&self, id: i64) -> Result<Option<PatientRow>> {
+    fn patient(&self, id: i64) -> Result<Option<PatientRow>> {
         self.conn
             .query_row(
                 "SELECT id, name, profile FROM patients WHERE id = ?1",
@@ -219,8 +167,7 @@ impl Store {
             .map_err(db)
     }
 
-    /// The patient named `name`.
-    pub fn patient_named(&self, name: &str) -> Result<Option<i64>> {
+    fn patient_named(&self, name: &str) -> Result<Option<i64>> {
         self.conn
             .query_row("SELECT id FROM patients WHERE name = ?1", [name], |r| {
                 r.get(0)
@@ -229,8 +176,7 @@ impl Store {
             .map_err(db)
     }
 
-    /// Adds a patient (a checked profile's text); a name already taken is an error that says so.
-    pub fn add_patient(&self, name: &str, profile: &str) -> Result<i64> {
+    fn add_patient(&self, name: &str, profile: &str) -> Result<i64> {
         if self.patient_named(name)?.is_some() {
             return Err(StoreError(format!(
                 "patient.name = {name:?}: a patient of that name exists; choose another name"
@@ -246,8 +192,7 @@ impl Store {
         Ok(self.conn.last_insert_rowid())
     }
 
-    /// Replaces a patient's profile (plans and protocols keep the profile they were made for).
-    pub fn update_patient(&self, id: i64, name: &str, profile: &str) -> Result<bool> {
+    fn update_patient(&self, id: i64, name: &str, profile: &str) -> Result<bool> {
         if let Some(other) = self.patient_named(name)? {
             if other != id {
                 return Err(StoreError(format!(
@@ -265,8 +210,7 @@ impl Store {
         Ok(n == 1)
     }
 
-    /// Stores a request and the planner's answer for it (with the profile it was made for).
-    pub fn add_plan(
+    fn add_plan(
         &self,
         patient: i64,
         request: &Value,
@@ -293,8 +237,7 @@ impl Store {
         Ok(id)
     }
 
-    /// A plan.
-    pub fn plan(&self, id: i64) -> Result<Option<PlanRow>> {
+    fn plan(&self, id: i64) -> Result<Option<PlanRow>> {
         let json = |t: String| serde_json::from_str(&t).unwrap_or(Value::Null);
         self.conn
             .query_row(
@@ -314,22 +257,14 @@ impl Store {
             .map_err(db)
     }
 
-    /// A plan's page (its figure).
-    pub fn plan_page(&self, id: i64) -> Result<Option<String>> {
+    fn plan_page(&self, id: i64) -> Result<Option<String>> {
         self.conn
             .query_row("SELECT page FROM plans WHERE id = ?1", [id], |r| r.get(0))
             .optional()
             .map_err(db)
     }
 
-    /// Stores a protocol (its TOML, whose profile is `patient.toml` beside it) made from a plan.
-    pub fn add_protocol(
-        &self,
-        patient: i64,
-        plan: i64,
-        profile: &str,
-        protocol: &str,
-    ) -> Result<i64> {
+    fn add_protocol(&self, patient: i64, plan: i64, profile: &str, protocol: &str) -> Result<i64> {
         self.conn
             .execute(
                 "INSERT INTO protocols (patient_id, plan_id, profile, protocol, created) VALUES (?1, ?2, ?3, ?4, ?5)",
@@ -339,8 +274,7 @@ impl Store {
         Ok(self.conn.last_insert_rowid())
     }
 
-    /// A protocol: (patient, profile text, protocol text).
-    pub fn protocol(&self, id: i64) -> Result<Option<(i64, String, String)>> {
+    fn protocol(&self, id: i64) -> Result<Option<(i64, String, String)>> {
         self.conn
             .query_row(
                 "SELECT patient_id, profile, protocol FROM protocols WHERE id = ?1",
@@ -351,8 +285,7 @@ impl Store {
             .map_err(db)
     }
 
-    /// A patient's protocols, newest first: (id, protocol text, created).
-    pub fn protocols(&self, patient: i64) -> Result<Vec<(i64, String, f64)>> {
+    fn protocols(&self, patient: i64) -> Result<Vec<(i64, String, f64)>> {
         let mut q = self
             .conn
             .prepare("SELECT id, protocol, created FROM protocols WHERE patient_id = ?1 ORDER BY id DESC")
@@ -363,8 +296,7 @@ impl Store {
         rows.collect::<std::result::Result<_, _>>().map_err(db)
     }
 
-    /// Indexes a session that starts now (status `running`).
-    pub fn start_session(
+    fn start_session(
         &self,
         patient: Option<i64>,
         protocol: Option<i64>,
@@ -380,8 +312,7 @@ impl Store {
         Ok(self.conn.last_insert_rowid())
     }
 
-    /// Records a session's end.
-    pub fn end_session(&self, id: i64, status: &str, verdict: &str, summary: &Value) -> Result<()> {
+    fn end_session(&self, id: i64, status: &str, verdict: &str, summary: &Value) -> Result<()> {
         self.conn
             .execute(
                 "UPDATE sessions SET ended = ?2, status = ?3, verdict = ?4, summary = ?5 WHERE id = ?1",
@@ -391,26 +322,7 @@ impl Store {
         Ok(())
     }
 
-    fn session_of(r: &rusqlite::Row<'_>) -> rusqlite::Result<SessionRow> {
-        let summary: Option<String> = r.get(8)?;
-        Ok(SessionRow {
-            id: r.get(0)?,
-            patient_id: r.get(1)?,
-            folder: PathBuf::from(r.get::<_, String>(2)?),
-            plant: r.get(3)?,
-            started: r.get(4)?,
-            ended: r.get(5)?,
-            status: r.get(6)?,
-            verdict: r.get(7)?,
-            summary: summary.and_then(|s| serde_json::from_str(&s).ok()),
-        })
-    }
-
-    const SESSION_COLUMNS: &'static str =
-        "id, patient_id, folder, plant, started, ended, status, verdict, summary";
-
-    /// One session.
-    pub fn session(&self, id: i64) -> Result<Option<SessionRow>> {
+    fn session(&self, id: i64) -> Result<Option<SessionRow>> {
         self.conn
             .query_row(
                 &format!(
@@ -424,8 +336,7 @@ impl Store {
             .map_err(db)
     }
 
-    /// A patient's sessions (or, with `None`, those of no patient), oldest first.
-    pub fn sessions(&self, patient: Option<i64>) -> Result<Vec<SessionRow>> {
+    fn sessions(&self, patient: Option<i64>) -> Result<Vec<SessionRow>> {
         let mut q = self
             .conn
             .prepare(&format!(
@@ -437,8 +348,7 @@ impl Store {
         rows.collect::<std::result::Result<_, _>>().map_err(db)
     }
 
-    /// Whether a folder is indexed already.
-    pub fn has_folder(&self, folder: &Path) -> Result<bool> {
+    fn has_folder(&self, folder: &Path) -> Result<bool> {
         self.conn
             .query_row(
                 "SELECT 1 FROM sessions WHERE folder = ?1",
@@ -450,8 +360,7 @@ impl Store {
             .map_err(db)
     }
 
-    /// Indexes a finished session folder written by `pamexo session` (or by the console).
-    pub fn import_session(
+    fn import_session(
         &self,
         patient: Option<i64>,
         folder: &Path,
@@ -470,20 +379,6 @@ impl Store {
     }
 }
 
-/// A session row as the pages take it.
-pub fn session_json(s: &SessionRow) -> Value {
-    json!({
-        "id": s.id,
-        "patient_id": s.patient_id,
-        "plant": s.plant,
-        "started": s.started,
-        "ended": s.ended,
-        "status": s.status,
-        "verdict": s.verdict,
-        "summary": s.summary,
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -492,11 +387,11 @@ mod tests {
     fn a_store_migrates_once_and_keeps_what_it_holds() {
         let dir = tempfile::tempdir().unwrap();
         let id = {
-            let s = Store::open(dir.path()).unwrap();
+            let s = SqliteStore::open(dir.path()).unwrap();
             assert_eq!(s.version().unwrap(), MIGRATIONS.len());
             s.add_patient("p1", "[patient]").unwrap()
         };
-        let s = Store::open(dir.path()).unwrap();
+        let s = SqliteStore::open(dir.path()).unwrap();
         assert_eq!(s.patient(id).unwrap().unwrap().name, "p1");
         let e = s.add_patient("p1", "x").unwrap_err().0;
         assert!(e.contains("patient.name") && e.contains("exists"), "{e}");
@@ -505,11 +400,11 @@ mod tests {
     #[test]
     fn a_newer_store_is_refused_unchanged() {
         let dir = tempfile::tempdir().unwrap();
-        drop(Store::open(dir.path()).unwrap());
+        drop(SqliteStore::open(dir.path()).unwrap());
         let c = Connection::open(dir.path().join("pamexo.sqlite")).unwrap();
         c.pragma_update(None, "user_version", 99).unwrap();
         drop(c);
-        let e = Store::open(dir.path()).err().unwrap().0;
+        let e = SqliteStore::open(dir.path()).err().unwrap().0;
         assert!(e.contains("schema version 99"), "{e}");
     }
 
@@ -517,11 +412,11 @@ mod tests {
     fn a_running_session_left_by_a_dead_server_is_marked_lost() {
         let dir = tempfile::tempdir().unwrap();
         let id = {
-            let s = Store::open(dir.path()).unwrap();
+            let s = SqliteStore::open(dir.path()).unwrap();
             s.start_session(None, None, &dir.path().join("s1"), "simulated")
                 .unwrap()
         };
-        let s = Store::open(dir.path()).unwrap();
+        let s = SqliteStore::open(dir.path()).unwrap();
         assert_eq!(s.session(id).unwrap().unwrap().status, "lost");
     }
 }

@@ -1,8 +1,8 @@
-//! `pamexo serve`: the therapist's console, a local web server. Its pages are built into the
-//! binary. It owns the store ([`store`]), the security checks on every request ([`guard`]),
-//! the JSON API of the pages ([`api`]), the live socket ([`ws`]) and the sessions it runs
-//! ([`run`], [`live`]). The control loop of a session runs in its own thread; the pages only
-//! watch it and set its stop flags.
+//! The therapist's console (`pamexo serve`), a local web server. Its pages are built into the
+//! binary. It owns the store ([`store`], behind the [`store::Store`] trait), the security
+//! checks on every request (`guard`), the JSON API of the pages (`api`), the live socket
+//! (`ws`, `live`) and the sessions it runs (`run`). The control loop of a session runs in its
+//! own thread; the pages only watch it and set its stop flags.
 
 mod api;
 mod assets;
@@ -10,55 +10,44 @@ mod guard;
 pub mod import;
 mod live;
 mod run;
-mod store;
+pub mod store;
 mod view;
 mod ws;
 
-use crate::Failure;
+use crate::Error;
+use std::io::Write as _;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-/// `pamexo serve` arguments.
-#[derive(Debug, clap::Args)]
-pub struct Args {
-    /// Address and port to listen on (an IP address: `127.0.0.1:8080`, `[::1]:8080`, `0.0.0.0:8080`).
-    /// Any address but loopback needs a token (--token-file, or one generated and printed
-    /// once). Port 0 takes a free port; the address is printed.
-    #[arg(long, default_value = "127.0.0.1:8080")]
+/// How the console serves: what `pamexo serve` parsed from its arguments (each is checked
+/// by [`serve`] and named by its option in messages).
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Address and port to listen on, as given (an IP address and port; port 0 takes a free
+    /// port). Any address but loopback needs a token.
     pub listen: String,
     /// The console's folder: the store (pamexo.sqlite) and the session folders (sessions/).
-    #[arg(long, default_value = "pamexo-data")]
     pub data: PathBuf,
-    /// Run sessions on this device (a device file, `pamexo device show`) instead of the
-    /// simulated plant.
-    #[arg(long)]
+    /// Run sessions on this device file (or `example`) instead of the simulated plant.
     pub device: Option<String>,
     /// The device's Modbus/TCP address (HOST:PORT), overriding the device file's.
-    #[arg(long, requires = "device")]
     pub address: Option<String>,
-    /// A file whose first line is the access token (at least 16 characters); every request
-    /// must carry it.
-    #[arg(long)]
+    /// A file whose first line is the access token (at least 16 characters).
     pub token_file: Option<PathBuf>,
-    /// The operator's page must send a heartbeat at least this often, ms (100 to 5000); a
-    /// later one, or a closed page, trips the session (operator_lost).
-    #[arg(long, default_value_t = 500)]
+    /// The operator's page must send a heartbeat at least this often, ms (100 to 5000).
     pub heartbeat_ms: u64,
-    /// Run each session's control thread under SCHED_FIFO at this priority (1-99; needs
-    /// CAP_SYS_NICE), so the pages and the browser cannot delay it.
-    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    /// SCHED_FIFO priority of each session's control thread (1-99).
     pub fifo: Option<i32>,
-    /// Pin each session's control thread to this CPU.
-    #[arg(long)]
+    /// The CPU each session's control thread is pinned to.
     pub cpu: Option<usize>,
 }
 
 /// The server's state, shared by every request and socket.
 pub struct App {
-    pub store: Mutex<store::Store>,
+    pub store: Mutex<Box<dyn store::Store>>,
     pub data: PathBuf,
     pub token: Option<String>,
     /// Host header values that name this server (against DNS rebinding).
@@ -79,7 +68,7 @@ pub struct App {
 impl App {
     /// The store, for one short query (a poisoned lock is taken over: SQLite keeps its own
     /// consistency).
-    pub fn db(&self) -> std::sync::MutexGuard<'_, store::Store> {
+    pub fn db(&self) -> std::sync::MutexGuard<'_, Box<dyn store::Store>> {
         self.store.lock().unwrap_or_else(|p| p.into_inner())
     }
 
@@ -113,13 +102,13 @@ impl App {
 
 /// The token: the first line of `--token-file`, or (off loopback, without a file) one
 /// generated now; none on loopback without a file.
-fn token(args: &Args, addr: &SocketAddr) -> Result<(Option<String>, bool), Failure> {
+fn token(args: &Config, addr: &SocketAddr) -> Result<(Option<String>, bool), Error> {
     if let Some(f) = &args.token_file {
         let text = std::fs::read_to_string(f)
-            .map_err(|e| Failure::input(format!("--token-file {}: {e}", f.display())))?;
+            .map_err(|e| Error::input(format!("--token-file {}: {e}", f.display())))?;
         let t = text.lines().next().unwrap_or("").trim().to_string();
         if t.len() < 16 || !t.chars().all(|c| c.is_ascii_graphic()) {
-            return Err(Failure::input(format!(
+            return Err(Error::input(format!(
                 "--token-file {}: line 1 holds {} characters: expected a token of at least 16 printable ASCII characters without spaces",
                 f.display(),
                 t.chars().count()
@@ -155,44 +144,45 @@ fn hosts(addr: &SocketAddr) -> Vec<String> {
     h
 }
 
-fn check_args(args: &Args) -> Result<SocketAddr, Failure> {
+fn check_args(args: &Config) -> Result<SocketAddr, Error> {
     if !(100..=5000).contains(&args.heartbeat_ms) {
-        return Err(Failure::input(format!(
+        return Err(Error::input(format!(
             "--heartbeat-ms {}: expected 100 to 5000 ms",
             args.heartbeat_ms
         )));
     }
     args.listen.parse::<SocketAddr>().map_err(|_| {
-        Failure::input(format!(
+        Error::input(format!(
             "--listen {:?}: expected an IP address and port, such as 127.0.0.1:8080 or [::1]:8080",
             args.listen
         ))
     })
 }
 
-/// Runs `pamexo serve` until SIGINT or SIGTERM; then every running session trips, its logs
-/// are flushed and the server ends.
-pub fn serve_command(args: &Args) -> Result<(), Failure> {
+/// Serves the console until `signal` is set (the command line sets it at SIGINT, SIGTERM or
+/// SIGHUP; its value is the signal's number); then every running session trips, its logs are
+/// flushed and the server ends.
+pub fn serve(args: &Config, signal: Arc<AtomicUsize>) -> Result<(), Error> {
     let addr = check_args(args)?;
     let (token, generated) = token(args, &addr)?;
-    let signal = crate::cleanup::stop_flag()?;
     if let Some(d) = &args.device {
         run::check_device(d, args.address.as_deref())?;
     }
-    let store = store::Store::open(&args.data).map_err(|e| Failure::run(e.0))?;
+    let store: Box<dyn store::Store> =
+        Box::new(store::SqliteStore::open(&args.data).map_err(|e| Error::run(e.0))?);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
-        .map_err(|e| Failure::run(format!("cannot start the server's runtime: {e}")))?;
+        .map_err(|e| Error::run(format!("cannot start the server's runtime: {e}")))?;
     let flag = Arc::clone(&signal);
     rt.block_on(async move {
         let listener = tokio::net::TcpListener::bind(addr)
             .await
-            .map_err(|e| Failure::run(format!("--listen {addr}: cannot listen: {e}")))?;
+            .map_err(|e| Error::run(format!("--listen {addr}: cannot listen: {e}")))?;
         let bound = listener
             .local_addr()
-            .map_err(|e| Failure::run(format!("--listen {addr}: {e}")))?;
+            .map_err(|e| Error::run(format!("--listen {addr}: {e}")))?;
         let app = Arc::new(App {
             store: Mutex::new(store),
             data: args.data.clone(),
@@ -217,10 +207,10 @@ pub fn serve_command(args: &Args) -> Result<(), Failure> {
         axum::serve(listener, router)
             .with_graceful_shutdown(shutdown(Arc::clone(&app)))
             .await
-            .map_err(|e| Failure::run(format!("the server failed: {e}")))
+            .map_err(|e| Error::run(format!("the server failed: {e}")))
     })?;
     let sig = signal.load(Ordering::SeqCst);
-    crate::console::note!(
+    crate::note!(
         "pamexo console: stopped by {}; every session it ran is tripped and its logs flushed",
         pamexo_therapy::session::signal_name(sig)
     );
@@ -233,18 +223,21 @@ fn announce(bound: &SocketAddr, token: Option<&str>, generated: bool, app: &App)
         (Some(t), true) => format!("http://{host}/?token={t}"),
         _ => format!("http://{host}/"),
     };
-    crate::console::note!(
+    crate::note!(
         "pamexo console: listening on {bound}; sessions on the {} plant; store {}",
         app.plant_name(),
         app.data.join("pamexo.sqlite").display()
     );
     if generated {
-        crate::console::note!(
+        crate::note!(
             "pamexo console: a token was generated for this run and is shown once; the address below carries it"
         );
     }
     // the address, alone on stdout's first line, for scripts and tests
-    crate::console::stdout_best_effort(&format!("{url}\n"));
+    let mut out = std::io::stdout().lock();
+    let _ = out
+        .write_all(format!("{url}\n").as_bytes())
+        .and_then(|()| out.flush());
 }
 
 /// Waits for a signal; then waits for the running session (tripped by the same flag within a

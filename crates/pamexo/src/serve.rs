@@ -1,0 +1,73 @@
+//! `pamexo serve` and `pamexo import`: the console's arguments; the console itself is the
+//! `pamexo-console` crate.
+
+use crate::Failure;
+use std::path::PathBuf;
+
+/// `pamexo serve` arguments.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Address and port to listen on (an IP address: `127.0.0.1:8080`, `[::1]:8080`, `0.0.0.0:8080`).
+    /// Any address but loopback needs a token (--token-file, or one generated and printed
+    /// once). Port 0 takes a free port; the address is printed.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    pub listen: String,
+    /// The console's folder: the store (pamexo.sqlite) and the session folders (sessions/).
+    #[arg(long, default_value = "pamexo-data")]
+    pub data: PathBuf,
+    /// Run sessions on this device (a device file, `pamexo device show`) instead of the
+    /// simulated plant.
+    #[arg(long)]
+    pub device: Option<String>,
+    /// The device's Modbus/TCP address (HOST:PORT), overriding the device file's.
+    #[arg(long, requires = "device")]
+    pub address: Option<String>,
+    /// A file whose first line is the access token (at least 16 characters); every request
+    /// must carry it.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
+    /// The operator's page must send a heartbeat at least this often, ms (100 to 5000); a
+    /// later one, or a closed page, trips the session (operator_lost).
+    #[arg(long, default_value_t = 500)]
+    pub heartbeat_ms: u64,
+    /// Run each session's control thread under SCHED_FIFO at this priority (1-99; needs
+    /// CAP_SYS_NICE), so the pages and the browser cannot delay it.
+    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub fifo: Option<i32>,
+    /// Pin each session's control thread to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+}
+
+/// Runs `pamexo serve` until SIGINT, SIGTERM or SIGHUP.
+pub fn serve_command(args: &Args) -> Result<(), Failure> {
+    let signal = crate::cleanup::stop_flag()?;
+    let config = pamexo_console::server::Config {
+        listen: args.listen.clone(),
+        data: args.data.clone(),
+        device: args.device.clone(),
+        address: args.address.clone(),
+        token_file: args.token_file.clone(),
+        heartbeat_ms: args.heartbeat_ms,
+        fifo: args.fifo,
+        cpu: args.cpu,
+    };
+    pamexo_console::server::serve(&config, signal).map_err(Failure::from)
+}
+
+/// `pamexo import` arguments.
+#[derive(Debug, clap::Args)]
+pub struct ImportArgs {
+    /// Session folders (each with the trace.csv and events.jsonl of a session).
+    #[arg(required = true)]
+    pub folders: Vec<PathBuf>,
+    /// The console's folder (as `pamexo serve --data`).
+    #[arg(long, default_value = "pamexo-data")]
+    pub data: PathBuf,
+}
+
+/// Runs `pamexo import`.
+pub fn import_command(args: &ImportArgs) -> Result<(), Failure> {
+    let out = pamexo_console::server::import::import(&args.folders, &args.data)?;
+    crate::console::stdout(&out)
+}
