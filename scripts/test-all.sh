@@ -9,8 +9,8 @@
 # double-fault campaigns; docs/therapy.md, "What the tests show").
 #
 # Everything is built once, in the release profile, into one target folder: the libraries,
-# programs, tests, benches and examples in one cargo invocation (so the tests, the program, the
-# FMU's library and the benches share every artifact), and the Python extension by maturin into
+# programs, tests and examples in one cargo invocation (so the tests, the program and the
+# FMU's library share every artifact), and the Python extension by maturin into
 # the same folder. The Python side goes into the virtual environment .venv (created when
 # missing; override with PAMEXO_VENV).
 set -euo pipefail
@@ -31,8 +31,10 @@ if [ -n "$full" ]; then
     ignored=(--include-ignored)
 fi
 
-stage "Rust build (release: libraries, programs, tests, benches, examples)" \
-    cargo build --workspace --release --all-targets "${args[@]}"
+# not the benches: `cargo test` never runs them, and clippy (--all-targets) has checked that they
+# compile; `cargo bench` builds them in this same profile when asked
+stage "Rust build (release: libraries, programs, tests, examples)" \
+    cargo build --workspace --release --lib --bins --tests --examples "${args[@]}"
 stage "Rust tests${full:+ (full tier)}" \
     cargo test --workspace --release "${args[@]}" -- "${ignored[@]}"
 
