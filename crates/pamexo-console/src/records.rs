@@ -56,6 +56,7 @@ pub fn summary_json(log: &SessionLog) -> serde_json::Value {
     let k = &log.peaks;
     json!({
         "patient": p.name,
+        "started_utc_s": log.started_utc,
         "period_ms": log.protocol.period * 1e3,
         "exercises": log.protocol.exercises.iter().zip(&log.repetitions_done).zip(&log.tracking).map(|((e, d), t)| json!({"name": e.name, "settings": e.settings.describe(), "repetitions": e.repetitions, "repetitions_done": d, "tracking_error_deg": t.map(|t| json!({"rms": t.rms().to_degrees(), "max": t.max.to_degrees()}))})).collect::<Vec<_>>(),
         "duration_s": log.duration,

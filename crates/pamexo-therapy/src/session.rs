@@ -506,6 +506,9 @@ pub fn run_on(
             tracking: vec![None; protocol.exercises.len()],
             residuals: Default::default(),
             write_failed: None,
+            started_utc: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64()),
         },
         periods: 0,
         sup_events: 0,

@@ -26,8 +26,15 @@ pub struct Args {
     /// must carry it.
     #[arg(long)]
     pub token_file: Option<PathBuf>,
-    /// The operator's page must send a heartbeat at least this often, ms (100 to 5000); a
-    /// later one, or a closed page, trips the session (operator_lost).
+    /// Another name a browser will send in its Host header, such as this machine's name or
+    /// address (`console.clinic.local`, `192.0.2.10:8080`), an SSH tunnel's `localhost:9000` or
+    /// a proxy's name; repeatable. Only the listening address and, on loopback, localhost are
+    /// allowed without it.
+    #[arg(long = "allow-host", value_name = "NAME")]
+    pub allow_host: Vec<String>,
+    /// The operator's page must send a heartbeat at least this often, ms (300 to 5000); a
+    /// later one, or a closed page, trips the session (operator_lost). The page beats every
+    /// 100 ms, from a thread of its own.
     #[arg(long, default_value_t = 500)]
     pub heartbeat_ms: u64,
     /// Run each session's control thread under SCHED_FIFO at this priority (1-99; needs
@@ -48,6 +55,7 @@ pub fn serve_command(args: &Args) -> Result<(), Failure> {
         device: args.device.clone(),
         address: args.address.clone(),
         token_file: args.token_file.clone(),
+        allow_hosts: args.allow_host.clone(),
         heartbeat_ms: args.heartbeat_ms,
         fifo: args.fifo,
         cpu: args.cpu,

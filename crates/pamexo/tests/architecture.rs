@@ -91,18 +91,32 @@ fn resolved_features(
     map
 }
 
+/// The packages whose features differ when `args` is built alone from the workspace's test
+/// build, in words.
+fn differ_from_the_workspace(root: &Path, args: &[&str]) -> Vec<String> {
+    let alone = resolved_features(root, args);
+    let all = resolved_features(root, &["--workspace", "-e", "dev"]);
+    assert!(alone.len() > 50, "{alone:?}");
+    alone
+        .iter()
+        .filter(|(k, f)| all.get(*k) != Some(f))
+        .map(|(k, f)| format!("{k}: alone {f:?}, in the workspace {:?}", all.get(k)))
+        .collect()
+}
+
 #[test]
 fn the_python_extension_alone_resolves_the_features_of_the_whole_workspace() {
     // maturin builds `-p pamexo-py` alone; with the workspace's features it reuses the
     // workspace build's artifacts (docs/decisions.md, D91)
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let alone = resolved_features(&root, &["-p", "pamexo-py"]);
-    let all = resolved_features(&root, &["--workspace", "-e", "dev"]);
-    let differ: Vec<String> = alone
-        .iter()
-        .filter(|(k, f)| all.get(*k) != Some(f))
-        .map(|(k, f)| format!("{k}: alone {f:?}, in the workspace {:?}", all.get(k)))
-        .collect();
-    assert!(alone.len() > 50, "{alone:?}");
+    let differ = differ_from_the_workspace(&root, &["-p", "pamexo-py"]);
+    assert!(differ.is_empty(), "{}", differ.join("\n"));
+}
+
+#[test]
+fn the_program_alone_resolves_the_features_of_the_whole_workspace() {
+    // the README's `cargo run --release -p pamexo` then reuses the tests' build (D93)
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let differ = differ_from_the_workspace(&root, &["-p", "pamexo"]);
     assert!(differ.is_empty(), "{}", differ.join("\n"));
 }

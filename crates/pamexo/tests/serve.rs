@@ -152,6 +152,17 @@ fn bad_arguments_are_refused_naming_them() {
             "expected an IP address and port",
         ),
         (vec!["--heartbeat-ms", "20"], "--heartbeat-ms 20"),
+        (vec!["--heartbeat-ms", "299"], "expected 300 to 5000 ms"),
+        (vec!["--heartbeat-ms", "5001"], "expected 300 to 5000 ms"),
+        (
+            vec!["--allow-host", "bad host"],
+            "--allow-host \"bad host\"",
+        ),
+        (
+            vec!["--allow-host", "clinic.local:0"],
+            "--allow-host \"clinic.local:0\"",
+        ),
+        (vec!["--allow-host", "clinic.local:70000"], "(1-65535)"),
     ] {
         let mut a = vec!["serve", "--data", "d"];
         a.extend(args);
@@ -562,4 +573,223 @@ fn import_indexes_session_folders_under_their_patient() {
         progress[0]["flexion_deg"].as_f64().unwrap() > 1.0,
         "{progress}"
     );
+}
+
+#[test]
+fn allowed_host_names_are_served_and_others_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Server::start(
+        bin(),
+        &dir.path().join("data"),
+        "127.0.0.1:0",
+        &[
+            "--allow-host",
+            "console.clinic.local",
+            "--allow-host",
+            "localhost:9000",
+        ],
+    );
+    let port = s.addr.rsplit_once(':').unwrap().1.to_string();
+    for (host, want) in [
+        (format!("console.clinic.local:{port}"), 200),
+        ("console.clinic.local".to_string(), 200),
+        ("localhost:9000".to_string(), 200),
+        ("localhost:9001".to_string(), 403),
+        (format!("other.clinic.local:{port}"), 403),
+    ] {
+        let (st, _, b) = s.raw("GET", "/api/status", &[("Host", &host)], None);
+        assert_eq!(st, want, "{host}: {}", body(&b));
+    }
+    // the page's socket from a tunnelled address: its Origin is the tunnel's
+    assert!(s.socket(&[("Origin", "http://localhost:9000")]).is_ok());
+    assert!(s.socket(&[("Origin", "http://localhost:9001")]).is_err());
+}
+
+#[test]
+fn two_consoles_set_cookies_of_their_own_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let (sa, sb) = (with_token(&a), with_token(&b));
+    let name = |s: &Server| {
+        let (_, head, _) = s.raw("GET", &format!("/?token={TOKEN}"), &[], None);
+        head.lines()
+            .find_map(|l| {
+                l.to_ascii_lowercase()
+                    .strip_prefix("set-cookie: ")
+                    .map(str::to_string)
+            })
+            .and_then(|c| c.split('=').next().map(str::to_string))
+            .expect("a cookie")
+    };
+    let (na, nb) = (name(&sa), name(&sb));
+    assert_ne!(na, nb, "one machine's two consoles must not share a cookie");
+    let port = sa.addr.rsplit_once(':').unwrap().1;
+    assert!(na.starts_with(&format!("pamexo_{port}_")), "{na}");
+    // the other console's cookie is not this one's token
+    let (st, _, _) = sa.raw(
+        "GET",
+        "/api/status",
+        &[("Cookie", &format!("{nb}={TOKEN}"))],
+        None,
+    );
+    assert_eq!(st, 401);
+    let (st, _, _) = sa.raw(
+        "GET",
+        "/api/status",
+        &[("Cookie", &format!("{na}={TOKEN}"))],
+        None,
+    );
+    assert_eq!(st, 200);
+}
+
+#[test]
+fn a_trip_is_latched_until_acknowledged_and_the_audit_log_records_who_did_what() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
+    let proto = s.protocol("alarm", 1);
+    let mut ws = s.live();
+    send(&mut ws, json!({"type": "claim", "by": "Ana"}));
+    let id = start_session(&mut ws, proto);
+    let mut watcher = s.live();
+    send(&mut ws, json!({"type": "stop", "by": "Ana"}));
+    until(&mut ws, Duration::from_secs(5), true, |m| {
+        m["type"] == "event" && m["event"]["event"] == "trip"
+    })
+    .expect("a trip");
+    until(&mut ws, Duration::from_secs(15), true, |m| {
+        m["type"] == "ended"
+    })
+    .expect("the end");
+    // the alarm outlives the session: a page opened now raises it too
+    let mut late = s.live();
+    let (hello, _) = until(&mut late, Duration::from_secs(5), false, |m| {
+        m["type"] == "hello"
+    })
+    .unwrap();
+    assert_eq!(hello["alarm"]["session"], id, "{hello}");
+    assert_eq!(hello["alarm"]["kind"], "operator_stop", "{hello}");
+    send(
+        &mut late,
+        json!({"type": "ack", "session": 999_999, "by": "Ana"}),
+    );
+    let (e, _) = until(&mut late, Duration::from_secs(5), false, |m| {
+        m["type"] == "error"
+    })
+    .unwrap();
+    assert!(
+        e["message"].as_str().unwrap().contains("no session 999999"),
+        "{e}"
+    );
+    send(
+        &mut late,
+        json!({"type": "ack", "session": id, "by": "Ben"}),
+    );
+    let (ack, _) = until(&mut watcher, Duration::from_secs(5), false, |m| {
+        m["type"] == "acknowledged"
+    })
+    .expect("every page hears the acknowledgement");
+    assert_eq!(
+        (ack["session"].as_i64(), ack["by"].as_str()),
+        (Some(id), Some("Ben"))
+    );
+    let (hello, _) = until(&mut s.live(), Duration::from_secs(5), false, |m| {
+        m["type"] == "hello"
+    })
+    .unwrap();
+    assert!(hello["alarm"].is_null(), "{hello}");
+    // a patient edit by HTTP names its operator and what changed
+    let who = [("X-Pamexo-Operator", "Cleo%20D.")];
+    let mut p = s.call("GET", "/api/patients/1", None)["profile"].clone();
+    p["name"] = json!("alarm");
+    p["torque_limit_n_m"] = json!("2");
+    let (st, _, b) = s.raw(
+        "PUT",
+        "/api/patients/1",
+        &who,
+        Some(p.to_string().as_bytes()),
+    );
+    assert_eq!(st, 200, "{}", body(&b));
+    let log = s.call("GET", "/api/audit", None);
+    let entries: Vec<(String, String)> = log
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            (
+                e["who"].as_str().unwrap().to_string(),
+                e["action"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    for want in [
+        ("Ana", "claim"),
+        ("Ana", "stop"),
+        ("Ben", "acknowledge"),
+        ("Cleo D.", "edit patient"),
+    ] {
+        assert!(
+            entries
+                .iter()
+                .any(|(w, a)| (w.as_str(), a.as_str()) == want),
+            "{want:?} not in {log}"
+        );
+    }
+    let edit = log
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["action"] == "edit patient")
+        .unwrap();
+    assert!(
+        edit["detail"]
+            .as_str()
+            .unwrap()
+            .contains("torque limit 4.00 -> 2.00"),
+        "{edit}"
+    );
+    let (st, head, csv) = s.raw("GET", "/api/audit.csv", &[], None);
+    assert_eq!(st, 200);
+    assert!(head.to_ascii_lowercase().contains("text/csv"), "{head}");
+    let csv = body(&csv);
+    assert!(
+        csv.starts_with("id,time_utc_s,who,action,detail\r\n"),
+        "{csv}"
+    );
+    assert!(csv.contains("\"Ben\",\"acknowledge\""), "{csv}");
+}
+
+#[test]
+fn a_watchers_flood_is_dropped_and_the_operators_stop_still_lands() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
+    let proto = s.protocol("flood", 3);
+    let mut ws = s.live();
+    start_session(&mut ws, proto);
+    let mut watcher = s.live();
+    for _ in 0..3000 {
+        send(&mut watcher, json!({"type": "claim"}));
+    }
+    let (notice, _) = until(&mut watcher, Duration::from_secs(5), false, |m| {
+        m["type"] == "error" && m["message"].as_str().unwrap_or("").contains("dropped")
+    })
+    .expect("the flooding page is told");
+    eprintln!("{notice}");
+    // the watcher's claims changed nothing, so the operator's page heard none of them
+    let mut role_changes = 0;
+    until(&mut ws, Duration::from_millis(500), true, |m| {
+        role_changes += usize::from(m["type"] == "role_changed");
+        false
+    });
+    assert_eq!(role_changes, 0, "no-op claims must not be broadcast");
+    let t0 = Instant::now();
+    send(&mut ws, json!({"type": "stop"}));
+    let (_, at) = until(&mut ws, Duration::from_secs(5), true, |m| {
+        m["type"] == "stopping"
+    })
+    .expect("the stop is answered");
+    let took = at - t0;
+    eprintln!("stop answered {took:?} after it was sent, during the flood");
+    assert!(took < Duration::from_millis(200), "{took:?}");
 }

@@ -45,15 +45,15 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/status", get(status))
         .route(
             "/api/patients",
-            get(patients).post(|a, q, b| as_form(q, create_patient(a, b))),
+            get(patients).post(|a, o, q, b| as_form(q, create_patient(a, o, b))),
         )
         .route(
             "/api/patients/{id}",
-            get(patient).put(|a, p, q, b| as_form(q, update_patient(a, p, b))),
+            get(patient).put(|a, p, o, q, b| as_form(q, update_patient(a, p, o, b))),
         )
         .route(
             "/api/patients/{id}/plans",
-            post(|a, p, q, b| as_form(q, make_plan(a, p, b))),
+            post(|a, p, o, q, b| as_form(q, make_plan(a, p, o, b))),
         )
         .route("/api/patients/{id}/protocols", get(protocols))
         .route("/api/patients/{id}/sessions", get(sessions))
@@ -62,11 +62,13 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/plans/{id}/page", get(plan_page))
         .route(
             "/api/plans/{id}/protocols",
-            post(|a, p, q, b| as_form(q, make_protocol(a, p, b))),
+            post(|a, p, o, q, b| as_form(q, make_protocol(a, p, o, b))),
         )
         .route("/api/sessions/{id}", get(session))
         .route("/api/sessions/{id}/report", get(session_report))
         .route("/api/sessions/{id}/files/{name}", get(session_file))
+        .route("/api/audit", get(audit_log))
+        .route("/api/audit.csv", get(audit_csv))
         .route("/ws", get(super::ws::upgrade))
         .layer(DefaultBodyLimit::max(guard::BODY_LIMIT))
         .layer(axum::middleware::from_fn_with_state(
@@ -263,21 +265,52 @@ async fn patient(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
     ))
 }
 
-async fn create_patient(State(app): Shared, Json(body): Json<Value>) -> ApiResult {
+/// The operator's name a page sends with each change (`X-Pamexo-Operator`, percent-encoded),
+/// for the audit log; "" without one. Named, not authenticated: the token (off loopback) says
+/// who may use the console, the name says which of them did what.
+pub struct Operator(pub String);
+
+impl<S: Send + Sync> axum::extract::FromRequestParts<S> for Operator {
+    type Rejection = std::convert::Infallible;
+
+    async fn from_request_parts(
+        parts: &mut axum::http::request::Parts,
+        _: &S,
+    ) -> Result<Self, Self::Rejection> {
+        let raw = parts
+            .headers
+            .get("x-pamexo-operator")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("");
+        let name = percent_encoding::percent_decode_str(raw).decode_utf8_lossy();
+        Ok(Operator(
+            name.chars().filter(|c| !c.is_control()).take(64).collect(),
+        ))
+    }
+}
+
+async fn create_patient(State(app): Shared, who: Operator, Json(body): Json<Value>) -> ApiResult {
     let (text, profile) = checked_profile(&body)?;
     let id = app
         .db()
         .add_patient(&profile.name, &text)
         .map_err(ApiError::name)?;
+    app.audit(
+        &who.0,
+        "add patient",
+        &format!("patient {id} ({})", profile.name),
+    );
     Ok(Json(json!({"id": id})))
 }
 
 async fn update_patient(
     State(app): Shared,
     Path(id): Path<i64>,
+    who: Operator,
     Json(body): Json<Value>,
 ) -> ApiResult {
     let (text, profile) = checked_profile(&body)?;
+    let before = app.db().patient(id)?;
     let found = app
         .db()
         .update_patient(id, &profile.name, &text)
@@ -285,12 +318,69 @@ async fn update_patient(
     if !found {
         return Err(ApiError::not_found("patient"));
     }
+    let changes = before
+        .and_then(|b| stored_profile(&b.profile).ok())
+        .map(|b| b.changes_to(&profile))
+        .unwrap_or_default();
+    let what = if changes.is_empty() {
+        "no limit changed".to_string()
+    } else {
+        changes.join("; ")
+    };
+    app.audit(
+        &who.0,
+        "edit patient",
+        &format!("patient {id} ({}): {what}", profile.name),
+    );
     Ok(Json(json!({"id": id})))
+}
+
+/// `GET /api/audit`: the audit log, oldest first.
+async fn audit_log(State(app): Shared) -> ApiResult {
+    let rows = app.db().audit_log()?;
+    Ok(Json(Value::Array(
+        rows.iter()
+            .map(|r| json!({"id": r.id, "time": r.time, "who": r.who, "action": r.action, "detail": r.detail}))
+            .collect(),
+    )))
+}
+
+/// `GET /api/audit.csv`: the audit log as CSV (RFC 4180 quoting), for a clinic's records.
+async fn audit_csv(State(app): Shared) -> Result<Response, ApiError> {
+    let rows = app.db().audit_log()?;
+    let quote = |s: &str| format!("\"{}\"", s.replace('"', "\"\""));
+    let mut csv = String::from("id,time_utc_s,who,action,detail\r\n");
+    for r in &rows {
+        csv.push_str(&format!(
+            "{},{:.3},{},{},{}\r\n",
+            r.id,
+            r.time,
+            quote(&r.who),
+            quote(&r.action),
+            quote(&r.detail)
+        ));
+    }
+    Ok((
+        [
+            (axum::http::header::CONTENT_TYPE, "text/csv; charset=utf-8"),
+            (
+                axum::http::header::CONTENT_DISPOSITION,
+                "attachment; filename=\"pamexo-audit.csv\"",
+            ),
+        ],
+        csv,
+    )
+        .into_response())
 }
 
 /// `POST /api/patients/{id}/plans`: the request checked and planned (in a worker thread: it
 /// simulates), stored with its answer and its page.
-async fn make_plan(State(app): Shared, Path(id): Path<i64>, Json(body): Json<Value>) -> ApiResult {
+async fn make_plan(
+    State(app): Shared,
+    Path(id): Path<i64>,
+    who: Operator,
+    Json(body): Json<Value>,
+) -> ApiResult {
     let row = app
         .db()
         .patient(id)?
@@ -330,6 +420,14 @@ async fn make_plan(State(app): Shared, Path(id): Path<i64>, Json(body): Json<Val
         &answer_json,
         &page,
     )?;
+    app.audit(
+        &who.0,
+        "plan",
+        &format!(
+            "plan {plan_id} for patient {id}: {}",
+            if feasible { "feasible" } else { "infeasible" }
+        ),
+    );
     let mut out = answer_json;
     out["id"] = json!(plan_id);
     Ok(Json(out))
@@ -372,6 +470,28 @@ fn report_response(html: String) -> Response {
 
 /// The protocol of one planned exercise: the request (planned again at the start, against the
 /// profile the plan was made for, which the session folder keeps as `patient.toml`).
+/// The protocol form's repetitions: a whole number from 1 (the protocol's own check bounds it
+/// above); anything else is refused at its field.
+fn repetitions_field(f: &Map<String, Value>) -> Result<(), ApiError> {
+    let Some(v) = f
+        .get("repetitions")
+        .filter(|v| v.as_str().is_none_or(|s| !s.trim().is_empty()))
+    else {
+        return Ok(());
+    };
+    let text = v
+        .as_str()
+        .map_or_else(|| v.to_string(), |s| s.trim().to_string());
+    match text.parse::<f64>() {
+        Ok(x) if x.fract() == 0.0 && x >= 1.0 => Ok(()),
+        _ => Err(ApiError {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            body: json!({"error": format!("repetitions = {text}: expected a whole number of repetitions, at least 1"),
+                "field": "repetitions", "value": text, "allowed": "a whole number, at least 1"}),
+        }),
+    }
+}
+
 fn protocol_text(request: &Value, f: &Map<String, Value>) -> String {
     let mut ex = toml::Table::new();
     let name = f.get("name").and_then(Value::as_str).unwrap_or("").trim();
@@ -418,6 +538,7 @@ fn protocol_text(request: &Value, f: &Map<String, Value>) -> String {
 async fn make_protocol(
     State(app): Shared,
     Path(id): Path<i64>,
+    who: Operator,
     Json(body): Json<Value>,
 ) -> ApiResult {
     let super::store::PlanRow {
@@ -436,6 +557,7 @@ async fn make_protocol(
             "this request is infeasible: there is no plan to run",
         ));
     }
+    repetitions_field(form(&body)?)?;
     let text = protocol_text(&request, form(&body)?);
     let (t, p) = (text.clone(), profile.clone());
     tokio::task::spawn_blocking(move || {
@@ -448,6 +570,11 @@ async fn make_protocol(
     .await
     .map_err(ApiError::internal)??;
     let pid = app.db().add_protocol(patient, id, &profile, &text)?;
+    app.audit(
+        &who.0,
+        "make protocol",
+        &format!("protocol {pid} from plan {id}, patient {patient}"),
+    );
     Ok(Json(json!({"id": pid, "protocol": text})))
 }
 
@@ -485,7 +612,9 @@ async fn progress(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
                 "flexion_deg": range("fe", 0).map(|x| -x), "extension_deg": range("fe", 1),
                 "radial_deg": range("ru", 0).map(|x| -x), "ulnar_deg": range("ru", 1),
                 "duration_s": sm.and_then(|v| v["duration_s"].as_f64()),
-                "trip": sm.and_then(|v| v["trip"]["kind"].as_str()),
+                // the supervisor's trips; an operator's own stop is a stop, not a trip
+                "trip": sm.and_then(|v| v["trip"]["kind"].as_str()).filter(|k| *k != "operator_stop"),
+                "stopped_by_operator": sm.and_then(|v| v["trip"]["kind"].as_str()) == Some("operator_stop"),
             })
         })
         .collect();

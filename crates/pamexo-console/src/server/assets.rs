@@ -18,6 +18,7 @@ const INDEX: &str = include_str!("assets/index.html");
 const FILES: &[(&str, &str, &str)] = &[
     ("console.js", "text/javascript; charset=utf-8", include_str!("assets/console.js")),
     ("console.css", "text/css; charset=utf-8", include_str!("assets/console.css")),
+    ("link-worker.js", "text/javascript; charset=utf-8", include_str!("assets/link-worker.js")),
     ("wrist-view.js", "text/javascript; charset=utf-8", pamexo_report::page::WRIST_VIEW_JS),
     ("uPlot.iife.min.js", "text/javascript; charset=utf-8", include_str!("assets/vendor/uplot/uPlot.iife.min.js")),
     ("uPlot.min.css", "text/css; charset=utf-8", include_str!("assets/vendor/uplot/uPlot.min.css")),

@@ -2,8 +2,10 @@
 //! - the Host header must name this server (403 otherwise: DNS rebinding);
 //! - an Origin header, when a browser sends one, must be this server's (403: a cross-site
 //!   request);
-//! - with a token, the request must carry it: `Authorization: Bearer`, or the `pamexo_token`
-//!   cookie that `GET /?token=` sets (401 otherwise).
+//! - with a token, the request must carry it: `Authorization: Bearer`, or the console's cookie
+//!   that `GET /?token=` sets (401 otherwise). The cookie's name is the console's own
+//!   ([`cookie_name`]: its port and a digest of its token), so two consoles on one machine do
+//!   not overwrite each other's.
 //!
 //! Request bodies are limited by [`BODY_LIMIT`] (413). Every response says not to sniff, not
 //! to send a referrer and not to be framed by another site.
@@ -19,8 +21,14 @@ use std::sync::Arc;
 /// Largest request body, bytes.
 pub const BODY_LIMIT: usize = 64 * 1024;
 
-/// The cookie that carries the token.
-const COOKIE: &str = "pamexo_token";
+/// The name of the cookie that carries `token` for the console on `port`: `pamexo_<port>_`
+/// and 8 hex digits of the token's FNV-1a digest (which says nothing useful about the token).
+pub fn cookie_name(port: u16, token: &str) -> String {
+    let digest = token.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    });
+    format!("pamexo_{port}_{:08x}", digest as u32)
+}
 
 fn refuse(code: StatusCode, why: &str) -> Response {
     (
@@ -36,7 +44,7 @@ fn same(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |d, (x, y)| d | (x ^ y)) == 0
 }
 
-fn carried_token(h: &HeaderMap) -> Option<String> {
+fn carried_token(h: &HeaderMap, cookie: &str) -> Option<String> {
     if let Some(t) = h
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
@@ -50,7 +58,7 @@ fn carried_token(h: &HeaderMap) -> Option<String> {
         .flat_map(|v| v.split(';'))
         .find_map(|c| {
             c.trim()
-                .strip_prefix(&format!("{COOKIE}="))
+                .strip_prefix(&format!("{cookie}="))
                 .map(str::to_string)
         })
 }
@@ -92,7 +100,7 @@ pub async fn guard(State(app): State<Arc<App>>, req: Request, next: Next) -> Res
         }
     }
     if let Some(token) = &app.token {
-        let given = carried_token(req.headers());
+        let given = carried_token(req.headers(), &app.cookie);
         let by_query = query_token(&req);
         if req.uri().path() == "/"
             && by_query
@@ -105,14 +113,25 @@ pub async fn guard(State(app): State<Arc<App>>, req: Request, next: Next) -> Res
             let h = r.headers_mut();
             h.insert(header::LOCATION, HeaderValue::from_static("/"));
             if let Ok(v) = HeaderValue::from_str(&format!(
-                "{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/"
+                "{}={token}; HttpOnly; SameSite=Strict; Path=/",
+                app.cookie
             )) {
                 h.insert(header::SET_COOKIE, v);
             }
             return r;
         }
         if !given.is_some_and(|g| same(g.as_bytes(), token.as_bytes())) {
-            return refuse(StatusCode::UNAUTHORIZED, "this console needs its token: open the address it printed at start, or send Authorization: Bearer <token>");
+            let how = if app.token_from_file {
+                "open /?token=TOKEN with the token of the console's --token-file"
+            } else {
+                "open the address it printed at start (it carries the token)"
+            };
+            return refuse(
+                StatusCode::UNAUTHORIZED,
+                &format!(
+                    "this console needs its token: {how}, or send Authorization: Bearer TOKEN"
+                ),
+            );
         }
     }
     let mut r = next.run(req).await;

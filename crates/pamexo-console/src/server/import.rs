@@ -50,11 +50,18 @@ fn import_one(store: &dyn Store, folder: &Path) -> Result<String, Error> {
             })
         })
         .transpose()?;
-    let started = std::fs::metadata(folder.join("trace.csv"))
-        .and_then(|m| m.created().or_else(|_| m.modified()))
-        .ok()
-        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-        .map_or(0.0, |d| d.as_secs_f64());
+    // when the session ran: its summary says so; a folder without one (a killed session) is
+    // dated by its trace's last write, which a copy keeps when it keeps times (`cp -p`)
+    let started = summary
+        .as_ref()
+        .and_then(|s| s["started_utc_s"].as_f64())
+        .unwrap_or_else(|| {
+            std::fs::metadata(folder.join("trace.csv"))
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                .map_or(0.0, |d| d.as_secs_f64())
+        });
     let (status, verdict, summary) = match summary {
         Some(s) => (
             super::store::status_of(&s),

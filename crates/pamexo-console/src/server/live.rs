@@ -112,6 +112,9 @@ pub struct Hub {
     /// The running session's `started` message, which a page needs before any frame: kept
     /// apart from the history, which drops its oldest messages.
     started: Mutex<Option<Arc<str>>>,
+    /// The latest trip not yet acknowledged (`session`, `kind`, `cause`, `reaction`,
+    /// `time_s`): a page that opens later raises the same latched alarm.
+    alarm: Mutex<Option<serde_json::Value>>,
 }
 
 impl Hub {
@@ -120,6 +123,7 @@ impl Hub {
             tx: broadcast::channel(4096).0,
             history: Mutex::new(Default::default()),
             started: Mutex::new(None),
+            alarm: Mutex::new(None),
         }
     }
 
@@ -147,6 +151,27 @@ impl Hub {
             .into_iter()
             .chain(h.iter().flat_map(|h| h.iter().cloned()))
             .collect()
+    }
+
+    /// The latched alarm, if a trip is not yet acknowledged.
+    pub fn alarm(&self) -> Option<serde_json::Value> {
+        self.alarm.lock().map(|a| a.clone()).unwrap_or(None)
+    }
+
+    /// A session's trip raises the latched alarm.
+    fn raise(&self, alarm: serde_json::Value) {
+        if let Ok(mut a) = self.alarm.lock() {
+            *a = Some(alarm);
+        }
+    }
+
+    /// The alarm of `session` is acknowledged: it is lifted (a later session's stays).
+    pub fn acknowledge(&self, session: i64) {
+        if let Ok(mut a) = self.alarm.lock() {
+            if a.as_ref().is_some_and(|x| x["session"] == session) {
+                *a = None;
+            }
+        }
     }
 
     /// A new session starts: the last one's frames go, and every page gets `started`.
@@ -233,7 +258,16 @@ impl Recorder for LiveRecorder<'_> {
 
     fn event(&mut self, e: &LogEvent) -> std::io::Result<()> {
         let result = self.inner.event(e);
-        let msg = json!({"type": "event", "session": self.session, "event": event_json(e)});
+        let ev = event_json(e);
+        if let LogEvent::Trip(t) = e {
+            if t.first {
+                self.hub.raise(
+                    json!({"session": self.session, "kind": ev["kind"], "cause": ev["cause"],
+                    "reaction": ev["reaction"], "time_s": t.time}),
+                );
+            }
+        }
+        let msg = json!({"type": "event", "session": self.session, "event": ev});
         self.hub.send(msg.to_string(), true);
         result
     }

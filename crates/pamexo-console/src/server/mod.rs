@@ -37,7 +37,11 @@ pub struct Config {
     pub address: Option<String>,
     /// A file whose first line is the access token (at least 16 characters).
     pub token_file: Option<PathBuf>,
-    /// The operator's page must send a heartbeat at least this often, ms (100 to 5000).
+    /// More names a browser may send in its Host header (a machine's name or address, an SSH
+    /// tunnel's `localhost:9000`, a proxy's name): `NAME` or `NAME:PORT`.
+    pub allow_hosts: Vec<String>,
+    /// The operator's page must send a heartbeat at least this often, ms
+    /// ([`MIN_HEARTBEAT_MS`] to 5000).
     pub heartbeat_ms: u64,
     /// SCHED_FIFO priority of each session's control thread (1-99).
     pub fifo: Option<i32>,
@@ -45,11 +49,19 @@ pub struct Config {
     pub cpu: Option<usize>,
 }
 
+/// The least heartbeat bound the page can keep, ms: its link thread beats every 100 ms, and a
+/// beat may come 150 ms late on a loaded machine (the console bench measures the gaps).
+pub const MIN_HEARTBEAT_MS: u64 = 300;
+
 /// The server's state, shared by every request and socket.
 pub struct App {
     pub store: Mutex<Box<dyn store::Store>>,
     pub data: PathBuf,
     pub token: Option<String>,
+    /// Whether the token came from `--token-file` (else it was generated and printed).
+    pub token_from_file: bool,
+    /// The name of the cookie that carries the token (this console's own).
+    pub cookie: String,
     /// Host header values that name this server (against DNS rebinding).
     pub hosts: Vec<String>,
     pub hub: live::Hub,
@@ -60,6 +72,8 @@ pub struct App {
     /// The connection that may command sessions.
     pub operator: Mutex<Option<u64>>,
     pub next_conn: AtomicU64,
+    /// How many pages are connected.
+    pub watchers: AtomicU64,
     pub heartbeat: Duration,
     /// The control thread's scheduling: SCHED_FIFO priority and CPU.
     pub realtime: (Option<i32>, Option<usize>),
@@ -81,6 +95,16 @@ impl App {
     /// The connection holding the operator's role, locked (as [`App::current`]).
     pub fn operator(&self) -> std::sync::MutexGuard<'_, Option<u64>> {
         self.operator.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Appends to the audit log; a failure is said on stderr (the action itself went ahead:
+    /// an emergency stop is never held back by its record).
+    pub fn audit(&self, who: &str, action: &str, detail: &str) {
+        if let Err(e) = self.db().audit(who, action, detail) {
+            crate::note!(
+                "warning: the audit log: {action} by {who:?} ({detail}) not recorded: {e}"
+            );
+        }
     }
 
     /// The running session's ID, if one runs.
@@ -128,8 +152,37 @@ fn token(args: &Config, addr: &SocketAddr) -> Result<(Option<String>, bool), Err
     ))
 }
 
-/// The Host values that name a server bound to `addr`.
-fn hosts(addr: &SocketAddr) -> Vec<String> {
+/// An `--allow-host` value checked: a DNS name or an IP address, with or without `:PORT`.
+fn allowed_host(h: &str) -> Result<(), Error> {
+    let (name, port) = match h.rsplit_once(':') {
+        Some((n, p)) if !n.ends_with(':') && !h.ends_with(']') => (n, Some(p)),
+        _ => (h, None),
+    };
+    let name_ok = !name.is_empty()
+        && name.len() <= 253
+        && (name.parse::<std::net::IpAddr>().is_ok()
+            || name
+                .strip_prefix('[')
+                .and_then(|n| n.strip_suffix(']'))
+                .is_some_and(|n| n.parse::<std::net::Ipv6Addr>().is_ok())
+            || name.split('.').all(|l| {
+                !l.is_empty()
+                    && l.len() <= 63
+                    && l.chars().all(|c| c.is_ascii_alphanumeric() || c == '-')
+            }));
+    let port_ok = port.is_none_or(|p| p.parse::<u16>().is_ok_and(|p| p > 0));
+    if name_ok && port_ok {
+        Ok(())
+    } else {
+        Err(Error::input(format!(
+            "--allow-host {h:?}: expected a host name or IP address, optionally with :PORT (1-65535), such as console.clinic.local or localhost:9000"
+        )))
+    }
+}
+
+/// The Host values that name a server bound to `addr`, with `allowed` (a name without a port
+/// is allowed with the server's port and without one, as a proxy on a default port sends it).
+fn hosts(addr: &SocketAddr, allowed: &[String]) -> Vec<String> {
     let port = addr.port();
     let mut h = vec![match addr {
         SocketAddr::V4(a) => format!("{}:{port}", a.ip()),
@@ -140,16 +193,29 @@ fn hosts(addr: &SocketAddr) -> Vec<String> {
             h.push(format!("{n}:{port}"));
         }
     }
+    for a in allowed {
+        if a.rsplit_once(':')
+            .is_some_and(|(n, _)| !n.ends_with(':') && !a.ends_with(']'))
+        {
+            h.push(a.clone());
+        } else {
+            h.push(format!("{a}:{port}"));
+            h.push(a.clone());
+        }
+    }
     h.dedup();
     h
 }
 
 fn check_args(args: &Config) -> Result<SocketAddr, Error> {
-    if !(100..=5000).contains(&args.heartbeat_ms) {
+    if !(MIN_HEARTBEAT_MS..=5000).contains(&args.heartbeat_ms) {
         return Err(Error::input(format!(
-            "--heartbeat-ms {}: expected 100 to 5000 ms",
+            "--heartbeat-ms {}: expected {MIN_HEARTBEAT_MS} to 5000 ms (the page's heartbeat comes every 100 ms and may be up to 150 ms late on a loaded machine)",
             args.heartbeat_ms
         )));
+    }
+    for h in &args.allow_hosts {
+        allowed_host(h)?;
     }
     args.listen.parse::<SocketAddr>().map_err(|_| {
         Error::input(format!(
@@ -187,13 +253,16 @@ pub fn serve(args: &Config, signal: Arc<AtomicUsize>) -> Result<(), Error> {
             store: Mutex::new(store),
             data: args.data.clone(),
             token: token.clone(),
-            hosts: hosts(&bound),
+            token_from_file: args.token_file.is_some(),
+            cookie: guard::cookie_name(bound.port(), token.as_deref().unwrap_or("")),
+            hosts: hosts(&bound, &args.allow_hosts),
             hub: live::Hub::new(),
             signal: flag,
             device: args.device.clone().map(|d| (d, args.address.clone())),
             current: Mutex::new(None),
             operator: Mutex::new(None),
             next_conn: AtomicU64::new(1),
+            watchers: AtomicU64::new(0),
             heartbeat: Duration::from_millis(args.heartbeat_ms),
             realtime: (args.fifo, args.cpu),
         });

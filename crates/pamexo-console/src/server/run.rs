@@ -128,7 +128,7 @@ fn limit_changes(made_for: &str, now: &str) -> Vec<String> {
 
 /// Starts a stored protocol for the operator connection `operator`; returns the session's id.
 /// One session runs at a time (one plant).
-pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64) -> Result<i64, String> {
+pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64, who: &str) -> Result<i64, String> {
     if app.running_id().is_some() {
         return Err("a session is running: one runs at a time".into());
     }
@@ -144,6 +144,11 @@ pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64) -> Result<i64, Str
         .db()
         .start_session(Some(patient), Some(protocol_id), &folder, &app.plant_name())
         .map_err(|e| e.0)?;
+    app.audit(
+        who,
+        "start",
+        &format!("session {id}: protocol {protocol_id}, patient {patient}"),
+    );
     let watch = Arc::new(Watch::new(Arc::clone(&app.signal), app.heartbeat));
     watch.beat();
     app.hub.start(

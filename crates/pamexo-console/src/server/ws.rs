@@ -4,9 +4,15 @@
 //! never refused.
 //!
 //! Messages from a page: `{"type": "claim"}`, `{"type": "release"}`, `{"type": "heartbeat"}`,
-//! `{"type": "start", "protocol": ID}`, `{"type": "stop"}`. To a page: `hello`, `role`,
+//! `{"type": "start", "protocol": ID}`, `{"type": "stop"}`, `{"type": "ack", "session": ID}`
+//! (the trip's alarm acknowledged); any may carry `"by": NAME`, the operator's name the page
+//! was given, which the audit log records. To a page: `hello`, `role`, `role_changed`,
 //! `started`, `frame`, `event`, `ended`, `stopping` (the stop was set, with the server's time),
-//! `error`.
+//! `acknowledged`, `watchers` (how many pages watch), `error`.
+//!
+//! Each socket has a budget ([`Budget`]): a page that sends more than it needs (a flood) has
+//! the excess dropped and is told once a second, so that it cannot starve the others. A stop is
+//! never dropped. A claim that changes nothing is answered to its page only.
 
 use super::App;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
@@ -28,6 +34,77 @@ fn role_message(app: &App, conn: u64) -> String {
         .to_string()
 }
 
+/// A page's message budget: a token bucket of [`Budget::BURST`] messages refilled at
+/// [`Budget::RATE`] a second. An operator's page needs 10 a second (its heartbeat) and a few
+/// commands; a watcher fewer.
+pub struct Budget {
+    tokens: f64,
+    at: std::time::Instant,
+    dropped: u64,
+    told: Option<std::time::Instant>,
+}
+
+impl Budget {
+    /// Messages a second, sustained.
+    pub const RATE: f64 = 30.0;
+    /// Messages at once.
+    pub const BURST: f64 = 60.0;
+
+    pub fn new() -> Self {
+        Budget {
+            tokens: Self::BURST,
+            at: std::time::Instant::now(),
+            dropped: 0,
+            told: None,
+        }
+    }
+
+    /// Whether one more message fits; one that does not is counted as dropped.
+    pub fn take(&mut self) -> bool {
+        let now = std::time::Instant::now();
+        let dt = now.duration_since(self.at).as_secs_f64();
+        self.at = now;
+        self.tokens = (self.tokens + dt * Self::RATE).min(Self::BURST);
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            self.dropped += 1;
+            false
+        }
+    }
+
+    /// The page's notice of what was dropped, at most once a second.
+    fn notice(&mut self) -> Option<String> {
+        let now = std::time::Instant::now();
+        if self.dropped == 0
+            || self
+                .told
+                .is_some_and(|t| now.duration_since(t).as_secs_f64() < 1.0)
+        {
+            return None;
+        }
+        self.told = Some(now);
+        let n = std::mem::take(&mut self.dropped);
+        error(format!(
+            "this page sent more than {} messages a second: {n} dropped (a stop is never dropped)",
+            Self::RATE
+        ))
+    }
+}
+
+/// The operator's name a message carries (`by`), cleaned for the audit log: at most 64
+/// characters, no control characters.
+fn by(msg: &Value) -> String {
+    msg["by"]
+        .as_str()
+        .unwrap_or("")
+        .chars()
+        .filter(|c| !c.is_control())
+        .take(64)
+        .collect()
+}
+
 async fn send(socket: &mut WebSocket, text: String) -> bool {
     socket.send(Message::Text(text.into())).await.is_ok()
 }
@@ -36,10 +113,11 @@ async fn send(socket: &mut WebSocket, text: String) -> bool {
 /// operator's role is released and the session it commands trips (operator_lost).
 async fn connection(app: Arc<App>, mut socket: WebSocket) {
     let conn = app.next_conn.fetch_add(1, Ordering::SeqCst);
+    let watchers = app.watchers.fetch_add(1, Ordering::SeqCst) + 1;
     let mut rx = app.hub.tx.subscribe();
     let running = app.running_id();
-    let hello =
-        json!({"type": "hello", "connection": conn, "running": running, "plant": app.plant_name()});
+    let hello = json!({"type": "hello", "connection": conn, "running": running, "plant": app.plant_name(),
+        "heartbeat_ms": app.heartbeat.as_millis() as u64, "alarm": app.hub.alarm()});
     if !send(&mut socket, hello.to_string()).await
         || !send(&mut socket, role_message(&app, conn)).await
     {
@@ -52,6 +130,11 @@ async fn connection(app: Arc<App>, mut socket: WebSocket) {
             }
         }
     }
+    app.hub.send(
+        json!({"type": "watchers", "pages": watchers}).to_string(),
+        false,
+    );
+    let mut budget = Budget::new();
     loop {
         tokio::select! {
             msg = rx.recv() => match msg {
@@ -62,7 +145,12 @@ async fn connection(app: Arc<App>, mut socket: WebSocket) {
             },
             incoming = socket.recv() => match incoming {
                 Some(Ok(Message::Text(t))) => {
-                    let reply = command(&app, conn, &t).await;
+                    // a stop is never dropped; anything else over the budget is
+                    let reply = match serde_json::from_str::<Value>(&t) {
+                        Err(e) => budget.take().then(|| error(format!("not a JSON message: {e}"))).flatten(),
+                        Ok(m) if m["type"] == "stop" || budget.take() => command(&app, conn, m).await,
+                        Ok(_) => budget.notice(),
+                    };
                     if let Some(r) = reply {
                         if !send(&mut socket, r).await { break }
                     }
@@ -89,6 +177,14 @@ fn release(app: &App, conn: u64) {
 
 /// The connection is gone: its role goes, and a session it commands trips.
 fn closed(app: &App, conn: u64) {
+    let left = app
+        .watchers
+        .fetch_sub(1, Ordering::SeqCst)
+        .saturating_sub(1);
+    app.hub.send(
+        json!({"type": "watchers", "pages": left}).to_string(),
+        false,
+    );
     if let Some(c) = app
         .current()
         .as_ref()
@@ -104,11 +200,7 @@ fn error(message: impl std::fmt::Display) -> Option<String> {
 }
 
 /// One command from a page; returns the reply to that page.
-async fn command(app: &Arc<App>, conn: u64, text: &str) -> Option<String> {
-    let msg: Value = match serde_json::from_str(text) {
-        Ok(v) => v,
-        Err(e) => return error(format!("not a JSON message: {e}")),
-    };
+async fn command(app: &Arc<App>, conn: u64, msg: Value) -> Option<String> {
     let is_operator = || *app.operator() == Some(conn);
     match msg["type"].as_str().unwrap_or("") {
         "heartbeat" => {
@@ -123,19 +215,32 @@ async fn command(app: &Arc<App>, conn: u64, text: &str) -> Option<String> {
             match current.as_ref().filter(|c| !c.ended) {
                 Some(c) => {
                     c.watch.emergency_stop();
-                    Some(
-                        json!({"type": "stopping", "session": c.id, "server_time": at}).to_string(),
-                    )
+                    let id = c.id;
+                    drop(current);
+                    app.audit(
+                        &by(&msg),
+                        "stop",
+                        &format!("session {id}: the emergency stop"),
+                    );
+                    Some(json!({"type": "stopping", "session": id, "server_time": at}).to_string())
                 }
                 None => error("no session is running"),
             }
         }
         "claim" => {
-            app.operator().get_or_insert(conn);
-            app.hub
-                .send(json!({"type": "role_changed"}).to_string(), false);
+            // only a change of holder is news for the other pages
+            let taken = {
+                let mut op = app.operator();
+                op.is_none().then(|| *op = Some(conn)).is_some()
+            };
+            if taken {
+                app.audit(&by(&msg), "claim", &format!("page {conn} commands"));
+                app.hub
+                    .send(json!({"type": "role_changed"}).to_string(), false);
+            }
             Some(role_message(app, conn))
         }
+        "ack" => acknowledge(app, &msg),
         "release" => {
             release(app, conn);
             Some(role_message(app, conn))
@@ -151,7 +256,9 @@ async fn command(app: &Arc<App>, conn: u64, text: &str) -> Option<String> {
                 return error("start: expected {\"protocol\": ID}");
             };
             let a = Arc::clone(app);
-            match tokio::task::spawn_blocking(move || super::run::start(&a, pid, conn)).await {
+            let who = by(&msg);
+            match tokio::task::spawn_blocking(move || super::run::start(&a, pid, conn, &who)).await
+            {
                 Ok(Ok(_)) => None,
                 Ok(Err(e)) => error(e),
                 Err(e) => error(e),
@@ -159,4 +266,30 @@ async fn command(app: &Arc<App>, conn: u64, text: &str) -> Option<String> {
         }
         other => error(format!("unknown message type {other:?}")),
     }
+}
+
+/// `ack`: the operator acknowledges the alarm of a session's trip; the audit log records who
+/// and when, and every page is told (each lifts its latched alarm).
+fn acknowledge(app: &App, msg: &Value) -> Option<String> {
+    let Some(id) = msg["session"].as_i64() else {
+        return error("ack: expected {\"session\": ID}");
+    };
+    match app.db().session(id) {
+        Ok(Some(_)) => {}
+        Ok(None) => return error(format!("ack: no session {id}")),
+        Err(e) => return error(e),
+    }
+    let who = by(msg);
+    app.hub.acknowledge(id);
+    app.audit(
+        &who,
+        "acknowledge",
+        &format!("session {id}: the trip's alarm"),
+    );
+    app.hub.send(
+        json!({"type": "acknowledged", "session": id, "by": who, "server_time": super::store::now()})
+            .to_string(),
+        false,
+    );
+    None
 }

@@ -11,6 +11,7 @@ PAMEXO_BIN names the program (default: target/release/pamexo); PAMEXO_CHROMIUM t
 (default: chromium on the PATH)."""
 
 import os
+import re
 import pathlib
 import shutil
 import subprocess
@@ -88,6 +89,7 @@ PROFILE_OK = {"name": "anna", "torque_limit_n_m": "3.5", "range_deg.flexion": "5
 
 def make_patient_and_protocol(c):
     page = c.open("#patients")
+    page.fill("#operator-name", "Ana")
     for k, v in {**PROFILE_OK, "torque_limit_n_m": "9"}.items():
         page.fill(f"#patient-form [name='{k}']", v)
     page.click("#patient-save")
@@ -126,6 +128,12 @@ def start(page):
     expect(page.locator("#role")).to_contain_text("operator")
     expect(page.locator("#protocol-select option")).not_to_have_count(0)
     page.click("#start")
+    # Start asks first, naming the patient and the protocol; Enter confirms
+    expect(page.locator("#start-confirm")).to_be_visible()
+    expect(page.locator("#start-question")).to_contain_text("anna")
+    expect(page.locator("#start-question")).to_contain_text("#")
+    page.keyboard.press("Enter")
+    expect(page.locator("#start-confirm")).to_be_hidden()
     # the live plots receive frames: the plant time moves and the frame rate is shown
     expect(page.locator("#st-time")).to_contain_text("exercise 1", timeout=60_000)
     t1 = page.locator("#st-time").inner_text()
@@ -162,6 +170,11 @@ def test_the_console_end_to_end(server, browser):
     page.keyboard.press(" ")
     expect(page.locator("body")).to_have_attribute("data-trip", "operator_stop", timeout=5_000)
     expect(page.locator("#hdr-state")).to_contain_text("TRIPPED")
+    # the trip is a latched high-priority alarm: a banner and a sound in 150-1000 Hz
+    expect(page.locator("#alarm")).to_be_visible()
+    expect(page.locator("#alarm-text")).to_contain_text("operator_stop")
+    expect(page.locator("body")).to_have_attribute("data-alarm", "latched")
+    expect(page.locator("body")).to_have_attribute("data-alarm-sound", re.compile(r"^880 Hz"))
     c.shot("review-tripped-header-1280x800")
     page.click("nav a[data-page=session]")
     expect(page.locator("#st-supervisor")).to_contain_text("TRIPPED")
@@ -169,7 +182,13 @@ def test_the_console_end_to_end(server, browser):
     assert "charge" not in page.locator("#st-valves").inner_text()
     expect(page.locator("#events li.trip")).to_contain_text("operator_stop")
     expect(page.locator("body")).to_have_attribute("data-ended", "1", timeout=15_000)
+    # the alarm stays latched after the session ended, until acknowledged
+    expect(page.locator("#alarm")).to_be_visible()
     c.shot("session-tripped-1280x800")
+    page.click("#alarm-ack")
+    expect(page.locator("#alarm")).to_be_hidden(timeout=5_000)
+    expect(page.locator("body")).to_have_attribute("data-alarm", "acknowledged")
+    expect(page.locator("#notices")).to_contain_text("acknowledged by Ana")
 
     # session 2: the operator's tab is closed; a watching tab sees the trip. Its protocol
     # repeats the exercise, so that it still runs when the tab closes on a slow machine
@@ -254,6 +273,92 @@ def test_a_dead_server_is_shown_as_unknown_and_its_lost_session_not_as_running(t
         expect(page.locator("#st-supervisor")).not_to_contain_text("armed")
         expect(page.locator("#st-valves")).to_have_text("-")
         c.shot("session-server-restarted-1280x800")
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+
+
+def serve_with(tmp_path, *extra):
+    proc = subprocess.Popen(
+        [BIN, "serve", "--listen", "127.0.0.1:0", "--data", str(tmp_path / "data"), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    url = proc.stdout.readline().strip()
+    assert url.startswith("http://"), url
+    return proc, url
+
+
+def test_a_frozen_page_trips_and_a_watchers_flood_does_not_hold_back_the_stop(tmp_path, browser):
+    proc, url = serve_with(tmp_path, "--heartbeat-ms", "2000")
+    try:
+        c = Console(browser, url)
+        make_patient_and_protocol(c)
+        page = c.page
+        page.click("nav a[data-page=plan]")
+        page.fill("#protocol-form [name='repetitions']", "8")
+        page.click("#protocol-go")
+        expect(page.locator("#protocol-done")).to_contain_text("protocol 2 made", timeout=60_000)
+        start(page)
+        # a watcher floods the server with claims: its page is told what was dropped, the
+        # operator's page keeps its role and its stop lands at once
+        watcher = Console(browser, url, size=(1024, 768))
+        wpage = watcher.open("#session")
+        expect(wpage.locator("#role")).to_contain_text("watching")
+        expect(page.locator("#notices")).to_contain_text("a page joined")
+        wpage.evaluate("() => { for (let i = 0; i < 5000; i++) sendWs({ type: 'claim' }); }")
+        expect(wpage.locator("#session-error")).to_contain_text("dropped", timeout=10_000)
+        expect(page.locator("#role")).to_contain_text("operator")
+        t0 = time.monotonic()
+        page.keyboard.press("Escape")
+        expect(page.locator("#hdr-state")).to_contain_text("TRIPPED", timeout=5_000)
+        shown = time.monotonic() - t0
+        print(f"the stop during a watcher's flood was shown {shown * 1e3:.0f} ms after the key")
+        expect(page.locator("body")).to_have_attribute("data-trip", "operator_stop")
+        expect(page.locator("body")).to_have_attribute("data-ended", "1", timeout=15_000)
+        page.click("#alarm-ack")
+        expect(page.locator("#alarm")).to_be_hidden(timeout=5_000)
+        expect(wpage.locator("#alarm")).to_be_hidden(timeout=5_000)
+
+        # the operator's page freezes (its thread busy for 4 s): its link thread stops the
+        # heartbeat, and the server trips the session (operator_lost) as the watcher sees
+        start(page)
+        expect(page.locator("#protocol-select")).to_have_value("2")
+        page.evaluate("() => { setTimeout(() => { const t = Date.now(); while (Date.now() - t < 4000) {} }, 0); }")
+        expect(wpage.locator("body")).to_have_attribute("data-trip", "operator_lost", timeout=10_000)
+        expect(wpage.locator("#alarm")).to_be_visible()
+        expect(wpage.locator("#alarm-text")).to_contain_text("operator_lost")
+        watcher.shot("alarm-operator-lost-1024x768")
+        # the audit log names who did what
+        page.click("nav a[data-page=audit]")
+        rows = page.locator("#audit-table tbody tr")
+        expect(rows.filter(has_text="acknowledge")).to_have_count(1)
+        expect(rows.filter(has_text="stop").first).to_contain_text("Ana")
+        c.shot("audit-1280x800")
+        assert c.errors == [], c.errors
+        assert watcher.errors == [], watcher.errors
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+
+
+def test_an_allowed_host_name_serves_the_console(tmp_path):
+    proc, url = serve_with(tmp_path, "--allow-host", "console.clinic.test")
+    port = url.removeprefix("http://").split("/")[0].split(":")[1]
+    try:
+        with sync_playwright() as p:
+            b = p.chromium.launch(
+                executable_path=chromium(),
+                args=["--no-sandbox", "--disable-gpu", "--host-resolver-rules=MAP console.clinic.test 127.0.0.1"],
+            )
+            c = Console(b, f"http://console.clinic.test:{port}/")
+            page = c.open("#patients")
+            expect(page.locator("#link")).to_contain_text("connected", timeout=10_000)
+            page.goto(f"http://console.clinic.test:{port}/#audit")
+            expect(page.locator("body")).to_have_attribute("data-ready", "1")
+            assert c.errors == [], c.errors
+            b.close()
     finally:
         proc.kill()
         proc.wait(timeout=10)

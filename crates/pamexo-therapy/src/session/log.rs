@@ -61,6 +61,8 @@ pub struct SessionLog {
     /// The first failed write of the session's log (a full disk, an I/O error): the session
     /// tripped on it, held the safe state and recorded what it still could.
     pub write_failed: Option<String>,
+    /// When the session started, by the wall clock: seconds since 1970 (UTC).
+    pub started_utc: f64,
 }
 
 impl SessionLog {

@@ -1,11 +1,14 @@
 // The therapist's console. Everything here only asks the server and shows what it says: the
 // control loop runs in the server, at its period, whatever this page does. The operator's page
-// sends a heartbeat; a missing one, or a closed page, trips the session in the server.
+// sends a heartbeat from its link thread (link-worker.js), while this thread is alive; a missing
+// one, or a closed page, trips the session in the server. A trip is a latched, high-priority
+// alarm (a banner, a flashing light and a sound) until someone acknowledges it.
 "use strict";
 
 const $ = (id) => document.getElementById(id);
 const state = { patients: [], patient: null, status: null, ws: null, role: "watcher", conn: null, session: null, profile: null, plan: null };
-const HEARTBEAT_MS = 100;
+const ALIVE_MS = 100; // how often this thread tells the link thread it is alive
+const DRAW_MS = 100; // the charts are redrawn at most this often: drawing must not starve the rest
 const WINDOW_POINTS = 1000; // 20 s of frames at 50 per second
 const VALVE_NAMES = { "1": "charge", "0": "block", "-1": "exhaust" };
 const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd"];
@@ -19,9 +22,11 @@ async function submitForm(method, path, body) {
 }
 
 async function api(method, path, body) {
+  const headers = { "X-Pamexo-Operator": encodeURIComponent(operatorName()) };
+  if (body !== undefined) headers["Content-Type"] = "application/json";
   const r = await fetch(path, {
     method,
-    headers: body === undefined ? {} : { "Content-Type": "application/json" },
+    headers,
     body: body === undefined ? undefined : JSON.stringify(body),
     credentials: "same-origin",
   });
@@ -51,6 +56,7 @@ function route() {
   for (const a of document.querySelectorAll("nav a")) a.classList.toggle("active", a.dataset.page === page);
   if (page === "review") loadReview();
   if (page === "progress") loadProgress();
+  if (page === "audit") loadAudit();
   if (page === "session") { loadProtocols(); claim(); }
 }
 window.addEventListener("hashchange", route);
@@ -67,8 +73,11 @@ const PASSIVE_WRIST = Object.fromEntries(
   [...document.querySelectorAll('#patient-passive input')].map((el) => [el.name, ""]));
 let editing = null;
 
+// a number as a person writes it: 59.99999999999999 (a degree converted to radians and back)
+// is 60, and no more than 10 significant digits are shown
+function shown(v) { return typeof v === "number" && Number.isFinite(v) ? String(+v.toPrecision(10)) : v; }
 function fillForm(form, values) {
-  for (const el of form.elements) if (el.name && values[el.name] !== undefined) el.value = values[el.name];
+  for (const el of form.elements) if (el.name && values[el.name] !== undefined) el.value = shown(values[el.name]);
 }
 function formValues(form) {
   const v = {};
@@ -130,11 +139,13 @@ $("patient-form").addEventListener("submit", async (ev) => {
   ev.preventDefault();
   const form = ev.target, line = $("patient-error");
   clearErrors(form, line);
+  line.className = "error";
   try {
     const r = editing ? await submitForm("PUT", `/api/patients/${editing}`, formValues(ev.target)) : await submitForm("POST", "/api/patients", formValues(ev.target));
     await loadPatients(r.id);
     editPatient(state.patients.find((p) => p.id === r.id));
     text(line, "saved");
+    line.className = "ok";
   } catch (e) { showError(form, line, e); }
 });
 $("patient-new").addEventListener("click", () => editPatient(null));
@@ -168,6 +179,8 @@ $("plan-form").addEventListener("submit", async (ev) => {
     state.plan = r;
     if (r.feasible) {
       make("p", { text: `${r.plans.length} plan(s), best first. Each was simulated on this patient's plant and stays inside the patient's limits.` }, out);
+      const v = formValues(ev.target);
+      make("p", { class: "note", id: "plan-signs", text: `Angles are signed as in every trace: flexion and radial deviation negative, extension and ulnar deviation positive. So ${v.angle_deg} deg of ${v.direction} is a peak angle near ${["flexion", "radial"].includes(v.direction) ? "−" : "+"}${v.angle_deg} deg; a plan reaches the target within the tolerance asked (${v.tolerance_deg || "the default"} deg), not exactly.` }, out);
       planTable(r.plans, out);
       $("protocol-form").hidden = false;
       text($("protocol-done"), "");
@@ -196,39 +209,58 @@ $("protocol-form").addEventListener("submit", async (ev) => {
 
 // ---------------------------------------------------------------- live socket
 function connect() {
-  const ws = new WebSocket(`ws://${location.host}/ws`);
-  state.ws = ws;
-  ws.onopen = () => { text($("link"), "connected"); $("link").className = "badge good"; state.linkLost = false; showState(); if (location.hash.startsWith("#session")) claim(); };
-  ws.onclose = () => {
-    text($("link"), "disconnected: reconnecting");
-    $("link").className = "badge bad";
-    // what the server does now is not known here: the page says so, not "running" or "armed"
-    state.linkLost = true;
-    if (state.session && document.body.dataset.ended !== String(state.session)) {
-      text($("st-supervisor"), "unknown: no connection to the server");
-      $("st-supervisor").className = "tripped";
-      text($("st-valves"), "unknown: no connection to the server");
-    }
-    showState();
-    state.role = "watcher";
-    setTimeout(connect, 1000);
+  const link = new Worker("/assets/link-worker.js");
+  state.link = link;
+  link.onmessage = (e) => {
+    const m = e.data;
+    if (m.ev === "message") onMessage(JSON.parse(m.data));
+    else if (m.ev === "open") onOpen();
+    else if (m.ev === "close") onClose();
+    else if (m.ev === "stats") state.beatGaps = m.gaps;
   };
-  ws.onmessage = (m) => onMessage(JSON.parse(m.data));
+  link.postMessage({ op: "connect", url: `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws` });
+  setInterval(() => link.postMessage({ op: "alive", aliveMs: state.aliveMs }), ALIVE_MS);
 }
-function sendWs(msg) { if (state.ws && state.ws.readyState === 1) state.ws.send(JSON.stringify(msg)); }
+function onOpen() {
+  state.linkOpen = true;
+  text($("link"), "connected");
+  $("link").className = "badge good";
+  state.linkLost = false;
+  notice("link", null);
+  showState();
+  if (location.hash.startsWith("#session")) claim();
+}
+function onClose() {
+  state.linkOpen = false;
+  text($("link"), "disconnected: reconnecting");
+  $("link").className = "badge bad";
+  // what the server does now is not known here: the page says so, not "running" or "armed"
+  state.linkLost = true;
+  notice("link", "the link to the server is lost: reconnecting (the session's state is unknown)");
+  if (state.session && document.body.dataset.ended !== String(state.session)) {
+    text($("st-supervisor"), "unknown: no connection to the server");
+    $("st-supervisor").className = "tripped";
+    text($("st-valves"), "unknown: no connection to the server");
+  }
+  showState();
+  state.role = "watcher";
+}
+function operatorName() { return ($("operator-name") && $("operator-name").value.trim()) || ""; }
+function sendWs(msg) { if (state.link && state.linkOpen) state.link.postMessage({ op: "send", msg: { ...msg, by: operatorName() } }); }
 function claim() { sendWs({ type: "claim" }); }
-setInterval(() => { if (state.role === "operator") sendWs({ type: "heartbeat" }); }, HEARTBEAT_MS);
 
 function onMessage(m) {
   switch (m.type) {
     case "hello": state.conn = m.connection; text($("plant"), `plant: ${m.plant}`); onHello(m); break;
+    case "acknowledged": onAcknowledged(m); break;
+    case "watchers": onWatchers(m); break;
     case "role": state.role = m.role; showRole(m); break;
     case "role_changed": sendWs({ type: "role" }); break;
     case "started": startLive(m); break;
     case "frame": onFrame(m); break;
     case "event": onEvent(m.event); break;
     case "ended": onEnded(m); break;
-    case "stopping": break;
+    case "stopping": document.body.dataset.stopDeliveredMs = String(m.server_time * 1000 - (state.stopAt ? state.stopAt.wall : NaN)); break;
     case "error": text($("session-error"), m.message); break;
   }
 }
@@ -253,19 +285,34 @@ async function loadProtocols() {
   }
   if (state.lastProtocol && list.some((p) => p.id === state.lastProtocol)) sel.value = state.lastProtocol;
 }
+// Start asks first, naming the patient and the protocol; the question is part of the page
+// (a browser's own dialog would stop this thread, and with it the heartbeat)
 $("start").addEventListener("click", () => {
   text($("session-error"), "");
   const id = +$("protocol-select").value;
   if (!id) { text($("session-error"), "choose a protocol"); return; }
+  const patient = state.patients.find((p) => p.id === state.patient);
+  const protocol = $("protocol-select").selectedOptions[0].textContent;
+  text($("start-question"), `Start protocol ${protocol} for ${patient ? patient.name : "this patient"}? The wrist will move.`);
+  $("start-confirm").hidden = false;
+  $("start").blur();
+  $("start-yes").focus();
+});
+$("start-no").addEventListener("click", () => { $("start-confirm").hidden = true; $("start-no").blur(); });
+$("start-yes").addEventListener("click", () => {
+  $("start-confirm").hidden = true;
+  const id = +$("protocol-select").value;
   text($("st-session"), "starting: checking the protocol (its preflight simulates it) ...");
   showState();
   // the button must not keep the focus: Space is the emergency stop
-  $("start").blur();
+  $("start-yes").blur();
   sendWs({ type: "start", protocol: id });
 });
 $("claim").addEventListener("click", claim);
 
 function emergencyStop() {
+  // when the stop was pressed, by the page's clock and the wall clock (for the console's bench)
+  state.stopAt = { page: performance.now(), wall: Date.now() };
   for (const id of ["estop", "estop-all"]) {
     $(id).classList.add("pressed");
     setTimeout(() => $(id).classList.remove("pressed"), 300);
@@ -289,6 +336,10 @@ document.addEventListener("keydown", (e) => {
 // running and that no longer runs ended while the page could not hear it (the server may have
 // died): the page does not go on showing it as running or armed.
 function onHello(m) {
+  // the link thread's heartbeat stops when this thread has been silent for this long: short
+  // enough that the server's bound trips a frozen page, long enough for a slow frame
+  state.aliveMs = Math.max(200, (m.heartbeat_ms || 500) - 150);
+  if (m.alarm) raiseAlarm(m.alarm);
   const shown = state.session;
   if (shown && m.running !== shown && document.body.dataset.ended !== String(shown)) {
     text($("st-session"), `#${shown}: not running on the server any more (its status is in Review)`);
@@ -303,6 +354,10 @@ function onHello(m) {
 // The header's copy of the session's state, shown on every page: the session and the
 // supervisor as the session page has them
 function showState() {
+  if (state.stopAt && $("st-supervisor").className === "tripped" && !state.stopShown) {
+    state.stopShown = true;
+    document.body.dataset.stopShownMs = String(performance.now() - state.stopAt.page);
+  }
   const session = $("st-session").textContent;
   const sup = $("st-supervisor");
   const h = $("hdr-state");
@@ -322,13 +377,13 @@ const live = { charts: [], data: null, dirty: false, frames: 0, fpsAt: performan
 
 // A live chart with its legend above the plot (clear of the data): solid lines are measured,
 // dashed ones are the patient's limits.
-function chart(title, series, ylabel, parent) {
+function chart(title, series, ylabel, parent, yRange) {
   const box = make("div", { class: "chart" }, parent);
   make("h4", { text: title }, box);
   legendFor(box, series);
   const opts = {
     width: chartWidth(parent), height: 160,
-    scales: { x: { time: false } },
+    scales: { x: { time: false }, ...(yRange ? { y: { range: yRange } } : {}) },
     series: [{ label: "time (s)" }, ...series],
     axes: [{ label: "time (s)", size: 40 }, { label: ylabel, size: 60 }],
     legend: { show: false },
@@ -350,6 +405,8 @@ window.addEventListener("resize", () => { for (const c of live.charts) c.setSize
 
 function startLive(m) {
   state.session = m.session;
+  state.stopAt = null;
+  state.stopShown = false;
   state.profile = m.profile;
   live.period = m.period_ms;
   const p = m.profile;
@@ -370,14 +427,14 @@ function startLive(m) {
   host.textContent = "";
   const dash = [6, 4];
   live.charts = [
-    chart("joint angles, with the permitted range", [
+    chart("joint angles (the span of the movement; a permitted limit inside it dashed)", [
       { label: "θ fe (deg)", stroke: COLOURS[0], width: 2 },
       { label: "θ ru (deg)", stroke: COLOURS[1], width: 2 },
       { label: "fe permitted range", stroke: COLOURS[0], dash },
       { label: "", stroke: COLOURS[0], dash, legend: false },
       { label: "ru permitted range", stroke: COLOURS[1], dash },
       { label: "", stroke: COLOURS[1], dash, legend: false },
-    ], "deg", host),
+    ], "deg", host, angleRange),
     chart("muscle torque, with the patient's limit", [
       { label: "τ fe (N·m)", stroke: COLOURS[0], width: 2 },
       { label: "τ ru (N·m)", stroke: COLOURS[1], width: 2 },
@@ -394,6 +451,16 @@ function startLive(m) {
   live.data = live.charts.map((c) => c.series.map(() => []));
 }
 
+// The angle chart spans the movement (at least ±2 deg around it), not the whole permitted
+// range: a 5 deg movement must not be a flat line. A limit within the span is drawn dashed.
+function angleRange() {
+  const d = live.data && live.data[0];
+  let lo = Infinity, hi = -Infinity;
+  for (const s of d ? [d[1], d[2]] : []) for (const v of s) { if (v < lo) lo = v; if (v > hi) hi = v; }
+  if (!Number.isFinite(lo)) return [-5, 5];
+  const pad = Math.max(2, 0.15 * (hi - lo));
+  return [Math.floor(lo - pad), Math.ceil(hi + pad)];
+}
 function push(arr, v) { arr.push(v); if (arr.length > WINDOW_POINTS) arr.shift(); }
 
 function onFrame(f) {
@@ -415,10 +482,16 @@ function onFrame(f) {
   live.dirty = true;
   live.last = f;
   live.frames++;
+  if (f.missed_deadlines > (live.missed || 0)) {
+    live.missed = f.missed_deadlines;
+    notice("deadline", `the control loop missed ${f.missed_deadlines} deadline(s) of ${f.periods} periods`);
+  }
 }
 
 function draw() {
-  if (live.dirty && live.data) {
+  const t0 = performance.now();
+  if (live.dirty && live.data && t0 - (live.drawnAt || 0) >= DRAW_MS) {
+    live.drawnAt = t0;
     live.charts.forEach((c, i) => c.setData(live.data[i]));
     const f = live.last;
     live.wrist([0, 1].map((k) => ({ deg: f.angle_deg[k], muscles: [0, 1].map((j) => ({ p: f.pressure_bar_abs[2 * k + j], valve: f.valves[2 * k + j], contraction: null })) })));
@@ -462,6 +535,7 @@ function onEvent(e) {
     text($("st-supervisor"), `TRIPPED: ${e.reaction} (${live.trip})`);
     $("st-supervisor").className = "tripped";
     showState();
+    raiseAlarm({ session: state.session, kind: e.kind, cause: e.cause, reaction: e.reaction, time_s: e.time_s });
   }
   const ol = $("events");
   ol.scrollTop = ol.scrollHeight;
@@ -471,6 +545,83 @@ function onEnded(m) {
   showState();
   document.body.dataset.ended = String(m.session);
   live.trip = null;
+}
+
+
+// ---------------------------------------------------------------- alarms
+// A trip is a high-priority alarm (IEC 60601-1-8): a red banner, a flashing light and a sound,
+// latched until someone acknowledges it (the server records who and when, and tells every
+// page). Lower-priority conditions are notices, shown without a sound.
+const alarm = { current: null, audio: null, timer: null };
+function audioContext() {
+  if (!alarm.audio) {
+    const Ctx = window.AudioContext || window.webkitAudioContext;
+    if (Ctx) alarm.audio = new Ctx();
+  }
+  return alarm.audio;
+}
+// a browser lets a page sound only after a gesture: the first click or key prepares the sound
+for (const ev of ["pointerdown", "keydown"]) document.addEventListener(ev, () => { const a = audioContext(); if (a && a.state === "suspended") a.resume(); }, { capture: true });
+// the high-priority burst: five pulses of 150 ms at ALARM_HZ with its octave, every 2.5 s
+const ALARM_HZ = 880;
+function burst() {
+  const a = audioContext();
+  if (!a) return;
+  const t = a.currentTime;
+  for (let i = 0; i < 5; i++) {
+    const start = t + i * 0.25 + (i >= 3 ? 0.35 : 0);
+    for (const [hz, level] of [[ALARM_HZ, 0.25], [ALARM_HZ / 2, 0.12]]) {
+      const o = a.createOscillator(), g = a.createGain();
+      o.frequency.value = hz;
+      g.gain.setValueAtTime(0, start);
+      g.gain.linearRampToValueAtTime(level, start + 0.02);
+      g.gain.setValueAtTime(level, start + 0.13);
+      g.gain.linearRampToValueAtTime(0, start + 0.15);
+      o.connect(g).connect(a.destination);
+      o.start(start);
+      o.stop(start + 0.16);
+    }
+  }
+  document.body.dataset.alarmSound = `${ALARM_HZ} Hz, ${a.state}`;
+}
+function raiseAlarm(a) {
+  if (alarm.current && alarm.current.session === a.session) return;
+  alarm.current = a;
+  text($("alarm-text"), `TRIP, session #${a.session}: ${a.kind}: ${a.cause} (safe state: ${a.reaction})`);
+  $("alarm").hidden = false;
+  document.body.dataset.alarm = "latched";
+  clearInterval(alarm.timer);
+  burst();
+  alarm.timer = setInterval(burst, 2500);
+}
+function onAcknowledged(m) {
+  if (!alarm.current || alarm.current.session !== m.session) return;
+  clearInterval(alarm.timer);
+  alarm.current = null;
+  $("alarm").hidden = true;
+  document.body.dataset.alarm = "acknowledged";
+  notice("ack", `the trip of session #${m.session} was acknowledged${m.by ? ` by ${m.by}` : ""} at ${new Date(m.server_time * 1000).toLocaleTimeString()}`);
+}
+$("alarm-ack").addEventListener("click", () => {
+  if (alarm.current) sendWs({ type: "ack", session: alarm.current.session });
+  $("alarm-ack").blur();
+});
+// a notice stays for NOTICE_MS (the lost link's, until the link is back)
+const NOTICE_MS = 20000;
+const notices = new Map();
+const noticeTimers = new Map();
+function notice(key, message) {
+  if (message) notices.set(key, message); else notices.delete(key);
+  clearTimeout(noticeTimers.get(key));
+  if (message && key !== "link") noticeTimers.set(key, setTimeout(() => notice(key, null), NOTICE_MS));
+  const el = $("notices");
+  el.textContent = "";
+  for (const m of notices.values()) make("li", { text: m }, el);
+  el.hidden = notices.size === 0;
+}
+function onWatchers(m) {
+  if (m.pages > (state.pages || 1)) notice("watchers", `a page joined: ${m.pages} pages are watching`);
+  state.pages = m.pages;
 }
 
 // ---------------------------------------------------------------- review and progress
@@ -515,17 +666,19 @@ async function loadProgress() {
   text($("progress-total"), "");
   if (!state.patient) return;
   const list = await api("GET", `/api/patients/${state.patient}/progress`);
-  let total = 0, trips = 0;
+  let total = 0, trips = 0, stops = 0;
   list.forEach((s, i) => {
     total += s.duration_s || 0;
     if (s.trip) trips++;
+    if (s.stopped_by_operator) stops++;
     const tr = make("tr", {}, tb);
-    for (const v of [String(i + 1), when(s.started), fmt(s.flexion_deg, 1), fmt(s.extension_deg, 1), fmt(s.radial_deg, 1), fmt(s.ulnar_deg, 1), fmt(s.duration_s, 1), s.trip || "none"]) make("td", { text: v }, tr);
+    const end = s.trip ? `trip: ${s.trip}` : (s.stopped_by_operator ? "stopped by the operator" : (s.status === "completed" ? "completed" : s.status));
+    for (const v of [String(i + 1), when(s.started), fmt(s.flexion_deg, 1), fmt(s.extension_deg, 1), fmt(s.radial_deg, 1), fmt(s.ulnar_deg, 1), fmt(s.duration_s, 1), end]) make("td", { text: v }, tr);
   });
-  text($("progress-total"), `${list.length} session(s), ${fmt(total / 60, 1)} min in therapy, ${trips} with a trip.`);
+  text($("progress-total"), `${list.length} session(s), ${fmt(total / 60, 1)} min in therapy, ${trips} with a trip, ${stops} stopped by the operator. The chart shows the range that completed sessions reached; a stopped or tripped session did not finish its movements, so it is left out of the chart (its row says what it reached).`);
   if (!list.length) return;
   const x = list.map((_, i) => i + 1);
-  const ys = ["flexion_deg", "extension_deg", "radial_deg", "ulnar_deg"].map((k) => list.map((s) => s[k] ?? null));
+  const ys = ["flexion_deg", "extension_deg", "radial_deg", "ulnar_deg"].map((k) => list.map((s) => (s.status === "completed" ? s[k] ?? null : null)));
   const series = ["flexion", "extension", "radial", "ulnar"].map((n, i) => ({ label: `${n} reached (deg)`, stroke: COLOURS[i], width: 2, points: { show: true, size: 7 } }));
   legendFor(host, series);
   new uPlot({
@@ -537,9 +690,21 @@ async function loadProgress() {
   }, [x, ...ys], host);
 }
 
+async function loadAudit() {
+  const tb = $("audit-table").querySelector("tbody");
+  tb.textContent = "";
+  for (const e of await api("GET", "/api/audit")) {
+    const tr = make("tr", {}, tb);
+    for (const v of [String(e.id), when(e.time), e.who || "(no name)", e.action, e.detail]) make("td", { text: v }, tr);
+  }
+}
+
 // ---------------------------------------------------------------- start
 (async function main() {
   try {
+    const name = $("operator-name");
+    name.value = localStorage.getItem("pamexo-operator") || "";
+    name.addEventListener("change", () => localStorage.setItem("pamexo-operator", name.value.trim()));
     state.status = await api("GET", "/api/status");
     await loadPatients();
     editPatient(null);

@@ -81,6 +81,17 @@ pub struct SessionRow {
     pub summary: Option<Value>,
 }
 
+/// One entry of the audit log: who did what, when (seconds since 1970).
+#[derive(Debug, Clone)]
+pub struct AuditRow {
+    pub id: i64,
+    pub time: f64,
+    /// The operator's name as the page gave it ("" when none was given).
+    pub who: String,
+    pub action: String,
+    pub detail: String,
+}
+
 /// What the console keeps: patients, requests and their plans, protocols, and the index of
 /// sessions (whose trace and events stay files in their folders). Every method is one short
 /// transaction; a failure names the store and what failed.
@@ -160,6 +171,12 @@ pub trait Store: Send {
         verdict: &str,
         summary: &Value,
     ) -> Result<i64>;
+
+    /// Appends an entry to the audit log (append-only: no entry is changed or removed).
+    fn audit(&self, who: &str, action: &str, detail: &str) -> Result<()>;
+
+    /// The audit log, oldest first.
+    fn audit_log(&self) -> Result<Vec<AuditRow>>;
 }
 
 /// A session row as the pages take it.

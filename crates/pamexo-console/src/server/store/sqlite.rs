@@ -2,13 +2,14 @@
 //! synchronous writes). The schema is versioned by `PRAGMA user_version`; its migrations take
 //! an older file to the present one.
 
-use super::{now, PatientRow, PlanRow, Result, SessionRow, Store, StoreError};
+use super::{now, AuditRow, PatientRow, PlanRow, Result, SessionRow, Store, StoreError};
 use rusqlite::{params, Connection, OptionalExtension};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 /// The schema, one migration per version (version = index + 1).
-const MIGRATIONS: &[&str] = &["
+const MIGRATIONS: &[&str] = &[
+    "
 CREATE TABLE patients (
     id INTEGER PRIMARY KEY,
     name TEXT NOT NULL UNIQUE,
@@ -52,7 +53,21 @@ CREATE TABLE sessions (
     summary TEXT
 );
 CREATE INDEX sessions_by_patient ON sessions(patient_id, started);
-"];
+",
+    "
+CREATE TABLE audit (
+    id INTEGER PRIMARY KEY,
+    time REAL NOT NULL,
+    who TEXT NOT NULL,
+    action TEXT NOT NULL,
+    detail TEXT NOT NULL
+);
+CREATE TRIGGER audit_is_append_only_update BEFORE UPDATE ON audit
+BEGIN SELECT RAISE(ABORT, 'the audit log is append-only'); END;
+CREATE TRIGGER audit_is_append_only_delete BEFORE DELETE ON audit
+BEGIN SELECT RAISE(ABORT, 'the audit log is append-only'); END;
+",
+];
 
 fn db(e: rusqlite::Error) -> StoreError {
     StoreError(format!("the store: {e}"))
@@ -377,6 +392,35 @@ impl Store for SqliteStore {
             .map_err(db)?;
         Ok(self.conn.last_insert_rowid())
     }
+
+    fn audit(&self, who: &str, action: &str, detail: &str) -> Result<()> {
+        self.conn
+            .execute(
+                "INSERT INTO audit (time, who, action, detail) VALUES (?1, ?2, ?3, ?4)",
+                params![now(), who, action, detail],
+            )
+            .map_err(db)?;
+        Ok(())
+    }
+
+    fn audit_log(&self) -> Result<Vec<AuditRow>> {
+        let mut q = self
+            .conn
+            .prepare("SELECT id, time, who, action, detail FROM audit ORDER BY id")
+            .map_err(db)?;
+        let rows = q
+            .query_map([], |r| {
+                Ok(AuditRow {
+                    id: r.get(0)?,
+                    time: r.get(1)?,
+                    who: r.get(2)?,
+                    action: r.get(3)?,
+                    detail: r.get(4)?,
+                })
+            })
+            .map_err(db)?;
+        rows.collect::<std::result::Result<_, _>>().map_err(db)
+    }
 }
 
 #[cfg(test)]
@@ -418,5 +462,24 @@ mod tests {
         };
         let s = SqliteStore::open(dir.path()).unwrap();
         assert_eq!(s.session(id).unwrap().unwrap().status, "lost");
+    }
+
+    #[test]
+    fn the_audit_log_keeps_every_entry_in_order_and_refuses_changes() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = SqliteStore::open(dir.path()).unwrap();
+        s.audit("ana", "start", "session 1").unwrap();
+        s.audit("", "stop", "session 1").unwrap();
+        let log = s.audit_log().unwrap();
+        assert_eq!(log.len(), 2);
+        assert_eq!(
+            (log[0].who.as_str(), log[1].action.as_str()),
+            ("ana", "stop")
+        );
+        for sql in ["UPDATE audit SET who = 'x'", "DELETE FROM audit"] {
+            let e = s.conn.execute(sql, []).unwrap_err().to_string();
+            assert!(e.contains("append-only"), "{sql}: {e}");
+        }
+        assert_eq!(s.audit_log().unwrap().len(), 2);
     }
 }
