@@ -48,8 +48,10 @@ fn without_the_token_every_request_and_the_socket_get_401() {
         assert_eq!(st, 401, "{path}: {}", body(&b));
     }
     let wrong = format!("Bearer {TOKEN}x");
-    let (st, _, _) = s.raw("GET", "/api/status", &[("Authorization", &wrong)], None);
+    let (st, _, b) = s.raw("GET", "/api/status", &[("Authorization", &wrong)], None);
     assert_eq!(st, 401);
+    // the console's token is in its --token-file: the text says so, not "the printed address"
+    assert!(body(&b).contains("--token-file"), "{}", body(&b));
     assert!(
         s.socket(&[]).is_err(),
         "the upgrade without a token must be refused"
@@ -555,6 +557,23 @@ fn import_indexes_session_folders_under_their_patient() {
     assert!(String::from_utf8_lossy(&again.stdout).contains("indexed already"));
     let bad = common::pamexo(&["import", "--data", "data", "nowhere"], dir.path());
     assert_eq!(bad.status.code(), Some(2));
+    // dated when the session ran (its summary says), not when it was imported
+    let summary = common::read_json(&dir.path().join("s1/summary.json"));
+    let ran = summary["started_utc_s"]
+        .as_f64()
+        .expect("the session's start in its summary");
+    let copy = dir.path().join("copy");
+    std::fs::create_dir(&copy).unwrap();
+    for f in ["trace.csv", "events.jsonl", "summary.json"] {
+        std::fs::copy(dir.path().join("s1").join(f), copy.join(f)).unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(1100));
+    let out = common::pamexo(&["import", "--data", "data2", "copy"], dir.path());
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let s2 = Server::start(bin(), &dir.path().join("data2"), "127.0.0.1:0", &[]);
+    let imported = s2.call("GET", "/api/sessions/1", None);
+    assert_eq!(imported["started"].as_f64(), Some(ran), "{imported}");
+    drop(s2);
     let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
     let patients = s.call("GET", "/api/patients", None);
     assert_eq!(patients[0]["name"], "passive", "{patients}");
@@ -792,4 +811,32 @@ fn a_watchers_flood_is_dropped_and_the_operators_stop_still_lands() {
     let took = at - t0;
     eprintln!("stop answered {took:?} after it was sent, during the flood");
     assert!(took < Duration::from_millis(200), "{took:?}");
+}
+
+#[test]
+fn a_protocols_repetitions_must_be_a_whole_number_and_are_refused_at_their_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
+    s.protocol("reps", 1);
+    for bad in ["2.5", "0", "-1", "many"] {
+        let body_ = json!({ "repetitions": bad }).to_string();
+        let (st, _, b) = s.raw(
+            "POST",
+            "/api/plans/1/protocols",
+            &[],
+            Some(body_.as_bytes()),
+        );
+        assert_eq!(st, 422, "{bad}: {}", body(&b));
+        let e: Value = serde_json::from_slice(&b).unwrap();
+        assert_eq!(e["field"], "repetitions", "{e}");
+        assert_eq!(e["value"], bad, "{e}");
+        assert!(e["error"].as_str().unwrap().contains("whole number"), "{e}");
+    }
+    let (st, _, b) = s.raw(
+        "POST",
+        "/api/plans/1/protocols",
+        &[],
+        Some(br#"{"repetitions": "3"}"#),
+    );
+    assert_eq!(st, 200, "{}", body(&b));
 }

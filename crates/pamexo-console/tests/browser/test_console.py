@@ -102,6 +102,11 @@ def make_patient_and_protocol(c):
     page.fill("#patient-form [name='torque_limit_n_m']", PROFILE_OK["torque_limit_n_m"])
     page.click("#patient-save")
     expect(page.locator("#patient-error")).to_have_text("saved")
+    # a success in the success style; the stored values read back as typed (50, not
+    # 49.99999999999999 after degrees to radians and back)
+    expect(page.locator("#patient-error")).to_have_class("ok")
+    expect(page.locator("#patient-form [name='range_deg.flexion']")).to_have_value("50")
+    expect(page.locator("#patient-form [name='range_deg.extension']")).to_have_value("52")
     expect(page.locator("#patients-table tbody tr")).to_have_count(1)
 
     page.click("nav a[data-page=plan]")
@@ -116,6 +121,9 @@ def make_patient_and_protocol(c):
     page.click("#plan-go")
     expect(page.locator("#protocol-form")).to_be_visible(timeout=60_000)
     expect(page.locator("#plan-result table.plans tbody tr").first).to_be_visible()
+    # the table's signed angles are explained: 5 deg of flexion peaks near -5
+    expect(page.locator("#plan-signs")).to_contain_text("flexion and radial deviation negative")
+    expect(page.locator("#plan-signs")).to_contain_text("near −5 deg")
     page.click("#protocol-go")
     expect(page.locator("#protocol-done")).to_contain_text("made", timeout=60_000)
     frame = page.frame_locator("#plan-frame")
@@ -149,6 +157,9 @@ def start(page):
     assert fps > 0, "no frames counted"
     print(f"frames counted by the page: {fps:.0f} per second")
     assert page.locator("#charts .chart canvas").count() == 4
+    # the angle chart spans the movement (5 deg), not the permitted range (-50 to 52 deg)
+    lo, hi = page.evaluate("() => [live.charts[0].scales.y.min, live.charts[0].scales.y.max]")
+    assert hi - lo < 30, (lo, hi)
     assert page.locator("#wrist-views svg").count() >= 2
 
 
@@ -223,6 +234,10 @@ def test_the_console_end_to_end(server, browser):
     watcher.shot("review-1024x768")
     wpage.click("nav a[data-page=progress]")
     expect(wpage.locator("#progress-table tbody tr")).to_have_count(2)
+    # the operator's stop is a stop, the lost operator a trip; neither is drawn as a range
+    expect(wpage.locator("#progress-total")).to_contain_text("1 with a trip, 1 stopped by the operator")
+    expect(wpage.locator("#progress-table tbody tr").nth(0)).to_contain_text("stopped by the operator")
+    expect(wpage.locator("#progress-table tbody tr").nth(1)).to_contain_text("trip: operator_lost")
     expect(wpage.locator("#progress-chart canvas")).to_have_count(1)
     watcher.shot("progress-1024x768")
     big = Console(browser, server)
