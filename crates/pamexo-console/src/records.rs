@@ -28,7 +28,29 @@ pub fn plan_json(p: &Plan, direction: Direction) -> serde_json::Value {
         "time_to_target_s": q.time_to_target,
         "air_used_g": q.air_used,
         "score": p.score,
+        "exercise": exercise_of(&p.settings, direction),
     })
+}
+
+/// A plan's settings as a protocol's exercise gives them (`[exercise.mode1]` or
+/// `[exercise.mode2]`), so that any plan of a list can become a protocol as it was planned.
+fn exercise_of(s: &pamexo_therapy::planner::Settings, direction: Direction) -> serde_json::Value {
+    use pamexo_therapy::planner::Settings;
+    match *s {
+        Settings::Mode1 {
+            p_init,
+            actuation,
+            hold,
+        } => json!({"mode1": {"direction": direction.name(),
+            "p_init_bar_abs": p_init / 1e5, "actuation_time_s": actuation, "hold_time_s": hold}}),
+        Settings::Mode2 {
+            p_init,
+            frequency,
+            cycles,
+        } => json!({"mode2": {"direction": direction.name(),
+            "p_init_bar_abs": p_init / 1e5, "frequency_hz": frequency, "cycles": cycles}}),
+        Settings::Track { .. } => serde_json::Value::Null,
+    }
 }
 
 /// One breach in words.

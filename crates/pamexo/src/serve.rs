@@ -32,6 +32,17 @@ pub struct Args {
     /// allowed without it.
     #[arg(long = "allow-host", value_name = "NAME")]
     pub allow_host: Vec<String>,
+    /// Serve HTTPS (TLS by rustls) with this certificate chain, PEM; with --tls-key.
+    #[arg(long, requires = "tls_key", value_name = "FILE")]
+    pub tls_cert: Option<PathBuf>,
+    /// The certificate's private key, PEM.
+    #[arg(long, requires = "tls_cert", value_name = "FILE")]
+    pub tls_key: Option<PathBuf>,
+    /// With --tls-cert and --tls-key that do not exist yet: make a self-signed pair for the
+    /// console's names (its address, localhost on loopback, every --allow-host) and write it
+    /// there (the key readable by its owner only); an existing pair is used, never replaced.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_generate: bool,
     /// The operator's page must send a heartbeat at least this often, ms (300 to 5000); a
     /// later one, or a closed page, trips the session (operator_lost). The page beats every
     /// 100 ms, from a thread of its own.
@@ -56,6 +67,15 @@ pub fn serve_command(args: &Args) -> Result<(), Failure> {
         address: args.address.clone(),
         token_file: args.token_file.clone(),
         allow_hosts: args.allow_host.clone(),
+        tls: args
+            .tls_cert
+            .clone()
+            .zip(args.tls_key.clone())
+            .map(|(cert, key)| pamexo_console::server::tls::Tls {
+                cert,
+                key,
+                generate: args.tls_generate,
+            }),
         heartbeat_ms: args.heartbeat_ms,
         fifo: args.fifo,
         cpu: args.cpu,

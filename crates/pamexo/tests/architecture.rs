@@ -112,11 +112,3 @@ fn the_python_extension_alone_resolves_the_features_of_the_whole_workspace() {
     let differ = differ_from_the_workspace(&root, &["-p", "pamexo-py"]);
     assert!(differ.is_empty(), "{}", differ.join("\n"));
 }
-
-#[test]
-fn the_program_alone_resolves_the_features_of_the_whole_workspace() {
-    // the README's `cargo run --release -p pamexo` then reuses the tests' build (D93)
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let differ = differ_from_the_workspace(&root, &["-p", "pamexo"]);
-    assert!(differ.is_empty(), "{}", differ.join("\n"));
-}

@@ -840,3 +840,172 @@ fn a_protocols_repetitions_must_be_a_whole_number_and_are_refused_at_their_field
     );
     assert_eq!(st, 200, "{}", body(&b));
 }
+
+#[test]
+fn tls_makes_a_self_signed_pair_once_uses_it_after_and_refuses_half_a_pair() {
+    let dir = tempfile::tempdir().unwrap();
+    let (cert, key) = (dir.path().join("cert.pem"), dir.path().join("key.pem"));
+    let (c, k) = (cert.to_str().unwrap(), key.to_str().unwrap());
+    let args = [
+        "--tls-cert",
+        c,
+        "--tls-key",
+        k,
+        "--tls-generate",
+        "--allow-host",
+        "console.clinic.test",
+    ];
+    let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &args);
+    assert!(s.url.starts_with("https://127.0.0.1:"), "{}", s.url);
+    let pem = std::fs::read_to_string(&cert).unwrap();
+    assert!(pem.starts_with("-----BEGIN CERTIFICATE-----"), "{pem}");
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(&key).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o600, "the key is its owner's only");
+    // plain HTTP to the TLS port is not served
+    {
+        use std::io::{Read, Write};
+        let mut t = std::net::TcpStream::connect(&s.addr).unwrap();
+        t.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        t.write_all(b"GET /api/status HTTP/1.1\r\nHost: x\r\n\r\n")
+            .unwrap();
+        let mut got = Vec::new();
+        let _ = t.read_to_end(&mut got);
+        assert!(!String::from_utf8_lossy(&got).contains("200 OK"), "{got:?}");
+    }
+    drop(s);
+    // a second start uses the pair as it is
+    let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &args);
+    assert!(s.url.starts_with("https://"), "{}", s.url);
+    drop(s);
+    assert_eq!(
+        std::fs::read_to_string(&cert).unwrap(),
+        pem,
+        "the certificate is not replaced"
+    );
+    // half a pair is refused, naming both files, and nothing is written
+    std::fs::remove_file(&key).unwrap();
+    let out = common::pamexo(
+        &[
+            "serve",
+            "--data",
+            "d2",
+            "--listen",
+            "127.0.0.1:0",
+            "--tls-cert",
+            c,
+            "--tls-key",
+            k,
+            "--tls-generate",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", common::stderr(&out));
+    assert!(
+        common::stderr(&out).contains("key.pem (missing)"),
+        "{}",
+        common::stderr(&out)
+    );
+    assert!(!key.exists());
+    // a file that is no PEM pair is refused at the start, naming the files
+    std::fs::write(&key, "not a key\n").unwrap();
+    let out = common::pamexo(
+        &[
+            "serve",
+            "--data",
+            "d3",
+            "--listen",
+            "127.0.0.1:0",
+            "--tls-cert",
+            c,
+            "--tls-key",
+            k,
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", common::stderr(&out));
+    assert!(
+        common::stderr(&out).contains("expected a PEM certificate chain"),
+        "{}",
+        common::stderr(&out)
+    );
+    assert!(
+        !dir.path().join("d3").exists(),
+        "nothing is created for a refused start"
+    );
+    // a key without its certificate is refused by the arguments
+    let out = common::pamexo(&["serve", "--data", "d4", "--tls-key", k], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn any_plan_of_the_list_can_become_a_protocol_and_an_archived_one_no_longer_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
+    let first = s.protocol("choose", 1);
+    let plan = s.call("GET", "/api/plans/1", None);
+    let n = plan["plans"].as_array().map_or(0, Vec::len);
+    assert!(n >= 2, "{plan}");
+    // the second plan keeps its own settings; the first is the request, planned at start
+    let second = s.call(
+        "POST",
+        "/api/plans/1/protocols",
+        Some(json!({"plan": "2", "repetitions": "1"})),
+    );
+    let text = second["protocol"].as_str().unwrap();
+    assert!(
+        text.contains("[exercise.mode1]") || text.contains("[exercise.mode2]"),
+        "{text}"
+    );
+    assert!(!text.contains("[exercise.request]"), "{text}");
+    let want = plan["plans"][1]["exercise"].to_string();
+    assert!(want.contains("p_init_bar_abs"), "{want}");
+    for bad in ["0", &(n + 1).to_string(), "two"] {
+        let b = json!({ "plan": bad }).to_string();
+        let (st, _, r) = s.raw("POST", "/api/plans/1/protocols", &[], Some(b.as_bytes()));
+        assert_eq!(st, 422, "{bad}: {}", body(&r));
+        let e: Value = serde_json::from_slice(&r).unwrap();
+        assert_eq!(e["field"], "plan", "{e}");
+    }
+    // archived: out of the list, refused at start, its record kept
+    let id = second["id"].as_i64().unwrap();
+    let who = [("X-Pamexo-Operator", "Ana")];
+    let (st, _, _) = s.raw(
+        "POST",
+        &format!("/api/protocols/{id}/archive"),
+        &who,
+        Some(b"{}"),
+    );
+    assert_eq!(st, 200);
+    let list = s.call("GET", "/api/patients/1/protocols", None);
+    let ids: Vec<i64> = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["id"].as_i64().unwrap())
+        .collect();
+    assert_eq!(ids, [first], "{list}");
+    let mut ws = s.live();
+    send(&mut ws, json!({"type": "claim"}));
+    send(&mut ws, json!({"type": "start", "protocol": id}));
+    let (e, _) = until(&mut ws, Duration::from_secs(10), false, |m| {
+        m["type"] == "error"
+    })
+    .unwrap();
+    assert!(e["message"].as_str().unwrap().contains("archived"), "{e}");
+    let (st, _, _) = s.raw(
+        "POST",
+        &format!("/api/protocols/{id}/archive"),
+        &who,
+        Some(b"{}"),
+    );
+    assert_eq!(st, 404, "archived once");
+    let (st, _, _) = s.raw("POST", "/api/patients/1/archive", &who, Some(b"{}"));
+    assert_eq!(st, 200);
+    assert_eq!(s.call("GET", "/api/patients", None), json!([]));
+    let log = s.call("GET", "/api/audit", None).to_string();
+    assert!(
+        log.contains("archive protocol") && log.contains("archive patient"),
+        "{log}"
+    );
+}

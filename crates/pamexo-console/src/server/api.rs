@@ -67,6 +67,8 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/sessions/{id}", get(session))
         .route("/api/sessions/{id}/report", get(session_report))
         .route("/api/sessions/{id}/files/{name}", get(session_file))
+        .route("/api/patients/{id}/archive", post(archive_patient))
+        .route("/api/protocols/{id}/archive", post(archive_protocol))
         .route("/api/audit", get(audit_log))
         .route("/api/audit.csv", get(audit_csv))
         .route("/ws", get(super::ws::upgrade))
@@ -335,6 +337,30 @@ async fn update_patient(
     Ok(Json(json!({"id": id})))
 }
 
+/// `POST /api/patients/{id}/archive`: the patient leaves the lists; the records stay.
+async fn archive_patient(State(app): Shared, Path(id): Path<i64>, who: Operator) -> ApiResult {
+    let name = app.db().patient(id)?.map(|p| p.name);
+    if !app.db().archive_patient(id)? {
+        return Err(ApiError::not_found("patient (or it is archived already)"));
+    }
+    app.audit(
+        &who.0,
+        "archive patient",
+        &format!("patient {id} ({})", name.unwrap_or_default()),
+    );
+    Ok(Json(json!({"id": id, "archived": true})))
+}
+
+/// `POST /api/protocols/{id}/archive`: the protocol leaves its patient's list and no longer
+/// starts; its record and its sessions stay.
+async fn archive_protocol(State(app): Shared, Path(id): Path<i64>, who: Operator) -> ApiResult {
+    if !app.db().archive_protocol(id)? {
+        return Err(ApiError::not_found("protocol (or it is archived already)"));
+    }
+    app.audit(&who.0, "archive protocol", &format!("protocol {id}"));
+    Ok(Json(json!({"id": id, "archived": true})))
+}
+
 /// `GET /api/audit`: the audit log, oldest first.
 async fn audit_log(State(app): Shared) -> ApiResult {
     let rows = app.db().audit_log()?;
@@ -389,10 +415,14 @@ async fn make_plan(
     let text = form_toml(form(&body)?, "request", &["direction"]);
     let request = Request::parse(&text, "request").map_err(|e| ApiError::field(e, "request"))?;
     let (p, r) = (profile.clone(), request.clone());
+    // a request beyond the patient's limits is the form's error, at its field
     let answer = tokio::task::spawn_blocking(move || plan(&p, &r, 3))
         .await
         .map_err(ApiError::internal)?
-        .map_err(ApiError::internal)?;
+        .map_err(|e| match e {
+            TherapyError::Input(_) => ApiError::field(e, "request"),
+            other => ApiError::internal(other),
+        })?;
     let dir = request.direction;
     let (feasible, answer_json, page) = match &answer {
         Answer::Plans(plans) => (
@@ -492,7 +522,37 @@ fn repetitions_field(f: &Map<String, Value>) -> Result<(), ApiError> {
     }
 }
 
-fn protocol_text(request: &Value, f: &Map<String, Value>) -> String {
+/// The plan the protocol form chose (`plan`, its rank from 1): None for the first (the protocol
+/// then holds the request, planned again at start against the limits as they are then), else
+/// that plan's exercise settings. A rank the answer does not have is refused at its field.
+fn chosen_plan<'a>(
+    answer: &'a Value,
+    f: &Map<String, Value>,
+) -> Result<Option<&'a Value>, ApiError> {
+    let Some(v) = f
+        .get("plan")
+        .filter(|v| v.as_str().is_none_or(|s| !s.trim().is_empty()))
+    else {
+        return Ok(None);
+    };
+    let text = v
+        .as_str()
+        .map_or_else(|| v.to_string(), |s| s.trim().to_string());
+    let plans = answer["plans"].as_array().map_or(0, Vec::len);
+    match text.parse::<usize>() {
+        Ok(1) => Ok(None),
+        Ok(k) if (2..=plans).contains(&k) && !answer["plans"][k - 1]["exercise"].is_null() => {
+            Ok(Some(&answer["plans"][k - 1]["exercise"]))
+        }
+        _ => Err(ApiError {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            body: json!({"error": format!("plan = {text}: expected the rank of one of the {plans} plans (1 to {plans})"),
+                "field": "plan", "value": text, "allowed": format!("1 to {plans}")}),
+        }),
+    }
+}
+
+fn protocol_text(request: &Value, f: &Map<String, Value>, chosen: Option<&Value>) -> String {
     let mut ex = toml::Table::new();
     let name = f.get("name").and_then(Value::as_str).unwrap_or("").trim();
     ex.insert(
@@ -503,11 +563,24 @@ fn protocol_text(request: &Value, f: &Map<String, Value>) -> String {
             name.into()
         }),
     );
-    if let Ok(t) = serde_json::from_value::<toml::Value>(request.clone()) {
-        ex.insert("request".into(), t);
+    let settings = match chosen {
+        Some(c) => c.as_object().and_then(|o| o.iter().next()),
+        None => None,
+    };
+    match settings {
+        Some((mode, table)) => {
+            if let Ok(t) = serde_json::from_value::<toml::Value>(table.clone()) {
+                ex.insert(mode.clone(), t);
+            }
+        }
+        None => {
+            if let Ok(t) = serde_json::from_value::<toml::Value>(request.clone()) {
+                ex.insert("request".into(), t);
+            }
+        }
     }
     for (k, v) in f {
-        if k == "name" || v.as_str().is_some_and(|s| s.trim().is_empty()) {
+        if k == "name" || k == "plan" || v.as_str().is_some_and(|s| s.trim().is_empty()) {
             continue;
         }
         let v = value_of(v, true);
@@ -533,8 +606,8 @@ fn protocol_text(request: &Value, f: &Map<String, Value>) -> String {
     )
 }
 
-/// `POST /api/plans/{id}/protocols`: a protocol of the plan's request, checked by
-/// `Protocol::parse` beside its profile.
+/// `POST /api/plans/{id}/protocols`: a protocol of the plan's request (or of the plan the form
+/// chose by its rank), checked by `Protocol::parse` beside its profile.
 async fn make_protocol(
     State(app): Shared,
     Path(id): Path<i64>,
@@ -546,7 +619,7 @@ async fn make_protocol(
         request,
         profile,
         feasible,
-        ..
+        answer,
     } = app
         .db()
         .plan(id)?
@@ -558,7 +631,8 @@ async fn make_protocol(
         ));
     }
     repetitions_field(form(&body)?)?;
-    let text = protocol_text(&request, form(&body)?);
+    let chosen = chosen_plan(&answer, form(&body)?)?;
+    let text = protocol_text(&request, form(&body)?, chosen);
     let (t, p) = (text.clone(), profile.clone());
     tokio::task::spawn_blocking(move || {
         let dir = tempfile::tempdir().map_err(ApiError::internal)?;
@@ -578,12 +652,30 @@ async fn make_protocol(
     Ok(Json(json!({"id": pid, "protocol": text})))
 }
 
+/// The request of a protocol's first exercise (the planner's fields, as the plan form has
+/// them), for planning it again; null when the exercise has explicit settings.
+fn first_request(protocol: &str) -> Value {
+    toml::from_str::<toml::Table>(protocol)
+        .ok()
+        .and_then(|t| {
+            t.get("exercise")?
+                .as_array()?
+                .first()?
+                .get("request")
+                .cloned()
+        })
+        .and_then(|r| serde_json::to_value(r).ok())
+        .unwrap_or(Value::Null)
+}
+
 async fn protocols(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
     let list: Vec<Value> = app
         .db()
         .protocols(id)?
         .into_iter()
-        .map(|(pid, text, created)| json!({"id": pid, "protocol": text, "created": created}))
+        .map(|(pid, text, created)| {
+            json!({"id": pid, "protocol": text, "created": created, "request": first_request(&text)})
+        })
         .collect();
     Ok(Json(json!(list)))
 }

@@ -72,11 +72,16 @@ fn query_token(req: &Request) -> Option<String> {
 
 /// The checks, in order: host, origin, token.
 pub async fn guard(State(app): State<Arc<App>>, req: Request, next: Next) -> Response {
+    // HTTP/1.1 names the server in Host; HTTP/2 (a browser over TLS) in the :authority
+    let authority = req.uri().authority().map(|a| a.as_str().to_string());
     let host = req
         .headers()
         .get(header::HOST)
         .and_then(|v| v.to_str().ok())
-        .unwrap_or("");
+        .map(str::to_string)
+        .or(authority)
+        .unwrap_or_default();
+    let host = host.as_str();
     if !app.hosts.iter().any(|h| h.eq_ignore_ascii_case(host)) {
         return refuse(
             StatusCode::FORBIDDEN,
@@ -90,7 +95,7 @@ pub async fn guard(State(app): State<Arc<App>>, req: Request, next: Next) -> Res
         let ok = origin.to_str().ok().is_some_and(|o| {
             app.hosts
                 .iter()
-                .any(|h| o.eq_ignore_ascii_case(&format!("http://{h}")))
+                .any(|h| o.eq_ignore_ascii_case(&format!("{}://{h}", app.scheme)))
         });
         if !ok {
             return refuse(
@@ -112,8 +117,13 @@ pub async fn guard(State(app): State<Arc<App>>, req: Request, next: Next) -> Res
             *r.status_mut() = StatusCode::SEE_OTHER;
             let h = r.headers_mut();
             h.insert(header::LOCATION, HeaderValue::from_static("/"));
+            let secure = if app.scheme == "https" {
+                "; Secure"
+            } else {
+                ""
+            };
             if let Ok(v) = HeaderValue::from_str(&format!(
-                "{}={token}; HttpOnly; SameSite=Strict; Path=/",
+                "{}={token}; HttpOnly; SameSite=Strict; Path=/{secure}",
                 app.cookie
             )) {
                 h.insert(header::SET_COOKIE, v);

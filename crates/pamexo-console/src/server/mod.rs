@@ -11,6 +11,7 @@ pub mod import;
 mod live;
 mod run;
 pub mod store;
+pub mod tls;
 mod view;
 mod ws;
 
@@ -43,6 +44,9 @@ pub struct Config {
     /// The operator's page must send a heartbeat at least this often, ms
     /// ([`MIN_HEARTBEAT_MS`] to 5000).
     pub heartbeat_ms: u64,
+    /// Serve HTTPS with this certificate and key (or a self-signed pair made for the
+    /// console's names).
+    pub tls: Option<tls::Tls>,
     /// SCHED_FIFO priority of each session's control thread (1-99).
     pub fifo: Option<i32>,
     /// The CPU each session's control thread is pinned to.
@@ -60,6 +64,8 @@ pub struct App {
     pub token: Option<String>,
     /// Whether the token came from `--token-file` (else it was generated and printed).
     pub token_from_file: bool,
+    /// `https` when the console serves TLS, else `http` (the Origin a page sends).
+    pub scheme: &'static str,
     /// The name of the cookie that carries the token (this console's own).
     pub cookie: String,
     /// Host header values that name this server (against DNS rebinding).
@@ -234,28 +240,41 @@ pub fn serve(args: &Config, signal: Arc<AtomicUsize>) -> Result<(), Error> {
     if let Some(d) = &args.device {
         run::check_device(d, args.address.as_deref())?;
     }
-    let store: Box<dyn store::Store> =
-        Box::new(store::SqliteStore::open(&args.data).map_err(|e| Error::run(e.0))?);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .map_err(|e| Error::run(format!("cannot start the server's runtime: {e}")))?;
+    // the certificate before anything is created: a refused start leaves nothing behind
+    let tls = match &args.tls {
+        Some(t) => {
+            if let Some(line) = tls::ensure_pair(t, &tls::names(&hosts(&addr, &args.allow_hosts)))?
+            {
+                crate::note!("{line}");
+            }
+            Some(rt.block_on(tls::config(t))?)
+        }
+        None => None,
+    };
+    let store: Box<dyn store::Store> =
+        Box::new(store::SqliteStore::open(&args.data).map_err(|e| Error::run(e.0))?);
     let flag = Arc::clone(&signal);
     rt.block_on(async move {
-        let listener = tokio::net::TcpListener::bind(addr)
-            .await
+        let listener = std::net::TcpListener::bind(addr)
+            .and_then(|l| l.set_nonblocking(true).map(|()| l))
             .map_err(|e| Error::run(format!("--listen {addr}: cannot listen: {e}")))?;
         let bound = listener
             .local_addr()
             .map_err(|e| Error::run(format!("--listen {addr}: {e}")))?;
+        let hosts = hosts(&bound, &args.allow_hosts);
         let app = Arc::new(App {
             store: Mutex::new(store),
             data: args.data.clone(),
             token: token.clone(),
             token_from_file: args.token_file.is_some(),
+            scheme: if tls.is_some() { "https" } else { "http" },
             cookie: guard::cookie_name(bound.port(), token.as_deref().unwrap_or("")),
-            hosts: hosts(&bound, &args.allow_hosts),
+            hosts,
             hub: live::Hub::new(),
             signal: flag,
             device: args.device.clone().map(|d| (d, args.address.clone())),
@@ -268,15 +287,10 @@ pub fn serve(args: &Config, signal: Arc<AtomicUsize>) -> Result<(), Error> {
         });
         announce(&bound, token.as_deref(), generated, &app);
         let router = api::router(Arc::clone(&app));
-        // no Nagle delay: a trip event must not wait for the page's ACK of the frame before it
-        use axum::serve::ListenerExt;
-        let listener = listener.tap_io(|tcp| {
-            let _ = tcp.set_nodelay(true);
-        });
-        axum::serve(listener, router)
-            .with_graceful_shutdown(shutdown(Arc::clone(&app)))
-            .await
-            .map_err(|e| Error::run(format!("the server failed: {e}")))
+        match tls {
+            None => serve_plain(listener, router, app).await,
+            Some(config) => serve_tls(listener, router, app, config).await,
+        }
     })?;
     let sig = signal.load(Ordering::SeqCst);
     crate::note!(
@@ -286,11 +300,54 @@ pub fn serve(args: &Config, signal: Arc<AtomicUsize>) -> Result<(), Error> {
     Ok(())
 }
 
+/// Serves HTTP until the shutdown: no Nagle delay (a trip event must not wait for the page's
+/// ACK of the frame before it).
+async fn serve_plain(
+    listener: std::net::TcpListener,
+    router: axum::Router,
+    app: Arc<App>,
+) -> Result<(), Error> {
+    use axum::serve::ListenerExt;
+    let listener = tokio::net::TcpListener::from_std(listener)
+        .map_err(|e| Error::run(format!("cannot listen: {e}")))?
+        .tap_io(|tcp| {
+            let _ = tcp.set_nodelay(true);
+        });
+    axum::serve(listener, router)
+        .with_graceful_shutdown(shutdown(app))
+        .await
+        .map_err(|e| Error::run(format!("the server failed: {e}")))
+}
+
+/// Serves HTTPS until the shutdown, without Nagle delay as [`serve_plain`].
+async fn serve_tls(
+    listener: std::net::TcpListener,
+    router: axum::Router,
+    app: Arc<App>,
+    config: axum_server::tls_rustls::RustlsConfig,
+) -> Result<(), Error> {
+    let handle = axum_server::Handle::new();
+    let acceptor = axum_server::tls_rustls::RustlsAcceptor::new(config)
+        .acceptor(axum_server::accept::NoDelayAcceptor::new());
+    let server = axum_server::from_tcp(listener)
+        .map_err(|e| Error::run(format!("cannot listen: {e}")))?
+        .acceptor(acceptor)
+        .handle(handle.clone());
+    tokio::spawn(async move {
+        shutdown(app).await;
+        handle.graceful_shutdown(Some(Duration::from_secs(1)));
+    });
+    server
+        .serve(router.into_make_service())
+        .await
+        .map_err(|e| Error::run(format!("the server failed: {e}")))
+}
+
 fn announce(bound: &SocketAddr, token: Option<&str>, generated: bool, app: &App) {
     let host = &app.hosts[0];
     let url = match (token, generated) {
-        (Some(t), true) => format!("http://{host}/?token={t}"),
-        _ => format!("http://{host}/"),
+        (Some(t), true) => format!("{}://{host}/?token={t}", app.scheme),
+        _ => format!("{}://{host}/", app.scheme),
     };
     crate::note!(
         "pamexo console: listening on {bound}; sessions on the {} plant; store {}",

@@ -78,6 +78,11 @@ fn prepare(app: &App, protocol_id: i64) -> Result<(i64, Protocol, PathBuf, Vec<S
         .protocol(protocol_id)
         .map_err(|e| e.0)?
         .ok_or_else(|| format!("protocol {protocol_id}: no such protocol"))?;
+    if app.db().protocol_archived(protocol_id).map_err(|e| e.0)? {
+        return Err(format!(
+            "protocol {protocol_id} is archived: it is kept for the records and no longer runs"
+        ));
+    }
     // a session runs against the patient's limits as they are now, not as they were when the
     // protocol was made: the protocol is checked (its requests planned again) against them
     let profile = app

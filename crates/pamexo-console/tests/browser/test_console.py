@@ -14,6 +14,8 @@ import os
 import re
 import pathlib
 import shutil
+import socket
+import ssl
 import subprocess
 import time
 
@@ -124,6 +126,9 @@ def make_patient_and_protocol(c):
     # the table's signed angles are explained: 5 deg of flexion peaks near -5
     expect(page.locator("#plan-signs")).to_contain_text("flexion and radial deviation negative")
     expect(page.locator("#plan-signs")).to_contain_text("near −5 deg")
+    # any plan of the list may become the protocol; the first is the default
+    expect(page.locator("#protocol-plan")).to_have_value("1")
+    assert page.locator("#protocol-plan option").count() == page.locator("#plan-result table.plans tbody tr").count()
     page.click("#protocol-go")
     expect(page.locator("#protocol-done")).to_contain_text("made", timeout=60_000)
     frame = page.frame_locator("#plan-frame")
@@ -301,7 +306,7 @@ def serve_with(tmp_path, *extra):
         text=True,
     )
     url = proc.stdout.readline().strip()
-    assert url.startswith("http://"), url
+    assert url.startswith(("http://", "https://")), url
     return proc, url
 
 
@@ -358,22 +363,84 @@ def test_a_frozen_page_trips_and_a_watchers_flood_does_not_hold_back_the_stop(tm
         proc.wait(timeout=10)
 
 
-def test_an_allowed_host_name_serves_the_console(tmp_path):
-    proc, url = serve_with(tmp_path, "--allow-host", "console.clinic.test")
-    port = url.removeprefix("http://").split("/")[0].split(":")[1]
+def test_an_allowed_host_name_over_tls_serves_the_console(tmp_path):
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    proc, url = serve_with(tmp_path, "--allow-host", "console.clinic.test", "--tls-cert", str(cert),
+                           "--tls-key", str(key), "--tls-generate")
+    assert url.startswith("https://"), url
+    port = int(url.removeprefix("https://").split("/")[0].split(":")[1])
     try:
+        # the certificate made for the console carries the allowed name, and the server serves it
+        ctx = ssl.create_default_context(cafile=str(cert))
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as raw:
+            with ctx.wrap_socket(raw, server_hostname="console.clinic.test") as tls:
+                tls.sendall(f"GET /api/status HTTP/1.1\r\nHost: console.clinic.test:{port}\r\nConnection: close\r\n\r\n".encode())
+                head = tls.recv(4096).decode(errors="replace")
+        assert head.startswith("HTTP/1.1 200"), head
         with sync_playwright() as p:
             b = p.chromium.launch(
                 executable_path=chromium(),
                 args=["--no-sandbox", "--disable-gpu", "--host-resolver-rules=MAP console.clinic.test 127.0.0.1"],
             )
-            c = Console(b, f"http://console.clinic.test:{port}/")
+            # the browser is not told to trust the self-signed certificate (that takes a
+            # certificate store); the check above proved the certificate itself
+            c = Console(b, f"https://console.clinic.test:{port}/")
+            c.ctx.close()
+            c.ctx = b.new_context(ignore_https_errors=True, viewport={"width": 1280, "height": 800})
+            c.page = c.ctx.new_page()
+            c.page.on("console", lambda m: c.errors.append(m.text) if m.type == "error" else None)
             page = c.open("#patients")
+            # the live socket is wss:// to the allowed name, and the server accepts its Origin
             expect(page.locator("#link")).to_contain_text("connected", timeout=10_000)
-            page.goto(f"http://console.clinic.test:{port}/#audit")
-            expect(page.locator("body")).to_have_attribute("data-ready", "1")
+            c.shot("console-over-tls-1280x800")
             assert c.errors == [], c.errors
             b.close()
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+
+
+def test_an_old_protocol_after_the_limits_were_lowered_is_refused_and_planned_again(tmp_path, browser):
+    proc, url = serve_with(tmp_path, "--heartbeat-ms", "2000")
+    try:
+        c = Console(browser, url)
+        make_patient_and_protocol(c)
+        page = c.page
+        # the therapist lowers the permitted flexion below the protocol's 5 deg, then runs the
+        # protocol made before the edit
+        page.click("nav a[data-page=patients]")
+        page.locator("#patients-table tbody tr").first.locator("button", has_text="edit").click()
+        page.fill("#patient-form [name='range_deg.flexion']", "3")
+        page.click("#patient-save")
+        expect(page.locator("#patient-error")).to_have_text("saved")
+        page.click("nav a[data-page=session]")
+        expect(page.locator("#role")).to_contain_text("operator")
+        page.click("#start")
+        page.keyboard.press("Enter")
+        err = page.locator("#session-error")
+        expect(err).to_contain_text("limits changed since this protocol was made", timeout=60_000)
+        expect(err).to_contain_text("50.00 -> 3.00")
+        expect(page.locator("#st-session")).not_to_contain_text("running")
+        c.shot("session-refused-limits-changed-1280x800")
+        # one click plans the protocol's request again, against the limits as they are now
+        page.click("#replan")
+        expect(page.locator("#page-plan")).to_be_visible()
+        expect(page.locator("#plan-form [name='angle_deg']")).to_have_value("5")
+        # planned against the limits as they are now, the old request no longer fits: the form
+        # says why at its field; a smaller angle plans
+        expect(page.locator("#plan-error")).to_contain_text("permitted flexion of 3.0 degrees", timeout=60_000)
+        expect(page.locator("#plan-form [name='angle_deg']")).to_have_attribute("aria-invalid", "true")
+        page.fill("#plan-form [name='angle_deg']", "2")
+        page.click("#plan-go")
+        expect(page.locator("#protocol-form")).to_be_visible(timeout=60_000)
+        c.shot("plan-again-current-limits-1280x800")
+        # the old protocol is archived from the session page (a second click confirms)
+        page.click("nav a[data-page=session]")
+        page.click("#protocol-archive")
+        expect(page.locator("#protocol-archive")).to_contain_text("Click again")
+        page.click("#protocol-archive")
+        expect(page.locator("#protocol-select option")).to_have_text(["(no protocol: plan one first)"])
+        assert c.errors == [], c.errors
     finally:
         proc.kill()
         proc.wait(timeout=10)

@@ -39,9 +39,13 @@ impl Server {
             .read_line(&mut line)
             .unwrap();
         let url = line.trim().to_string();
-        assert!(url.starts_with("http://"), "no address printed: {url:?}");
+        assert!(
+            url.starts_with("http://") || url.starts_with("https://"),
+            "no address printed: {url:?}"
+        );
         let addr = url
             .trim_start_matches("http://")
+            .trim_start_matches("https://")
             .split('/')
             .next()
             .unwrap()

@@ -117,8 +117,18 @@ async function loadPatients(select) {
     make("td", { text: pr.description || "" }, tr);
     make("td", { text: fmt(pr.torque_limit_n_m) }, tr);
     make("td", { text: `${fmt(pr["range_deg.flexion"], 0)} / ${fmt(pr["range_deg.extension"], 0)}` }, tr);
-    const b = make("button", { type: "button", text: "edit" }, make("td", {}, tr));
+    const cell = make("td", {}, tr);
+    const b = make("button", { type: "button", text: "edit" }, cell);
     b.addEventListener("click", () => editPatient(p));
+    // archiving asks once more on the page: the second click archives
+    const arc = make("button", { type: "button", text: "archive", class: "archive" }, cell);
+    arc.addEventListener("click", async () => {
+      if (arc.dataset.armed !== "1") { arc.dataset.armed = "1"; text(arc, `archive ${p.name}? click again`); return; }
+      await api("POST", `/api/patients/${p.id}/archive`);
+      if (state.patient === p.id) state.patient = null;
+      await loadPatients();
+      editPatient(null);
+    });
     make("option", { value: p.id, text: p.name }, sel);
   }
   if (keep && state.patients.some((p) => p.id === keep)) sel.value = keep;
@@ -182,6 +192,9 @@ $("plan-form").addEventListener("submit", async (ev) => {
       const v = formValues(ev.target);
       make("p", { class: "note", id: "plan-signs", text: `Angles are signed as in every trace: flexion and radial deviation negative, extension and ulnar deviation positive. So ${v.angle_deg} deg of ${v.direction} is a peak angle near ${["flexion", "radial"].includes(v.direction) ? "−" : "+"}${v.angle_deg} deg; a plan reaches the target within the tolerance asked (${v.tolerance_deg || "the default"} deg), not exactly.` }, out);
       planTable(r.plans, out);
+      const sel = $("protocol-plan");
+      sel.textContent = "";
+      r.plans.forEach((p, i) => make("option", { value: String(i + 1), text: i === 0 ? `1: ${p.settings} (the request, planned again at start against the limits as they are then)` : `${i + 1}: ${p.settings} (these settings, checked at start by the dry run)` }, sel));
       $("protocol-form").hidden = false;
       text($("protocol-done"), "");
     } else {
@@ -261,7 +274,7 @@ function onMessage(m) {
     case "event": onEvent(m.event); break;
     case "ended": onEnded(m); break;
     case "stopping": document.body.dataset.stopDeliveredMs = String(m.server_time * 1000 - (state.stopAt ? state.stopAt.wall : NaN)); break;
-    case "error": text($("session-error"), m.message); break;
+    case "error": onError(m.message); break;
   }
 }
 function showRole(m) {
@@ -273,6 +286,25 @@ function showRole(m) {
 }
 
 // ---------------------------------------------------------------- session
+// A refusal because the patient's limits changed since the protocol was made offers to plan
+// its request again, against the limits as they are now, in one click
+function onError(message) {
+  text($("session-error"), message);
+  $("replan").hidden = !/limits changed since this protocol was made/.test(message);
+}
+$("replan").addEventListener("click", async () => {
+  const id = +$("protocol-select").value;
+  const list = await api("GET", `/api/patients/${state.patient}/protocols`);
+  const p = list.find((x) => x.id === id);
+  $("replan").hidden = true;
+  text($("session-error"), "");
+  if (!p || !p.request) { text($("session-error"), "this protocol has no request to plan again: make a new plan on the Plan page"); return; }
+  location.hash = "#plan";
+  const form = $("plan-form");
+  fillForm(form, Object.fromEntries(Object.entries(p.request).map(([k, v]) => [k, typeof v === "number" ? v : String(v)])));
+  form.requestSubmit();
+});
+
 async function loadProtocols() {
   const sel = $("protocol-select");
   sel.textContent = "";
@@ -309,6 +341,16 @@ $("start-yes").addEventListener("click", () => {
   sendWs({ type: "start", protocol: id });
 });
 $("claim").addEventListener("click", claim);
+$("protocol-archive").addEventListener("click", async () => {
+  const b = $("protocol-archive"), id = +$("protocol-select").value;
+  b.blur();
+  if (!id) return;
+  if (b.dataset.armed !== String(id)) { b.dataset.armed = String(id); text(b, `Archive protocol #${id}? Click again`); return; }
+  await api("POST", `/api/protocols/${id}/archive`);
+  b.dataset.armed = "";
+  text(b, "Archive this protocol");
+  await loadProtocols();
+});
 
 function emergencyStop() {
   // when the stop was pressed, by the page's clock and the wall clock (for the console's bench)

@@ -177,6 +177,16 @@ pub trait Store: Send {
 
     /// The audit log, oldest first.
     fn audit_log(&self) -> Result<Vec<AuditRow>>;
+
+    /// Archives a patient: out of the lists, its records kept (and its name taken). False when
+    /// there is no such patient or it is archived already.
+    fn archive_patient(&self, id: i64) -> Result<bool>;
+
+    /// Archives a protocol: out of the patient's list and not startable, its record kept.
+    fn archive_protocol(&self, id: i64) -> Result<bool>;
+
+    /// Whether a protocol is archived (false for none).
+    fn protocol_archived(&self, id: i64) -> Result<bool>;
 }
 
 /// A session row as the pages take it.

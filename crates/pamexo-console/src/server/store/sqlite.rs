@@ -67,6 +67,10 @@ BEGIN SELECT RAISE(ABORT, 'the audit log is append-only'); END;
 CREATE TRIGGER audit_is_append_only_delete BEFORE DELETE ON audit
 BEGIN SELECT RAISE(ABORT, 'the audit log is append-only'); END;
 ",
+    "
+ALTER TABLE patients ADD COLUMN archived REAL;
+ALTER TABLE protocols ADD COLUMN archived REAL;
+",
 ];
 
 fn db(e: rusqlite::Error) -> StoreError {
@@ -165,7 +169,7 @@ impl Store for SqliteStore {
     fn patients(&self) -> Result<Vec<PatientRow>> {
         let mut q = self
             .conn
-            .prepare("SELECT id, name, profile FROM patients ORDER BY name")
+            .prepare("SELECT id, name, profile FROM patients WHERE archived IS NULL ORDER BY name")
             .map_err(db)?;
         let rows = q.query_map([], patient_of).map_err(db)?;
         rows.collect::<std::result::Result<_, _>>().map_err(db)
@@ -194,7 +198,7 @@ impl Store for SqliteStore {
     fn add_patient(&self, name: &str, profile: &str) -> Result<i64> {
         if self.patient_named(name)?.is_some() {
             return Err(StoreError(format!(
-                "patient.name = {name:?}: a patient of that name exists; choose another name"
+                "patient.name = {name:?}: a patient of that name exists (perhaps archived: archived patients keep their names and records); choose another name"
             )));
         }
         let t = now();
@@ -303,7 +307,7 @@ impl Store for SqliteStore {
     fn protocols(&self, patient: i64) -> Result<Vec<(i64, String, f64)>> {
         let mut q = self
             .conn
-            .prepare("SELECT id, protocol, created FROM protocols WHERE patient_id = ?1 ORDER BY id DESC")
+            .prepare("SELECT id, protocol, created FROM protocols WHERE patient_id = ?1 AND archived IS NULL ORDER BY id DESC")
             .map_err(db)?;
         let rows = q
             .query_map([patient], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
@@ -421,6 +425,40 @@ impl Store for SqliteStore {
             .map_err(db)?;
         rows.collect::<std::result::Result<_, _>>().map_err(db)
     }
+
+    fn archive_patient(&self, id: i64) -> Result<bool> {
+        let n = self
+            .conn
+            .execute(
+                "UPDATE patients SET archived = ?2 WHERE id = ?1 AND archived IS NULL",
+                params![id, now()],
+            )
+            .map_err(db)?;
+        Ok(n == 1)
+    }
+
+    fn archive_protocol(&self, id: i64) -> Result<bool> {
+        let n = self
+            .conn
+            .execute(
+                "UPDATE protocols SET archived = ?2 WHERE id = ?1 AND archived IS NULL",
+                params![id, now()],
+            )
+            .map_err(db)?;
+        Ok(n == 1)
+    }
+
+    fn protocol_archived(&self, id: i64) -> Result<bool> {
+        self.conn
+            .query_row(
+                "SELECT archived IS NOT NULL FROM protocols WHERE id = ?1",
+                [id],
+                |r| r.get(0),
+            )
+            .optional()
+            .map(|o| o.unwrap_or(false))
+            .map_err(db)
+    }
 }
 
 #[cfg(test)]
@@ -481,5 +519,29 @@ mod tests {
             assert!(e.contains("append-only"), "{sql}: {e}");
         }
         assert_eq!(s.audit_log().unwrap().len(), 2);
+    }
+
+    #[test]
+    fn an_archived_patient_or_protocol_leaves_the_lists_and_keeps_its_records() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = SqliteStore::open(dir.path()).unwrap();
+        let p = s.add_patient("ana", "[patient]").unwrap();
+        let q = s.add_patient("ben", "[patient]").unwrap();
+        let r = s
+            .add_plan(p, &Value::Null, "", true, &Value::Null, "")
+            .unwrap();
+        let pr = s.add_protocol(p, r, "", "x").unwrap();
+        assert!(s.archive_protocol(pr).unwrap());
+        assert!(!s.archive_protocol(pr).unwrap(), "archived once");
+        assert!(s.protocols(p).unwrap().is_empty());
+        assert!(s.protocol_archived(pr).unwrap());
+        assert!(s.protocol(pr).unwrap().is_some(), "its record stays");
+        assert!(s.archive_patient(p).unwrap());
+        let names: Vec<String> = s.patients().unwrap().into_iter().map(|x| x.name).collect();
+        assert_eq!(names, ["ben"]);
+        assert!(s.patient(p).unwrap().is_some(), "its record stays");
+        let e = s.add_patient("ana", "[patient]").unwrap_err().0;
+        assert!(e.contains("archived"), "{e}");
+        let _ = q;
     }
 }
