@@ -410,13 +410,10 @@ fn force_swaps_a_results_folder_whole_and_never_replaces_what_pamexo_did_not_wri
 #[test]
 fn an_interrupted_command_exits_with_128_plus_the_signal_and_leaves_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
-        .args(["calibrate", "--out", "c.toml", "--threads", "1"])
-        .current_dir(dir.path())
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = common::spawn(
+        &["calibrate", "--out", "c.toml", "--threads", "1"],
+        dir.path(),
+    );
     std::thread::sleep(std::time::Duration::from_millis(1500));
     terminate_and_check_nothing_left(child, dir.path(), "no result was replaced");
 }
@@ -442,13 +439,7 @@ fn terminate_and_check_nothing_left(child: std::process::Child, dir: &std::path:
 fn an_interruption_while_results_are_written_removes_them_and_exits_with_128_plus_the_signal() {
     // reproduce fills a temporary folder beside its target for seconds: SIGTERM once it exists
     let dir = tempfile::tempdir().unwrap();
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
-        .args(["reproduce", "--out", "rep"])
-        .current_dir(dir.path())
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = common::spawn(&["reproduce", "--out", "rep"], dir.path());
     let staged = || {
         std::fs::read_dir(dir.path()).unwrap().any(|e| {
             e.unwrap()

@@ -282,10 +282,13 @@ fn bad_device_files_and_unreachable_devices_are_refused_before_anything_moves() 
     // an earlier session's folder survives a session that never started
     let first = pamexo(&["session", "short.toml", "--out", "s2"], dir.path());
     assert!(first.status.success(), "{}", stderr(&first));
-    let before: Vec<Vec<u8>> = ["trace.csv", "events.jsonl", "summary.json"]
-        .iter()
-        .map(|f| std::fs::read(dir.path().join("s2").join(f)).unwrap())
-        .collect();
+    let files = || -> Vec<Vec<u8>> {
+        ["trace.csv", "events.jsonl", "summary.json"]
+            .iter()
+            .map(|f| std::fs::read(dir.path().join("s2").join(f)).unwrap())
+            .collect()
+    };
+    let before = files();
     let out = pamexo(
         &[
             "session",
@@ -302,11 +305,10 @@ fn bad_device_files_and_unreachable_devices_are_refused_before_anything_moves() 
     );
     assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
     assert!(stderr(&out).contains("cannot connect"), "{}", stderr(&out));
-    let after: Vec<Vec<u8>> = ["trace.csv", "events.jsonl", "summary.json"]
-        .iter()
-        .map(|f| std::fs::read(dir.path().join("s2").join(f)).unwrap())
-        .collect();
-    assert!(before == after, "the earlier session's files are untouched");
+    assert!(
+        before == files(),
+        "the earlier session's files are untouched"
+    );
 
     let out = pamexo(&["device-sim", "--fault", "melt@1"], dir.path());
     assert_eq!(out.status.code(), Some(2));

@@ -353,13 +353,7 @@ fn sigint_and_sigterm_end_the_dry_run_within_a_second_and_nothing_is_written() {
     for signal in [libc::SIGINT, libc::SIGTERM] {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(dir.path().join("long.toml"), LONG).unwrap();
-        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
-            .args(["session", "long.toml", "--out", "s"])
-            .current_dir(dir.path())
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
+        let mut child = common::spawn(&["session", "long.toml", "--out", "s"], dir.path());
         // the checks take well under a second; the dry run then runs for minutes
         std::thread::sleep(std::time::Duration::from_millis(1500));
         assert!(child.try_wait().unwrap().is_none(), "still in the dry run");

@@ -64,3 +64,16 @@ pub fn simulate_paper(dir: &Path) -> Output {
         dir,
     )
 }
+
+/// Starts `pamexo ARGS` in `dir` with stdout closed and stderr piped (for a test that signals
+/// it while it runs).
+#[allow(dead_code)]
+pub fn spawn(args: &[&str], dir: &Path) -> std::process::Child {
+    std::process::Command::new(env!("CARGO_BIN_EXE_pamexo"))
+        .args(args)
+        .current_dir(dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
