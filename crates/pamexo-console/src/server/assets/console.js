@@ -449,6 +449,9 @@ function startLive(m) {
   state.session = m.session;
   state.stopAt = null;
   state.stopShown = false;
+  delete document.body.dataset.trip;
+  delete document.body.dataset.stopShownMs;
+  delete document.body.dataset.stopDeliveredMs;
   state.profile = m.profile;
   live.period = m.period_ms;
   const p = m.profile;
