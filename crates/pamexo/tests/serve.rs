@@ -1009,3 +1009,39 @@ fn any_plan_of_the_list_can_become_a_protocol_and_an_archived_one_no_longer_star
         "{log}"
     );
 }
+
+#[test]
+fn a_stop_from_any_page_while_a_start_is_checked_cancels_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Server::start(bin(), &dir.path().join("data"), "127.0.0.1:0", &[]);
+    let proto = s.protocol("cancel", 3);
+    let mut ws = s.live();
+    send(&mut ws, json!({"type": "claim"}));
+    until(&mut ws, Duration::from_secs(5), false, |m| {
+        m["type"] == "role" && m["role"] == "operator"
+    })
+    .unwrap();
+    let mut watcher = s.live();
+    send(&mut ws, json!({"type": "start", "protocol": proto}));
+    // the start's checks (the protocol planned and dry-run) take a while: stop during them
+    std::thread::sleep(Duration::from_millis(50));
+    send(&mut watcher, json!({"type": "stop"}));
+    let (answer, _) = until(&mut watcher, Duration::from_secs(10), false, |m| {
+        m["type"] == "stopping" || m["type"] == "error"
+    })
+    .unwrap();
+    assert_eq!(
+        answer["type"], "stopping",
+        "a stop is never refused while a start is checked: {answer}"
+    );
+    // either the start was cancelled before anything moved, or the session it made tripped
+    let (outcome, _) = until(&mut ws, Duration::from_secs(60), true, |m| {
+        (m["type"] == "error" && m["message"].as_str().unwrap_or("").contains("cancelled"))
+            || (m["type"] == "event" && m["event"]["event"] == "trip")
+    })
+    .expect("the start cancelled or the session stopped");
+    if outcome["type"] == "event" {
+        assert_eq!(outcome["event"]["kind"], "operator_stop", "{outcome}");
+    }
+    eprintln!("{outcome}");
+}

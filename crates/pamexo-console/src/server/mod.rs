@@ -80,6 +80,10 @@ pub struct App {
     pub next_conn: AtomicU64,
     /// How many pages are connected.
     pub watchers: AtomicU64,
+    /// A start is being checked (its protocol planned and dry-run): a stop now cancels it.
+    pub starting: std::sync::atomic::AtomicBool,
+    /// A stop came while a start was being checked.
+    pub cancel_start: std::sync::atomic::AtomicBool,
     pub heartbeat: Duration,
     /// The control thread's scheduling: SCHED_FIFO priority and CPU.
     pub realtime: (Option<i32>, Option<usize>),
@@ -282,6 +286,8 @@ pub fn serve(args: &Config, signal: Arc<AtomicUsize>) -> Result<(), Error> {
             operator: Mutex::new(None),
             next_conn: AtomicU64::new(1),
             watchers: AtomicU64::new(0),
+            starting: Default::default(),
+            cancel_start: Default::default(),
             heartbeat: Duration::from_millis(args.heartbeat_ms),
             realtime: (args.fifo, args.cpu),
         });

@@ -134,17 +134,58 @@ fn limit_changes(made_for: &str, now: &str) -> Vec<String> {
 /// Starts a stored protocol for the operator connection `operator`; returns the session's id.
 /// One session runs at a time (one plant).
 pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64, who: &str) -> Result<i64, String> {
+    use std::sync::atomic::Ordering;
     if app.running_id().is_some() {
         return Err("a session is running: one runs at a time".into());
     }
-    let (patient, protocol, folder, changed) = prepare(app, protocol_id)?;
-    let (plant, sup) = match plant_for(app, &protocol) {
-        Ok(x) => x,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&folder);
-            return Err(e);
+    if app.starting.swap(true, Ordering::SeqCst) {
+        return Err("a start is being checked: one runs at a time".into());
+    }
+    app.cancel_start.store(false, Ordering::SeqCst);
+    let checked = prepare(app, protocol_id).and_then(|(patient, protocol, folder, changed)| {
+        let plant = plant_for(app, &protocol);
+        // an emergency stop during the checks cancels the start: nothing moves
+        let plant = plant.and_then(|p| {
+            if app.cancel_start.load(Ordering::SeqCst) {
+                Err(
+                    "the start was cancelled by an emergency stop pressed while it was checked"
+                        .to_string(),
+                )
+            } else {
+                Ok(p)
+            }
+        });
+        match plant {
+            Ok(p) => Ok((patient, protocol, folder, changed, p)),
+            Err(e) => {
+                let _ = std::fs::remove_dir_all(&folder);
+                Err(e)
+            }
         }
-    };
+    });
+    let started = checked.and_then(|(patient, protocol, folder, changed, (plant, sup))| {
+        launch(
+            app,
+            protocol_id,
+            operator,
+            who,
+            (patient, protocol, folder, changed),
+            (plant, sup),
+        )
+    });
+    app.starting.store(false, Ordering::SeqCst);
+    started
+}
+
+/// The checked session's index entry, its `started` message and its thread.
+fn launch(
+    app: &Arc<App>,
+    protocol_id: i64,
+    operator: u64,
+    who: &str,
+    (patient, protocol, folder, changed): (i64, Protocol, PathBuf, Vec<String>),
+    (plant, sup): (Box<dyn Plant + Send>, Supervisor),
+) -> Result<i64, String> {
     let id = app
         .db()
         .start_session(Some(patient), Some(protocol_id), &folder, &app.plant_name())
@@ -170,13 +211,18 @@ pub fn start(app: &Arc<App>, protocol_id: i64, operator: u64, who: &str) -> Resu
             .spawn(move || run_thread(&app, id, protocol, plant, sup, &folder, &watch))
             .map_err(|e| format!("cannot start the session's thread: {e}"))?
     };
-    *app.current() = Some(Current {
+    let mut current = app.current();
+    *current = Some(Current {
         id,
-        watch,
+        watch: Arc::clone(&watch),
         operator,
         thread: Some(thread),
         ended: false,
     });
+    // a stop that came between the checks and now (it set the flag under this lock)
+    if app.cancel_start.load(std::sync::atomic::Ordering::SeqCst) {
+        watch.emergency_stop();
+    }
     Ok(id)
 }
 

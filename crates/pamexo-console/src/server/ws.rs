@@ -224,6 +224,14 @@ async fn command(app: &Arc<App>, conn: u64, msg: Value) -> Option<String> {
                     );
                     Some(json!({"type": "stopping", "session": id, "server_time": at}).to_string())
                 }
+                // a start still being checked (its dry run) is cancelled: a stop is never lost
+                None if app.starting.load(Ordering::SeqCst) => {
+                    // set under the session's lock, which the start takes to launch
+                    app.cancel_start.store(true, Ordering::SeqCst);
+                    drop(current);
+                    app.audit(&by(&msg), "stop", "the start being checked: cancelled");
+                    Some(json!({"type": "stopping", "session": null, "server_time": at, "cancelled_start": true}).to_string())
+                }
                 None => error("no session is running"),
             }
         }

@@ -341,6 +341,17 @@ def test_a_frozen_page_trips_and_a_watchers_flood_does_not_hold_back_the_stop(tm
         expect(page.locator("#alarm")).to_be_hidden(timeout=5_000)
         expect(wpage.locator("#alarm")).to_be_hidden(timeout=5_000)
 
+        # Space right after Start stops the session: no control keeps the focus, and the stop,
+        # sent while the start is still being checked, lands as soon as the session exists
+        page.click("#start")
+        page.keyboard.press("Enter")
+        page.keyboard.press(" ")
+        expect(page.locator("body")).to_have_attribute("data-trip", "operator_stop", timeout=30_000)
+        expect(page.locator("#alarm")).to_be_visible()
+        page.click("#alarm-ack")
+        expect(page.locator("#alarm")).to_be_hidden(timeout=5_000)
+        expect(page.locator("body")).to_have_attribute("data-ended", "2", timeout=20_000)
+
         # the operator's page freezes (its thread busy for 4 s): its link thread stops the
         # heartbeat, and the server trips the session (operator_lost) as the watcher sees
         start(page)
@@ -353,7 +364,7 @@ def test_a_frozen_page_trips_and_a_watchers_flood_does_not_hold_back_the_stop(tm
         # the audit log names who did what
         page.click("nav a[data-page=audit]")
         rows = page.locator("#audit-table tbody tr")
-        expect(rows.filter(has_text="acknowledge")).to_have_count(1)
+        expect(rows.filter(has_text="acknowledge")).to_have_count(2)
         expect(rows.filter(has_text="stop").first).to_contain_text("Ana")
         c.shot("audit-1280x800")
         assert c.errors == [], c.errors

@@ -290,6 +290,8 @@ function showRole(m) {
 // its request again, against the limits as they are now, in one click
 function onError(message) {
   text($("session-error"), message);
+  // a refused or cancelled start: the page no longer says "starting"
+  if ($("st-session").textContent.startsWith("starting")) { text($("st-session"), "none: the start did not go ahead"); showState(); }
   $("replan").hidden = !/limits changed since this protocol was made/.test(message);
 }
 $("replan").addEventListener("click", async () => {
