@@ -76,6 +76,23 @@ fn exit_early(sig: i32) {
     signal_hook::low_level::exit(128 + sig);
 }
 
+/// Removes a temporary file or folder. The command's own thread may still be writing into a
+/// folder while it is removed (a file made after `remove_dir_all` listed the folder makes it
+/// fail as not empty), so a folder is removed again until it is gone; a file made in it after
+/// that has no folder to go to.
+fn remove(p: &Path) {
+    if !p.is_dir() {
+        let _ = std::fs::remove_file(p);
+        return;
+    }
+    for _ in 0..200 {
+        if std::fs::remove_dir_all(p).is_ok() || !p.exists() {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
 /// The thread that waits for SIGINT, SIGTERM or SIGHUP, removes every registered path and
 /// exits; it replaces the plain handlers once it listens.
 fn start_remover() {
@@ -89,11 +106,7 @@ fn start_remover() {
             let _exiting = EXITING.lock();
             let paths = PATHS.lock().map(|p| p.clone()).unwrap_or_default();
             for p in &paths {
-                let _ = if p.is_dir() {
-                    std::fs::remove_dir_all(p)
-                } else {
-                    std::fs::remove_file(p)
-                };
+                remove(p);
             }
             crate::console::note!(
                 "interrupted: {} temporary file(s) removed; no result was replaced",

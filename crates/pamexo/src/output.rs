@@ -82,18 +82,21 @@ impl Outputs {
                     dir.display()
                 ))
             })?;
-        {
+        // registered before it is written: a signal while it is written removes it too
+        crate::cleanup::register(tmp.path());
+        let written = {
             let mut w = std::io::BufWriter::new(tmp.as_file_mut());
-            write(&mut w).and_then(|_| w.flush()).map_err(|e| {
-                Failure::run(format!(
-                    "{}: write failed: {}",
-                    path.display(),
-                    io_message(path, &e)
-                ))
-            })?;
+            write(&mut w).and_then(|_| w.flush())
+        };
+        if let Err(e) = written {
+            crate::cleanup::unregister(tmp.path());
+            return Err(Failure::run(format!(
+                "{}: write failed: {}",
+                path.display(),
+                io_message(path, &e)
+            )));
         }
         readable(tmp.path(), 0o644);
-        crate::cleanup::register(tmp.path());
         self.staged.push((tmp, path.to_path_buf()));
         Ok(())
     }
