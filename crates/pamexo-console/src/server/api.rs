@@ -106,6 +106,15 @@ impl ApiError {
             body: json!({"error": e.0, "field": "name"}),
         }
     }
+    /// A form field the console checks itself: 422 with the field, the value and what is
+    /// allowed, as [`ApiError::field`] gives them.
+    fn invalid(field: &str, value: &str, expected: &str, allowed: &str) -> Self {
+        ApiError {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            body: json!({"error": format!("{field} = {value}: {expected}"), "field": field,
+                "value": value, "allowed": allowed}),
+        }
+    }
     /// A checked field's error: 422 with the key (without the file's table), the value and what
     /// is allowed.
     fn field(e: TherapyError, table: &str) -> Self {
@@ -267,6 +276,11 @@ async fn patient(State(app): Shared, Path(id): Path<i64>) -> ApiResult {
     ))
 }
 
+/// An operator's name as the audit log keeps it: at most 64 characters, no control characters.
+pub fn operator_name(raw: &str) -> String {
+    raw.chars().filter(|c| !c.is_control()).take(64).collect()
+}
+
 /// The operator's name a page sends with each change (`X-Pamexo-Operator`, percent-encoded),
 /// for the audit log; "" without one. Named, not authenticated: the token (off loopback) says
 /// who may use the console, the name says which of them did what.
@@ -285,9 +299,7 @@ impl<S: Send + Sync> axum::extract::FromRequestParts<S> for Operator {
             .and_then(|v| v.to_str().ok())
             .unwrap_or("");
         let name = percent_encoding::percent_decode_str(raw).decode_utf8_lossy();
-        Ok(Operator(
-            name.chars().filter(|c| !c.is_control()).take(64).collect(),
-        ))
+        Ok(Operator(operator_name(&name)))
     }
 }
 
@@ -503,23 +515,27 @@ fn report_response(html: String) -> Response {
 /// The protocol form's repetitions: a whole number from 1 (the protocol's own check bounds it
 /// above); anything else is refused at its field.
 fn repetitions_field(f: &Map<String, Value>) -> Result<(), ApiError> {
-    let Some(v) = f
-        .get("repetitions")
-        .filter(|v| v.as_str().is_none_or(|s| !s.trim().is_empty()))
-    else {
+    let Some(text) = given(f, "repetitions") else {
         return Ok(());
     };
+    match text.parse::<f64>() {
+        Ok(x) if x.fract() == 0.0 && x >= 1.0 => Ok(()),
+        _ => Err(ApiError::invalid(
+            "repetitions",
+            &text,
+            "expected a whole number of repetitions, at least 1",
+            "a whole number, at least 1",
+        )),
+    }
+}
+
+/// A form field's value as text, trimmed; None when it is absent or blank.
+fn given(f: &Map<String, Value>, key: &str) -> Option<String> {
+    let v = f.get(key)?;
     let text = v
         .as_str()
         .map_or_else(|| v.to_string(), |s| s.trim().to_string());
-    match text.parse::<f64>() {
-        Ok(x) if x.fract() == 0.0 && x >= 1.0 => Ok(()),
-        _ => Err(ApiError {
-            status: StatusCode::UNPROCESSABLE_ENTITY,
-            body: json!({"error": format!("repetitions = {text}: expected a whole number of repetitions, at least 1"),
-                "field": "repetitions", "value": text, "allowed": "a whole number, at least 1"}),
-        }),
-    }
+    (!text.is_empty()).then_some(text)
 }
 
 /// The plan the protocol form chose (`plan`, its rank from 1): None for the first (the protocol
@@ -529,26 +545,21 @@ fn chosen_plan<'a>(
     answer: &'a Value,
     f: &Map<String, Value>,
 ) -> Result<Option<&'a Value>, ApiError> {
-    let Some(v) = f
-        .get("plan")
-        .filter(|v| v.as_str().is_none_or(|s| !s.trim().is_empty()))
-    else {
+    let Some(text) = given(f, "plan") else {
         return Ok(None);
     };
-    let text = v
-        .as_str()
-        .map_or_else(|| v.to_string(), |s| s.trim().to_string());
     let plans = answer["plans"].as_array().map_or(0, Vec::len);
     match text.parse::<usize>() {
         Ok(1) => Ok(None),
         Ok(k) if (2..=plans).contains(&k) && !answer["plans"][k - 1]["exercise"].is_null() => {
             Ok(Some(&answer["plans"][k - 1]["exercise"]))
         }
-        _ => Err(ApiError {
-            status: StatusCode::UNPROCESSABLE_ENTITY,
-            body: json!({"error": format!("plan = {text}: expected the rank of one of the {plans} plans (1 to {plans})"),
-                "field": "plan", "value": text, "allowed": format!("1 to {plans}")}),
-        }),
+        _ => Err(ApiError::invalid(
+            "plan",
+            &text,
+            &format!("expected the rank of one of the {plans} plans (1 to {plans})"),
+            &format!("1 to {plans}"),
+        )),
     }
 }
 

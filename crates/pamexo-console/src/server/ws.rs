@@ -96,13 +96,7 @@ impl Budget {
 /// The operator's name a message carries (`by`), cleaned for the audit log: at most 64
 /// characters, no control characters.
 fn by(msg: &Value) -> String {
-    msg["by"]
-        .as_str()
-        .unwrap_or("")
-        .chars()
-        .filter(|c| !c.is_control())
-        .take(64)
-        .collect()
+    super::api::operator_name(msg["by"].as_str().unwrap_or(""))
 }
 
 async fn send(socket: &mut WebSocket, text: String) -> bool {

@@ -158,6 +158,21 @@ impl SqliteStore {
         "id, patient_id, folder, plant, started, ended, status, verdict, summary";
 }
 
+impl SqliteStore {
+    /// Marks row `id` of `table` (one of this file's names) archived now; false when it is not
+    /// there or archived already.
+    fn archive(&self, table: &str, id: i64) -> Result<bool> {
+        let n = self
+            .conn
+            .execute(
+                &format!("UPDATE {table} SET archived = ?2 WHERE id = ?1 AND archived IS NULL"),
+                params![id, now()],
+            )
+            .map_err(db)?;
+        Ok(n == 1)
+    }
+}
+
 impl Store for SqliteStore {
     fn version(&self) -> Result<usize> {
         self.conn
@@ -427,25 +442,11 @@ impl Store for SqliteStore {
     }
 
     fn archive_patient(&self, id: i64) -> Result<bool> {
-        let n = self
-            .conn
-            .execute(
-                "UPDATE patients SET archived = ?2 WHERE id = ?1 AND archived IS NULL",
-                params![id, now()],
-            )
-            .map_err(db)?;
-        Ok(n == 1)
+        self.archive("patients", id)
     }
 
     fn archive_protocol(&self, id: i64) -> Result<bool> {
-        let n = self
-            .conn
-            .execute(
-                "UPDATE protocols SET archived = ?2 WHERE id = ?1 AND archived IS NULL",
-                params![id, now()],
-            )
-            .map_err(db)?;
-        Ok(n == 1)
+        self.archive("protocols", id)
     }
 
     fn protocol_archived(&self, id: i64) -> Result<bool> {
